@@ -1,0 +1,188 @@
+"""Off-screen rendering of a SceneConfig in SAPIEN: RGB and the instance map.
+
+A :class:`Renderer` owns one SAPIEN scene and one camera and is reused across
+scenes: ``render(config)`` swaps the scene's contents (mesh files are loaded once
+per process and then only placed), so building a new scene costs little more than
+drawing it. Every social agent is its own SAPIEN entity; the segmentation picture's
+entity ids are mapped to instance ids ``k = agent index + 1`` (0 = environment).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .assets import Part, agent_parts, furniture_parts, work_circle_part
+from .frame import Frame, InstanceInfo
+from .scene_config import Camera, SceneConfig
+
+FLOOR_ROUGHNESS = {"wood": 0.55, "carpet": 0.95, "tiles": 0.3, "concrete": 0.8}
+WALL_THICKNESS = 0.1
+CUTAWAY = 0.5  # metres: walls closer than this to the camera are not drawn
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'256x144' -> (256, 144), with a clear error for anything else."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"size {text!r}: expected WIDTHxHEIGHT, e.g. 256x144") from None
+    if not (16 <= width <= 3840 and 16 <= height <= 2160):
+        raise ValueError(f"size {text!r}: width must be 16-3840 and height 16-2160 pixels")
+    return width, height
+
+
+def kelvin_to_rgb(kelvin: float) -> tuple[float, float, float]:
+    """Approximate colour of a black body (Tanner Helland's fit), normalised to max 1."""
+    t = kelvin / 100
+    r = 255.0 if t <= 66 else 329.7 * (t - 60) ** -0.1332
+    g = 99.47 * math.log(t) - 161.12 if t <= 66 else 288.12 * (t - 60) ** -0.0755
+    b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.52 * math.log(t - 10) - 305.04)
+    rgb = np.clip([r, g, b], 0, 255) / 255
+    return tuple(float(v) for v in rgb / rgb.max())
+
+
+def camera_pose_matrix(camera: Camera) -> np.ndarray:
+    """4x4 pose in SAPIEN's camera convention (x forward, y left, z up)."""
+    position = np.array(camera.position, float)
+    forward = np.array(camera.look_at, float) - position
+    forward /= np.linalg.norm(forward)
+    left = np.cross([0.0, 0.0, 1.0], forward)
+    left /= np.linalg.norm(left)
+    up = np.cross(forward, left)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([forward, left, up], axis=1)
+    pose[:3, 3] = position
+    return pose
+
+
+def project(camera: Camera, width: int, height: int, points: np.ndarray) -> np.ndarray:
+    """Pixel coordinates (u, v) and depth of world points Nx3 (depth <= 0 is behind)."""
+    pose = camera_pose_matrix(camera)
+    local = (np.asarray(points, float) - pose[:3, 3]) @ pose[:3, :3]
+    depth = local[:, 0]
+    f = height / 2 / math.tan(math.radians(camera.fovy) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = width / 2 - f * local[:, 1] / depth
+        v = height / 2 - f * local[:, 2] / depth
+    return np.stack([u, v, depth], axis=1)
+
+
+class Renderer:
+    """Renders SceneConfigs at one resolution; one per process (or worker)."""
+
+    def __init__(self, width: int = 256, height: int = 144, shader: str = "default"):
+        import sapien
+
+        self._sapien = sapien
+        sapien.render.set_camera_shader_dir(shader)
+        self.width, self.height = width, height
+        self.scene = sapien.Scene()
+        self.camera = self.scene.add_camera("camera", width, height, math.radians(60), 0.05, 60.0)
+        self._entities: list = []
+        self._lights: list = []
+        self._materials: dict[tuple, object] = {}
+
+    # -- building -------------------------------------------------------
+    def _material(self, color, roughness: float, metallic: float = 0.0):
+        key = (tuple(round(c, 4) for c in color), roughness, metallic)
+        if key not in self._materials:
+            self._materials[key] = self._sapien.render.RenderMaterial(
+                base_color=[*key[0], 1.0], roughness=roughness, metallic=metallic
+            )
+        return self._materials[key]
+
+    def _add(self, parts: list[Part], x: float, y: float, z: float, yaw: float, name: str):
+        sapien = self._sapien
+        body = sapien.render.RenderBodyComponent()
+        for part in parts:
+            body.attach(sapien.render.RenderShapeTriangleMesh(part.mesh, material=self._material(part.color, part.roughness)))
+        entity = sapien.Entity()
+        entity.name = name
+        entity.add_component(body)
+        half = math.radians(yaw) / 2
+        entity.set_pose(sapien.Pose([x, y, z], [math.cos(half), 0.0, 0.0, math.sin(half)]))
+        self.scene.add_entity(entity)
+        self._entities.append(entity)
+        return entity
+
+    def _add_box(self, centre, half_size, color, roughness: float, name: str):
+        builder = self.scene.create_actor_builder()
+        builder.add_box_visual(half_size=half_size, material=self._material(color, roughness))
+        builder.set_initial_pose(self._sapien.Pose(centre))
+        entity = builder.build_static(name=name)
+        self._entities.append(entity)
+        return entity
+
+    def clear(self) -> None:
+        for entity in self._entities:
+            self.scene.remove_entity(entity)
+        for light in self._lights:
+            self.scene.remove_light(light)
+        self._entities, self._lights = [], []
+
+    def build(self, config: SceneConfig) -> dict[int, int]:
+        """Replace the scene's contents with ``config``; returns entity id -> instance id."""
+        self.clear()
+        room = config.room
+        w, d, h, t = room.width, room.depth, room.height, WALL_THICKNESS
+        self._add_box([w / 2, d / 2, -0.025], [w / 2 + t, d / 2 + t, 0.025], room.floor_color,
+                      FLOOR_ROUGHNESS.get(room.floor_material, 0.7), "floor")
+        cam_x, cam_y = config.camera.position[:2]
+        for name, gap, centre, half in (
+            ("wall-south", cam_y, [w / 2, -t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
+            ("wall-north", d - cam_y, [w / 2, d + t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
+            ("wall-west", cam_x, [-t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
+            ("wall-east", w - cam_x, [w + t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
+        ):
+            if gap > CUTAWAY:  # walls right beside the camera are cut away, as in a dollhouse view
+                self._add_box(centre, half, room.wall_color, 0.9, name)
+        for i, item in enumerate(config.furniture):
+            self._add(furniture_parts(item), item.x, item.y, 0.0, item.yaw, f"furniture-{i}-{item.kind}")
+        instance_of: dict[int, int] = {}
+        for i, agent in enumerate(config.agents):
+            entity = self._add(agent_parts(agent), agent.x, agent.y, 0.0, agent.yaw, f"agent-{i}-{agent.kind}")
+            instance_of[entity.per_scene_id] = i + 1
+        self._add_work_circle(config)
+        self.scene.set_ambient_light(list(config.lighting.ambient))
+        for light in config.lighting.lights:
+            if light.kind == "directional":
+                self._lights.append(self.scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+                                                                     shadow_scale=max(w, d), shadow_map_size=1024))
+            else:
+                self._lights.append(self.scene.add_point_light(list(light.position), list(light.color), shadow=False))
+        self.camera.set_fovy(math.radians(config.camera.fovy))
+        self.camera.entity.set_pose(self._sapien.Pose(camera_pose_matrix(config.camera)))
+        return instance_of
+
+    def _add_work_circle(self, config: SceneConfig) -> None:
+        """The robot's work-area circle drawn on the floor, as in MannersDB's images."""
+        robot = config.robot
+        self._add([work_circle_part(config.work_radius)], robot.x, robot.y, 0.002, 0.0, "work-circle")
+
+    # -- drawing --------------------------------------------------------
+    def render(self, config: SceneConfig) -> Frame:
+        instance_of = self.build(config)
+        return self.draw(config, instance_of)
+
+    def draw(self, config: SceneConfig, instance_of: dict[int, int]) -> Frame:
+        self.scene.update_render()
+        self.camera.take_picture()
+        color = self.camera.get_picture("Color")
+        rgb = np.clip(color[..., :3] * 255 + 0.5, 0, 255).astype(np.uint8)
+        entity_ids = self.camera.get_picture("Segmentation")[..., 1]
+        lookup = np.zeros(max(int(entity_ids.max()), max(instance_of, default=0)) + 1, np.int32)
+        for entity_id, k in instance_of.items():
+            lookup[entity_id] = k
+        instances = lookup[entity_ids]
+        counts = np.bincount(instances.ravel(), minlength=len(config.agents) + 1)
+        table = {i + 1: InstanceInfo(a.kind, i, int(counts[i + 1])) for i, a in enumerate(config.agents)}
+        return Frame(rgb=rgb, instances=instances, table=table)
+
+
+def render(config: SceneConfig, width: int = 256, height: int = 144) -> Frame:
+    """Render one scene with a fresh renderer (use :class:`Renderer` for many)."""
+    return Renderer(width, height).render(config)
+
+

@@ -1,0 +1,31 @@
+"""Where the shipped data lives: ``scenes/`` and ``assets/`` from a checkout or a wheel."""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+_CHECKOUT = Path(__file__).resolve().parent.parent
+
+
+def _find(name: str) -> Path:
+    if (_CHECKOUT / name / ".edd-sim").exists():  # a source checkout (editable install or not)
+        return _CHECKOUT / name
+    return Path(str(resources.files(f"edd_sim.{name}")))  # installed as package data
+
+
+def scenes_dir() -> Path:
+    """Domain specs. ``EDD_SIM_SCENES`` points at another folder of specs."""
+    return Path(os.environ["EDD_SIM_SCENES"]) if os.environ.get("EDD_SIM_SCENES") else _find("scenes")
+
+
+def assets_dir() -> Path:
+    return _find("assets")
+
+
+def cache_dir() -> Path:
+    """Built meshes and other derived files (``EDD_SIM_CACHE`` or ~/.cache/edd-sim)."""
+    path = Path(os.environ.get("EDD_SIM_CACHE", Path.home() / ".cache" / "edd-sim"))
+    path.mkdir(parents=True, exist_ok=True)
+    return path

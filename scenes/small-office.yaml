@@ -1,0 +1,47 @@
+domain: SmallOffice
+description: A small office - one or two desks with monitors, a shelf and a cabinet; cluttered and close.
+style: office
+room:
+  width: [3.5, 5.0]
+  depth: [3.0, 4.5]
+  height: [2.6, 2.9]
+  wall_palette: walls_office
+  floor_palette: floor_wood
+  floor_material: wood
+  doors: [1, 1]
+  windows: [1, 2]
+furniture:
+  - {kind: desk, count: [1, 2], place: wall}
+  - {kind: office_chair, count: [1, 1], place: front, target: desk}
+  - {kind: shelf, count: [1, 1], place: wall, palette: office_grey}
+  - {kind: cabinet, count: [1, 2], place: wall}
+  - {kind: plant, count: [0, 1], place: corner}
+  - {kind: chair, count: [0, 1], place: anywhere}
+population:
+  adults: [0, 3]
+  children: [0, 0]
+  dogs: [0, 0]
+  cats: [0, 0]
+  group: {prob: 0.15, size: [3, 3], radius: [0.5, 0.7], formation: [circle]}
+  seated: 0.6
+  clothes_palette: clothes_office
+robot:
+  model: pepper
+  placement: {near_human: 0.5, in_group: 0.05, facing_group: 0.1, behind_human: 0.1, free: 0.25}
+  distance: [0.4, 3.0]
+music: 0.1
+camera:
+  height: [2.2, 2.5]
+  fovy: [66, 76]
+  pitch: [30, 40]
+  jitter: 0.15
+  mount: corner
+lighting:
+  ambient: [0.4, 0.55]
+  sun: [1.0, 2.0]
+  color_temperature: [3500, 5500]
+  lamps: [1, 2]
+norms:
+  offsets: {Vaccum Cleaning: -0.1, Carry Large Objects: -0.3, Starting a conversation: 0.1}
+  terms:
+    - {action: Starting a conversation, feature: seated people, coef: -0.15}

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# One-time set-up for `make demo` and `make test`: the Vulkan driver SAPIEN needs and
+# the virtual environment. Idempotent: the second run only checks and returns.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${VENV:-.venv}
+PYTHON=${PYTHON:-python3}
+
+say() { printf 'edd-sim setup: %s\n' "$*" >&2; }
+
+# ---- 1. A Vulkan device for SAPIEN's renderer ---------------------------------
+# A GPU driver (NVIDIA ICD) or Mesa's software driver lavapipe >= 25 will do;
+# Debian bookworm's own Mesa 22 fails ("failed to find a rendering device").
+vulkan_ok() {
+  ls /usr/share/vulkan/icd.d/nvidia_icd*.json /etc/vulkan/icd.d/nvidia_icd*.json >/dev/null 2>&1 && return 0
+  local v
+  v=$(dpkg-query -W -f='${Version}' mesa-vulkan-drivers 2>/dev/null || true)
+  [ -n "$v" ] && [ "${v%%.*}" -ge 25 ] 2>/dev/null && dpkg-query -W libvulkan1 >/dev/null 2>&1
+}
+
+if ! vulkan_ok; then
+  codename=$(. /etc/os-release 2>/dev/null && echo "${VERSION_CODENAME:-}")
+  if [ "$(id -u)" != 0 ] || [ "$codename" != bookworm ] || [ ! -f /etc/apt/sources.list.d/debian.sources ]; then
+    say "no usable Vulkan device and cannot install one here (needs root on Debian bookworm)."
+    say "install a Vulkan driver yourself: an NVIDIA driver with its Vulkan ICD, or Mesa >= 25's"
+    say "lavapipe, e.g. on Debian bookworm as root:"
+    say "  (bookworm-backports in /etc/apt/sources.list.d) apt-get install -t bookworm-backports mesa-vulkan-drivers libvulkan1"
+    exit 1
+  fi
+  say "installing Mesa's software Vulkan driver from bookworm-backports"
+  src=/etc/apt/sources.list.d/edd-sim-bookworm-backports.sources
+  # The machine's own Debian source with the suite changed (keeps its mirror and key).
+  awk 'BEGIN{RS=""; ORS="\n\n"} /debian-security/ {next} {print}' /etc/apt/sources.list.d/debian.sources \
+    | sed 's/^Suites:.*/Suites: bookworm-backports/' > "$src.tmp"
+  mv "$src.tmp" "$src"
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq -t bookworm-backports mesa-vulkan-drivers libvulkan1 >/dev/null
+  vulkan_ok || { say "Mesa from bookworm-backports did not give a usable Vulkan driver"; exit 1; }
+fi
+
+# ---- 2. The virtual environment --------------------------------------------------
+stamp="$VENV/.edd-sim-setup"
+want=$(cat pyproject.toml constraints.txt | sha256sum | cut -d' ' -f1)
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+  exit 0
+fi
+[ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+say "installing Python packages into $VENV (pinned by constraints.txt; the first time takes minutes)"
+"$VENV/bin/python" -m pip install -q --upgrade pip
+# torch/torchvision: pip takes the 2.14.1/0.29.1 wheels from the machine's local disk.
+"$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[dev]"
+echo "$want" > "$stamp"
+say "ready: $VENV"
