@@ -19,7 +19,7 @@ from .scene_config import Camera, SceneConfig
 
 FLOOR_ROUGHNESS = {"wood": 0.55, "carpet": 0.95, "tiles": 0.3, "concrete": 0.8}
 WALL_THICKNESS = 0.1
-CUTAWAY = 0.5  # metres: walls closer than this to the camera are not drawn
+BESIDE = 0.6  # metres: a wall this close to the camera is seen edge-on
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -41,6 +41,13 @@ def kelvin_to_rgb(kelvin: float) -> tuple[float, float, float]:
     b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.52 * math.log(t - 10) - 305.04)
     rgb = np.clip([r, g, b], 0, 255) / 255
     return tuple(float(v) for v in rgb / rgb.max())
+
+
+def walls_beside(room, camera: Camera) -> set[str]:
+    """Walls right beside the camera: seen edge-on, so nothing is hung on them."""
+    x, y = camera.position[:2]
+    gaps = {"south": y, "north": room.depth - y, "west": x, "east": room.width - x}
+    return {wall for wall, gap in gaps.items() if gap < BESIDE}
 
 
 def camera_pose_matrix(camera: Camera) -> np.ndarray:
@@ -129,15 +136,13 @@ class Renderer:
         w, d, h, t = room.width, room.depth, room.height, WALL_THICKNESS
         self._add_box([w / 2, d / 2, -0.025], [w / 2 + t, d / 2 + t, 0.025], room.floor_color,
                       FLOOR_ROUGHNESS.get(room.floor_material, 0.7), "floor")
-        cam_x, cam_y = config.camera.position[:2]
-        for name, gap, centre, half in (
-            ("wall-south", cam_y, [w / 2, -t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
-            ("wall-north", d - cam_y, [w / 2, d + t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
-            ("wall-west", cam_x, [-t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
-            ("wall-east", w - cam_x, [w + t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
+        for name, centre, half in (
+            ("south", [w / 2, -t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
+            ("north", [w / 2, d + t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
+            ("west", [-t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
+            ("east", [w + t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
         ):
-            if gap > CUTAWAY:  # walls right beside the camera are cut away, as in a dollhouse view
-                self._add_box(centre, half, room.wall_color, 0.9, name)
+            self._add_box(centre, half, room.wall_color, 0.9, f"wall-{name}")
         for i, item in enumerate(config.furniture):
             self._add(furniture_parts(item), item.x, item.y, 0.0, item.yaw, f"furniture-{i}-{item.kind}")
         instance_of: dict[int, int] = {}

@@ -19,7 +19,7 @@ from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
 from .assets import furniture_recipes
-from .render import kelvin_to_rgb, project
+from .render import walls_beside, kelvin_to_rgb, project
 from .scene_config import Agent, Camera, Furniture, Group, Light, Lighting, Room, SceneConfig
 from .spec import DomainSpec, FurnitureRule, load_palettes
 
@@ -141,8 +141,9 @@ def _wall_pose(room: Room, wall: str, along: float, off: float) -> tuple[float, 
 class FurniturePlacer:
     """Places furniture rules in order; remembers items by kind for front/around rules."""
 
-    def __init__(self, spec: DomainSpec, room: Room, layout: Layout, rng: np.random.Generator):
+    def __init__(self, spec: DomainSpec, room: Room, camera: Camera, layout: Layout, rng: np.random.Generator):
         self.spec, self.room, self.layout, self.rng = spec, room, layout, rng
+        self.hidden_walls = walls_beside(room, camera)
         self.items: list[Furniture] = []
         self.shapes: list[Polygon] = []
 
@@ -190,6 +191,8 @@ class FurniturePlacer:
                 walls = WALLS
                 if rule.place == "row":  # along the long walls
                     walls = ("south", "north") if room.width >= room.depth else ("west", "east")
+                if furniture_recipes()[rule.kind].wall:  # not on walls seen edge-on
+                    walls = tuple(w for w in walls if w not in self.hidden_walls) or walls
                 wall = walls[int(rng.integers(len(walls)))]
                 span = room.width if wall in ("south", "north") else room.depth
                 margin = (length / 2 + 0.05) / span
@@ -266,9 +269,9 @@ class FurniturePlacer:
 SPEAKER = FurnitureRule("speaker", (1, 1), "wall", palette="office_grey")
 
 
-def sample_furniture(spec: DomainSpec, room: Room, layout: Layout, seed: int) -> tuple[list[Furniture], bool]:
+def sample_furniture(spec: DomainSpec, room: Room, camera: Camera, layout: Layout, seed: int) -> tuple[list[Furniture], bool]:
     rng = stage_rng(seed, "furniture")
-    placer = FurniturePlacer(spec, room, layout, rng)
+    placer = FurniturePlacer(spec, room, camera, layout, rng)
     doors = FurnitureRule("door", spec.room.doors, "wall")
     windows = FurnitureRule("window", spec.room.windows, "wall")
     for rule in (doors, windows, *spec.furniture):
@@ -454,7 +457,7 @@ def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
     camera = sample_camera(spec, room, stage_rng(seed, "camera"))
     layout = Layout(room)
     layout.add(Point(camera.position[0], camera.position[1]).buffer(0.7))  # keep the lens clear
-    furniture, music = sample_furniture(spec, room, layout, seed)
+    furniture, music = sample_furniture(spec, room, camera, layout, seed)
     agents, groups = sample_people(spec, room, furniture, layout, seed)
     robot = place_robot(spec, agents, groups, layout, camera, room, seed)
     if robot is None:

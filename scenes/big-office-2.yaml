@@ -31,7 +31,7 @@ robot:
 music: 0.05
 camera:
   height: [2.6, 3.0]
-  fovy: [60, 70]
+  fovy: [54, 62]
   pitch: [24, 32]
   jitter: 0.25
   mount: corner

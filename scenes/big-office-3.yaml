@@ -34,7 +34,7 @@ robot:
 music: 0.05
 camera:
   height: [2.7, 3.1]
-  fovy: [62, 72]
+  fovy: [56, 64]
   pitch: [22, 30]
   jitter: 0.25
   mount: corner

@@ -30,7 +30,7 @@ robot:
 music: 0.0
 camera:
   height: [2.3, 2.6]
-  fovy: [55, 65]
+  fovy: [50, 58]
   pitch: [18, 26]
   jitter: 0.15
   mount: end

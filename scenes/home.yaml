@@ -36,7 +36,7 @@ robot:
 music: 0.15
 camera:
   height: [2.3, 2.6]
-  fovy: [58, 66]
+  fovy: [52, 60]
   pitch: [26, 36]
   jitter: 0.2
   mount: corner

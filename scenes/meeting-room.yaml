@@ -32,7 +32,7 @@ robot:
 music: 0.0
 camera:
   height: [2.4, 2.8]
-  fovy: [60, 70]
+  fovy: [54, 62]
   pitch: [28, 38]
   jitter: 0.2
   mount: corner

@@ -32,7 +32,7 @@ robot:
 music: 0.1
 camera:
   height: [2.2, 2.5]
-  fovy: [66, 76]
+  fovy: [60, 68]
   pitch: [30, 40]
   jitter: 0.15
   mount: corner

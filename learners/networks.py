@@ -1,0 +1,145 @@
+"""EDD's dual-branch network and the single-branch ablation (paper, "Implementation Details").
+
+Each branch: torchvision MobileNetV2 features -> global average pool -> flatten ->
+LayerNorm(1280). Dual: concatenate (social, environmental) = 2560 -> 512 -> 256 -> 128,
+each linear followed by LayerNorm, ReLU, Dropout(0.3) -> Linear(128, 9). Single:
+one encoder, the same head on 1280.
+
+Inputs are the uint8 views of :mod:`edd_sim.decomposition` (B x V x 3 x H x W);
+the network scales them to [0, 1] and normalises with the ImageNet mean and std.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from edd_sim.constants import ACTIONS, IMAGENET_MEAN, IMAGENET_STD
+
+FEATURES = 1280
+HEAD = (512, 256, 128)
+DROPOUT = 0.3
+IMAGENET_FILE = "mobilenet_v2-b0353104.pth"  # torchvision MobileNet_V2_Weights.IMAGENET1K_V1
+
+
+class Encoder(nn.Module):
+    """MobileNetV2 features -> GAP -> flatten -> LayerNorm(1280)."""
+
+    def __init__(self):
+        super().__init__()
+        from torchvision.models import mobilenet_v2
+
+        self.features = mobilenet_v2(weights=None).features
+        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.norm = nn.LayerNorm(FEATURES)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(torch.flatten(self.pool(self.features(x)), 1))
+
+
+def regression_head(in_features: int, hidden=HEAD, outputs: int = len(ACTIONS), dropout: float = DROPOUT) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_features, width), nn.LayerNorm(width), nn.ReLU(), nn.Dropout(dropout)]
+        in_features = width
+    return nn.Sequential(*layers, nn.Linear(in_features, outputs))
+
+
+class _Normalise(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1) * 255, persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1) * 255, persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x.float() - self.mean) / self.std
+
+
+class DualBranch(nn.Module):
+    """Social encoder on view 0, environmental encoder on view 1, head on [h_S || h_E]."""
+
+    n_views = 2
+
+    def __init__(self):
+        super().__init__()
+        self.normalise = _Normalise()
+        self.social = Encoder()
+        self.environment = Encoder()
+        self.head = regression_head(2 * FEATURES)
+
+    def forward(self, views: torch.Tensor) -> torch.Tensor:
+        h_s = self.social(self.normalise(views[:, 0]))
+        h_e = self.environment(self.normalise(views[:, 1]))
+        return self.head(torch.cat([h_s, h_e], 1))
+
+    def encoders(self) -> list[Encoder]:
+        return [self.social, self.environment]
+
+
+class SingleBranch(nn.Module):
+    """One encoder on the single view, the same head on 1280 features."""
+
+    n_views = 1
+
+    def __init__(self):
+        super().__init__()
+        self.normalise = _Normalise()
+        self.encoder = Encoder()
+        self.head = regression_head(FEATURES)
+
+    def forward(self, views: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(self.normalise(views[:, 0])))
+
+    def encoders(self) -> list[Encoder]:
+        return [self.encoder]
+
+
+ARCHS = {"dual": DualBranch, "single": SingleBranch}
+
+
+def imagenet_path() -> Path:
+    """Where torchvision keeps MobileNetV2's ImageNet weights in the torch hub cache."""
+    return Path(torch.hub.get_dir()) / "checkpoints" / IMAGENET_FILE
+
+
+def _features_state(state: dict) -> dict:
+    """The ``features.*`` entries of a MobileNetV2 state dict (full model or features only)."""
+    if "state_dict" in state and isinstance(state["state_dict"], dict):
+        state = state["state_dict"]
+    if any(k.startswith("features.") for k in state):
+        return {k[len("features."):]: v for k, v in state.items() if k.startswith("features.")}
+    return state
+
+
+def load_encoder_weights(model: nn.Module, weights: str = "imagenet") -> dict:
+    """Initialise the encoders: ``imagenet`` (torch hub cache), ``none`` or a file path.
+
+    Never downloads. Returns what happened, for the run config:
+    ``{"weights": ..., "path": ..., "loaded": bool}``; prints a loud warning when
+    ImageNet weights were asked for but are not on this machine.
+    """
+    if weights == "none":
+        return {"weights": "none", "path": None, "loaded": False}
+    path = imagenet_path() if weights == "imagenet" else Path(weights)
+    if not path.exists():
+        if weights != "imagenet":
+            raise FileNotFoundError(f"--weights {weights}: no such file")
+        print(f"\n{'!' * 78}\nWARNING: MobileNetV2 ImageNet weights not found at {path}.\n"
+              "The encoders start from RANDOM weights (results will not match the paper).\n"
+              f"Put torchvision's {IMAGENET_FILE} there, or pass --weights PATH.\n{'!' * 78}\n",
+              file=sys.stderr, flush=True)
+        return {"weights": weights, "path": str(path), "loaded": False}
+    state = _features_state(torch.load(path, map_location="cpu", weights_only=True))
+    for encoder in model.encoders():
+        encoder.features.load_state_dict(state, strict=True)
+    return {"weights": weights, "path": str(path), "loaded": True}
+
+
+def build_model(arch: str = "dual", weights: str = "imagenet") -> tuple[nn.Module, dict]:
+    if arch not in ARCHS:
+        raise ValueError(f"unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
+    model = ARCHS[arch]()
+    return model, load_encoder_weights(model, weights)
