@@ -6,6 +6,8 @@ Heavy imports (torch, sapien, rerun) happen inside the commands so that
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 
 app = typer.Typer(
@@ -15,6 +17,66 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
+
+
+def _fail(message: str) -> None:
+    typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def doctor() -> None:
+    """Report what works here and what is missing (renderer, torch, weights, viewer, segmenters)."""
+    from .doctor import run_checks
+
+    failed = False
+    for check in run_checks():
+        mark = "ok " if check.ok else ("MISSING" if check.required else "absent ")
+        typer.echo(f"[{mark:7}] {check.name}: {check.detail}")
+        failed |= check.required and not check.ok
+    raise typer.Exit(1 if failed else 0)
+
+
+@app.command()
+def domains() -> None:
+    """List the domains and their spec files."""
+    from .spec import SpecError, get_spec, spec_files
+
+    try:
+        for domain, path in spec_files().items():
+            spec = get_spec(domain)
+            typer.echo(f"{domain:14} {spec.style:7} {path}\n{'':14} {spec.description}")
+    except SpecError as exc:
+        _fail(str(exc))
+
+
+@app.command()
+def render(
+    domain: str = typer.Option(..., help="Domain id (see `edd-sim domains`)."),
+    n: int = typer.Option(4, min=1, help="Number of scenes."),
+    seed: int = typer.Option(0, help="Base seed: scene i uses scene_seed(seed, domain, i)."),
+    out: Path = typer.Option(Path("out/render"), help="Output folder."),
+    size: str = typer.Option("256x144", help="WIDTHxHEIGHT, up to 1920x1080."),
+) -> None:
+    """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
+    from .quicklook import render_scenes
+    from .render import parse_size
+    from .spec import SpecError, get_spec
+
+    try:
+        spec = get_spec(domain)
+        width, height = parse_size(size)
+    except (SpecError, ValueError) as exc:
+        _fail(str(exc))
+    written = render_scenes(spec, n, seed, out, width, height)
+    typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")
+
+
+from learners import cli as _learn_cli  # noqa: E402  (torch is imported inside the commands)
+
+app.command("train")(_learn_cli.train)
+app.command("evaluate")(_learn_cli.evaluate)
+app.command("table")(_learn_cli.table)
 
 
 def main() -> None:

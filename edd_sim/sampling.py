@@ -199,7 +199,7 @@ class FurniturePlacer:
                 if margin >= 0.5:
                     continue
                 along = rng.choice([margin, 1 - margin]) if rule.place == "corner" else rng.uniform(margin, 1 - margin)
-                pose = _wall_pose(room, wall, along, depth / 2 + 0.01)
+                pose = _wall_pose(room, wall, along, depth / 2 + 0.03)
             elif rule.place == "center":
                 yaw = float(rng.choice([0.0, 90.0, 180.0, 270.0]))
                 pose = (room.width * rng.uniform(0.4, 0.6), room.depth * rng.uniform(0.4, 0.6), yaw)

@@ -23,6 +23,7 @@ FEATURES = 1280
 HEAD = (512, 256, 128)
 DROPOUT = 0.3
 IMAGENET_FILE = "mobilenet_v2-b0353104.pth"  # torchvision MobileNet_V2_Weights.IMAGENET1K_V1
+_WARNED: set[str] = set()  # warn once per process and path
 
 
 class Encoder(nn.Module):
@@ -127,10 +128,12 @@ def load_encoder_weights(model: nn.Module, weights: str = "imagenet") -> dict:
     if not path.exists():
         if weights != "imagenet":
             raise FileNotFoundError(f"--weights {weights}: no such file")
-        print(f"\n{'!' * 78}\nWARNING: MobileNetV2 ImageNet weights not found at {path}.\n"
-              "The encoders start from RANDOM weights (results will not match the paper).\n"
-              f"Put torchvision's {IMAGENET_FILE} there, or pass --weights PATH.\n{'!' * 78}\n",
-              file=sys.stderr, flush=True)
+        if str(path) not in _WARNED:
+            _WARNED.add(str(path))
+            print(f"\n{'!' * 78}\nWARNING: MobileNetV2 ImageNet weights not found at {path}.\n"
+                  "The encoders start from RANDOM weights (results will not match the paper).\n"
+                  f"Put torchvision's {IMAGENET_FILE} there, or pass --weights PATH.\n{'!' * 78}\n",
+                  file=sys.stderr, flush=True)
         return {"weights": weights, "path": str(path), "loaded": False}
     state = _features_state(torch.load(path, map_location="cpu", weights_only=True))
     for encoder in model.encoders():

@@ -20,7 +20,7 @@ Severity table (``severity_table_markdown()`` prints it; a test keeps it in sync
 | spurious | adds agents on high-edge environment regions away from agents (furniture, posters): rectangles or ellipses 0.15-0.45 of image height, class human 60 %, robot 15 %, dog 15 %, cat 10 %, score 0.3-0.7 | mean spurious agents per image (Poisson) | 0.25 | 0.5 | 1 | 1.5 | 2.5 |
 | erode | moves every boundary inward; masks that vanish are dropped | px @144 (@1080) | 1 (7.5) | 2 (15) | 3 (22.5) | 4 (30) | 5 (37.5) |
 | dilate | moves every boundary outward (masks may overlap) | px @144 (@1080) | 1 (7.5) | 2 (15) | 3 (22.5) | 5 (37.5) | 8 (60) |
-| jitter | moves each boundary point by a*n, n a smooth noise field in [-1, 1] (correlation 6 px @144, mean abs n ~ 0.7) | max displacement a, px @144 (@1080) | 1 (7.5) | 2 (15) | 3 (22.5) | 4 (30) | 6 (45) |
+| jitter | moves each boundary point by a*n, n a smooth noise field in [-1, 1] (correlation 6 px @144, mean abs n ~ 0.6) | max displacement a, px @144 (@1080) | 1 (7.5) | 2 (15) | 3 (22.5) | 4 (30) | 6 (45) |
 | box | shifts each box and its mask by N(0, s) x box size and rescales width and height by exp(N(0, s)) | s (shift SD / box size = log-scale SD) | 0.02 | 0.05 | 0.08 | 0.12 | 0.18 |
 | merge | merges agents separated by at most g px (0 = touching) into one: union mask, class of the largest, best score | max gap g, px @144 (@1080) | 0 (0) | 1 (7.5) | 3 (22.5) | 6 (45) | 12 (90) |
 | split | cuts an agent into equal-area parts along a random direction | P(agent split), parts | 0.1, 2 | 0.2, 2 | 0.35, 2 | 0.5, 3 | 0.7, 3 |
@@ -330,7 +330,7 @@ JITTER_CORR = 6  # px at 144
 @register_corruption(
     "jitter",
     summary="moves each boundary point by a*n, n a smooth noise field in [-1, 1] (correlation 6 px @144, "
-    "mean abs n ~ 0.7)",
+    "mean abs n ~ 0.6)",
     parameter="max displacement a, px @144 (@1080)", levels=(1, 2, 3, 4, 6), pixels=True)
 def _jitter(dets, a, rng, rgb):
     field = _smooth_noise(rng, dets.shape, JITTER_CORR * dets.shape[0] / REF_HEIGHT)

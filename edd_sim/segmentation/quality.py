@@ -4,6 +4,8 @@ Panoptic quality (SQ, RQ, PQ) is torchmetrics' ``PanopticQuality`` with the four
 agent classes as things and the environment as the one stuff class; ``pq`` is
 the mean over the agent classes present (PQ^Th), the environment's own PQ is
 ``pq_env``. Overlapping predicted masks are painted most confident on top.
+``backend="numpy"`` computes the same statistics without torchmetrics, fast at
+native resolution (a test checks both agree).
 
 Error counts (class-agnostic matching, as TIDE does, so a wrong class is one
 error and not a miss plus a spurious agent); with I = intersection area:
@@ -111,25 +113,66 @@ def error_counts(gt: Detections, pred: Detections, iou_threshold: float = 0.5, c
     return dict(counts), ious
 
 
+N_CATEGORIES = len(CLASS_IDS) + 1  # torchmetrics' order: things sorted by id (human, robot, dog, cat), then stuff
+
+
+def _category_index(category: np.ndarray) -> np.ndarray:
+    return np.where(category == ENVIRONMENT, len(CLASS_IDS), category - 1)
+
+
+def pq_states(gt: Detections, pred: Detections, backend: str = "torchmetrics") -> np.ndarray:
+    """Panoptic-quality statistics of one image: 4 x categories (iou sum, TP, FP, FN).
+
+    ``backend="torchmetrics"`` runs torchmetrics' ``PanopticQuality``; ``"numpy"``
+    computes the same numbers (its algorithm, without void pixels) with bincounts,
+    ~100x faster at 1080x1920 where torchmetrics' ``torch.unique(dim=0)`` takes seconds.
+    """
+    if backend == "torchmetrics":
+        import torch
+        from torchmetrics.detection import PanopticQuality
+
+        metric = PanopticQuality(things=set(CLASS_IDS.values()), stuffs={ENVIRONMENT})
+        metric.update(torch.from_numpy(panoptic_map(pred))[None], torch.from_numpy(panoptic_map(gt))[None])
+        return np.stack([metric.iou_sum.double().numpy(), metric.true_positives.double().numpy(),
+                         metric.false_positives.double().numpy(), metric.false_negatives.double().numpy()])
+    if backend != "numpy":
+        raise ValueError(f"panoptic quality backend {backend!r}: use 'torchmetrics' or 'numpy'")
+    k = max(len(gt), len(pred)) + 1
+    p_map, g_map = panoptic_map(pred), panoptic_map(gt)
+    p = (p_map[..., 0] * k + p_map[..., 1]).ravel()
+    g = (g_map[..., 0] * k + g_map[..., 1]).ravel()
+    n = (len(CLASS_IDS) + 1) * k
+    inter = np.bincount(p * n + g, minlength=n * n).reshape(n, n)
+    p_area, g_area = inter.sum(1), inter.sum(0)
+    states = np.zeros((4, N_CATEGORIES))
+    pi, gi = np.nonzero(inter)
+    same = pi // k == gi // k
+    pi, gi = pi[same], gi[same]
+    iou = inter[pi, gi] / (p_area[pi] + g_area[gi] - inter[pi, gi])
+    tp = iou > 0.5
+    cat = _category_index(gi[tp] // k)
+    np.add.at(states[0], cat, iou[tp])
+    np.add.at(states[1], cat, 1)
+    np.add.at(states[2], _category_index(np.setdiff1d(np.flatnonzero(p_area), pi[tp]) // k), 1)
+    np.add.at(states[3], _category_index(np.setdiff1d(np.flatnonzero(g_area), gi[tp]) // k), 1)
+    return states
+
+
 @dataclass
 class QualityAccumulator:
     """Feed ``add(domain, gt, pred)`` image by image; ``report()`` aggregates per class and domain."""
 
     iou_threshold: float = 0.5
-    _pq: dict = field(default_factory=dict)  # domain -> torchmetrics PanopticQuality
+    backend: str = "torchmetrics"  # or "numpy": same numbers, fast at native resolution (see pq_states)
+    _pq: dict = field(default_factory=dict)  # domain -> 4 x categories PQ statistics
     _counts: dict = field(default_factory=lambda: defaultdict(lambda: dict.fromkeys(COUNTS, 0)))
     _iou: dict = field(default_factory=lambda: defaultdict(float))  # (domain, class) -> sum of matched IoU
     _images: dict = field(default_factory=lambda: defaultdict(int))
 
     def add(self, domain: str, gt: Detections, pred: Detections) -> None:
-        import torch
-        from torchmetrics.detection import PanopticQuality
-
         if gt.shape != pred.shape:
             raise ValueError(f"mask quality, domain {domain!r}: prediction {pred.shape} vs ground truth {gt.shape}")
-        if domain not in self._pq:
-            self._pq[domain] = PanopticQuality(things=set(CLASS_IDS.values()), stuffs={ENVIRONMENT})
-        self._pq[domain].update(torch.from_numpy(panoptic_map(pred))[None], torch.from_numpy(panoptic_map(gt))[None])
+        self._pq[domain] = self._pq.get(domain, 0) + pq_states(gt, pred, self.backend)
         counts, ious = error_counts(gt, pred, self.iou_threshold)
         for c, row in counts.items():
             for k, v in row.items():
@@ -141,8 +184,8 @@ class QualityAccumulator:
     def report(self) -> "QualityReport":
         rows = []
         domains = sorted(self._pq)
-        states = {d: _states(self._pq[d]) for d in domains}
-        states["all"] = sum(states.values()) if domains else np.zeros((4, len(CLASS_IDS) + 1))
+        states = dict(self._pq)
+        states["all"] = sum(states.values()) if domains else np.zeros((4, N_CATEGORIES))
         for d in domains + ["all"]:
             ds = domains if d == "all" else [d]
             for c in list(DETECTION_CLASSES) + ["all"]:
@@ -156,12 +199,6 @@ class QualityAccumulator:
                              "pq": pq, "sq": sq, "rq": rq, "pq_env": env[0],
                              "miou": iou_sum / counts["matched"] if counts["matched"] else float("nan"), **counts})
         return QualityReport(rows)
-
-
-def _states(metric) -> np.ndarray:
-    """torchmetrics' accumulated (iou_sum, tp, fp, fn), 4 x categories ordered things (sorted), then stuff."""
-    return np.stack([metric.iou_sum.double().numpy(), metric.true_positives.double().numpy(),
-                     metric.false_positives.double().numpy(), metric.false_negatives.double().numpy()])
 
 
 def _pq(states: np.ndarray, idx: list[int]) -> tuple[float, float, float]:
@@ -199,9 +236,10 @@ class QualityReport:
         return {r["domain"]: r for r in self.rows if r["class"] == "all" and r["domain"] != "all"}
 
 
-def mask_quality(items: Iterable[tuple[str, Detections, Detections]], iou_threshold: float = 0.5) -> QualityReport:
+def mask_quality(items: Iterable[tuple[str, Detections, Detections]], iou_threshold: float = 0.5,
+                 backend: str = "torchmetrics") -> QualityReport:
     """Mask quality over (domain, ground truth, prediction) triples."""
-    acc = QualityAccumulator(iou_threshold)
+    acc = QualityAccumulator(iou_threshold, backend)
     for domain, gt, pred in items:
         acc.add(domain, gt, pred)
     return acc.report()

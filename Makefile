@@ -1,0 +1,22 @@
+# The README's two commands. Each does all of its own set-up (scripts/setup.sh):
+# the Vulkan driver SAPIEN needs, the virtual environment, every pinned package.
+VENV ?= .venv
+OUT ?= out/demo
+DATA ?=
+
+.PHONY: setup demo test bench clean
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	$(VENV)/bin/edd-sim demo --out $(OUT) $(if $(DATA),--data $(DATA),)
+
+test: setup
+	$(VENV)/bin/python -m pytest -q
+
+bench: setup
+	for b in benchmarks/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done
+
+clean:
+	rm -rf out .pytest_cache

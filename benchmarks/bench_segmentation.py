@@ -1,0 +1,111 @@
+"""Benchmark: Detections per second of each segmentation source that runs here, and the cost of
+each corruption per image, both relative to the ``gt`` source in the same run.
+
+    python benchmarks/bench_segmentation.py                 # synthetic 144x256 scenes
+    python benchmarks/bench_segmentation.py --images DIR    # your images (resized), synthetic GT maps
+    python benchmarks/bench_segmentation.py --height 1080 --width 1920 --n 10
+
+Synthetic scenes: a textured room-like background with 6 ellipse agents of
+random kinds painted in flat colours (the instance map is exact).
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import time
+
+import cv2
+import numpy as np
+
+from edd_sim.frame import Detections
+from edd_sim.segmentation import CORRUPTIONS, SourceContext, corrupt, make_source
+
+KINDS = ("adult", "child", "dog", "cat", "robot")
+
+
+def synthetic_scene(seed: int, h: int, w: int, n: int = 6):
+    rng = np.random.default_rng(seed)
+    s = h / 144
+    rgb = np.full((h, w, 3), 180, np.uint8)
+    for _ in range(12):  # furniture and posters: textured rectangles
+        y, x = rng.integers(0, h), rng.integers(0, w)
+        bh, bw = rng.integers(int(10 * s), int(50 * s)), rng.integers(int(10 * s), int(60 * s))
+        patch = rng.integers(0, 255, (1, 1, 3)) + rng.integers(-40, 40, (min(bh, h - y), min(bw, w - x), 3))
+        rgb[y:y + bh, x:x + bw] = patch.clip(0, 255)
+    inst = np.zeros((h, w), np.int32)
+    yy, xx = np.mgrid[:h, :w]
+    kinds = {}
+    for k in range(1, n + 1):
+        ry, rx = rng.uniform(10, 25) * s, rng.uniform(5, 12) * s
+        cy, cx = rng.uniform(ry, h - ry), rng.uniform(rx, w - rx)
+        m = ((yy - cy) / ry) ** 2 + ((xx - cx) / rx) ** 2 <= 1
+        inst[m] = k
+        rgb[m] = rng.integers(0, 255, 3)
+        kinds[k] = KINDS[rng.integers(len(KINDS))]
+    kinds = {k: v for k, v in kinds.items() if (inst == k).any()}
+    return rgb, inst, kinds
+
+
+def timed(fn, items, repeat: int = 1) -> float:
+    """Seconds per item (best of ``repeat`` passes)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for it in items:
+            fn(*it)
+        best = min(best, (time.perf_counter() - t) / len(items))
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--images", help="folder of PNG/JPG images (resized to --height x --width)")
+    ap.add_argument("--n", type=int, default=40, help="images per measurement")
+    ap.add_argument("--height", type=int, default=144)
+    ap.add_argument("--width", type=int, default=256)
+    ap.add_argument("--severity", type=int, default=3, help="corruption severity to time")
+    args = ap.parse_args()
+    h, w = args.height, args.width
+
+    scenes = [synthetic_scene(i, h, w) for i in range(args.n)]
+    images = [rgb for rgb, _, _ in scenes]
+    if args.images:
+        paths = sorted(glob.glob(os.path.join(args.images, "*.png")) + glob.glob(os.path.join(args.images, "*.jpg")))
+        if not paths:
+            raise SystemExit(f"no .png or .jpg images in {args.images}")
+        images = [cv2.resize(cv2.imread(p)[..., ::-1], (w, h), interpolation=cv2.INTER_AREA)
+                  for p in (paths * args.n)[:args.n]]
+    contexts = [SourceContext(image_id=str(i), instances=inst, kinds=kinds) for i, (_, inst, kinds) in
+                enumerate(scenes)]
+
+    print(f"segmentation sources at {h}x{w}, {args.n} images ({'from ' + args.images if args.images else 'synthetic'})")
+    print(f"{'source':<14}{'ms/image':>10}{'images/s':>10}{'x gt time':>11}  detections/image")
+    base = None
+    for name in ("gt", "hog", "mediapipe", "grounded-sam"):
+        try:
+            src = make_source(name)
+        except (ImportError, RuntimeError) as exc:
+            print(f"{name:<14}{'-':>10}{'-':>10}{'-':>11}  not run: {str(exc).splitlines()[0]}")
+            continue
+        rgbs = [s[0] for s in scenes] if name == "gt" else images
+        src(rgbs[0], contexts[0])  # warm-up (model load, first call)
+        counts = []
+        sec = timed(lambda r, c: counts.append(len(src(r, c))), list(zip(rgbs, contexts)), repeat=2)
+        src.close()
+        base = base or sec
+        print(f"{name:<14}{sec * 1e3:>10.2f}{1 / sec:>10.0f}{sec / base:>11.1f}  {np.mean(counts):.1f}")
+
+    gt = [Detections.from_instances(inst, kinds) for _, inst, kinds in scenes]
+    print(f"\ncorruptions at severity {args.severity} on gt Detections (cost added to the gt source's)")
+    print(f"{'corruption':<14}{'ms/image':>10}{'x gt time':>11}")
+    for name in CORRUPTIONS:
+        spec = f"{name}:{args.severity}"
+        sec = timed(lambda d, rgb, i: corrupt(d, spec, image_id=i, rgb=rgb),
+                    [(d, s[0], str(i)) for i, (d, s) in enumerate(zip(gt, scenes))], repeat=2)
+        print(f"{name:<14}{sec * 1e3:>10.2f}{sec / base:>11.1f}")
+
+
+if __name__ == "__main__":
+    main()

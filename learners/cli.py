@@ -1,0 +1,153 @@
+"""``edd-sim train | evaluate | table``: thin wrappers over :mod:`learners.protocol`.
+
+Registered in :mod:`edd_sim.cli`; torch is imported inside the commands.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def _fail(exc: Exception) -> None:
+    typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise typer.BadParameter(f"expected WIDTHxHEIGHT like 256x144, got {text!r}") from None
+    return h, w
+
+
+def train(
+    data: Path = typer.Argument(..., help="Dataset root (ROOT/<COLLECTION>/<Robot>/Images|Annotations)."),
+    out: Path = typer.Option(..., "--out", help="Run folder (an existing run with the same config resumes)."),
+    regime: str = typer.Option("cl", help="cl (replay) | ft (no replay) | joint (all domains at once)."),
+    arch: str = typer.Option("dual", help="dual | single."),
+    strategy: Optional[str] = typer.Option(None, help="bbox | silhouette | closeup | nodec "
+                                           "(default: bbox for dual, nodec for single)."),
+    order: str = typer.Option("default", help="A named order of scenes/sequences.yaml."),
+    domains: Optional[str] = typer.Option(None, help="Explicit domain order A,B,C (overrides --order)."),
+    folds: int = typer.Option(5, help="Cross-validation folds."),
+    epochs: int = typer.Option(60, help="Maximum epochs per domain."),
+    weights: str = typer.Option("imagenet", help="imagenet (torch hub cache) | none | PATH."),
+    detections: Optional[Path] = typer.Option(None, help="Detections file (real data); default: GT masks."),
+    robot: Optional[str] = typer.Option(None, help="Keep one robot's images (the paper: Pepper)."),
+    batch_size: int = typer.Option(32, help="Batch size."),
+    lr: float = typer.Option(0.003, help="Adam learning rate."),
+    patience: int = typer.Option(15, help="Early-stopping patience (epochs)."),
+    buffer: int = typer.Option(60, help="Replay buffer size (cl)."),
+    decoys: int = typer.Option(10, help="Decoy boxes m (bbox)."),
+    size: str = typer.Option("256x144", help="Training resolution WIDTHxHEIGHT."),
+    seed: int = typer.Option(42, help="Seed."),
+    device: str = typer.Option("auto", help="auto | cpu | cuda[:N]."),
+    workers: int = typer.Option(2, help="Threads reading images."),
+    cache: Optional[Path] = typer.Option(None, help="Cache folder for prepared images and views (default RUN/cache)."),
+    mode: str = typer.Option("image", help="PCC/CCC: image (per image across actions) | action."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+    stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N trained steps (tests)."),
+) -> None:
+    """Train and evaluate a learner with k-fold domain-stratified cross-validation."""
+    from learners.protocol import ProtocolError, RunConfig, run_experiment
+
+    from edd_sim.dataset import DatasetError
+    from edd_sim.decomposition import DecompositionError
+
+    cfg = RunConfig(
+        data=str(data), regime=regime, arch=arch, strategy=strategy or ("nodec" if arch == "single" else "bbox"),
+        order=None if domains else order, domains=tuple(d.strip() for d in domains.split(",") if d.strip())
+        if domains else (), folds=folds, epochs=epochs, weights=weights,
+        detections=str(detections) if detections else None, robot=robot, batch_size=batch_size, lr=lr,
+        patience=patience, buffer=buffer, decoys=decoys, size=_size(size), seed=seed, device=device,
+        workers=workers, cache=str(cache) if cache else None, mode=mode,
+    )
+    try:
+        if run_experiment(cfg, out, progress=not quiet, stop_after=stop_after) is None:
+            return
+    except (ProtocolError, DatasetError, DecompositionError, FileNotFoundError) as exc:
+        _fail(exc)
+    _print_summary(out)
+
+
+def evaluate(
+    run: Path = typer.Argument(..., help="A finished run folder."),
+    data: Optional[Path] = typer.Option(None, help="Predict this dataset with each fold's final model."),
+    detections: Optional[Path] = typer.Option(None, help="Detections file for --data (default: GT masks)."),
+    mode: Optional[str] = typer.Option(None, help="PCC/CCC mode: image | action (default: the run's)."),
+) -> None:
+    """Recompute a run's metrics from predictions.csv, or evaluate it on another dataset."""
+    from learners.protocol import ProtocolError, evaluate_run
+
+    from edd_sim.dataset import DatasetError
+    from edd_sim.decomposition import DecompositionError
+
+    try:
+        summary = evaluate_run(run, str(data) if data else None, str(detections) if detections else None, mode)
+    except (ProtocolError, DatasetError, DecompositionError, FileNotFoundError) as exc:
+        _fail(exc)
+    _print_rows([(run.name, summary)])
+
+
+def table(
+    runs: list[Path] = typer.Argument(..., help="Finished run folders (one table row each)."),
+    csv: Optional[Path] = typer.Option(None, help="Also write the table as CSV."),
+) -> None:
+    """Paper-style table (Tables IV-VII): RMSE/PCC/CCC/BWT, Overall/Home/Office, mean (SD)."""
+    rows = []
+    for run in runs:
+        path = run / "metrics.json"
+        if not path.exists():
+            _fail(FileNotFoundError(f"{path}: missing (run `edd-sim evaluate {run}` or finish training)"))
+        rows.append((_label(run), json.loads(path.read_text())))
+    frame = _print_rows(rows)
+    if csv:
+        frame.to_csv(csv, index=False)
+        typer.echo(f"wrote {csv}")
+
+
+def _label(run: Path) -> str:
+    import yaml
+
+    cfg = yaml.safe_load((run / "config.yaml").read_text())["config"]
+    order = ",".join(cfg["domains"]) if cfg.get("domains") else cfg.get("order")
+    return f"{run.name} [{cfg['arch']} {cfg['regime']} {cfg['strategy']} {order}]"
+
+
+def _cell(v: dict) -> str:
+    if v["mean"] is None:
+        return "--"
+    return f"{v['mean']:.2f} ({v['sd']:.2f})" if v["sd"] is not None else f"{v['mean']:.2f}"
+
+
+def _print_rows(rows):
+    import pandas as pd
+    from rich.console import Console
+    from rich.table import Table
+
+    from learners.metrics import GROUPS, METRICS
+
+    tab = Table(title="mean (SD) over folds; RMSE, BWT lower is better; PCC, CCC higher")
+    tab.add_column("run")
+    records = []
+    for g in GROUPS:
+        for m in METRICS:
+            tab.add_column(f"{g.title()} {m.upper()}", justify="right")
+    for label, summary in rows:
+        cells = [_cell(summary["summary"][g][m]) for g in GROUPS for m in METRICS]
+        tab.add_row(label, *cells)
+        records.append({"run": label, **{f"{g} {m}": c for (g, m), c in
+                                         zip([(g, m) for g in GROUPS for m in METRICS], cells)}})
+    Console(width=250).print(tab)
+    return pd.DataFrame(records)
+
+
+def _print_summary(run: Path) -> None:
+    path = run / "metrics.json"
+    if path.exists():
+        _print_rows([(run.name, json.loads(path.read_text()))])

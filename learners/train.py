@@ -1,0 +1,143 @@
+"""Training one step of a regime (a domain for CL/FT, all domains for joint) and prediction.
+
+Adam (lr 0.003, no weight decay), a linear schedule with 5 % warm-up over the
+step's optimisation steps, grad-norm clipping at 1.0 (unscaled first under AMP),
+fp16 autocast + GradScaler on CUDA only, batch 32, up to 60 epochs with early
+stopping on the validation loss (patience 15, min delta 0.003) restoring the best
+weights. MSE on targets scaled to [0, 1].
+
+With a replay buffer (CL) every epoch mixes the n current samples with n replay
+samples split evenly over the past domains (the paper's 1:1 mixing), shuffled
+together. All randomness (shuffling, replay draws, dropout) comes from ``seed``,
+so a step's result depends only on the model it starts from, the buffer and the
+seed: resuming after a completed step gives the same result.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from .replay import ReplayBuffer
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    lr: float = 0.003
+    batch_size: int = 32
+    epochs: int = 60
+    warmup: float = 0.05
+    clip: float = 1.0
+    patience: int = 15
+    min_delta: float = 0.003
+    amp: bool = True  # fp16 autocast + GradScaler, used on CUDA only
+
+
+def linear_schedule(optimizer, total_steps: int, warmup: float = 0.05):
+    """Linear warm-up over ``warmup`` x total steps, then linear decay to 0."""
+    warm = max(1, math.ceil(warmup * total_steps))
+
+    def factor(step: int) -> float:
+        if step < warm:
+            return (step + 1) / warm
+        return max(0.0, (total_steps - step) / max(1, total_steps - warm))
+
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+
+
+def epoch_indices(train_idx: np.ndarray, replay: ReplayBuffer | None, rng: np.random.Generator) -> np.ndarray:
+    """One epoch's samples: the current ones plus as many replay samples (1:1), shuffled."""
+    extra = replay.draw(len(train_idx), rng) if replay is not None else np.zeros(0, np.int64)
+    return rng.permutation(np.concatenate([np.asarray(train_idx, np.int64), extra]))
+
+
+def _autocast(device: torch.device, amp: bool):
+    return torch.autocast("cuda", dtype=torch.float16, enabled=amp and device.type == "cuda")
+
+
+@torch.no_grad()
+def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int = 128, amp: bool = True) -> np.ndarray:
+    """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64."""
+    device = torch.device(device)
+    model.eval()
+    idx = torch.as_tensor(np.asarray(idx, np.int64))
+    out = []
+    for lo in range(0, len(idx), batch):
+        x = views[idx[lo : lo + batch].to(views.device)].to(device, non_blocking=True)
+        with _autocast(device, amp):
+            out.append(model(x).float().cpu())
+    return torch.cat(out).double().numpy() if out else np.zeros((0, 9))
+
+
+def val_loss(model, views, targets, idx, device, batch: int = 128, amp: bool = True) -> float:
+    pred = predict(model, views, idx, device, batch, amp)
+    return float(np.mean((pred - targets[np.asarray(idx, np.int64)].numpy()) ** 2))
+
+
+def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, train_idx, val_idx,
+               settings: TrainSettings, seed: int, device, replay: ReplayBuffer | None = None,
+               on_epoch: Callable[[dict], None] | None = None) -> list[dict]:
+    """Train ``model`` in place on ``train_idx`` (+ replay) with early stopping on ``val_idx``.
+
+    ``views`` is uint8 N x V x 3 x H x W (on the CPU or already on ``device``),
+    ``targets`` float32 N x 9 on [0, 1]. Returns the per-epoch history.
+    """
+    device = torch.device(device)
+    train_idx = np.asarray(train_idx, np.int64)
+    rng = np.random.default_rng(seed)
+    per_epoch = len(train_idx) * (2 if replay is not None and len(replay) else 1)
+    steps_per_epoch = math.ceil(per_epoch / settings.batch_size)
+    optimizer = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=0.0)
+    schedule = linear_schedule(optimizer, settings.epochs * steps_per_epoch, settings.warmup)
+    use_amp = settings.amp and device.type == "cuda"
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
+    loss_fn = nn.MSELoss()
+    best, best_state, wait, history = math.inf, None, 0, []
+    devices = [device.index or 0] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(seed)
+        for epoch in range(settings.epochs):
+            model.train()
+            start, total, seen = time.perf_counter(), 0.0, 0
+            order = torch.from_numpy(epoch_indices(train_idx, replay, rng))
+            for lo in range(0, len(order), settings.batch_size):
+                sel = order[lo : lo + settings.batch_size]
+                x = views[sel.to(views.device)].to(device, non_blocking=True)
+                y = targets[sel.to(targets.device)].to(device, non_blocking=True)
+                with _autocast(device, settings.amp):
+                    loss = loss_fn(model(x).float(), y)
+                optimizer.zero_grad(set_to_none=True)
+                scaler.scale(loss).backward()
+                scaler.unscale_(optimizer)
+                nn.utils.clip_grad_norm_(model.parameters(), settings.clip)
+                scaler.step(optimizer)
+                scaler.update()
+                schedule.step()
+                total += float(loss.detach()) * len(sel)
+                seen += len(sel)
+            train_time = time.perf_counter() - start
+            val = val_loss(model, views, targets, val_idx, device, amp=settings.amp)
+            improved = val < best - settings.min_delta
+            if improved:
+                best, wait = val, 0
+                best_state = copy.deepcopy(model.state_dict())
+            else:
+                wait += 1
+            row = {"epoch": epoch + 1, "train_loss": total / max(1, seen), "val_loss": val, "best_val": best,
+                   "improved": bool(improved), "lr": schedule.get_last_lr()[0], "samples": seen,
+                   "train_s": train_time, "epoch_s": time.perf_counter() - start}
+            history.append(row)
+            if on_epoch:
+                on_epoch(row)
+            if wait >= settings.patience or not math.isfinite(val):
+                break
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    return history
