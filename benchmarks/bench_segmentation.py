@@ -21,6 +21,7 @@ import numpy as np
 
 from edd_sim.frame import Detections
 from edd_sim.segmentation import CORRUPTIONS, SourceContext, corrupt, make_source
+from edd_sim.segmentation import grounded_sam as gs
 
 KINDS = ("adult", "child", "dog", "cat", "robot")
 
@@ -87,7 +88,11 @@ def main() -> None:
         try:
             src = make_source(name)
         except (ImportError, RuntimeError) as exc:
-            print(f"{name:<14}{'-':>10}{'-':>10}{'-':>11}  not run: {str(exc).splitlines()[0]}")
+            why = str(exc).splitlines()[0]
+            if name == "grounded-sam":
+                why = (f"missing packages {', '.join(gs.missing_packages()) or 'none'}; "
+                       f"missing weights {', '.join(os.path.basename(p) for p, _, _ in gs.missing_weights()) or 'none'}")
+            print(f"{name:<14}{'-':>10}{'-':>10}{'-':>11}  not run: {why}")
             continue
         rgbs = [s[0] for s in scenes] if name == "gt" else images
         src(rgbs[0], contexts[0])  # warm-up (model load, first call)

@@ -79,6 +79,44 @@ app.command("evaluate")(_learn_cli.evaluate)
 app.command("table")(_learn_cli.table)
 
 
+@app.command()
+def generate(
+    out: Path = typer.Option(..., help="Dataset root; written as OUT/Rendered/<Robot>/..."),
+    domains: str = typer.Option("Home,BigOffice-2,BigOffice-3,Hallway,MeetingRoom,SmallOffice", help="Comma-separated domain ids."),
+    per_domain: int = typer.Option(20, min=1, help="Images per domain."),
+    seed: int = typer.Option(0, help="Dataset seed."),
+    size: str = typer.Option("256x144", help="WIDTHxHEIGHT."),
+    workers: int = typer.Option(1, min=1, help="Worker processes, each with its own SAPIEN scene."),
+    robot: str = typer.Option("Pepper", help="Robot name used in IMAGE_ID and folder names."),
+) -> None:
+    """Render and label a dataset in the real datasets' layout (resumable)."""
+    from .generate import generate as run
+    from .render import parse_size
+    from .spec import SpecError
+
+    try:
+        width, height = parse_size(size)
+        collection = run([d.strip() for d in domains.split(",") if d.strip()], per_domain, seed, out, width, height,
+                         workers, robot)
+    except (SpecError, ValueError) as exc:
+        _fail(str(exc))
+    typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")
+
+
+@app.command()
+def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered)."),
+         robot: str = typer.Option(None, help="Only this robot's images (e.g. Pepper).")) -> None:
+    """Summarise a dataset: images per domain, score means and SDs, rater counts, norms vs Home."""
+    from .dataset import DatasetError, load_dataset
+    from .info import render_text, summarise
+
+    try:
+        table = load_dataset(data, robot=robot)
+    except DatasetError as exc:
+        _fail(str(exc))
+    typer.echo(render_text(summarise(table)))
+
+
 def main() -> None:
     app()
 

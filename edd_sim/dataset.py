@@ -108,7 +108,7 @@ def _check_rows(path: Path, table: pd.DataFrame, known: set[str]) -> pd.DataFram
         dup = table.duplicated(["IMAGE_ID", RATER_COLUMN])
         if dup.any():
             r = int(np.flatnonzero(dup)[0])
-            raise DatasetError(f"{path}: line {line[r]}: rater {table[RATER_COLUMN].iloc[r]!r} rated "
+            raise DatasetError(f"{path}: line {line[r]}: rater {table[RATER_COLUMN].iloc[r]} rated "
                                f"{ids.iloc[r]} twice")
     return table
 
@@ -152,7 +152,7 @@ def _folder_rows(folder: Path, root: Path, known: set[str], robot: str | None, w
         dup = table.duplicated(["IMAGE_ID", RATER_COLUMN]) & table[RATER_COLUMN].notna()
         if dup.any():
             r = int(np.flatnonzero(dup)[0])
-            raise DatasetError(f"{table['_csv'].iloc[r]}: rater {table[RATER_COLUMN].iloc[r]!r} rated "
+            raise DatasetError(f"{table['_csv'].iloc[r]}: rater {table[RATER_COLUMN].iloc[r]} rated "
                                f"{table['IMAGE_ID'].iloc[r]} twice")
     if robot is not None:
         table = table[table["robot"].str.lower() == robot.lower()]

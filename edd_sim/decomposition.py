@@ -79,7 +79,7 @@ def resize_detections(det: Detections, size: tuple[int, int] = SIZE):
     sil = np.zeros(size, bool)
     union = det.union_mask()
     if (nh, nw) != union.shape:
-        union = cv2.resize(union.astype(np.uint8), (nw, nh), interpolation=cv2.INTER_AREA if scale < 1
+        union = cv2.resize(union.astype(np.float32), (nw, nh), interpolation=cv2.INTER_AREA if scale < 1
                            else cv2.INTER_NEAREST) > 0
     sil[top : top + nh, left : left + nw] = union
     boxes = det.boxes.astype(np.float32) * scale + np.array([left, top, left, top], np.float32)

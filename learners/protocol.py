@@ -112,11 +112,10 @@ def seed_of(*parts) -> int:
 
 # ---------------------------------------------------------------- folds
 def split_sizes(n: int, folds: int, val_fraction: float) -> tuple[int, int, int]:
-    """Smallest (train, val, test) sizes of a domain of n images over the folds."""
-    test = math.ceil(n / folds)
-    rest = n - test
+    """Smallest (train, val, test) sizes over the folds for a domain of n images."""
+    rest = n - math.ceil(n / folds)  # the smallest training part (largest test chunk)
     val = max(1, math.floor(val_fraction * rest + 0.5)) if rest else 0
-    return rest - val, val, n - rest if folds > 1 else 0
+    return rest - val, val, n // folds
 
 
 def make_folds(domains, folds: int = 5, val_fraction: float = 0.25, seed: int = 42) -> list[dict[str, np.ndarray]]:

@@ -81,6 +81,8 @@ def test_severity_zero_is_identity_and_seeded(name):
         b = corrupt(gt, f"{name}:{sev}", seed=5, image_id="a", rgb=rgb)
         assert same(a, b), f"{name}:{sev} not reproducible"
         assert a.shape == gt.shape and a.masks.dtype == bool and a.boxes.dtype == np.float32
+    empty = corrupt(Detections.empty(H, W), f"{name}:5", rgb=rgb)  # no agents: nothing breaks
+    assert empty.shape == (H, W) and (name == "spurious" or len(empty) == 0)
 
 
 def test_seed_and_image_change_the_draws(scenes):
@@ -398,20 +400,24 @@ def test_grounded_sam_missing_weights_message(tmp_path, monkeypatch):
 # --- quality --------------------------------------------------------------------------------------
 
 
-def test_pq_of_gt_is_one_and_of_empty_is_zero(scenes):
-    r = mask_quality([("Home", g, g) for g in scenes[:2]])
+@pytest.mark.parametrize("backend", ["torchmetrics", "numpy"])
+def test_pq_of_gt_is_one_and_of_empty_is_zero(backend):
+    scenes = [blob_scene(200 + i, h=72, w=128, n=4)[0] for i in range(2)]  # small: torchmetrics is slow
+    r = mask_quality([("Home", g, g) for g in scenes], backend=backend)
     o = r.overall
     assert o["pq"] == o["sq"] == o["rq"] == o["miou"] == pytest.approx(1.0)
     assert o["matched"] == o["n_gt"] and o["missed"] == o["spurious"] == o["merged"] == o["split"] == 0
-    r = mask_quality([("Home", g, Detections.empty(H, W)) for g in scenes[:2]])
+    r = mask_quality([("Home", g, Detections.empty(*g.shape)) for g in scenes[:1]], backend=backend)
     assert r.overall["pq"] == 0 and r.overall["missed"] == r.overall["n_gt"] > 0
 
 
-def test_pq_numpy_backend_matches_torchmetrics(scenes):
-    for i, g in enumerate(scenes[:3]):
+def test_pq_numpy_backend_matches_torchmetrics():
+    # torchmetrics takes ~0.1-0.4 s per 144x256 image here: compare on 72x128 scenes
+    for i in range(3):
+        g = blob_scene(100 + i, h=72, w=128, n=4)[0]
         for specs in (["erode:5"], ["spurious:5", "merge:5"], ["confuse:4", "split:5", "jitter:5"], ["dilate:5"]):
             p = apply_corruptions(g, specs, seed=i, image_id=str(i))
-            assert np.allclose(pq_states(g, p, "torchmetrics"), pq_states(g, p, "numpy"))
+            assert np.allclose(pq_states(g, p, "torchmetrics"), pq_states(g, p, "numpy")), specs
 
 
 def test_error_counts_per_kind():

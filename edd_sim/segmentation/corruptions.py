@@ -422,20 +422,22 @@ def _merge(dets, g, rng, rgb):
 def _split(dets, level, rng, rgb):
     p, parts = level
     u, theta = rng.random(len(dets)), rng.uniform(0, np.pi, len(dets))
-    classes, masks, scores = [], [], []
+    out = []  # (class, mask, score)
     for i, m in enumerate(dets.masks):
         ys, xs = np.nonzero(m)
         if u[i] >= p or len(ys) < parts:
-            classes.append(dets.classes[i]), masks.append(m), scores.append(dets.scores[i])
+            out.append((dets.classes[i], m, dets.scores[i]))
             continue
         proj = xs * math.cos(theta[i]) + ys * math.sin(theta[i])
-        cuts = np.quantile(proj, np.arange(1, parts) / parts)
-        label = np.searchsorted(cuts, proj, side="right")
+        label = np.searchsorted(np.quantile(proj, np.arange(1, parts) / parts), proj, side="right")
         for k in range(parts):
             part = np.zeros_like(m)
             part[ys[label == k], xs[label == k]] = True
-            classes.append(dets.classes[i]), masks.append(part), scores.append(dets.scores[i])
-    return make_detections(classes, masks, scores, shape=dets.shape)
+            out.append((dets.classes[i], part, dets.scores[i]))
+    if not out:
+        return dets
+    classes, masks, scores = zip(*out)
+    return make_detections(list(classes), list(masks), list(scores), shape=dets.shape)
 
 
 SWAP = {"human": "robot", "robot": "human", "dog": "cat", "cat": "dog"}

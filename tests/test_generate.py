@@ -1,0 +1,102 @@
+"""``edd-sim generate``: rendered, labelled datasets that the one loader reads."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from edd_sim.cli import app
+from edd_sim.constants import ACTIONS
+from edd_sim.dataset import gt_detections, load_dataset
+from edd_sim.generate import generate
+
+DOMAINS = ["Home", "MeetingRoom"]
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name != "manifest.json"}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("generated")
+    generate(DOMAINS, 3, seed=5, out=root, progress=False)
+    return root
+
+
+def test_writer_loader_round_trip(dataset: Path):
+    table = load_dataset(dataset)
+    assert len(table) == 6 and sorted(table["domain"].unique()) == sorted(DOMAINS)
+    assert (table["robot"] == "Pepper").all() and (table["n_raters"] == 3).all()
+    for _, row in table.iterrows():
+        sidecar = json.loads(Path(row["scene_path"]).read_text())
+        ratings = np.array([[r[a] for a in ACTIONS] for r in sidecar["ratings"]])
+        assert np.allclose(row[list(ACTIONS)].to_numpy(float), ratings.mean(axis=0))
+        assert set(ratings.ravel()) <= {1, 2, 3, 4, 5}
+        assert sidecar["image_id"] == row["image_id"] == f"Pepper_{row['domain']}_{row['ref']}"
+        dets = gt_detections(row)
+        visible = {int(k) for k, v in sidecar["instances"].items() if v["pixels"] > 0}
+        assert len(dets) == len(visible) and "robot" in dets.classes
+    manifest = json.loads((dataset / "Rendered" / "manifest.json").read_text())
+    assert manifest["domains"] == {d: 3 for d in DOMAINS} and manifest["seed"] == 5
+
+
+def test_same_seed_same_dataset_byte_for_byte(dataset: Path, tmp_path: Path):
+    generate(DOMAINS, 3, seed=5, out=tmp_path, progress=False)
+    assert _files(tmp_path) == _files(dataset)
+
+
+def test_domains_differ_only_where_their_norms_say(dataset: Path):
+    """The same scene judged with MeetingRoom's norms instead of Home's."""
+    from edd_sim.info import norm_shift
+
+    shift = norm_shift(load_dataset(dataset)).loc["MeetingRoom"]
+    assert shift["Carry Warm Food"] == 0 and shift["Cleaning"] == 0
+    assert shift["Vaccum Cleaning"] < 0 and shift["Starting a conversation"] <= 0
+
+
+def test_info_summarises_the_dataset(dataset: Path):
+    result = CliRunner().invoke(app, ["info", str(dataset)])
+    assert result.exit_code == 0, result.output
+    assert "Images and raters per domain" in result.output and "MeetingRoom" in result.output
+    assert "Norm shift from Home" in result.output
+
+
+def test_bad_generate_input(tmp_path: Path):
+    runner = CliRunner()
+    result = runner.invoke(app, ["generate", "--out", str(tmp_path), "--domains", "Home,Attic", "--per-domain", "1"])
+    assert result.exit_code == 2 and "unknown domain 'Attic'" in result.output
+    generate(["Hallway"], 1, seed=1, out=tmp_path, progress=False)
+    result = runner.invoke(app, ["generate", "--out", str(tmp_path), "--domains", "Hallway", "--per-domain", "1", "--seed", "2"])
+    assert result.exit_code == 2 and "seed=1" in result.output
+    assert (tmp_path / "Rendered" / "Pepper" / "Images" / "Hallway_0.png").exists()  # nothing lost
+
+
+@pytest.mark.slow
+def test_a_killed_generation_resumes_to_the_identical_dataset(tmp_path: Path):
+    reference, killed = tmp_path / "reference", tmp_path / "killed"
+    generate(["Home", "Hallway"], 5, seed=9, out=reference, progress=False)
+    command = [sys.executable, "-m", "edd_sim.cli", "generate", "--out", str(killed), "--domains", "Home,Hallway",
+               "--per-domain", "5", "--seed", "9"]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    scenes = killed / "Rendered" / "Pepper" / "Scenes"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(scenes.glob("*.json"))) < 3:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # a real kill, mid-run
+    proc.wait()
+    done = len(list(scenes.glob("*.json")))
+    assert 3 <= done < 10, f"the kill came too late to test resuming ({done} scenes written)"
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert _files(killed) == _files(reference)
