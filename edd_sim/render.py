@@ -10,6 +10,7 @@ entity ids are mapped to instance ids ``k = agent index + 1`` (0 = environment).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -76,6 +77,45 @@ def project(camera: Camera, width: int, height: int, points: np.ndarray) -> np.n
     return np.stack([u, v, depth], axis=1)
 
 
+@dataclass(frozen=True)
+class Item:
+    """One thing to put in a SAPIEN scene: a box (floor, walls) or meshes, at (x, y, z, yaw)."""
+
+    name: str
+    pose: tuple[float, float, float, float]
+    parts: tuple[Part, ...] = ()
+    box: tuple | None = None  # (half size, colour, roughness)
+    agent: int = -1  # index into config.agents for social agents
+
+
+def scene_items(config: SceneConfig) -> list[Item]:
+    """Everything a SceneConfig puts in the scene, shared by the Renderer and the ManiSkill env."""
+    room = config.room
+    w, d, h, t = room.width, room.depth, room.height, WALL_THICKNESS
+    items = [Item("floor", (w / 2, d / 2, -0.025, 0.0),
+                  box=([w / 2 + t, d / 2 + t, 0.025], room.floor_color, FLOOR_ROUGHNESS.get(room.floor_material, 0.7)))]
+    for name, centre, half in (
+        ("south", (w / 2, -t / 2, h / 2), [w / 2 + t, t / 2, h / 2]),
+        ("north", (w / 2, d + t / 2, h / 2), [w / 2 + t, t / 2, h / 2]),
+        ("west", (-t / 2, d / 2, h / 2), [t / 2, d / 2, h / 2]),
+        ("east", (w + t / 2, d / 2, h / 2), [t / 2, d / 2, h / 2]),
+    ):
+        items.append(Item(f"wall-{name}", (*centre, 0.0), box=(half, room.wall_color, 0.9)))
+    for i, f in enumerate(config.furniture):
+        items.append(Item(f"furniture-{i}-{f.kind}", (f.x, f.y, 0.0, f.yaw), tuple(furniture_parts(f))))
+    for i, a in enumerate(config.agents):
+        items.append(Item(f"agent-{i}-{a.kind}", (a.x, a.y, 0.0, a.yaw), tuple(agent_parts(a)), agent=i))
+    robot = config.robot  # the robot's work-area circle on the floor, as in MannersDB's images
+    items.append(Item("work-circle", (robot.x, robot.y, 0.002, 0.0), (work_circle_part(config.work_radius),)))
+    return items
+
+
+def yaw_quaternion(yaw: float) -> list[float]:
+    """SAPIEN's (w, x, y, z) quaternion of a rotation by ``yaw`` degrees about z."""
+    half = math.radians(yaw) / 2
+    return [math.cos(half), 0.0, 0.0, math.sin(half)]
+
+
 class Renderer:
     """Renders SceneConfigs at one resolution; one per process (or worker)."""
 
@@ -108,8 +148,7 @@ class Renderer:
         entity = sapien.Entity()
         entity.name = name
         entity.add_component(body)
-        half = math.radians(yaw) / 2
-        entity.set_pose(sapien.Pose([x, y, z], [math.cos(half), 0.0, 0.0, math.sin(half)]))
+        entity.set_pose(sapien.Pose([x, y, z], yaw_quaternion(yaw)))
         self.scene.add_entity(entity)
         self._entities.append(entity)
         return entity
@@ -132,25 +171,17 @@ class Renderer:
     def build(self, config: SceneConfig) -> dict[int, int]:
         """Replace the scene's contents with ``config``; returns entity id -> instance id."""
         self.clear()
-        room = config.room
-        w, d, h, t = room.width, room.depth, room.height, WALL_THICKNESS
-        self._add_box([w / 2, d / 2, -0.025], [w / 2 + t, d / 2 + t, 0.025], room.floor_color,
-                      FLOOR_ROUGHNESS.get(room.floor_material, 0.7), "floor")
-        for name, centre, half in (
-            ("south", [w / 2, -t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
-            ("north", [w / 2, d + t / 2, h / 2], [w / 2 + t, t / 2, h / 2]),
-            ("west", [-t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
-            ("east", [w + t / 2, d / 2, h / 2], [t / 2, d / 2, h / 2]),
-        ):
-            self._add_box(centre, half, room.wall_color, 0.9, f"wall-{name}")
-        for i, item in enumerate(config.furniture):
-            self._add(furniture_parts(item), item.x, item.y, 0.0, item.yaw, f"furniture-{i}-{item.kind}")
         instance_of: dict[int, int] = {}
-        for i, agent in enumerate(config.agents):
-            entity = self._add(agent_parts(agent), agent.x, agent.y, 0.0, agent.yaw, f"agent-{i}-{agent.kind}")
-            instance_of[entity.per_scene_id] = i + 1
-        self._add_work_circle(config)
+        for item in scene_items(config):
+            if item.box is not None:
+                half, color, roughness = item.box
+                self._add_box(item.pose[:3], half, color, roughness, item.name)
+                continue
+            entity = self._add(list(item.parts), *item.pose, item.name)
+            if item.agent >= 0:
+                instance_of[entity.per_scene_id] = item.agent + 1
         self.scene.set_ambient_light(list(config.lighting.ambient))
+        w, d = config.room.width, config.room.depth
         for light in config.lighting.lights:
             if light.kind == "directional":
                 self._lights.append(self.scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
@@ -160,11 +191,6 @@ class Renderer:
         self.camera.set_fovy(math.radians(config.camera.fovy))
         self.camera.entity.set_pose(self._sapien.Pose(camera_pose_matrix(config.camera)))
         return instance_of
-
-    def _add_work_circle(self, config: SceneConfig) -> None:
-        """The robot's work-area circle drawn on the floor, as in MannersDB's images."""
-        robot = config.robot
-        self._add([work_circle_part(config.work_radius)], robot.x, robot.y, 0.002, 0.0, "work-circle")
 
     # -- drawing --------------------------------------------------------
     def render(self, config: SceneConfig) -> Frame:

@@ -1,0 +1,151 @@
+"""Benchmark: EDD training throughput of the full pipeline beside a bare loop, decomposition cost, memory.
+
+    python benchmarks/bench_training.py                     # CPU defaults: ~1-2 min on 2 cores
+    python benchmarks/bench_training.py --size 256x144 --images 512 --epochs 3   # e.g. on a GPU
+
+1. Decomposition: every strategy on ready masks at 144x256 (ms per image; batched).
+2. Training: ``learners.train.train_step`` (views indexed from the cached uint8
+   tensor, 1:1 replay mixing, warm-up schedule, clipping, early-stopping
+   bookkeeping, AMP on CUDA) against a bare forward+backward+Adam loop of the same
+   network on in-memory batches, same number of samples, same run. Throughput is
+   training samples per second of training time; "with val" also counts the
+   per-epoch validation pass.
+3. Peak memory: process max RSS, and CUDA max allocated where used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from fixtures import write_fixture_dataset  # noqa: E402
+
+from edd_sim.constants import ACTIONS  # noqa: E402
+from edd_sim.dataset import load_dataset  # noqa: E402
+from edd_sim.decomposition import STRATEGIES, box_pools, decompose, prepare  # noqa: E402
+from learners.networks import build_model  # noqa: E402
+from learners.replay import ReplayBuffer  # noqa: E402
+from learners.train import TrainSettings, train_step  # noqa: E402
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    w, h = (int(v) for v in text.lower().split("x"))
+    return h, w
+
+
+def bench_decomposition(df, repeat: int = 3) -> dict[str, float]:
+    prepared = prepare(df, size=(144, 256))
+    pools = box_pools(prepared, range(len(prepared)))
+    out = {}
+    for name in STRATEGIES:
+        decompose(prepared, name, pools)  # warm-up
+        best = float("inf")
+        for _ in range(repeat):
+            t = time.perf_counter()
+            decompose(prepared, name, pools)
+            best = min(best, time.perf_counter() - t)
+        out[name] = 1000 * best / len(prepared)
+    return out
+
+
+def bare_loop(model, views, targets, batch: int, samples: int, device) -> float:
+    """Seconds for ``samples`` training samples of forward + MSE + backward + Adam on in-memory batches."""
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+    loss_fn = torch.nn.MSELoss()
+    batches = [(views[i : i + batch].to(device), targets[i : i + batch].to(device))
+               for i in range(0, len(views), batch)]
+    model.train()
+    done, start = 0, time.perf_counter()
+    while done < samples:
+        for x, y in batches:
+            with torch.autocast("cuda", dtype=torch.float16, enabled=device.type == "cuda"):
+                loss = loss_fn(model(x).float(), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            done += len(x)
+            if done >= samples:
+                break
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--images", type=int, default=64, help="training images of the current domain")
+    ap.add_argument("--size", default=None, help="training WIDTHxHEIGHT (default 128x72 on CPU, 256x144 on CUDA)")
+    ap.add_argument("--epochs", type=int, default=2)
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--arch", default="dual", choices=("dual", "single"))
+    ap.add_argument("--device", default="auto")
+    args = ap.parse_args()
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if args.device == "auto" else args.device)
+    size = parse_size(args.size) if args.size else ((144, 256) if device.type == "cuda" else (72, 128))
+    print(f"device {device}, torch threads {torch.get_num_threads()}, training size {size[1]}x{size[0]}, "
+          f"{args.arch}-branch, batch {args.batch}")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        per_domain = max(16, args.images // 2)
+        root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), per_domain, size=(256, 144), seed=0)
+        df = load_dataset(root)
+        t = time.perf_counter()
+        prepared = prepare(df, size=size)
+        prep_ms = 1000 * (time.perf_counter() - t) / len(df)
+        dec = bench_decomposition(df)
+    print(f"\n1. decomposition at 256x144 from ready masks, ms/image (batched, best of 3; "
+          f"paper: ~255 ms with Grounded-SAM):")
+    for name, ms in dec.items():
+        print(f"   {name:11s} {ms:7.3f} ms")
+    print(f"   (reading + resizing PNGs and masks once, for the cache: {prep_ms:.2f} ms/image)")
+
+    # 2. training: a CL step on the current domain with a buffer of the previous one (1:1 mixing)
+    strategy = "bbox" if args.arch == "dual" else "nodec"
+    pools = box_pools(prepared, range(len(prepared)))
+    views = decompose(prepared, strategy, pools)
+    n = len(views)
+    reps = -(-args.images // n)
+    views = views.repeat(reps, 1, 1, 1, 1)[: max(args.images, n)]
+    targets = ((torch.from_numpy(np.tile(df[list(ACTIONS)].to_numpy(np.float32), (reps, 1)))[: len(views)]) - 1) / 4
+    train_idx = np.arange(args.images // 2, args.images)
+    val_idx = np.arange(0, max(4, args.images // 8))
+    buffer = ReplayBuffer(60)
+    buffer.add_domain("Home", np.arange(0, args.images // 2), np.random.default_rng(0))
+    if device.type == "cuda":
+        views, targets = views.to(device), targets.to(device)
+    torch.manual_seed(0)
+    model, _ = build_model(args.arch, "none")
+    model.to(device)
+    settings = TrainSettings(batch_size=args.batch, epochs=args.epochs, patience=10 ** 6)
+    # warm-up (first-call kernel selection) outside the timings
+    bare_loop(model, views[: args.batch], targets[: args.batch], args.batch, args.batch, device)
+    hist = train_step(model, views, targets, train_idx, val_idx, settings, seed=0, device=device, replay=buffer)
+    samples = sum(h["samples"] for h in hist)
+    train_s = sum(h["train_s"] for h in hist)
+    epoch_s = sum(h["epoch_s"] for h in hist)
+    bare_s = bare_loop(model, views[: 2 * len(train_idx)].contiguous(), targets[: 2 * len(train_idx)],
+                       args.batch, samples, device)
+    pipe, bare, with_val = samples / train_s, samples / bare_s, samples / epoch_s
+    print(f"\n2. training throughput, {samples} samples ({len(train_idx)} current + as many replay per epoch, "
+          f"{args.epochs} epochs):")
+    print(f"   full pipeline (train_step)  {pipe:8.2f} img/s   ({pipe / bare:.1%} of the bare loop)")
+    print(f"   bare forward+backward loop  {bare:8.2f} img/s")
+    print(f"   pipeline incl. validation   {with_val:8.2f} img/s   ({len(val_idx)} val images per epoch)")
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\n3. peak memory: process max RSS {rss:.0f} MiB", end="")
+    if device.type == "cuda":
+        print(f", CUDA max allocated {torch.cuda.max_memory_allocated() / 2 ** 20:.0f} MiB", end="")
+    print()
+
+
+if __name__ == "__main__":
+    main()
