@@ -235,3 +235,83 @@ window:
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.38, 1.0], color: main}
     - {box: [-0.5, 0.9, -0.45, 0.45, 0.41, 0.97], color: "#a9cfe8"}
+
+kitchen_counter:
+  size: {length: [1.8, 3.0], depth: [0.6, 0.65], height: [0.9, 0.92]}
+  palette: office_white
+  accent: wood_dark
+  parts:
+    - {box: [-0.5, 0.45, -0.5, 0.5, 0.0, 0.94], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.94, 1.0], color: accent}
+    - {box: [0.45, 0.47, -0.48, -0.02, 0.1, 0.9], color: "#d8d8d8"}
+    - {box: [0.45, 0.47, 0.02, 0.48, 0.1, 0.9], color: "#d8d8d8"}
+    - {box: [-0.2, 0.2, -0.35, -0.1, 1.0, 1.01], color: "#2a2a2a"}
+
+fridge:
+  size: {length: [0.6, 0.75], depth: [0.6, 0.7], height: [1.8, 1.9]}
+  palette: office_white
+  accent: office_grey
+  parts:
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
+    - {box: [0.5, 0.53, 0.35, 0.42, 0.45, 0.6], color: accent}
+    - {box: [0.5, 0.53, 0.35, 0.42, 0.7, 0.85], color: accent}
+
+bed:
+  size: {length: [1.9, 2.1], depth: [0.9, 1.0], height: [0.9, 1.0]}
+  palette: office_white
+  accent: office_grey
+  seats: 1
+  seat_height: 0.58
+  parts:
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.1, 0.45], color: accent}
+    - {box: [-0.48, 0.48, -0.48, 0.48, 0.45, 0.62], color: main}
+    - {box: [-0.35, 0.35, -0.46, -0.32, 0.62, 0.7], color: "#ffffff"}
+    - {box: [-0.5, 0.5, -0.5, -0.46, 0.1, 1.0], color: accent}
+    - {cyl: [-0.42, -0.45, 0.0, 0.1, 0.06], color: "#333333"}
+    - {cyl: [0.42, 0.45, 0.0, 0.1, 0.06], color: "#333333"}
+
+round_table:
+  size: {length: [0.7, 0.9], depth: [0.7, 0.9], height: [0.74, 0.76]}
+  palette: wood_light
+  accent: office_grey
+  parts:
+    - {cyl: [0.0, 0.0, 0.95, 1.0, 1.0], color: main}
+    - {cyl: [0.0, 0.0, 0.0, 0.95, 0.08], color: accent}
+    - {cyl: [0.0, 0.0, 0.0, 0.04, 0.6], color: accent}
+
+school_desk:
+  size: {length: [1.1, 1.3], depth: [0.5, 0.6], height: [0.72, 0.76]}
+  palette: wood_light
+  accent: office_grey
+  parts:
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.94, 1.0], color: main}
+    - {box: [-0.45, 0.45, -0.48, -0.44, 0.0, 0.94], color: accent}
+    - {box: [-0.45, 0.45, 0.44, 0.48, 0.0, 0.94], color: accent}
+    - {box: [-0.3, 0.1, -0.3, 0.0, 1.0, 1.03], color: "#f4f4f4"}
+
+reception_desk:
+  size: {length: [2.0, 3.0], depth: [0.7, 0.8], height: [1.1, 1.15]}
+  palette: wood_dark
+  accent: office_white
+  parts:
+    - {box: [-0.1, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.64, 0.68], color: accent}
+    - {box: [-0.4, -0.34, -0.2, 0.2, 0.68, 0.95], color: "#1a1a1a"}
+
+bookcase:
+  size: {length: [1.6, 2.4], depth: [0.35, 0.4], height: [2.0, 2.2]}
+  palette: wood_dark
+  accent: fabric
+  parts:
+    - {box: [-0.5, -0.42, -0.5, 0.5, 0.0, 1.0], color: main}
+    - {box: [-0.5, 0.5, -0.5, -0.47, 0.0, 1.0], color: main}
+    - {box: [-0.5, 0.5, 0.47, 0.5, 0.0, 1.0], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 0.03], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.24, 0.26], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.49, 0.51], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.74, 0.76], color: main}
+    - {box: [-0.5, 0.5, -0.5, 0.5, 0.97, 1.0], color: main}
+    - {box: [-0.42, 0.3, -0.46, 0.46, 0.03, 0.2], color: accent}
+    - {box: [-0.42, 0.3, -0.46, 0.46, 0.26, 0.44], color: "#7b2d26"}
+    - {box: [-0.42, 0.3, -0.46, 0.46, 0.51, 0.69], color: "#2d4a7b"}
+    - {box: [-0.42, 0.3, -0.46, 0.46, 0.76, 0.93], color: accent}

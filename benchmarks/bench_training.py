@@ -83,7 +83,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--images", type=int, default=64, help="training images of the current domain")
     ap.add_argument("--size", default=None, help="training WIDTHxHEIGHT (default 128x72 on CPU, 256x144 on CUDA)")
-    ap.add_argument("--epochs", type=int, default=2)
+    ap.add_argument("--epochs", type=int, default=1)
+    ap.add_argument("--rounds", type=int, default=3, help="alternating pipeline / bare rounds")
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--arch", default="dual", choices=("dual", "single"))
     ap.add_argument("--device", default="auto")
@@ -101,8 +102,8 @@ def main() -> None:
         prepared = prepare(df, size=size)
         prep_ms = 1000 * (time.perf_counter() - t) / len(df)
         dec = bench_decomposition(df)
-    print(f"\n1. decomposition at 256x144 from ready masks, ms/image (batched, best of 3; "
-          f"paper: ~255 ms with Grounded-SAM):")
+    print("\n1. decomposition at 256x144 from ready masks, ms/image (batched, best of 3; "
+          "paper: ~255 ms with Grounded-SAM):")
     for name, ms in dec.items():
         print(f"   {name:11s} {ms:7.3f} ms")
     print(f"   (reading + resizing PNGs and masks once, for the cache: {prep_ms:.2f} ms/image)")
@@ -127,16 +128,22 @@ def main() -> None:
     settings = TrainSettings(batch_size=args.batch, epochs=args.epochs, patience=10 ** 6)
     # warm-up (first-call kernel selection) outside the timings
     bare_loop(model, views[: args.batch], targets[: args.batch], args.batch, args.batch, device)
-    hist = train_step(model, views, targets, train_idx, val_idx, settings, seed=0, device=device, replay=buffer)
-    samples = sum(h["samples"] for h in hist)
-    train_s = sum(h["train_s"] for h in hist)
-    epoch_s = sum(h["epoch_s"] for h in hist)
-    bare_s = bare_loop(model, views[: 2 * len(train_idx)].contiguous(), targets[: 2 * len(train_idx)],
-                       args.batch, samples, device)
-    pipe, bare, with_val = samples / train_s, samples / bare_s, samples / epoch_s
-    print(f"\n2. training throughput, {samples} samples ({len(train_idx)} current + as many replay per epoch, "
-          f"{args.epochs} epochs):")
-    print(f"   full pipeline (train_step)  {pipe:8.2f} img/s   ({pipe / bare:.1%} of the bare loop)")
+    bare_views, bare_targets = views[: 2 * len(train_idx)].contiguous(), targets[: 2 * len(train_idx)]
+    rounds = []  # (samples, train_s, epoch_s, bare_s): pipeline and bare loop alternate, so a busy
+    for _ in range(args.rounds):  # machine slows both alike; the best round of each is reported
+        hist = train_step(model, views, targets, train_idx, val_idx, settings, seed=0, device=device, replay=buffer)
+        samples = sum(h["samples"] for h in hist)
+        bare_s = bare_loop(model, bare_views, bare_targets, args.batch, samples, device)
+        rounds.append((samples, sum(h["train_s"] for h in hist), sum(h["epoch_s"] for h in hist), bare_s))
+    samples = rounds[0][0]
+    pipe = samples / min(r[1] for r in rounds)
+    with_val = samples / min(r[2] for r in rounds)
+    bare = samples / min(r[3] for r in rounds)
+    paired = sorted(r[3] / r[1] for r in rounds)
+    print(f"\n2. training throughput, {samples} samples per round ({len(train_idx)} current + as many replay per "
+          f"epoch, {args.epochs} epochs), best of {args.rounds} alternating rounds:")
+    print(f"   full pipeline (train_step)  {pipe:8.2f} img/s   ({pipe / bare:.1%} of the bare loop; "
+          f"per-round ratios {', '.join(f'{x:.0%}' for x in paired)})")
     print(f"   bare forward+backward loop  {bare:8.2f} img/s")
     print(f"   pipeline incl. validation   {with_val:8.2f} img/s   ({len(val_idx)} val images per epoch)")
 

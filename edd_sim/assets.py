@@ -291,6 +291,52 @@ def _pepper(height: float) -> Pieces:
     return p
 
 
+@robot_model("nao")
+def _nao(height: float) -> Pieces:
+    """A NAO-like small humanoid (about 0.58 m): white and grey shell, two legs, big round head."""
+    k = height / 0.58
+    p: Pieces = {WHITE: [], GREY: [], BLACK: [], DARK: []}
+    for side in (-1, 1):
+        p[GREY].append(_box([0.02 * k, side * 0.05 * k, 0.015 * k], [0.1 * k, 0.055 * k, 0.03 * k]))  # feet
+        p[WHITE].append(_cyl([0, side * 0.05 * k, 0.03 * k], [0, side * 0.05 * k, 0.26 * k], 0.033 * k))
+        shoulder = np.array([0, side * 0.1 * k, 0.42 * k])
+        hand = shoulder + [0.05 * k, side * 0.03 * k, -0.2 * k]
+        p[WHITE].append(_cyl(shoulder, hand, 0.026 * k))
+        p[GREY].append(_ball(hand, 0.025 * k, 1))
+    p[WHITE].append(_box([0, 0, 0.36 * k], [0.1 * k, 0.16 * k, 0.2 * k]))  # torso
+    p[GREY].append(_box([0.051 * k, 0, 0.37 * k], [0.005 * k, 0.08 * k, 0.07 * k]))  # chest plate
+    head_c = np.array([0, 0, 0.51 * k])
+    p[WHITE].append(_ball(head_c, 0.068 * k, 3))
+    p[GREY].append(_cyl(head_c + [0, -0.072 * k, 0], head_c + [0, 0.072 * k, 0], 0.035 * k))  # "ears"
+    for side in (-1, 1):
+        p[BLACK].append(_ball(head_c + [0.058 * k, side * 0.025 * k, 0.008 * k], 0.014 * k, 1))
+    return p
+
+
+@robot_model("pr2")
+def _pr2(height: float) -> Pieces:
+    """A PR2-like mobile manipulator (about 1.35 m): square base, grey column, two arms, sensor head."""
+    k = height / 1.35
+    p: Pieces = {WHITE: [], GREY: [], BLACK: [], DARK: []}
+    p[GREY].append(_box([0, 0, 0.14 * k], [0.66 * k, 0.66 * k, 0.28 * k]))  # base
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            p[BLACK].append(_cyl([sx * 0.27 * k, sy * 0.27 * k, 0.0], [sx * 0.27 * k, sy * 0.27 * k, 0.06 * k], 0.05 * k))
+    p[GREY].append(_box([-0.12 * k, 0, 0.7 * k], [0.24 * k, 0.4 * k, 0.84 * k]))  # spine
+    p[WHITE].append(_box([-0.05 * k, 0, 1.02 * k], [0.34 * k, 0.44 * k, 0.2 * k]))  # shoulders
+    for side in (-1, 1):
+        shoulder = np.array([0.05 * k, side * 0.19 * k, 1.0 * k])
+        elbow = shoulder + [0.3 * k, 0, -0.1 * k]
+        wrist = elbow + [0.22 * k, 0, -0.12 * k]
+        p[WHITE].append(_cyl(shoulder, elbow, 0.06 * k))
+        p[GREY].append(_cyl(elbow, wrist, 0.045 * k))
+        p[DARK].append(_box(wrist + [0.05 * k, 0, 0], [0.08 * k, 0.06 * k, 0.03 * k]))  # gripper
+    p[DARK].append(_box([0.0, 0, 1.24 * k], [0.16 * k, 0.3 * k, 0.12 * k]))  # head sensors
+    p[BLACK].append(_cyl([0.08 * k, -0.07 * k, 1.24 * k], [0.1 * k, -0.07 * k, 1.24 * k], 0.03 * k))
+    p[BLACK].append(_cyl([0.08 * k, 0.07 * k, 1.24 * k], [0.1 * k, 0.07 * k, 1.24 * k], 0.03 * k))
+    return p
+
+
 # ---------------------------------------------------------------- agents
 def agent_parts(agent: Agent) -> list[Part]:
     """The parts of one social agent in its local frame (facing +x)."""

@@ -117,6 +117,11 @@ def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered).
     typer.echo(render_text(summarise(table)))
 
 
+from viz.cli import view as _view  # noqa: E402  (rerun is imported inside the command)
+
+app.command("view")(_view)
+
+
 def main() -> None:
     app()
 

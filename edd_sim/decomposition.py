@@ -97,7 +97,7 @@ class Prepared:
 
     image_ids: np.ndarray  # <U [N]
     domains: np.ndarray  # <U [N]
-    images: np.ndarray  # uint8 N x H x W x 3
+    images: np.ndarray  # uint8 N x 3 x H x W (channels first, as the views)
     silhouettes: np.ndarray  # bool N x H x W
     boxes: np.ndarray  # float32 M x 4, agent boxes (xyxy) of all images
     first: np.ndarray  # int64 N+1: image i owns boxes[first[i]:first[i+1]]
@@ -180,7 +180,7 @@ def prepare(df, detections: Mapping[str, Detections] | None = None, size: tuple[
     return Prepared(
         image_ids=np.array([r["image_id"] for r in rows], dtype=str),
         domains=np.array([r["domain"] for r in rows], dtype=str),
-        images=np.stack([r[0] for r in results]) if n else np.zeros((0, *size, 3), np.uint8),
+        images=np.stack([r[0].transpose(2, 0, 1) for r in results]) if n else np.zeros((0, 3, *size), np.uint8),
         silhouettes=np.stack([r[1] for r in results]) if n else np.zeros((0, *size), bool),
         boxes=np.concatenate([r[2] for r in results]) if n else np.zeros((0, 4), np.float32),
         first=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
@@ -257,13 +257,14 @@ class Strategy:
     name: str
     n_views: int
     uses_pool: bool
-    fn: Callable[[ViewBatch], "torch.Tensor"]  # noqa: F821  -> uint8 B x V x 3 x H x W
+    fn: Callable[[ViewBatch, "torch.Tensor"], None]  # noqa: F821  fills uint8 out B x V x 3 x H x W
 
 
 STRATEGIES: dict[str, Strategy] = {}
 
 
 def register_strategy(name: str, n_views: int, uses_pool: bool = False):
+    """Register ``fn(batch: ViewBatch, out: uint8 B x n_views x 3 x H x W)`` that fills ``out``."""
     def wrap(fn):
         STRATEGIES[name] = Strategy(name, n_views, uses_pool, fn)
         return fn
@@ -287,7 +288,7 @@ def box_mask(boxes, height: int, width: int):
     x2, y2 = boxes[..., 2:3].ceil(), boxes[..., 3:4].ceil()
     rows = ((ys >= y1) & (ys < y2)).to(boxes.dtype)  # B x K x H
     cols = ((xs >= x1) & (xs < x2)).to(boxes.dtype)  # B x K x W
-    return torch.einsum("bkh,bkw->bhw", rows, cols) > 0
+    return torch.bmm(rows.transpose(1, 2), cols) > 0
 
 
 def _mu(images):
@@ -296,34 +297,34 @@ def _mu(images):
     return torch.tensor(MU_RGB, dtype=torch.uint8, device=images.device).view(1, 3, 1, 1)
 
 
-def hide(images, mask):
+def hide(images, mask, out=None):
     """Replace masked pixels (bool B x H x W) with mu."""
     import torch
 
-    return torch.where(mask[:, None], _mu(images), images)
+    return torch.where(mask[:, None], _mu(images), images, out=out)
 
 
-def keep(images, mask):
+def keep(images, mask, out=None):
     """Keep masked pixels, mu elsewhere."""
     import torch
 
-    return torch.where(mask[:, None], images, _mu(images))
+    return torch.where(mask[:, None], images, _mu(images), out=out)
 
 
 @register_strategy("bbox", n_views=2, uses_pool=True)
-def _bbox(b: ViewBatch):
+def _bbox(b: ViewBatch, out) -> None:
     import torch
 
     h, w = b.images.shape[-2:]
     env_mask = box_mask(torch.cat([b.boxes, b.decoys], 1), h, w) | b.silhouettes
-    return torch.stack([keep(b.images, b.silhouettes), hide(b.images, env_mask)], 1)
+    keep(b.images, b.silhouettes, out=out[:, 0])
+    hide(b.images, env_mask, out=out[:, 1])
 
 
 @register_strategy("silhouette", n_views=2)
-def _silhouette(b: ViewBatch):
-    import torch
-
-    return torch.stack([keep(b.images, b.silhouettes), hide(b.images, b.silhouettes)], 1)
+def _silhouette(b: ViewBatch, out) -> None:
+    keep(b.images, b.silhouettes, out=out[:, 0])
+    hide(b.images, b.silhouettes, out=out[:, 1])
 
 
 def closeup_windows(robot, height: int, width: int, factor: float = 2.0):
@@ -348,24 +349,25 @@ def closeup_windows(robot, height: int, width: int, factor: float = 2.0):
 
 
 @register_strategy("closeup", n_views=2)
-def _closeup(b: ViewBatch):
-    import torch
-    from torchvision.ops import roi_align
+def _closeup(b: ViewBatch, out) -> None:
+    """View 0: the robot-centred window resized (bilinear) to the full size; view 1: the image."""
+    import torch.nn.functional as F
 
     h, w = b.images.shape[-2:]
-    windows = closeup_windows(b.robot.float(), h, w)
-    rois = torch.cat([torch.arange(len(windows), dtype=windows.dtype, device=windows.device)[:, None], windows], 1)
-    crop = roi_align(b.images.float(), rois, (h, w), spatial_scale=1.0, sampling_ratio=2, aligned=True)
-    return torch.stack([crop.round().clamp(0, 255).to(torch.uint8), b.images], 1)
+    windows = closeup_windows(b.robot.float(), h, w).round().int().tolist()
+    for i, (x0, y0, x1, y1) in enumerate(windows):  # one small resize per image (crop sizes differ)
+        crop = b.images[i : i + 1, :, y0 : max(y1, y0 + 1), x0 : max(x1, x0 + 1)]
+        out[i, 0] = F.interpolate(crop, size=(h, w), mode="bilinear", align_corners=False)[0]
+    out[:, 1] = b.images
 
 
 @register_strategy("nodec", n_views=1)
-def _nodec(b: ViewBatch):
-    return b.images[:, None]
+def _nodec(b: ViewBatch, out) -> None:
+    out[:, 0] = b.images
 
 
 def decompose(prepared: Prepared, strategy: str, pools: Mapping[str, np.ndarray] | None = None,
-              m: int = DECOYS, seed: int = 42, indices=None, batch: int = 256, device: str = "cpu"):
+              m: int = DECOYS, seed: int = 42, indices=None, batch: int = 256):
     """Views (uint8 torch tensor N x V x 3 x H x W) of the images at ``indices`` (default all)."""
     import torch
 
@@ -373,7 +375,7 @@ def decompose(prepared: Prepared, strategy: str, pools: Mapping[str, np.ndarray]
     if strat.uses_pool and pools is None:
         raise DecompositionError(f"strategy {strategy!r} needs the domains' box pools (training split)")
     idx = np.arange(len(prepared)) if indices is None else np.asarray(indices, int)
-    h, w = prepared.images.shape[1:3]
+    h, w = prepared.images.shape[2:4]
     out = torch.empty((len(idx), strat.n_views, 3, h, w), dtype=torch.uint8)
     counts = np.diff(prepared.first)
     for lo in range(0, len(idx), batch):
@@ -384,13 +386,10 @@ def decompose(prepared: Prepared, strategy: str, pools: Mapping[str, np.ndarray]
             boxes[j, : counts[i]] = prepared.boxes[prepared.first[i] : prepared.first[i + 1]]
         decoys = (draw_decoys(prepared.image_ids[sel], prepared.domains[sel], pools, m, seed) if strat.uses_pool
                   else np.zeros((len(sel), 0, 4), np.float32))
-        vb = ViewBatch(
-            images=torch.from_numpy(prepared.images[sel]).to(device).permute(0, 3, 1, 2),
-            silhouettes=torch.from_numpy(prepared.silhouettes[sel]).to(device),
-            boxes=torch.from_numpy(boxes).to(device), robot=torch.from_numpy(prepared.robot[sel]).to(device),
-            decoys=torch.from_numpy(decoys).to(device),
-        )
-        out[lo : lo + len(sel)] = strat.fn(vb).cpu()
+        vb = ViewBatch(images=torch.from_numpy(prepared.images[sel]),
+                       silhouettes=torch.from_numpy(prepared.silhouettes[sel]), boxes=torch.from_numpy(boxes),
+                       robot=torch.from_numpy(prepared.robot[sel]), decoys=torch.from_numpy(decoys))
+        strat.fn(vb, out[lo : lo + len(sel)])
     return out
 
 
@@ -399,7 +398,8 @@ def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.nd
                     seed: int = 42):
     """One image's views as uint8 V x H x W x 3 numpy arrays (for viewers and notebooks)."""
     sil, boxes, robot = resize_detections(det, size)
-    prepared = Prepared(np.array([image_id]), np.array([domain]), resize_image(rgb, size)[None], sil[None],
+    image = resize_image(rgb, size).transpose(2, 0, 1)[None]
+    prepared = Prepared(np.array([image_id]), np.array([domain]), image, sil[None],
                         boxes, np.array([0, len(boxes)]), robot[None])
     pools = {domain: pool if pool is not None else np.zeros((0, 4), np.float32)}
     return decompose(prepared, strategy, pools, m, seed)[0].permute(0, 2, 3, 1).numpy()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -79,6 +80,13 @@ def annotate(config, spec, seed: int) -> dict:
 
 
 _RENDERER = None
+
+
+def init_worker(workers: int) -> None:
+    """Run in each worker before SAPIEN loads: share the cores among workers, since
+    Mesa's software renderer (llvmpipe) otherwise starts one thread per core in every
+    worker and they fight over the same cores."""
+    os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
 
 
 def _renderer(width: int, height: int):
@@ -151,7 +159,8 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
             run_job(job)
             bar.update()
     else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
+                                 initargs=(workers,)) as pool:
             for future in as_completed([pool.submit(run_job, job) for job in todo]):
                 future.result()
                 bar.update()

@@ -25,7 +25,8 @@ from .spec import DomainSpec, FurnitureRule, load_palettes
 
 ROBOT_RADIUS = 0.3
 AGENT_RADIUS = {"adult": 0.24, "child": 0.18, "dog": 0.32, "cat": 0.2, "robot": ROBOT_RADIUS}
-ROBOT_HEIGHT = {"pepper": 1.2}
+ROBOT_RADII = {"pepper": ROBOT_RADIUS, "nao": 0.18, "pr2": 0.47}
+ROBOT_HEIGHT = {"pepper": 1.2, "nao": 0.58, "pr2": 1.35}
 WALLS = ("south", "north", "west", "east")
 ATTEMPTS = 40
 
@@ -421,8 +422,8 @@ def place_robot(spec: DomainSpec, agents: list[Agent], groups: list[Group], layo
             yaw = math.degrees(math.atan2(h.y - y, h.x - x)) + rng.uniform(-15, 15)
         else:
             x, y, yaw = rng.uniform(0, room.width), rng.uniform(0, room.depth), rng.uniform(0, 360)
-        shape = Point(x, y).buffer(ROBOT_RADIUS, quad_segs=6)
-        if layout.fits(shape) and _in_view(camera, x, y):
+        shape = Point(x, y).buffer(ROBOT_RADII.get(rule.model, ROBOT_RADIUS), quad_segs=6)
+        if layout.fits(shape) and _in_view(camera, x, y, z=height / 2):
             layout.add(shape)
             return Agent("robot", round(float(x), 3), round(float(y), 3), round(float(yaw) % 360, 2), height=height,
                          model=rule.model, top=(0.93, 0.93, 0.92), bottom=(0.55, 0.56, 0.58))

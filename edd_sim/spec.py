@@ -339,7 +339,10 @@ def spec_files(directory: Path | None = None) -> dict[str, Path]:
     for path in sorted(directory.glob("*.yaml")):
         if path.name in ("sequences.yaml", "shifts.yaml"):
             continue
-        data = yaml.safe_load(path.read_text()) or {}
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise SpecError(f"{path}: not valid YAML: {exc}") from None
         domain = data.get("domain") if isinstance(data, dict) else None
         if domain is None:
             raise SpecError(f"{path}: field 'domain': is required")

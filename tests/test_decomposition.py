@@ -39,7 +39,7 @@ def _is_mu(views):
 def test_bbox_hides_every_agent_pixel_and_social_keeps_only_agents(prepared):
     pools = box_pools(prepared, range(len(prepared)))
     views = decompose(prepared, "bbox", pools)
-    images = torch.from_numpy(prepared.images).permute(0, 3, 1, 2)
+    images = torch.from_numpy(prepared.images)
     sil = torch.from_numpy(prepared.silhouettes)
     assert views.shape == (len(prepared), 2, 3, 72, 128) and views.dtype == torch.uint8
     social, env = views[:, 0], views[:, 1]
@@ -59,7 +59,7 @@ def test_bbox_at_a_lower_resolution_still_hides_agents(df):
     views = decompose(small, "bbox", box_pools(small, range(4)))
     sil = torch.from_numpy(small.silhouettes)
     assert _is_mu(views[:, 1])[sil].all() and _is_mu(views[:, 0])[~sil].all()
-    images = torch.from_numpy(small.images).permute(0, 3, 1, 2)
+    images = torch.from_numpy(small.images)
     assert (views[:, 0] == images).all(1)[sil].all()
     # every full-resolution agent pixel lands on a hidden training pixel
     for i, (_, row) in enumerate(df.iloc[:4].iterrows()):
@@ -69,7 +69,7 @@ def test_bbox_at_a_lower_resolution_still_hides_agents(df):
 
 def test_silhouette_hides_silhouettes_only(prepared):
     views = decompose(prepared, "silhouette")
-    images = torch.from_numpy(prepared.images).permute(0, 3, 1, 2)
+    images = torch.from_numpy(prepared.images)
     sil = torch.from_numpy(prepared.silhouettes)
     env = views[:, 1]
     assert _is_mu(env)[sil].all()
@@ -77,7 +77,7 @@ def test_silhouette_hides_silhouettes_only(prepared):
 
 
 def test_nodec_and_closeup(prepared):
-    images = torch.from_numpy(prepared.images).permute(0, 3, 1, 2)
+    images = torch.from_numpy(prepared.images)
     nodec = decompose(prepared, "nodec")
     assert nodec.shape[1] == 1 and torch.equal(nodec[:, 0], images)
     close = decompose(prepared, "closeup")
@@ -164,6 +164,6 @@ def test_decompose_image_and_view_cache(tmp_path, df, prepared):
 
 def test_empty_detections_leave_the_image(prepared):
     det = Detections.empty(72, 128)
-    rgb = prepared.images[0]
+    rgb = prepared.images[0].transpose(1, 2, 0)
     views = decompose_image(rgb, det, "bbox", pool=None, size=(72, 128))
     assert (views[0] == MU_RGB).all() and (views[1] == rgb).all()
