@@ -337,10 +337,13 @@ def sample_people(spec: DomainSpec, room: Room, furniture: list[Furniture], layo
         size = min(_count(rng, g.size), len(humans))
         radius = _q(_uniform(rng, g.radius), 0.05)
         formation = g.formation[int(rng.integers(len(g.formation)))]
+        arc = 2 * math.pi if formation == "circle" else math.pi
+        # Wide enough that neighbours (angles jittered by up to 0.1 rad) never touch.
+        step = arc / size - 0.2
+        radius = max(radius, _q((2 * AGENT_RADIUS["adult"] + 0.02) / (2 * math.sin(step / 2)) + 0.025, 0.05))
         for _ in range(ATTEMPTS):
             cx, cy = rng.uniform(0, room.width), rng.uniform(0, room.depth)
             start = rng.uniform(0, 2 * math.pi)
-            arc = 2 * math.pi if formation == "circle" else math.pi
             angles = start + (np.arange(size) + 0.5) * arc / size + rng.uniform(-0.1, 0.1, size)
             spots = [(cx + radius * math.cos(a), cy + radius * math.sin(a)) for a in angles]
             shapes = [Point(x, y).buffer(AGENT_RADIUS[humans[i]], quad_segs=6) for i, (x, y) in enumerate(spots)]

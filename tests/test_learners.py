@@ -384,3 +384,27 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
     res = runner.invoke(app, ["table", str(full), str(part), "--csv", str(tmp_path / "t.csv")])
     assert res.exit_code == 0, res.output
     assert len(pd.read_csv(tmp_path / "t.csv")) == 2
+
+
+def test_named_orders_resolve():
+    from edd_sim.constants import PAPER_DOMAINS
+    from learners.protocol import resolve_order
+
+    assert resolve_order(RunConfig(data="x", order="default")) == list(PAPER_DOMAINS)
+    for name in ("complexity-up", "complexity-down", "contrast-a", "contrast-b"):
+        assert sorted(resolve_order(RunConfig(data="x", order=name))) == sorted(PAPER_DOMAINS)
+    assert resolve_order(RunConfig(data="x", order="complexity-up"))[0] == "Hallway"
+
+
+@pytest.mark.slow
+def test_joint_single_branch_run(tmp_path, tiny_data):
+    from learners.protocol import run_experiment
+
+    out = run_experiment(_cfg(tiny_data, regime="joint", arch="single", strategy="nodec"), tmp_path / "joint",
+                         progress=False, log=lambda *a: None)
+    preds = pd.read_csv(out / "predictions.csv")
+    assert set(preds["trained_through"]) == {"joint"} and len(preds) == 2 * 6
+    R = pd.read_csv(out / "folds/fold1/R.csv", index_col=0)
+    assert R.shape == (1, 2)
+    summary = json.loads((out / "metrics.json").read_text())["summary"]
+    assert summary["overall"]["bwt"]["mean"] is None and summary["home"]["rmse"]["mean"] > 0
