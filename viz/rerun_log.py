@@ -501,13 +501,21 @@ def _r_tensor(R: pd.DataFrame, order: list[str], upto: int | None = None):
     return rr.Tensor(values, dim_names=["trained_through", "domain"], value_range=(lo, hi if hi > lo else lo + 1e-6))
 
 
+def fold_shade(color, k: int, n: int):
+    """Fold 0 in the domain's colour, later folds blended towards white (up to 55 %)."""
+    t = 0.55 * k / (n - 1) if n > 1 else 0.0
+    return tuple(int(round(c + (255 - c) * t)) for c in color)
+
+
 def log_training(rec, history: pd.DataFrame, R: Mapping[int, pd.DataFrame], order: list[str]) -> dict:
     """Loss/validation curves per fold and domain on ``step``; R rows as each domain ends."""
     rr = _rr()
     counts = {"epochs": 0}
-    colors = {d: DOMAIN_COLORS[i % len(DOMAIN_COLORS)] for i, d in enumerate(order + ["joint"])}
+    base_colors = {d: DOMAIN_COLORS[i % len(DOMAIN_COLORS)] for i, d in enumerate(order + ["joint"])}
+    n_folds = history["fold"].nunique()
     for k, part in history.groupby("fold", sort=True):
         k = int(k)
+        colors = {d: fold_shade(c, k, n_folds) for d, c in base_colors.items()}
         part = part.sort_values(["step", "epoch"], kind="stable").reset_index(drop=True)
         for name in dict.fromkeys(part["trained_through"]):
             base = f"train/fold{k}/{entity_part(name)}"
@@ -781,3 +789,48 @@ def run_blueprint(run: RunFiles, images: bool = True, sources=()):
 def new_recording(recording_id: str | None = None):
     """A recording stream of the ``edd-sim`` application (not the global one)."""
     return _rr().RecordingStream(APP_ID, recording_id=recording_id)
+
+
+# ---------------------------------------------------------------- reading a recording back
+@dataclass
+class RecordingSummary:
+    """What an .rrd holds: rows per entity (temporal and static), timelines, blueprint views."""
+
+    application_id: str
+    rows: dict[str, int]  # entity path -> temporal rows
+    static: set[str]  # entity paths with static data
+    timelines: dict[str, set[str]]  # entity path -> timelines it is logged on
+    views: list[tuple[str, str, str]]  # blueprint views: (class, name, origin)
+
+    def entities(self, prefix: str = "/") -> list[str]:
+        return sorted(p for p in set(self.rows) | self.static if p.startswith(prefix))
+
+
+def read_recording(path: str | Path) -> RecordingSummary:
+    """Summarise a recording written by :func:`log_dataset` / :func:`log_run` (``rerun.chunk.RrdReader``)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    recordings = reader.recordings()
+    if not recordings:
+        raise ValueError(f"{path}: no recording in the file")
+    rows: dict[str, int] = {}
+    static: set[str] = set()
+    timelines: dict[str, set[str]] = {}
+    for chunk in reader.stream(store=recordings[0]).to_chunks():
+        p = chunk.entity_path
+        if chunk.is_static:
+            static.add(p)
+        else:
+            rows[p] = rows.get(p, 0) + chunk.num_rows
+            timelines.setdefault(p, set()).update(t for t in chunk.timeline_names if t != "log_time")
+    views = []
+    for bp in reader.blueprints():
+        for chunk in reader.stream(store=bp).to_chunks():
+            if chunk.entity_path.startswith("/view/") and chunk.entity_path.count("/") == 2:
+                d = chunk.to_record_batch().to_pydict()
+                for cls, name, origin in zip(d.get("ViewBlueprint:class_identifier", []),
+                                             d.get("ViewBlueprint:display_name", [None] * chunk.num_rows),
+                                             d.get("ViewBlueprint:space_origin", [None] * chunk.num_rows)):
+                    views.append(((cls or [""])[0], (name or [""])[0], (origin or [""])[0]))
+    return RecordingSummary(recordings[0].application_id, rows, static, timelines, views)

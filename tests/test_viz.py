@@ -1,0 +1,233 @@
+"""Rerun recordings of a dataset and a run, read back; the static plots; the view command's guards.
+
+One tiny rendered dataset (Home + Hallway, 2 images each; ~10 s for SAPIEN's first
+frame) is shared by the module. The run folder is written by the learner's own
+writers (prediction_frame, r_matrix, write_metrics) with made-up predictions.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from edd_sim.cli import app
+from edd_sim.constants import ACTIONS
+from edd_sim.dataset import gt_detections, load_dataset
+
+runner = CliRunner()
+DOMAINS = ["Home", "Hallway"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    from edd_sim.generate import generate
+
+    root = tmp_path_factory.mktemp("viz-data")
+    generate(DOMAINS, 2, 0, root, progress=False)
+    return root
+
+
+@pytest.fixture(scope="module")
+def table(data):
+    return load_dataset(data)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, data, table):
+    """A finished 2-fold CL run over Home -> Hallway in the protocol's layout (fake numbers)."""
+    from learners import metrics as M
+    from learners.protocol import RunConfig, prediction_frame, write_csv, write_metrics
+
+    run = tmp_path_factory.mktemp("viz-run")
+    cfg = RunConfig(data=str(data), domains=tuple(DOMAINS), order=None, folds=2, epochs=3, weights="none",
+                    size=(36, 64))
+    (run / "config.yaml").write_text(yaml.safe_dump({"config": cfg.to_dict(), "resolved": {"order": DOMAINS}},
+                                                    sort_keys=False))
+    rng = np.random.default_rng(0)
+    preds, hist = [], []
+    for k in range(2):
+        test = table.groupby("domain", sort=False).nth(k)  # one test image per domain and fold
+        fold = []
+        for s, name in enumerate(DOMAINS):
+            fold.append(prediction_frame(k, s, name, test.reset_index(drop=True), rng.uniform(0, 1, (len(test), 9))))
+            for e in range(3):
+                hist.append({"fold": k, "step": s, "trained_through": name, "epoch": e + 1,
+                             "train_loss": 0.3 / (e + 1 + s), "val_loss": 0.2 / (e + 1) + 0.01 * s,
+                             "best_val": 0.0, "improved": True, "lr": 0.003 * (1 - e / 3), "samples": 4,
+                             "train_s": 0.1, "epoch_s": 0.1})
+        fold = pd.concat(fold, ignore_index=True)
+        fdir = run / "folds" / f"fold{k}"
+        for s in range(2):
+            write_csv(fdir / f"predictions-step{s}.csv", fold[fold["step"] == s])
+        write_csv(fdir / "R.csv", M.r_matrix(fold, DOMAINS).rename_axis("trained_through").reset_index())
+        preds.append(fold)
+    predictions = pd.concat(preds, ignore_index=True)
+    write_csv(run / "predictions.csv", predictions)
+    write_csv(run / "history.csv", pd.DataFrame(hist))
+    write_metrics(run, predictions, DOMAINS)
+    return run
+
+
+@pytest.fixture(scope="module")
+def detections_file(tmp_path_factory, table):
+    """GT detections with the first instance of every image dropped: a source that misses agents."""
+    from edd_sim.detections_io import save_detections
+    from edd_sim.frame import Detections
+
+    dets = {}
+    for row in table.to_dict("records"):
+        gt = gt_detections(row)
+        dets[row["image_id"]] = Detections(gt.classes[1:], gt.boxes[1:], gt.masks[1:], gt.scores[1:] * 0.9)
+    return save_detections(tmp_path_factory.mktemp("viz-det") / "missing-one.npz", dets, {"source": "drop-first"})
+
+
+def _save(args, tmp_path, name="out.rrd"):
+    from viz.rerun_log import read_recording
+
+    path = tmp_path / name
+    result = runner.invoke(app, ["view", *map(str, args), "--save", str(path)])
+    assert result.exit_code == 0, result.output + repr(result.exception)
+    assert path.is_file() and f"wrote {path}" in result.output
+    return read_recording(path)
+
+
+def test_dataset_recording_holds_images_masks_views_and_scores(data, table, tmp_path):
+    rec = _save([data], tmp_path)
+    n = len(table)
+    assert n == 4 and rec.application_id == "edd-sim"
+    for entity in ("images/rgb", "images/instances", "images/boxes", "views/social", "views/env", "views/decoys",
+                   "scores/true", "scores/expected", "scores/table", "scene/features"):
+        assert rec.rows.get(f"/{entity}") == n, (entity, rec.rows)
+        assert rec.timelines[f"/{entity}"] == {"image"}
+    assert "/" in rec.static  # the kinds' annotation context
+    assert not rec.entities("/scores/pred") and not rec.entities("/train")
+    classes = {cls for cls, _, _ in rec.views}
+    assert {"2D", "BarChart", "TextDocument"} <= classes
+    origins = {origin for _, _, origin in rec.views}
+    assert {"/images", "/views", "/scores", "/scene/features"} <= origins
+
+
+def test_detections_are_compared_with_gt(data, table, detections_file, tmp_path):
+    rec = _save([data, "--detections", detections_file, "--limit", "2"], tmp_path)
+    for part in ("masks", "boxes", "diff", "iou"):
+        assert rec.rows.get(f"/compare/drop-first/{part}") == 2, rec.rows
+    assert rec.rows["/images/rgb"] == 2
+    assert any("drop-first" in name for _, name, _ in rec.views)
+
+
+def test_difference_image_and_iou_show_what_the_source_missed(table):
+    import rerun as rr
+
+    from viz.rerun_log import difference_image, log_dataset, new_recording
+
+    row = table.iloc[0].to_dict()
+    gt = gt_detections(row)
+    rgb = np.zeros((*gt.shape, 3), np.uint8)
+    union = gt.union_mask()
+    missed = gt.masks[0]
+    diff = difference_image(rgb, union, union & ~missed)
+    assert (diff[missed] == (235, 40, 40)).all() and (diff[union & ~missed] == (60, 200, 60)).all()
+    assert (diff[~union] == 0).all()
+    rec = new_recording()
+    rec.memory()  # keep it off disk
+    counts = log_dataset(table.head(1), rec, "silhouette", detections={"gt": {row["image_id"]: gt}})
+    assert counts == {"images": 1, "views": 1, "compared": 1, "predicted": 0}
+    assert rr is not None
+
+
+def test_run_recording_holds_curves_r_metrics_and_predictions(run_dir, table, tmp_path):
+    rec = _save([run_dir], tmp_path, "run.rrd")
+    for k in range(2):
+        for d in DOMAINS:
+            assert rec.rows[f"/train/fold{k}/{d}/loss"] == 3 and rec.rows[f"/train/fold{k}/{d}/val"] == 3
+            assert rec.timelines[f"/train/fold{k}/{d}/loss"] == {"step"}
+            assert rec.rows[f"/eval/fold{k}/rmse/{d}"] == 2  # one R row per trained domain
+        assert rec.rows[f"/eval/R/fold{k}"] == 2
+    assert {"/eval/R/mean", "/eval/metrics"} <= rec.static
+    assert rec.rows["/scores/pred"] == len(table) == rec.rows["/scores/error"] == rec.rows["/images/rgb"]
+    assert rec.timelines["/scores/pred"] == {"image"}
+    classes = [cls for cls, _, _ in rec.views]
+    assert classes.count("TimeSeries") == 3 and "Tensor" in classes and "BarChart" in classes
+
+
+def test_run_predictions_are_each_images_last_step(run_dir):
+    from viz.rerun_log import read_run, run_predictions
+
+    run = read_run(run_dir)
+    pred = run_predictions(run)
+    assert pred.index.is_unique and set(pred["step"]) == {1}
+    assert run.folds == [0, 1] and run.order == DOMAINS
+    assert list(run.R[0].columns) == DOMAINS
+
+
+def test_metrics_markdown_has_the_groups_and_r(run_dir):
+    from viz.rerun_log import metrics_markdown, read_run
+
+    run = read_run(run_dir)
+    text = metrics_markdown(run.metrics, run.R, run.order, run.config)
+    for word in ("overall", "home", "office", "BWT", "Home → Hallway", "trained through"):
+        assert word in text, word
+
+
+def test_plots_write_pngs(run_dir, tmp_path):
+    import cv2
+
+    from viz.plots import r_matrix_heatmap, robustness_curves, run_report, training_curves
+    from viz.rerun_log import mean_r, read_run
+
+    run = read_run(run_dir)
+    written = run_report(run_dir, tmp_path / "plots")
+    assert [p.name for p in written] == ["training-curves.png", "R-matrix.png"]
+    training_curves(run.history, tmp_path / "t.png")
+    r_matrix_heatmap(mean_r(run.R, run.order), tmp_path / "r.png")
+    stress = pd.DataFrame([{"source": s, "corruption": c, "severity": v, "rmse": 0.8 + 0.05 * v, "pcc": 0.5 - 0.04 * v,
+                            "rmse_sd": 0.02} for s in ("gt", "hog") for c in ("erode", "missed") for v in range(4)])
+    robustness_curves(stress, path=tmp_path / "rob.png")
+    for p in [*written, tmp_path / "t.png", tmp_path / "r.png", tmp_path / "rob.png"]:
+        image = cv2.imread(str(p))
+        assert image is not None and image.shape[0] > 100, p
+    with pytest.raises(ValueError, match="severity"):
+        robustness_curves(stress.drop(columns="severity"))
+
+
+def test_robustness_is_logged_on_a_severity_timeline(tmp_path):
+    from viz.rerun_log import log_robustness, new_recording, read_recording
+
+    rec = new_recording()
+    rec.save(tmp_path / "s.rrd")
+    stress = pd.DataFrame([{"source": "gt", "corruption": "erode", "severity": v, "rmse": 1.0 + v} for v in range(3)])
+    assert log_robustness(rec, stress) == 3
+    rec.flush()
+    rec.disconnect()
+    summary = read_recording(tmp_path / "s.rrd")
+    assert summary.rows["/stress/gt/erode/rmse"] == 3
+    assert summary.timelines["/stress/gt/erode/rmse"] == {"severity"}
+
+
+def test_native_viewer_without_display_says_what_to_do(data, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    result = runner.invoke(app, ["view", str(data)])
+    assert result.exit_code == 2
+    assert "--save" in result.output and "--web" in result.output
+
+
+def test_bad_inputs_fail_clearly(tmp_path, data):
+    result = runner.invoke(app, ["view", str(tmp_path / "nothing"), "--save", str(tmp_path / "x.rrd")])
+    assert result.exit_code == 2 and "nothing" in result.output
+    result = runner.invoke(app, ["view", str(data), "--strategy", "blur", "--save", str(tmp_path / "x.rrd")])
+    assert result.exit_code == 2 and "blur" in result.output and "bbox" in result.output
+
+
+def test_entity_paths_are_documented():
+    from viz import rerun_log
+
+    for path in rerun_log.ENTITY_PATHS:
+        assert path.split("/<")[0] in rerun_log.__doc__, path
+    assert json.dumps(rerun_log.ENTITY_PATHS)
