@@ -122,6 +122,23 @@ from viz.cli import view as _view  # noqa: E402  (rerun is imported inside the c
 app.command("view")(_view)
 
 
+@app.command()
+def demo(
+    out: Path = typer.Option(Path("out/demo"), help="Where everything goes."),
+    per_domain: int = typer.Option(24, min=4, help="Rendered images per domain."),
+    seed: int = typer.Option(0, help="Seed of the rendered sequence."),
+    workers: int = typer.Option(2, min=1, help="Render workers."),
+    data: Path = typer.Option(None, help="Real MannersDB+/OfficeDB root: train on it instead of rendered data."),
+) -> None:
+    """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
+    from .demo import DemoConfig, run_demo
+
+    written = run_demo(DemoConfig(out, per_domain, seed, workers, data), log=typer.echo)
+    typer.echo("\nwritten:")
+    for name, path in written.items():
+        typer.echo(f"  {name:14} {path}")
+
+
 def main() -> None:
     app()
 

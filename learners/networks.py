@@ -106,6 +106,12 @@ def imagenet_path() -> Path:
     return Path(torch.hub.get_dir()) / "checkpoints" / IMAGENET_FILE
 
 
+def find_imagenet_weights() -> Path | None:
+    """The local ImageNet weights file of MobileNetV2, or None (nothing is ever downloaded)."""
+    path = imagenet_path()
+    return path if path.is_file() else None
+
+
 def _features_state(state: dict) -> dict:
     """The ``features.*`` entries of a MobileNetV2 state dict (full model or features only)."""
     if "state_dict" in state and isinstance(state["state_dict"], dict):

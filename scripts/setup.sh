@@ -49,5 +49,8 @@ say "installing Python packages into $VENV (pinned by constraints.txt; the first
 "$VENV/bin/python" -m pip install -q --upgrade pip
 # torch/torchvision: pip takes the 2.14.1/0.29.1 wheels from the machine's local disk.
 "$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[dev]"
+# The offline person segmenter: mediapipe 0.10.21 declares numpy<2 but runs beside
+# numpy 2, so it goes in without its declared dependencies, plus the two it needs.
+"$VENV/bin/python" -m pip install -q --no-deps mediapipe==0.10.21 flatbuffers==25.12.19 protobuf==4.25.9
 echo "$want" > "$stamp"
 say "ready: $VENV"

@@ -94,13 +94,13 @@ def test_bad_score(data, value):
 
 
 def test_unknown_and_malformed_domains(data):
-    _edit_csv(data, lambda t: t.assign(IMAGE_ID=t["IMAGE_ID"].str.replace("BigOffice-2", "Kitchen")))
-    with pytest.raises(DatasetError, match="unknown domain 'Kitchen'"):
+    _edit_csv(data, lambda t: t.assign(IMAGE_ID=t["IMAGE_ID"].str.replace("BigOffice-2", "Moonbase")))
+    with pytest.raises(DatasetError, match="unknown domain 'Moonbase'"):
         load_dataset(data)
-    _edit_csv(data, lambda t: t.assign(IMAGE_ID=t["IMAGE_ID"].str.replace("Kitchen", "kitchen")))
-    with pytest.raises(DatasetError, match="'kitchen' is not a domain id"):
+    _edit_csv(data, lambda t: t.assign(IMAGE_ID=t["IMAGE_ID"].str.replace("Moonbase", "moonbase")))
+    with pytest.raises(DatasetError, match="'moonbase' is not a domain id"):
         load_dataset(data)
-    _edit_csv(data, lambda t: t.assign(IMAGE_ID=t["IMAGE_ID"].str.replace("Pepper_kitchen_", "Pepperkitchen")))
+    _edit_csv(data, lambda t: t.assign(IMAGE_ID=t["IMAGE_ID"].str.replace("Pepper_moonbase_", "Peppermoonbase")))
     with pytest.raises(DatasetError, match="is not <Robot>_<Domain>_<ref>"):
         load_dataset(data)
 

@@ -297,7 +297,7 @@ def _cfg(data, **kw):
 
 
 @pytest.mark.parametrize("kw, message", [
-    ({"domains": ("Home", "Kitchen")}, "unknown domain 'Kitchen'"),
+    ({"domains": ("Home", "Moonbase")}, "unknown domain 'Moonbase'"),
     ({"domains": ("Home", "Hallway")}, "domain 'Hallway' has no images"),
     ({"domains": ("Home", "Home")}, "repeats a domain"),
     ({"folds": 7}, "too few for 7 folds"),

@@ -121,8 +121,6 @@ def test_detections_are_compared_with_gt(data, table, detections_file, tmp_path)
 
 
 def test_difference_image_and_iou_show_what_the_source_missed(table):
-    import rerun as rr
-
     from viz.rerun_log import difference_image, log_dataset, new_recording
 
     row = table.iloc[0].to_dict()
@@ -134,10 +132,9 @@ def test_difference_image_and_iou_show_what_the_source_missed(table):
     assert (diff[missed] == (235, 40, 40)).all() and (diff[union & ~missed] == (60, 200, 60)).all()
     assert (diff[~union] == 0).all()
     rec = new_recording()
-    rec.memory()  # keep it off disk
+    rec.memory_recording()  # keep it off disk
     counts = log_dataset(table.head(1), rec, "silhouette", detections={"gt": {row["image_id"]: gt}})
     assert counts == {"images": 1, "views": 1, "compared": 1, "predicted": 0}
-    assert rr is not None
 
 
 def test_run_recording_holds_curves_r_metrics_and_predictions(run_dir, table, tmp_path):

@@ -362,11 +362,13 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
         predictions = predictions.set_index("image_id")
     rec.log("/", kind_context(), static=True)
     counts = {"images": 0, "views": 0, "compared": 0, "predicted": 0}
+    rec.reset_time()  # no other timeline's cursor (e.g. a run's step) may stick to the images
     with torch_threads(1):
         for i, row in enumerate(rows):
             _log_row(rec, start + i, row, settings, pools, first_source, detections, predictions, counts)
             if progress:
                 progress(1)
+    rec.reset_time()
     return counts
 
 
@@ -511,6 +513,7 @@ def log_training(rec, history: pd.DataFrame, R: Mapping[int, pd.DataFrame], orde
     """Loss/validation curves per fold and domain on ``step``; R rows as each domain ends."""
     rr = _rr()
     counts = {"epochs": 0}
+    rec.reset_time()
     base_colors = {d: DOMAIN_COLORS[i % len(DOMAIN_COLORS)] for i, d in enumerate(order + ["joint"])}
     n_folds = history["fold"].nunique()
     for k, part in history.groupby("fold", sort=True):
@@ -544,6 +547,7 @@ def log_training(rec, history: pd.DataFrame, R: Mapping[int, pd.DataFrame], orde
                         if d in row.index and pd.notna(row[d]):
                             rec.log(f"eval/fold{k}/rmse/{entity_part(d)}", rr.Scalars(float(row[d])))
                     rec.log(f"eval/R/fold{k}", _r_tensor(Rk, order, s))
+    rec.reset_time()
     return counts
 
 
@@ -602,8 +606,10 @@ def log_robustness(rec, table: pd.DataFrame, metrics: list[str] | None = None) -
     missing = keys - set(table.columns)
     if missing:
         raise ValueError(f"robustness table lacks columns {sorted(missing)}; has {list(table.columns)}")
-    metrics = metrics or [c for c in table.columns if c not in keys and pd.api.types.is_numeric_dtype(table[c])]
+    metrics = metrics or [c for c in table.columns if c not in keys and not c.endswith("_sd")
+                          and pd.api.types.is_numeric_dtype(table[c])]
     n = 0
+    rec.reset_time()
     for (source, corruption), part in table.groupby(["source", "corruption"], sort=True):
         for m in metrics:
             rec.log(f"stress/{entity_part(source)}/{entity_part(corruption)}/{entity_part(m)}",
@@ -615,6 +621,7 @@ def log_robustness(rec, table: pd.DataFrame, metrics: list[str] | None = None) -
                     rec.log(f"stress/{entity_part(source)}/{entity_part(corruption)}/{entity_part(m)}",
                             rr.Scalars(float(r[m])))
                     n += 1
+    rec.reset_time()
     return n
 
 
