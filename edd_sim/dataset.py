@@ -71,6 +71,8 @@ def _read_csv(path: Path) -> pd.DataFrame:
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise DatasetError(f"{path}: not a readable CSV: {exc}") from None
     table.columns = [str(c).strip() for c in table.columns]
+    if "IMAGE_ID" in table.columns:
+        table["IMAGE_ID"] = table["IMAGE_ID"].str.strip()
     missing = [c for c in REQUIRED_COLUMNS if c not in table.columns]
     if missing:
         raise DatasetError(f"{path}: missing columns {missing}; expected IMAGE_ID, the nine actions "
@@ -131,12 +133,13 @@ def _find_image(folder: Path, names: set[str], by_ref: dict[str, list[str]], dom
     if len(home) == 1:
         return folder / "Images" / home[0]
     if len(home) > 1:
-        raise DatasetError(f"{source}: image ref {ref!r} matches several files in {folder / 'Images'}: {sorted(home)[:3]}")
+        raise DatasetError(f"{source}: image ref {ref!r} matches several files in {folder / 'Images'}: "
+                           f"{sorted(home)[:3]}")
     raise DatasetError(f"{source}: no image for {domain}_{ref}: looked for {folder / 'Images' / office} "
                        f"and {folder / 'Images'}/{ref}_*.png")
 
 
-def _folder_rows(folder: Path, root: Path, known: set[str], robot: str | None, wanted) -> pd.DataFrame:
+def _folder_rows(folder: Path, known: set[str], robot: str | None, wanted) -> pd.DataFrame:
     """One row per image annotated in ``folder/Annotations/*.csv`` (raters pooled over its files)."""
     tables = []
     for csv in sorted((folder / "Annotations").glob("*.csv")):
@@ -173,7 +176,7 @@ def _folder_rows(folder: Path, root: Path, known: set[str], robot: str | None, w
         masks.append(str(mask) if mask.exists() else None)
         scenes.append(str(scene) if scene.exists() else None)
     out["image_path"], out["mask_path"], out["scene_path"] = images, masks, scenes
-    out["collection"] = folder.parent.name if folder.parent != root.parent else root.name
+    out["collection"] = folder.parent.name
     return out.rename_axis("image_id").reset_index()
 
 
@@ -194,7 +197,7 @@ def load_dataset(root: str | Path, robot: str | None = None, domains=None) -> pd
         raise DatasetError(f"{root}: no annotation files: expected ROOT/<COLLECTION>/<Robot>/Annotations/*.csv")
     known = known_domains()
     wanted = None if domains is None else [domains] if isinstance(domains, str) else list(domains)
-    frames = [f for f in (_folder_rows(d, root, known, robot, wanted) for d in dirs) if not f.empty]
+    frames = [f for f in (_folder_rows(d, known, robot, wanted) for d in dirs) if not f.empty]
     if not frames:
         what = f" for robot {robot!r}" if robot else ""
         raise DatasetError(f"{root}: no annotated images{what}{' in ' + ', '.join(wanted) if wanted else ''}")

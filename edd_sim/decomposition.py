@@ -408,7 +408,10 @@ def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.nd
 # ---------------------------------------------------------------- view cache
 def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None, m: int = DECOYS,
                  seed: int = 42, key: str = ""):
-    """:func:`decompose` all images, stored as ``path`` (.npy, read memory-mapped) + ``path.json`` (key)."""
+    """:func:`decompose` all images, stored as ``path`` (.npy) + ``path.json`` (its key).
+
+    Reused while the key (prepared data, strategy, m, seed, pools) matches.
+    """
     import torch
 
     path = Path(path)

@@ -12,7 +12,7 @@ _CHECKOUT = Path(__file__).resolve().parent.parent
 def _find(name: str) -> Path:
     if (_CHECKOUT / name / ".edd-sim").exists():  # a source checkout (editable install or not)
         return _CHECKOUT / name
-    return Path(str(resources.files(f"edd_sim.{name}")))  # installed as package data
+    return Path(str(resources.files("edd_sim"))) / "shipped" / name  # installed as package data
 
 
 def scenes_dir() -> Path:

@@ -41,7 +41,8 @@ class Encoder(nn.Module):
         return self.norm(torch.flatten(self.pool(self.features(x)), 1))
 
 
-def regression_head(in_features: int, hidden=HEAD, outputs: int = len(ACTIONS), dropout: float = DROPOUT) -> nn.Sequential:
+def regression_head(in_features: int, hidden=HEAD, outputs: int = len(ACTIONS),
+                    dropout: float = DROPOUT) -> nn.Sequential:
     layers: list[nn.Module] = []
     for width in hidden:
         layers += [nn.Linear(in_features, width), nn.LayerNorm(width), nn.ReLU(), nn.Dropout(dropout)]

@@ -34,7 +34,7 @@ import platform
 import sys
 import tempfile
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -269,14 +269,6 @@ def prediction_frame(fold, step, through, rows: pd.DataFrame, pred01: np.ndarray
 
 
 # ---------------------------------------------------------------- run
-@dataclass
-class _Fold:
-    k: int
-    parts: dict[str, np.ndarray]
-    dir: Path
-    steps: list[list[str]] = field(default_factory=list)
-
-
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
     """The fold's views (the bbox pool from the fold's training images) and the pools."""
     from edd_sim.decomposition import box_pools, cached_views, get_strategy

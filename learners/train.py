@@ -15,6 +15,7 @@ seed: resuming after a completed step gives the same result.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -59,7 +60,10 @@ def epoch_indices(train_idx: np.ndarray, replay: ReplayBuffer | None, rng: np.ra
 
 
 def _autocast(device: torch.device, amp: bool):
-    return torch.autocast("cuda", dtype=torch.float16, enabled=amp and device.type == "cuda")
+    """fp16 autocast on CUDA only; a no-op elsewhere."""
+    if amp and device.type == "cuda":
+        return torch.autocast("cuda", dtype=torch.float16)
+    return contextlib.nullcontext()
 
 
 @torch.no_grad()
@@ -78,7 +82,8 @@ def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int = 128
 
 def val_loss(model, views, targets, idx, device, batch: int = 128, amp: bool = True) -> float:
     pred = predict(model, views, idx, device, batch, amp)
-    return float(np.mean((pred - targets[np.asarray(idx, np.int64)].numpy()) ** 2))
+    true = targets[torch.as_tensor(np.asarray(idx, np.int64), device=targets.device)].cpu().numpy()
+    return float(np.mean((pred - true) ** 2))
 
 
 def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, train_idx, val_idx,

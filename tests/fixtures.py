@@ -70,12 +70,14 @@ def write_fixture_dataset(root, domains=("Home", "BigOffice-2"), per_domain: int
         for ref in range(per_domain):
             rgb, instances, kinds = paint_scene(rng, domain, size)
             people = sum(kind != "robot" for kind in kinds.values())
-            name = f"{ref}_{people}people_0music.png" if naming == "home" and domain == "Home" else f"{domain}_{ref}.png"
+            home = naming == "home" and domain == "Home"
+            name = f"{ref}_{people}people_0music.png" if home else f"{domain}_{ref}.png"
             cv2.imwrite(str(base / "Images" / name), rgb[..., ::-1])
             if sidecars:
                 cv2.imwrite(str(base / "Masks" / f"{domain}_{ref}.png"), instances)
                 table = {str(k): {"kind": v, "agent": k - 1} for k, v in kinds.items()}
-                (base / "Scenes" / f"{domain}_{ref}.json").write_text(json.dumps({"domain": domain, "instances": table}))
+                scene = {"domain": domain, "instances": table}
+                (base / "Scenes" / f"{domain}_{ref}.json").write_text(json.dumps(scene))
             mean = np.clip(3.6 - 0.5 * people + offset, 1, 5)
             for _ in range(raters):
                 scores = np.clip(np.rint(mean + rng.normal(0, 0.7, len(ACTIONS))), 1, 5).astype(int)
