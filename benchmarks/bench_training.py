@@ -88,7 +88,10 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--arch", default="dual", choices=("dual", "single"))
     ap.add_argument("--device", default="auto")
+    ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if args.device == "auto" else args.device)
     size = parse_size(args.size) if args.size else ((144, 256) if device.type == "cuda" else (72, 128))
     print(f"device {device}, torch threads {torch.get_num_threads()}, training size {size[1]}x{size[0]}, "

@@ -23,7 +23,8 @@ DOMAINS = ("Home", "BigOffice-2", "BigOffice-3", "Hallway", "MeetingRoom", "Smal
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--data", type=Path, help="A rendered dataset (default: generate one into out/bench/viz-data).")
+    p.add_argument("--data", type=Path, default=Path("out/bench/viz-data"),
+                   help="A rendered dataset; generated there (6 domains, seed 0) when missing.")
     p.add_argument("--n", type=int, default=100, help="Images.")
     p.add_argument("--strategy", default="bbox")
     a = p.parse_args()
@@ -31,10 +32,9 @@ def main() -> None:
     from edd_sim.dataset import load_dataset
 
     data = a.data
-    if data is None:
+    if not data.exists():
         from edd_sim.generate import generate
 
-        data = Path("out/bench/viz-data")
         per = -(-a.n // len(DOMAINS))
         print(f"generating {per * len(DOMAINS)} images into {data} (once; reused afterwards) ...", flush=True)
         generate(list(DOMAINS), per, 0, data, progress=False)

@@ -139,6 +139,13 @@ def demo(
         typer.echo(f"  {name:14} {path}")
 
 
+from .sequence import sequence_command as _sequence  # noqa: E402
+from .shifts import shifts_command as _shifts  # noqa: E402
+
+app.command("sequence")(_sequence)
+app.command("shifts")(_shifts)
+
+
 def main() -> None:
     app()
 

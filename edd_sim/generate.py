@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -44,6 +45,9 @@ class Job:
     robot: str
     width: int
     height: int
+    # (domain, index, scene seed) -> (SceneConfig, DomainSpec that labels it); None samples the domain's spec.
+    # Module-level functions (or partials of them) so that worker processes can unpickle it.
+    scene_fn: Callable[[str, int, int], tuple] | None = None
 
 
 def image_name(domain: str, index: int) -> str:
@@ -102,9 +106,12 @@ def run_job(job: Job) -> str:
     """Render, label and write one scene (in whichever process runs it)."""
     from .spec import get_spec
 
-    spec = get_spec(job.domain)
     seed = scene_seed(job.seed, job.domain, job.index)
-    config = sample_scene(spec, seed)
+    if job.scene_fn is None:
+        spec = get_spec(job.domain)
+        config = sample_scene(spec, seed)
+    else:
+        config, spec = job.scene_fn(job.domain, job.index, seed)
     frame = _renderer(job.width, job.height).render(config)
     name = image_name(job.domain, job.index)
     paths = _paths(Path(job.folder), name)
@@ -134,8 +141,11 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
 
 
 def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
-             workers: int = 1, robot: str = "Pepper", progress: bool = True) -> Path:
-    """Write (or complete) a rendered dataset; returns the collection folder."""
+             workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn=None) -> Path:
+    """Write (or complete) a rendered dataset; returns the collection folder.
+
+    ``scene_fn(domain, index, scene_seed) -> (SceneConfig, DomainSpec)`` replaces sampling
+    (shifted sets, counterfactual pairs); see :class:`Job`."""
     from .spec import get_spec
 
     for domain in domains:
@@ -151,7 +161,7 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
             raise ValueError(f"{manifest_path}: this dataset was made with {key}={previous.get(key)!r}, not {value!r}; "
                              "use another --out or the same settings to resume it")
     names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-    todo = [Job(d, i, seed, str(folder), robot, width, height)
+    todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn)
             for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
     bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
     if workers <= 1:

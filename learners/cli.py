@@ -48,6 +48,7 @@ def train(
     seed: int = typer.Option(42, help="Seed."),
     device: str = typer.Option("auto", help="auto | cpu | cuda[:N]."),
     workers: int = typer.Option(2, help="Threads reading images."),
+    threads: int = typer.Option(0, help="torch CPU threads (0: torch's default; 1 is fastest on a busy machine)."),
     cache: Optional[Path] = typer.Option(None, help="Cache folder for prepared images and views (default RUN/cache)."),
     mode: str = typer.Option("image", help="PCC/CCC: image (per image across actions) | action."),
     quiet: bool = typer.Option(False, help="No progress bars."),
@@ -65,7 +66,7 @@ def train(
         if domains else (), folds=folds, epochs=epochs, weights=weights,
         detections=str(detections) if detections else None, robot=robot, batch_size=batch_size, lr=lr,
         patience=patience, buffer=buffer, decoys=decoys, size=_size(size), seed=seed, device=device,
-        workers=workers, cache=str(cache) if cache else None, mode=mode,
+        workers=workers, threads=threads, cache=str(cache) if cache else None, mode=mode,
     )
     try:
         if run_experiment(cfg, out, progress=not quiet, stop_after=stop_after) is None:

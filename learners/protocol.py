@@ -26,6 +26,7 @@ Run folder::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -82,6 +83,7 @@ class RunConfig:
     seed: int = 42
     device: str = "auto"
     workers: int = 2
+    threads: int = 0  # torch CPU threads; 0 = torch's default
     cache: str | None = None  # default: RUN/cache
     mode: str = "image"  # PCC/CCC mode: image | action
 
@@ -101,8 +103,9 @@ class RunConfig:
         return cls(**d)
 
 
-# Fields that do not change results: a resumed run may differ in these.
-VOLATILE = ("workers", "cache")
+# Fields that do not change results (bit-identical resuming also wants the same threads): a resumed
+# run may differ in these.
+VOLATILE = ("workers", "threads", "cache")
 
 
 def seed_of(*parts) -> int:
@@ -292,6 +295,20 @@ def load_pools(path: Path) -> dict:
     return {k: data[k] for k in data.files}
 
 
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """Use ``n`` torch CPU threads inside the block (0: leave as is)."""
+    import torch
+
+    old = torch.get_num_threads()
+    if n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
 def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,
                    stop_after: int | None = None) -> Path | None:
     """Train and evaluate ``cfg`` into the run folder ``out`` (resuming what is already there).
@@ -299,6 +316,11 @@ def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=p
     ``stop_after`` ends the call after that many newly trained steps, as an
     interruption would (for tests of resuming); it then returns None.
     """
+    with torch_threads(cfg.threads):
+        return _run(cfg, Path(out), progress, log, stop_after)
+
+
+def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
     import torch
     from tqdm import tqdm
 
@@ -306,7 +328,6 @@ def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=p
 
     from .networks import build_model
 
-    out = Path(out)
     df, order, detections = load_inputs(cfg)
     if (out / "config.yaml").exists():
         old = load_config(out).to_dict()
@@ -534,7 +555,8 @@ def evaluate_run(run: str | Path, data: str | None = None, detections: str | Non
     dets, det_id = None, "gt"
     if detections:
         dets, det_id = load_detections(detections), f"{Path(detections).resolve()}:{os.stat(detections).st_mtime_ns}"
-    predictions = predict_with_run(run, df, dets, det_id)
+    with torch_threads(cfg.threads):
+        predictions = predict_with_run(run, df, dets, det_id)
     eval_order = [d for d in order if d in set(df["domain"])] + sorted(set(df["domain"]) - set(order))
     dest = run / "eval" / Path(data).resolve().name
     write_csv(dest / "predictions.csv", predictions)

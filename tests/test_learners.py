@@ -291,7 +291,7 @@ def tiny_data(tmp_path_factory):
 
 def _cfg(data, **kw):
     base = dict(data=str(data), domains=("Home", "BigOffice-2"), folds=2, epochs=1, weights="none", size=(18, 32),
-                workers=1)
+                workers=1, threads=1)
     base.update(kw)
     return RunConfig(**base)
 
@@ -337,7 +337,7 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
 
     runner = CliRunner()
     args = ["train", str(tiny_data), "--domains", "Home,BigOffice-2", "--folds", "2", "--epochs", "1",
-            "--weights", "none", "--size", "32x18", "--workers", "1", "--quiet"]
+            "--weights", "none", "--size", "32x18", "--workers", "1", "--threads", "1", "--quiet"]
     full = tmp_path / "full"
     res = runner.invoke(app, [*args, "--out", str(full)])
     assert res.exit_code == 0, res.output
@@ -397,10 +397,20 @@ def test_named_orders_resolve():
 
 
 @pytest.mark.slow
-def test_joint_single_branch_run(tmp_path, tiny_data):
+def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
+    """Real data has no sidecars: the decomposition reads a segmentation source's Detections file."""
+    from edd_sim.dataset import gt_detections, load_dataset
+    from edd_sim.detections_io import save_detections
     from learners.protocol import run_experiment
 
-    out = run_experiment(_cfg(tiny_data, regime="joint", arch="single", strategy="nodec"), tmp_path / "joint",
+    rendered = write_fixture_dataset(tmp_path / "rendered", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    real = write_fixture_dataset(tmp_path / "real", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4,
+                                 sidecars=False)
+    dets = {r["image_id"]: gt_detections(r) for _, r in load_dataset(rendered).iterrows()}
+    path = save_detections(tmp_path / "dets.npz", dets, {"source": "gt"})
+    with pytest.raises(ProtocolError, match="real data needs --detections"):
+        load_inputs(_cfg(real, regime="joint"))
+    out = run_experiment(_cfg(real, regime="joint", detections=str(path)), tmp_path / "joint",
                          progress=False, log=lambda *a: None)
     preds = pd.read_csv(out / "predictions.csv")
     assert set(preds["trained_through"]) == {"joint"} and len(preds) == 2 * 6
@@ -408,3 +418,14 @@ def test_joint_single_branch_run(tmp_path, tiny_data):
     assert R.shape == (1, 2)
     summary = json.loads((out / "metrics.json").read_text())["summary"]
     assert summary["overall"]["bwt"]["mean"] is None and summary["home"]["rmse"]["mean"] > 0
+
+
+@pytest.mark.slow
+def test_ft_single_branch_run(tmp_path, tiny_data):
+    from learners.protocol import run_experiment
+
+    out = run_experiment(_cfg(tiny_data, regime="ft", arch="single", strategy="nodec"), tmp_path / "ft",
+                         progress=False, log=lambda *a: None)
+    assert not (out / "folds/fold0/pools.npz").exists()
+    summary = json.loads((out / "metrics.json").read_text())["summary"]
+    assert summary["overall"]["bwt"]["mean"] is not None

@@ -16,7 +16,6 @@ import yaml
 from typer.testing import CliRunner
 
 from edd_sim.cli import app
-from edd_sim.constants import ACTIONS
 from edd_sim.dataset import gt_detections, load_dataset
 
 runner = CliRunner()
@@ -43,7 +42,13 @@ def run_dir(tmp_path_factory, data, table):
     from learners import metrics as M
     from learners.protocol import RunConfig, prediction_frame, write_csv, write_metrics
 
-    run = tmp_path_factory.mktemp("viz-run")
+    with pytest.MonkeyPatch.context() as mp:  # numpy PCC/CCC: the numbers are made up, torchmetrics costs ~3 s
+        mp.setattr(M, "_corr", _numpy_corr)
+        return _write_run(tmp_path_factory.mktemp("viz-run"), data, table, M, RunConfig, prediction_frame,
+                          write_csv, write_metrics)
+
+
+def _write_run(run, data, table, M, RunConfig, prediction_frame, write_csv, write_metrics):
     cfg = RunConfig(data=str(data), domains=tuple(DOMAINS), order=None, folds=2, epochs=3, weights="none",
                     size=(36, 64))
     (run / "config.yaml").write_text(yaml.safe_dump({"config": cfg.to_dict(), "resolved": {"order": DOMAINS}},
@@ -71,6 +76,18 @@ def run_dir(tmp_path_factory, data, table):
     write_csv(run / "history.csv", pd.DataFrame(hist))
     write_metrics(run, predictions, DOMAINS)
     return run
+
+
+def _numpy_corr(kind, pred, true):
+    """Column-wise PCC or CCC of two n x d arrays (stand-in for the learner's torchmetrics kernels)."""
+    p, t = np.asarray(pred, float), np.asarray(true, float)
+    pc, tc = p - p.mean(0), t - t.mean(0)
+    cov = (pc * tc).sum(0) / max(1, len(p) - 1)
+    vp, vt = p.var(0, ddof=1), t.var(0, ddof=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if kind == "pcc":
+            return cov / np.sqrt(vp * vt)
+        return 2 * cov / (vp + vt + (p.mean(0) - t.mean(0)) ** 2)
 
 
 @pytest.fixture(scope="module")
@@ -228,3 +245,35 @@ def test_entity_paths_are_documented():
     for path in rerun_log.ENTITY_PATHS:
         assert path.split("/<")[0] in rerun_log.__doc__, path
     assert json.dumps(rerun_log.ENTITY_PATHS)
+
+
+def test_web_serves_the_viewer_and_prints_its_address(data):
+    import socket
+    import threading
+    import urllib.request
+
+    def free_port():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    port, grpc = free_port(), free_port()
+    got = {}
+
+    def fetch():
+        for _ in range(100):
+            try:
+                with urllib.request.urlopen(f"http://localhost:{port}/", timeout=1) as r:
+                    got["status"], got["html"] = r.status, r.read(4000).decode("utf-8", "replace")
+                    return
+            except OSError:
+                threading.Event().wait(0.1)
+
+    thread = threading.Thread(target=fetch, daemon=True)
+    thread.start()
+    result = runner.invoke(app, ["view", str(data), "--web", "--port", str(port), "--grpc-port", str(grpc),
+                                 "--limit", "1", "--serve-seconds", "1"])
+    thread.join(5)
+    assert result.exit_code == 0, result.output + repr(result.exception)
+    assert f"http://localhost:{port}/?url=rerun%2Bhttp%3A%2F%2F" in result.output
+    assert got.get("status") == 200 and "rerun" in got["html"].lower()

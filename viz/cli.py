@@ -40,9 +40,9 @@ def view(
     save: Optional[Path] = typer.Option(None, "--save", help="Write a recording (.rrd) instead of opening a viewer."),
     web: bool = typer.Option(False, "--web", help="Serve the web viewer on localhost and print its address."),
     strategy: Optional[str] = typer.Option(None, help="Decomposition strategy of the views: bbox | silhouette | "
-                                           "closeup | nodec (default: bbox, or the run's)."),
+                                           "closeup | nodec (default bbox; a run uses its own)."),
     detections: Optional[List[Path]] = typer.Option(None, "--detections", help="A Detections file (.npz) to show "
-                                                    "beside the ground truth; repeatable."),
+                                                    "beside the ground truth; repeatable (datasets)."),
     robot: Optional[str] = typer.Option(None, help="Only this robot's images (datasets)."),
     limit: Optional[int] = typer.Option(None, min=1, help="Log only the first N images."),
     port: int = typer.Option(9090, help="Web viewer port (--web)."),
@@ -77,6 +77,11 @@ def view(
             run = R.read_run(target)
         except (OSError, ValueError) as exc:
             _fail(f"{target}: {exc}")
+        if strategy and strategy != run.config.get("strategy"):
+            typer.echo(f"note: --strategy {strategy} ignored: a run's views use its own strategy "
+                       f"({run.config.get('strategy')}), pools and decoy seed")
+        if dets:
+            typer.echo("note: --detections ignored for a run (it shows the detections it was trained with, if any)")
         data = run.config.get("data")
         images = bool(data) and Path(data).exists() and run.predictions is not None
         sources = ["run"] if images and run.config.get("detections") else []

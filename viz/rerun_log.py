@@ -372,17 +372,31 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
     return counts
 
 
+def _decode_rgb(encoded: bytes, path: str) -> np.ndarray:
+    """RGB uint8 from an image file's bytes (as :func:`edd_sim.io.read_rgb`, without reading it twice)."""
+    import cv2
+
+    image = cv2.imdecode(np.frombuffer(encoded, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise FileNotFoundError(f"{path}: missing or not an image")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def _media_type(path: str) -> str:
+    return {".jpg": "image/jpeg", ".jpeg": "image/jpeg"}.get(Path(path).suffix.lower(), "image/png")
+
+
 def _log_row(rec, index: int, row: dict, settings: ViewSettings, pools, first_source, detections, predictions,
              counts: dict) -> None:
     from edd_sim.dataset import instance_kinds, read_instance_map
     from edd_sim.frame import Detections, boxes_from_masks
-    from edd_sim.io import read_rgb
 
     rr = _rr()
     pred_cols = [f"pred:{a}" for a in ACTIONS]
     rec.set_time("image", sequence=index)
-    rgb = read_rgb(row["image_path"])
-    rec.log("images/rgb", rr.EncodedImage(contents=Path(row["image_path"]).read_bytes(), media_type="image/png"))
+    encoded = Path(row["image_path"]).read_bytes()
+    rgb = _decode_rgb(encoded, row["image_path"])
+    rec.log("images/rgb", rr.EncodedImage(contents=encoded, media_type=_media_type(row["image_path"])))
     scene, kinds, gt_union = None, {}, None
     if row.get("mask_path") and row.get("scene_path"):
         instances = read_instance_map(row["mask_path"])
@@ -567,21 +581,22 @@ def metrics_markdown(metrics: dict | None, R: Mapping[int, pd.DataFrame], order:
                     f" ({v['sd']:.3f})" if v["sd"] is not None else ""))
             lines.append(f"| {g} | " + " | ".join(cells) + " |")
         lines += ["", "mean (SD) over folds; RMSE, BWT lower is better (BWT > 0 = forgetting)", ""]
-        per = metrics.get("per_fold", {})
-        if per:
-            lines += ["### per domain (fold mean)", "", "| domain | RMSE | PCC | CCC |", "|---|---|---|---|"]
-            for d in order:
-                vals = [f["per_domain"].get(d) for f in per.values() if d in f.get("per_domain", {})]
-                if vals:
-                    lines.append(f"| {d} | " + " | ".join(f"{np.nanmean([v[m] for v in vals]):.3f}"
-                                                         for m in ("rmse", "pcc", "ccc")) + " |")
-            lines.append("")
     if R:
         mean = mean_r(R, order)
         lines += ["### R (RMSE after row on column), mean over folds", "",
                   "| trained through | " + " | ".join(order) + " |", "|---|" + "---|" * len(order)]
         for name, row in mean.iterrows():
             lines.append(f"| {name} | " + " | ".join("" if pd.isna(v) else f"{v:.3f}" for v in row) + " |")
+        lines.append("")
+    per = (metrics or {}).get("per_fold", {})
+    if per:
+        lines += ["### per domain (fold mean)", "", "| domain | RMSE | PCC | CCC |", "|---|---|---|---|"]
+        for d in order:
+            vals = [f["per_domain"].get(d) for f in per.values() if d in f.get("per_domain", {})]
+            if vals:
+                lines.append(f"| {d} | " + " | ".join(f"{np.nanmean([v[m] for v in vals]):.3f}"
+                                                     for m in ("rmse", "pcc", "ccc")) + " |")
+        lines.append("")
     return "\n".join(lines)
 
 
