@@ -343,7 +343,10 @@ def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, h
                 records[i][f"root_{side}"] = f"{kind}/{side}"
                 ids.append(i)
             for domain, ids in by_domain.items():
-                generate([domain], len(ids), dataset_seed, out / kind / side, width, height, workers, robot, progress,
+                # one generate call per (kind, side, domain): a worker pool (and its shader compiles) pays off
+                # only for larger groups
+                pool = workers if len(ids) >= 8 * workers else 1
+                generate([domain], len(ids), dataset_seed, out / kind / side, width, height, pool, robot, progress,
                          scene_fn=partial(_pair_scene, table={k: v for k, v in table.items() if k[0] == domain}))
     write_json(out / "pairs.json", {"pairs": records, "size": [width, height], "robot": robot})
     return out

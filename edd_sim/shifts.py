@@ -464,12 +464,16 @@ def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n:
         previous = json.loads(marker.read_text())
         if previous != record:
             raise ValueError(f"{marker}: this folder holds shift {previous.get('shift')!r} at severity "
-                             f"{previous.get('severity')!r}; use another folder for {shift.name!r} at {severity}")
+                             f"{previous.get('severity')!r} of {previous.get('domains')}; use another folder for "
+                             f"{shift.name!r} at {severity} of {list(domains)}")
+    elif (marker.parent / "manifest.json").exists():
+        raise ValueError(f"{marker.parent}: holds an unshifted dataset; use another folder for shift {shift.name!r}")
     target = shifted_domains(domains, shift, severity)
     scene_fn = None if severity == 0 or shift.kind == "domain" else partial(_job_scene, shift=shift, severity=severity)
-    collection = generate(target, n, seed, Path(out), width, height, workers, robot, progress, scene_fn=scene_fn)
-    write_json(marker, record)
-    return collection
+    for domain in target:
+        get_spec(domain)  # bad domains fail before the marker is written
+    write_json(marker, record)  # first, so that a half-rendered folder already says what it holds
+    return generate(target, n, seed, Path(out), width, height, workers, robot, progress, scene_fn=scene_fn)
 
 
 def _plain(value: Any) -> Any:

@@ -308,6 +308,8 @@ def test_render_shifted_writes_the_dataset_layout(tmp_path: Path):
     assert plain["config"]["room"] == sidecar["config"]["room"]  # the same scene, shifted
     with pytest.raises(ValueError, match="holds shift 'crowd' at severity 4"):
         render_shifted(["Home"], "dim", 2, 1, 3, tmp_path / "crowd", *SIZE, progress=False)
+    with pytest.raises(ValueError, match="holds an unshifted dataset"):
+        render_shifted(["Home"], "dim", 2, 1, 3, tmp_path / "base", *SIZE, progress=False)
     kitchen = render_shifted(["Home", "Hallway"], "kitchen", 1, 1, 3, tmp_path / "kitchen", *SIZE, progress=False)
     assert sorted(p.name for p in (kitchen / "Pepper" / "Images").iterdir()) == ["Kitchen_0.png"]
 

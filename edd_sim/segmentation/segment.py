@@ -1,0 +1,218 @@
+"""Run a segmentation source over a dataset and cache its Detections in one file (resumable).
+
+    from edd_sim.segmentation.segment import segment_dataset
+    segment_dataset("data/", "gt", ["missed:3"], seed=0, out="dets/gt-missed3.npz")
+
+The file is :mod:`edd_sim.detections_io`'s format; its ``meta`` records what made it::
+
+    {"source": "gt+missed:3", "version": "1", "settings": {...},      # source.describe()
+     "base": {"source": "gt", "version": "1", "settings": {}},        # the uncorrupted source
+     "corruptions": ["missed:3"], "seed": 0,
+     "dataset": "/abs/data", "robot": null, "domains": null, "images": 120, "edd_sim": "0.1.0"}
+
+Resuming: while it runs, finished images go to chunk files in ``.<OUT name>.partial/``
+beside OUT (``state.json`` holds the meta; a chunk is written every ``chunk`` images,
+atomically). Run the same command again and it continues after the last chunk; a
+different source, settings, corruptions or seed in the same folder is refused.
+At the end the chunks are merged into OUT (atomically) and the folder is removed.
+An OUT that already holds the same meta for the same images is left as it is.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+
+from ..frame import Detections
+from .base import Source, SourceContext
+
+
+class SegmentError(ValueError):
+    """Bad input to ``segment``; the message names the file and what is wrong."""
+
+
+def source_context(row) -> SourceContext:
+    """The :class:`SourceContext` of a dataset row (ground-truth map and kinds where sidecars exist)."""
+    from ..dataset import instance_kinds, read_instance_map
+
+    instances = kinds = None
+    if row.get("mask_path") and row.get("scene_path"):
+        instances, kinds = read_instance_map(row["mask_path"]), instance_kinds(row["scene_path"])
+    return SourceContext(image_id=str(row["image_id"]), domain=str(row["domain"]), instances=instances, kinds=kinds)
+
+
+def run_source(source: Source, rows: Iterable[dict]) -> Iterator[tuple[str, Detections]]:
+    """(image_id, Detections) of each dataset row (dicts of :func:`edd_sim.dataset.load_dataset`)."""
+    from ..io import read_rgb
+
+    for row in rows:
+        rgb = read_rgb(row["image_path"])
+        yield str(row["image_id"]), source(rgb, source_context(row))
+
+
+def source_meta(source: Source) -> dict:
+    """What a Detections file records about the source that made it."""
+    from .corruptions import CorruptedSource
+
+    meta = dict(source.describe())
+    if isinstance(source, CorruptedSource):
+        meta.update(base=source.source.describe(), corruptions=[str(c) for c in source.corruptions],
+                    seed=source.seed)
+    else:
+        meta.update(base=source.describe(), corruptions=[], seed=None)
+    return meta
+
+
+class ChainedDetections(Mapping):
+    """Read-only union of several Detections mappings (later ones win), decoded lazily."""
+
+    def __init__(self, parts: Iterable[Mapping[str, Detections]]):
+        self._where: dict[str, Mapping] = {}
+        for part in parts:
+            for key in part:
+                self._where[key] = part
+
+    def __getitem__(self, key: str) -> Detections:
+        return self._where[key][key]
+
+    def __iter__(self):
+        return iter(self._where)
+
+    def __len__(self) -> int:
+        return len(self._where)
+
+
+def partial_dir(out: Path) -> Path:
+    return out.parent / f".{out.name}.partial"
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("edd-sim")
+    except Exception:  # not installed (a plain checkout)
+        return "unknown"
+
+
+def _same_run(a: dict, b: dict) -> list[str]:
+    """Keys that differ between two metas, ignoring the package version."""
+    keys = (set(a) | set(b)) - {"edd_sim"}
+    return sorted(k for k in keys if a.get(k) != b.get(k))
+
+
+def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterable = (), seed: int = 0,
+                    out: str | Path = "detections.npz", *, robot: str | None = None, domains=None,
+                    settings: dict | None = None, chunk: int = 32, overwrite: bool = False, progress: bool = True,
+                    stop_after: int | None = None, log=print) -> Path | None:
+    """Run ``source`` (a registered name, or a built :class:`Source`) over the images of ``data``.
+
+    ``corruptions`` (``"missed:3"`` …, composed in order, seeded by ``seed``) wrap
+    the source. Returns OUT, or None when ``stop_after`` images were done (as an
+    interruption would leave it; tests of resuming).
+    """
+    from tqdm import tqdm
+
+    from ..dataset import load_dataset
+    from ..detections_io import load_detections, save_detections
+    from .corruptions import CorruptedSource, build_source, parse_corruption
+
+    out = Path(out)
+    corruptions = [parse_corruption(c) for c in corruptions]
+    if isinstance(source, Source):
+        src = CorruptedSource(source, corruptions, seed) if corruptions else source
+    else:
+        src = build_source(source, corruptions, seed, **(settings or {}))
+    df = load_dataset(data, robot=robot, domains=domains)
+    ids = [str(i) for i in df["image_id"]]
+    meta = {**source_meta(src), "dataset": str(Path(data).resolve()), "robot": robot,
+            "domains": list(domains) if domains else None, "images": len(ids), "edd_sim": _version()}
+    state_dir = partial_dir(out)
+
+    if out.exists() and not overwrite:
+        try:
+            old = load_detections(out)
+        except ValueError as exc:
+            raise SegmentError(f"{out} exists and is not a Detections file ({exc}); pass --overwrite") from None
+        diff = _same_run(old.meta, meta)
+        if not diff and set(old) == set(ids):
+            log(f"{out} is up to date ({len(ids)} images, source {meta['source']})")
+            src.close()
+            return out
+        raise SegmentError(f"{out} already holds Detections of a different run (differs in: "
+                           f"{', '.join(diff) or 'images'}); pass --overwrite or another --out")
+
+    done: dict[str, Mapping] = {}
+    chunks: list[Path] = []
+    if state_dir.exists():
+        state_file = state_dir / "state.json"
+        old = json.loads(state_file.read_text()) if state_file.exists() else None
+        if old is not None and not _same_run(old, meta):
+            chunks = sorted(state_dir.glob("chunk-*.npz"))
+            for c in chunks:
+                part = load_detections(c)
+                done.update({k: part for k in part})
+            log(f"resuming {out}: {len(done)} of {len(ids)} images already done")
+        elif old is not None and not overwrite:
+            raise SegmentError(f"{state_dir} holds an unfinished run with other settings (differs in: "
+                               f"{', '.join(_same_run(old, meta))}); pass --overwrite to discard it")
+        else:
+            shutil.rmtree(state_dir)
+    state_dir.mkdir(parents=True, exist_ok=True)
+    (state_dir / "state.json").write_text(json.dumps(meta, indent=1))
+
+    todo = [r for r in df.to_dict("records") if str(r["image_id"]) not in done]
+    bar = tqdm(total=len(ids), initial=len(ids) - len(todo), desc=f"segment {meta['source']}", unit="img",
+               disable=not progress)
+    pending: dict[str, Detections] = {}
+    count = 0
+
+    def flush():
+        if pending:
+            path = state_dir / f"chunk-{len(chunks):05d}.npz"
+            save_detections(path, pending, {**meta, "chunk": len(chunks)})
+            chunks.append(path)
+            pending.clear()
+
+    try:
+        for image_id, det in run_source(src, todo):
+            pending[image_id] = det
+            count += 1
+            bar.update(1)
+            if len(pending) >= chunk:
+                flush()
+            if stop_after is not None and count >= stop_after:
+                flush()
+                log(f"stopped after {count} image(s) as asked; run again with the same --out to resume")
+                return None
+        flush()
+    finally:
+        bar.close()
+        src.close()
+
+    merged = ChainedDetections(load_detections(c) for c in chunks)
+    missing = [i for i in ids if i not in merged]
+    if missing:  # cannot happen unless the chunk folder was tampered with
+        raise SegmentError(f"{state_dir}: {len(missing)} image(s) missing after the run: {missing[:3]}")
+    save_detections(out, _Ordered(merged, ids), meta)
+    shutil.rmtree(state_dir)
+    log(f"wrote {out}: {len(ids)} images, source {meta['source']} (version {meta['version']})")
+    return out
+
+
+class _Ordered(Mapping):
+    """A mapping over ``ids`` in their order, values looked up lazily in ``inner``."""
+
+    def __init__(self, inner: Mapping, ids: list[str]):
+        self._inner, self._ids = inner, ids
+
+    def __getitem__(self, key):
+        return self._inner[key]
+
+    def __iter__(self):
+        return iter(self._ids)
+
+    def __len__(self):
+        return len(self._ids)
