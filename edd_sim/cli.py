@@ -125,15 +125,17 @@ app.command("view")(_view)
 @app.command()
 def demo(
     out: Path = typer.Option(Path("out/demo"), help="Where everything goes."),
-    per_domain: int = typer.Option(24, min=4, help="Rendered images per domain."),
+    per_domain: int = typer.Option(24, min=6, help="Rendered images per domain."),
     seed: int = typer.Option(0, help="Seed of the rendered sequence."),
     workers: int = typer.Option(2, min=1, help="Render workers."),
     data: Path = typer.Option(None, help="Real MannersDB+/OfficeDB root: train on it instead of rendered data."),
+    folds: int = typer.Option(2, min=2, help="Cross-validation folds."),
+    epochs: int = typer.Option(6, min=1, help="Maximum epochs per domain."),
 ) -> None:
     """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
     from .demo import DemoConfig, run_demo
 
-    written = run_demo(DemoConfig(out, per_domain, seed, workers, data), log=typer.echo)
+    written = run_demo(DemoConfig(out, per_domain, seed, workers, data, folds, epochs), log=typer.echo)
     typer.echo("\nwritten:")
     for name, path in written.items():
         typer.echo(f"  {name:14} {path}")

@@ -1,16 +1,39 @@
-"""``make demo`` / ``edd-sim demo``: the main job on a built-in default.
+"""``make demo`` / ``edd-sim demo``: the whole loop on a built-in default.
 
-Steps (each writes under OUT and can be opened on its own):
-1. generate a small six-domain rendered sequence (the paper's domains) in the real
-   datasets' layout, with a contact sheet and ``edd-sim info``'s summary.
+With no data supplied, on 2 CPU cores in about a quarter of an hour:
+
+1. generate a six-domain rendered sequence (the paper's domains) in the real datasets'
+   layout, with its summary and a contact sheet;
+2. train EDD (dual-branch, bbox decomposition) with replay in the Default order, beside
+   a single-branch baseline (full image) with replay and EDD without replay (FT);
+3. evaluate them and write the paper-style results table;
+4. stress-test EDD with two mask-corruption kinds at three severities;
+5. probe EDD on two rendered shifts and on counterfactual pairs;
+6. write the report (``report.md``) and Rerun recordings.
+
+With ``data`` (the real MannersDB+ / OfficeDB root) it trains on the real images
+instead — decomposed from a cached Detections file of the best segmentation source
+available here — and probes on rendered shifts.
+
+The default is deliberately small (few images, 2 folds, few epochs, 128x72 training
+resolution, encoders from random weights unless ImageNet weights are present): it
+shows every stage working, not the paper's numbers.
 """
 
 from __future__ import annotations
 
+import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from .constants import PAPER_DOMAINS
+
+RUNS = {  # name: (arch, regime, strategy)
+    "edd-cl": ("dual", "cl", "bbox"),
+    "single-cl": ("single", "cl", "nodec"),
+    "edd-ft": ("dual", "ft", "bbox"),
+}
 
 
 @dataclass(frozen=True)
@@ -20,23 +43,166 @@ class DemoConfig:
     seed: int = 0
     workers: int = 2
     data: Path | None = None  # real datasets: train on them instead of the rendered sequence
+    folds: int = 2
+    epochs: int = 6
+    train_size: tuple[int, int] = (72, 128)  # H, W
+    threads: int = 0  # torch threads; 0 = torch's default
+    corruptions: tuple[str, ...] = ("missed", "dilate")
+    severities: tuple[int, ...] = (1, 3, 5)
+    shifts: tuple[str, ...] = ("dim:3", "nao")
+    per_shift: int = 4
+    pairs: int = 6
 
 
 def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
+    out = Path(cfg.out)
+    written: dict[str, Path] = {}
+    timings: dict[str, float] = {}
+
+    def step(name: str, fn):
+        t0 = time.perf_counter()
+        result = fn()
+        timings[name] = time.perf_counter() - t0
+        log(f"    ({timings[name]:.0f} s)")
+        return result
+
+    log(f"[1/6] data -> {out / 'data'}")
+    data = step("data", lambda: _data(cfg, out, written, log))
+    log("[2/6] training " + ", ".join(RUNS))
+    runs = step("train", lambda: _train(cfg, data, out, log))
+    written.update({f"run {name}": path for name, path in runs.items()})
+    log("[3/6] results table")
+    written["results"] = step("results", lambda: _results(runs, out))
+    log(f"[4/6] stress test of edd-cl: {', '.join(cfg.corruptions)} at severities {cfg.severities}")
+    written["stress"] = step("stress", lambda: _stress(cfg, runs["edd-cl"], data, out))
+    log(f"[5/6] probe of edd-cl: {', '.join(cfg.shifts)} and counterfactual pairs")
+    written["probe"] = step("probe", lambda: _probe(cfg, runs["edd-cl"], out))
+    log("[6/6] report and Rerun recording")
+    written["recording"] = step("recording", lambda: _recording(runs["edd-cl"], out / "edd-cl.rrd", log))
+    written["report"] = _report(cfg, out, written, timings)
+    return written
+
+
+# ---------------------------------------------------------------- steps
+def _data(cfg: DemoConfig, out: Path, written: dict, log) -> Path:
     from .dataset import load_dataset
     from .generate import generate
     from .info import render_text, summarise
     from .io import atomic_write
 
-    out = Path(cfg.out)
-    written: dict[str, Path] = {}
-    log(f"[1] generating {cfg.per_domain} scenes in each of {len(PAPER_DOMAINS)} domains -> {out / 'data'}")
+    if cfg.data is not None:
+        table = load_dataset(cfg.data, robot="Pepper")
+        written["data"] = Path(cfg.data)
+        written["summary"] = atomic_write(out / "data-summary.txt", render_text(summarise(table)).encode())
+        return Path(cfg.data)
     generate(list(PAPER_DOMAINS), cfg.per_domain, cfg.seed, out / "data", workers=cfg.workers)
     table = load_dataset(out / "data")
     written["data"] = out / "data"
     written["summary"] = atomic_write(out / "data-summary.txt", render_text(summarise(table)).encode())
-    written["contact_sheet"] = _contact_sheet(table, out / "contact-sheet.png")
-    return written
+    written["contact sheet"] = _contact_sheet(table, out / "contact-sheet.png")
+    return out / "data"
+
+
+def _weights() -> str:
+    from learners.networks import find_imagenet_weights
+
+    return "imagenet" if find_imagenet_weights() else "none"
+
+
+def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
+    from learners.protocol import RunConfig, run_experiment
+
+    detections = _real_detections(data, out, log) if cfg.data is not None else None
+    runs = {}
+    for name, (arch, regime, strategy) in RUNS.items():
+        run_cfg = RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order="default",
+                            folds=cfg.folds, epochs=cfg.epochs, weights=_weights(), size=cfg.train_size,
+                            threads=cfg.threads, detections=str(detections) if detections else None,
+                            robot="Pepper" if cfg.data is not None else None)
+        log(f"    {name}: {arch}-branch, {regime}, {strategy}")
+        runs[name] = run_experiment(run_cfg, out / "runs" / name, progress=True, log=log)
+    return runs
+
+
+def _real_detections(data: Path, out: Path, log) -> Path:
+    """Detections for the real images from the best source that runs here."""
+    from .segmentation.grounded_sam import missing_packages, missing_weights
+    from .segmentation.segment import segment_dataset
+
+    source = "grounded-sam" if not missing_packages() and not missing_weights() else "mediapipe"
+    log(f"    segmenting the real images with {source}")
+    return segment_dataset(data, source, out=out / f"detections-{source}.npz", robot="Pepper")
+
+
+def _results(runs: dict[str, Path], out: Path) -> Path:
+    """The paper-style table (one row per run) as markdown and CSV."""
+    import pandas as pd
+
+    from .io import atomic_write
+
+    rows = []
+    for name, run in runs.items():
+        summary = json.loads((run / "metrics.json").read_text())["summary"]
+        row = {"run": name}
+        for group in ("overall", "home", "office"):
+            for metric in ("rmse", "pcc", "ccc", "bwt"):
+                v = summary[group][metric]
+                row[f"{group} {metric.upper()}"] = (f"{v['mean']:.2f} ± {v['sd']:.2f}" if v.get("sd") is not None
+                                                     else f"{v['mean']:.2f}") if v["mean"] is not None else "--"
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    frame.to_csv(out / "results.csv", index=False)
+    return atomic_write(out / "results.md", (frame.to_markdown(index=False) + "\n").encode())
+
+
+def _stress(cfg: DemoConfig, run: Path, data: Path, out: Path) -> Path:
+    from .segmentation.stress import stress_run
+
+    return stress_run([run], data, sources=("gt",), corruptions=cfg.corruptions, severities=cfg.severities,
+                      out=out / "stress")["summary"]
+
+
+def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:
+    from .probe import probe_run
+
+    return probe_run(run, list(cfg.shifts), per_shift=cfg.per_shift, seed=cfg.seed + 1, out=out / "probe",
+                     pairs=cfg.pairs)["summary"]
+
+
+def _recording(run: Path, path: Path, log) -> Path:
+    from viz import rerun_log as R
+
+    files = R.read_run(run)
+    rec = R.new_recording()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec.save(path, default_blueprint=R.run_blueprint(files, images=True))
+    R.log_run(files, rec, limit=60, log=log)
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[str, float]) -> Path:
+    from .io import atomic_write
+
+    def rel(path: Path) -> str:
+        return str(Path(path).resolve().relative_to(out.resolve())) if str(Path(path).resolve()).startswith(
+            str(out.resolve())) else str(path)
+
+    lines = [
+        "# edd-sim demo report", "",
+        f"Data: {'real datasets at ' + str(cfg.data) if cfg.data else f'{cfg.per_domain} rendered images per paper domain'}; "
+        f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain, training at {cfg.train_size[1]}x{cfg.train_size[0]}, "
+        f"encoders from {'ImageNet' if _weights() == 'imagenet' else 'random'} weights.", "",
+        "## Results (mean ± SD over folds; RMSE and BWT lower is better)", "",
+        Path(written["results"]).read_text(), "",
+        f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",
+        f"- probe: [{rel(written['probe'])}]({rel(written['probe'])})",
+        f"- Rerun recording: `rerun {written['recording']}` (or `edd-sim view {written['run edd-cl']} --web`)",
+        "", "## Time per step", "",
+        *[f"- {name}: {seconds:.0f} s" for name, seconds in timings.items()],
+    ]
+    return atomic_write(out / "report.md", "\n".join(lines).encode())
 
 
 def _contact_sheet(table, path: Path, per_domain: int = 2) -> Path:
@@ -47,11 +213,11 @@ def _contact_sheet(table, path: Path, per_domain: int = 2) -> Path:
     from .io import read_rgb, write_png
 
     frames, labels = [], []
-    for domain, rows in table.groupby("domain", sort=False):
+    for _, rows in table.groupby("domain", sort=False):
         for _, row in rows.head(per_domain).iterrows():
             instances = read_instance_map(row["mask_path"])
             kinds = instance_kinds(row["scene_path"])
-            table_ = {k: InstanceInfo(kind, k - 1, int((instances == k).sum())) for k, kind in kinds.items()}
-            frames.append(Frame(read_rgb(row["image_path"]), instances, table_))
+            info = {k: InstanceInfo(kind, k - 1, int((instances == k).sum())) for k, kind in kinds.items()}
+            frames.append(Frame(read_rgb(row["image_path"]), instances, info))
             labels.append(row["image_id"])
     return write_png(path, contact_sheet(frames, labels, columns=4, tile_width=256))
