@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -23,6 +22,7 @@ import numpy as np
 import trimesh
 import yaml
 
+from .io import atomic_write
 from .resources import assets_dir, cache_dir
 from .scene_config import RGB, Agent, Furniture
 
@@ -134,17 +134,11 @@ def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
         for n, (role, meshes) in enumerate(build().items()):
             mesh = trimesh.util.concatenate(meshes)
             path = folder / f"{digest}-{n}.glb"
-            _atomic_write(path, mesh.export(file_type="glb"))
+            atomic_write(path, mesh.export(file_type="glb"))
             paths[role] = str(path)
-        _atomic_write(index, json.dumps(paths).encode())
+        atomic_write(index, json.dumps(paths).encode())
     _MEMORY[digest] = paths
     return paths
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 # ---------------------------------------------------------------- primitives

@@ -147,6 +147,15 @@ from .shifts import shifts_command as _shifts  # noqa: E402
 app.command("sequence")(_sequence)
 app.command("shifts")(_shifts)
 
+from .segmentation import cli as _seg_cli  # noqa: E402  (segmenters and torch are imported inside)
+
+app.command("segment")(_seg_cli.segment)
+app.command("stress")(_seg_cli.stress)
+
+from .probe import probe_command as _probe  # noqa: E402  (torch and the renderer are imported inside)
+
+app.command("probe")(_probe)
+
 
 def main() -> None:
     app()

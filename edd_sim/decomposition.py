@@ -25,7 +25,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import zlib
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -34,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .io import atomic_path
 from .constants import MU_RGB
 from .frame import Detections
 
@@ -116,15 +116,8 @@ class Prepared:
 
 
 def _atomic_savez(path: Path, **arrays) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-    os.close(fd)
-    try:
+    with atomic_path(path, ".npz") as tmp:
         np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _read_rgb(path: str) -> np.ndarray:
@@ -424,10 +417,7 @@ def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None
     if path.exists() and meta.exists() and json.loads(meta.read_text()).get("key") == digest:
         return torch.from_numpy(np.load(path))
     views = decompose(prepared, strategy, pools, m, seed)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npy")
-    os.close(fd)
-    np.save(tmp, views.numpy())
-    os.replace(tmp, path)
+    with atomic_path(path, ".npy") as tmp:
+        np.save(tmp, views.numpy())
     meta.write_text(json.dumps({"key": digest, "strategy": strategy, "m": m, "seed": seed, "n": len(prepared)}))
     return views

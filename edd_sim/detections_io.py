@@ -25,14 +25,13 @@ not fit in memory decoded).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .frame import Detections
+from .io import atomic_path
 
 FORMAT, VERSION = "edd-sim-detections", 1
 
@@ -86,15 +85,8 @@ def save_detections(path: str | Path, detections: Mapping[str, Detections], meta
         "rle": np.concatenate(rle) if rle else np.zeros(0, np.uint32),
         "rle_first": np.array(rle_first, np.int64),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-    os.close(fd)
-    try:
+    with atomic_path(path, ".npz") as tmp:
         np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

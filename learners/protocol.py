@@ -33,7 +33,6 @@ import math
 import os
 import platform
 import sys
-import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ import yaml
 
 from edd_sim.constants import ACTIONS
 from edd_sim.dataset import DOMAIN_ID, known_domains, load_dataset
+from edd_sim.io import atomic_path
 
 from . import metrics as M
 from .replay import ReplayBuffer
@@ -228,15 +228,8 @@ def load_inputs(cfg: RunConfig):
 
 # ---------------------------------------------------------------- files
 def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def write_csv(path: Path, df: pd.DataFrame) -> None:

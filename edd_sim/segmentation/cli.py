@@ -1,0 +1,92 @@
+"""``edd-sim segment`` and ``edd-sim stress``: thin wrappers over :mod:`.segment` and :mod:`.stress`.
+
+Registered in :mod:`edd_sim.cli`; torch and the segmenters are imported inside the commands.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+
+def _fail(exc: Exception) -> None:
+    typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+def _settings(items: list[str]) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise typer.BadParameter(f"--setting {item!r}: expected KEY=VALUE, e.g. threshold=0.4")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+def segment(
+    data: Path = typer.Argument(..., help="Dataset root (rendered or real)."),
+    source: str = typer.Option(..., "--source", help="Segmentation source: gt | hog | mediapipe | grounded-sam."),
+    corrupt: Optional[List[str]] = typer.Option(None, "--corrupt", help="KIND:SEVERITY (repeat to compose, in "
+                                                "order), e.g. --corrupt missed:3 --corrupt dilate:2."),
+    seed: int = typer.Option(0, help="Corruption seed (per image: seed, image id, corruption)."),
+    out: Path = typer.Option(..., "--out", help="Detections file to write (.npz); re-running resumes."),
+    setting: Optional[List[str]] = typer.Option(None, "--setting", help="Source setting KEY=VALUE (repeatable), "
+                                                "e.g. --setting threshold=0.4."),
+    robot: Optional[str] = typer.Option(None, help="Only this robot's images."),
+    domains: Optional[str] = typer.Option(None, help="Only these domains (A,B,C)."),
+    chunk: int = typer.Option(32, min=1, help="Images per resumable chunk."),
+    overwrite: bool = typer.Option(False, help="Replace an existing OUT (or unfinished run) of other settings."),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+    stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N images (tests of resuming)."),
+) -> None:
+    """Run a segmentation source (optionally corrupted) over a dataset and cache its Detections in one file."""
+    from ..dataset import DatasetError
+    from .segment import SegmentError, segment_dataset
+
+    try:
+        segment_dataset(data, source, corrupt or [], seed, out, robot=robot,
+                        domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
+                        settings=_settings(setting), chunk=chunk, overwrite=overwrite, progress=not quiet,
+                        stop_after=stop_after, log=typer.echo)
+    except (SegmentError, DatasetError, ImportError, FileNotFoundError, ValueError, TypeError) as exc:
+        _fail(exc)
+
+
+def stress(
+    runs: List[Path] = typer.Argument(..., help="Trained run folder(s); several (e.g. a bbox and a silhouette "
+                                      "run) are compared side by side."),
+    data: Optional[Path] = typer.Option(None, help="Dataset the runs were trained on (default: the first run's)."),
+    sources: Optional[str] = typer.Option(None, help="Sources evaluated as they are (default gt,hog,mediapipe; "
+                                          "unavailable defaults are skipped)."),
+    corruptions: str = typer.Option("all", help="Corruption kinds wrapping --base: all | none | missed,dilate,..."),
+    severities: str = typer.Option("1-5", help="Severities: 1-5 | 1,3,5 (the clean source, 0, is always run)."),
+    base: str = typer.Option("gt", help="Source the corruptions wrap."),
+    seed: int = typer.Option(0, help="Corruption seed."),
+    out: Optional[Path] = typer.Option(None, help="Output folder (default RUN/stress; with several runs the "
+                                       "comparison folder, default stress-RUN1-vs-RUN2 beside RUN1)."),
+    threads: Optional[int] = typer.Option(None, help="torch CPU threads (default: the run's)."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Evaluate trained runs with their test images decomposed from each source and corruption level."""
+    from learners.protocol import ProtocolError
+
+    from ..dataset import DatasetError
+    from ..decomposition import DecompositionError
+    from .stress import StressError
+    from .stress import stress as run
+
+    try:
+        written = run(runs, data, sources, corruptions, severities, base, seed, out, threads, progress=not quiet,
+                      log=typer.echo)
+    except (StressError, ProtocolError, DatasetError, DecompositionError, ImportError, FileNotFoundError,
+            ValueError) as exc:
+        _fail(exc)
+    for label, folder in written.items():
+        typer.echo(f"  {label}: {folder / 'summary.md'}")

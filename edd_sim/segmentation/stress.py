@@ -1,0 +1,682 @@
+"""Stress-testing trained runs against mask error: ``edd-sim stress RUN [RUN …] --data DATA``.
+
+For every fold of a trained run, the fold's TEST images (the run's ``splits.csv``)
+are decomposed from each *setting* — a segmentation source, or the base source
+(``gt``) under one corruption at one severity — with the run's strategy, decoy
+count, seed and the fold's decoy pools (``folds/fold<k>/pools.npz``), and
+predicted by the fold's final model. Every image is read once and every source
+runs once per image; corruptions are applied to the base source's output.
+The same Detections are scored against ground truth (mask quality: PQ/SQ/RQ,
+mIoU of matched agents, TIDE-style counts; :mod:`.quality`, numpy backend).
+
+Settings evaluated:
+
+- ``<source> / none / 0`` for each ``--sources`` entry (``gt``, ``hog``, ``mediapipe``,
+  ``grounded-sam``, …): the source as it is;
+- ``<base> / <kind> / s`` for each ``--corruptions`` kind and ``--severities`` level
+  (base = ``gt`` unless ``--base`` names another source);
+- ``none / none / 0``: no masks at all (every agent missed), the reference of ``ce_nomask``.
+
+Metrics per setting and fold: RMSE, PCC, CCC on the 1-5 scale as the run reports
+them (per domain, macro-averaged over domains; PCC/CCC in the run's mode), then
+mean and SD (ddof=1) over folds. Drops, per fold then mean/SD, positive = worse:
+``d_rmse = rmse - rmse_ref``, ``d_pcc = pcc_ref - pcc``, ``d_ccc = ccc_ref - ccc``,
+where *ref* is ``gt / none / 0`` (perfect masks) when ``gt`` is evaluated, else the
+base source's clean setting.
+
+mCE-style summary per run and corruption kind (``details/mce.csv``; ``mean`` row = over kinds):
+
+- ``rmse_mean``: mean RMSE over the severities (ImageNet-C's unnormalised CE);
+- ``rmse_increase``: mean over severities of (RMSE_s - RMSE of the clean base source),
+  i.e. ImageNet-C's *relative* CE numerator per severity, in RMSE points;
+- ``ce_nomask``: ``rmse_increase / (RMSE_nomask - RMSE_clean)``: the share of the damage
+  done by losing every mask (0 = harmless, 1 = as bad as no masks; >1 is possible,
+  e.g. spurious agents hide more than nothing does). Undefined (NaN) when no masks
+  hurt the model by less than 0.001 RMSE;
+- ``ce_vs_ref`` (several runs): ``rmse_increase / rmse_increase`` of the reference
+  run (the first RUN, e.g. bbox) on the same kind: Hendrycks & Dietterich's relative
+  CE with that run in AlexNet's place (< 1 = more robust than the reference; NaN when
+  the reference's increase is below 0.001);
+- ``d_ccc_mean``: mean CCC drop over the severities.
+
+Output folder (``RUN/stress`` by default; with several runs each run gets its own
+``RUN/stress`` and the side-by-side comparison goes to ``--out``)::
+
+    robustness.csv        plot-ready: source, corruption, severity (0 = clean base on every
+                          corruption's curve), rmse, rmse_sd, pcc, pcc_sd, ccc, ccc_sd, pq
+                          (the one CSV at the top, read by viz: `edd-sim view RUN`, run_report)
+    robustness.json       everything below plus the settings (sources' names, versions, settings)
+    robustness.png        RMSE, CCC and mask PQ against severity, a curve per corruption,
+                          real sources as horizontal lines
+    summary.md            the tables in Markdown, and which errors hurt most
+    details/robustness-full.csv  one row per run x setting: n_images, detections per image, ms per
+                          image, metrics mean/sd and per fold, drops, PQ/SQ/RQ/mIoU, TIDE counts
+    details/mce.csv       the mCE-style summary
+    details/quality.csv   mask quality per setting x domain x class
+    details/predictions.csv  each test image's prediction under each setting
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..frame import Detections
+from .base import Source, SourceContext
+
+DEFAULT_SOURCES = ("gt", "hog", "mediapipe")
+NONE = "none"
+MIN_DAMAGE = 1e-3  # RMSE points: a smaller denominator makes ce_nomask / ce_vs_ref undefined (NaN)
+MODEL_METRICS = ("rmse", "pcc", "ccc")
+QUALITY_COLUMNS = ("pq", "sq", "rq", "pq_env", "miou", "n_gt", "n_pred", "matched", "misclassified", "merged",
+                   "split", "mislocated", "missed", "spurious")
+
+
+class StressError(ValueError):
+    """Bad input to ``stress``; the message names the run or file and what is wrong."""
+
+
+@dataclass(frozen=True)
+class Setting:
+    source: str
+    corruption: str = NONE
+    severity: int = 0
+
+    @property
+    def label(self) -> str:
+        return self.source if self.corruption == NONE else f"{self.source}+{self.corruption}:{self.severity}"
+
+
+class NoMasks(Source):
+    """The reference 'source' that finds nothing (every agent missed)."""
+
+    name = NONE
+
+    def __call__(self, rgb: np.ndarray, context: SourceContext | None = None) -> Detections:
+        return Detections.empty(*rgb.shape[:2])
+
+
+# ---------------------------------------------------------------- parsing
+def parse_list(text: str | Iterable[str]) -> list[str]:
+    items = text.split(",") if isinstance(text, str) else list(text)
+    return [s.strip() for s in items if s and s.strip()]
+
+
+def parse_severities(text: str | Iterable[int]) -> list[int]:
+    """``"1-5"``, ``"1,3,5"`` or ``"1-3,5"`` -> sorted unique ints in 1..5."""
+    from .corruptions import MAX_SEVERITY
+
+    if not isinstance(text, str):
+        values = [int(v) for v in text]
+    else:
+        values = []
+        for part in parse_list(text):
+            lo, sep, hi = part.partition("-")
+            try:
+                values += list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
+            except ValueError:
+                raise StressError(f"--severities {text!r}: expected levels like 1-5 or 1,3,5") from None
+    bad = [v for v in values if not 1 <= v <= MAX_SEVERITY]
+    if bad or not values:
+        raise StressError(f"--severities {text!r}: levels must be 1-{MAX_SEVERITY} (0, the clean source, is "
+                          "always evaluated)")
+    return sorted(set(values))
+
+
+def parse_corruptions(text: str | Iterable[str]) -> list[str]:
+    """``"all"``, ``"none"`` or kinds ``"missed,dilate"``."""
+    from .corruptions import CORRUPTIONS
+
+    names = parse_list(text)
+    if names == ["all"]:
+        return list(CORRUPTIONS)
+    if names in ([], [NONE]):
+        return []
+    unknown = [n for n in names if n not in CORRUPTIONS]
+    if unknown:
+        raise StressError(f"--corruptions: unknown kind(s) {unknown}; kinds: all, {', '.join(CORRUPTIONS)}")
+    return list(dict.fromkeys(names))
+
+
+def build_settings(sources: list[str], corruptions: list[str], severities: list[int], base: str) -> list[Setting]:
+    settings = [Setting(s) for s in sources]
+    settings += [Setting(base, c, s) for c in corruptions for s in severities]
+    if NONE not in sources:
+        settings.append(Setting(NONE))
+    return list(dict.fromkeys(settings))
+
+
+# ---------------------------------------------------------------- runs
+@dataclass
+class RunState:
+    """What stress needs of one trained run."""
+
+    path: Path
+    cfg: object  # learners.protocol.RunConfig
+    label: str
+    test_fold: dict  # image_id -> the fold that tests it
+    rows: pd.DataFrame  # the run's test images (dataset rows), in dataset order
+    models: list
+    steps: list  # (step, trained_through) of each fold's model
+    pools: list  # per fold: domain -> boxes (or None)
+    device: object = None
+
+
+def _load_run(run: Path, df: pd.DataFrame) -> RunState:
+    from learners.protocol import ProtocolError, _device, load_config, load_fold_model, load_pools
+
+    from ..decomposition import get_strategy
+
+    try:
+        cfg = load_config(run)
+    except ProtocolError as exc:
+        raise StressError(str(exc)) from None
+    splits_path = run / "splits.csv"
+    if not splits_path.exists():
+        raise StressError(f"{run}: no splits.csv (not a trained run folder)")
+    splits = pd.read_csv(splits_path)
+    test = splits[splits["part"] == "test"]
+    test_fold = dict(zip(test["image_id"].astype(str), test["fold"].astype(int)))
+    missing = [i for i in test_fold if i not in set(df["image_id"])]
+    if missing:
+        raise StressError(f"{run}: {len(missing)} of its test images are not in the dataset given "
+                          f"({', '.join(missing[:3])}{' ...' if len(missing) > 3 else ''}); pass the dataset "
+                          f"the run was trained on (its config says {cfg.data})")
+    rows = df[df["image_id"].isin(test_fold)].reset_index(drop=True)
+    device = _device(cfg.device)
+    models, steps, pools = [], [], []
+    uses_pool = get_strategy(cfg.strategy).uses_pool
+    for k in range(cfg.folds):
+        try:
+            model, state = load_fold_model(run, k, cfg, device)
+        except ProtocolError as exc:
+            raise StressError(str(exc)) from None
+        if not (run / "folds" / f"fold{k}" / "R.csv").exists():
+            raise StressError(f"{run}: fold {k} has not finished training (last step {state['step']}); "
+                              "run train again to finish it")
+        models.append(model)
+        steps.append((int(state["step"]), state["history"][-1]["trained_through"] if state["history"] else ""))
+        pool_path = run / "folds" / f"fold{k}" / "pools.npz"
+        if uses_pool and not pool_path.exists():
+            raise StressError(f"{pool_path}: missing (the run's decoy pools)")
+        pools.append(load_pools(pool_path) if uses_pool else None)
+    return RunState(run, cfg, run.name, test_fold, rows, models, steps, pools, device)
+
+
+def _labels(states: list[RunState]) -> None:
+    """Label runs by strategy when that tells them apart, else by strategy and folder name."""
+    strategies = [s.cfg.strategy for s in states]
+    unique = len(set(strategies)) == len(strategies)
+    for s in states:
+        s.label = s.cfg.strategy if unique else f"{s.cfg.strategy} ({s.path.name})"
+
+
+# ---------------------------------------------------------------- detections of every setting
+def _sources(names: list[str], explicit: bool, log) -> dict[str, Source]:
+    from .base import make_source
+
+    built = {}
+    for name in names:
+        if name == NONE:
+            built[name] = NoMasks()
+            continue
+        try:
+            built[name] = make_source(name)
+        except (ImportError, FileNotFoundError, RuntimeError) as exc:
+            if explicit:
+                raise StressError(f"source {name!r} cannot run here: {exc}") from None
+            log(f"note: skipping source {name!r} (not available here: {str(exc).splitlines()[0]})")
+        except ValueError as exc:
+            raise StressError(str(exc)) from None
+    return built
+
+
+def detect_all(rows: pd.DataFrame, settings: list[Setting], sources: dict[str, Source], sizes: set, seed: int,
+               progress: bool = True):
+    """Run every setting on every image once.
+
+    Returns (reduced, quality, stats): ``reduced[setting][size]`` = list of
+    (silhouette, boxes, robot box) per row at that training size; ``quality[setting]``
+    a QualityAccumulator (None without ground truth); ``stats[setting]`` = detections
+    and milliseconds per image.
+    """
+    from tqdm import tqdm
+
+    from ..decomposition import resize_detections
+    from ..io import read_rgb
+    from .corruptions import corrupt
+    from .quality import QualityAccumulator
+    from .segment import source_context
+
+    reduced = {s: {size: [] for size in sizes} for s in settings}
+    quality = {s: QualityAccumulator(backend="numpy") for s in settings}
+    stats = {s: {"detections": 0, "seconds": 0.0} for s in settings}
+    has_gt = True
+    bar = tqdm(total=len(rows), desc="segmenting test images", unit="img", disable=not progress, leave=False)
+    for row in rows.to_dict("records"):
+        rgb = read_rgb(row["image_path"])
+        ctx = source_context(row)
+        gt = Detections.from_instances(ctx.instances, ctx.kinds) if ctx.instances is not None else None
+        has_gt &= gt is not None
+        base_dets = {}
+        for name in dict.fromkeys(s.source for s in settings):
+            t0 = time.perf_counter()
+            base_dets[name] = sources[name](rgb, ctx)
+            stats[Setting(name)]["seconds"] += time.perf_counter() - t0
+        for s in settings:
+            det = base_dets[s.source]
+            if s.corruption != NONE:
+                t0 = time.perf_counter()
+                det = corrupt(det, f"{s.corruption}:{s.severity}", seed=seed, image_id=row["image_id"], rgb=rgb)
+                stats[s]["seconds"] += time.perf_counter() - t0
+            stats[s]["detections"] += len(det)
+            for size in sizes:
+                reduced[s][size].append(resize_detections(det, size))
+            if gt is not None:
+                if det.shape != gt.shape:
+                    raise StressError(f"{row['image_path']}: source {s.source!r} returned masks of {det.shape} "
+                                      f"for an image of {gt.shape}")
+                quality[s].add(str(row["domain"]), gt, det)
+        bar.update(1)
+    bar.close()
+    for s in settings:
+        stats[s] = {"detections_per_image": stats[s]["detections"] / max(1, len(rows)),
+                    "ms_per_image": 1000 * stats[s]["seconds"] / max(1, len(rows))}
+    return reduced, (quality if has_gt else None), stats
+
+
+# ---------------------------------------------------------------- predictions
+def _prepared(images: np.ndarray, rows: pd.DataFrame, reduced: list):
+    from ..decomposition import Prepared
+
+    counts = [len(r[1]) for r in reduced]
+    return Prepared(
+        image_ids=rows["image_id"].to_numpy().astype(str), domains=rows["domain"].to_numpy().astype(str),
+        images=images, silhouettes=np.stack([r[0] for r in reduced]),
+        boxes=np.concatenate([r[1] for r in reduced]).astype(np.float32) if reduced else np.zeros((0, 4), np.float32),
+        first=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), robot=np.stack([r[2] for r in reduced]))
+
+
+def predict_setting(state: RunState, images: np.ndarray, reduced: list) -> pd.DataFrame:
+    """Every test image of the run predicted by its test fold's model, decomposed from ``reduced``."""
+    from learners.protocol import prediction_frame, seed_of
+    from learners.train import predict
+
+    from ..decomposition import box_pools, decompose
+
+    cfg = state.cfg
+    prepared = _prepared(images, state.rows, reduced)
+    fold_of = state.rows["image_id"].map(state.test_fold).to_numpy()
+    frames = []
+    own = None
+    for k, model in enumerate(state.models):
+        idx = np.flatnonzero(fold_of == k)
+        if not len(idx):
+            continue
+        pools = None
+        if state.pools[k] is not None:
+            if own is None:
+                own = box_pools(prepared, np.arange(len(prepared)))
+            pools = {**own, **state.pools[k]}
+        views = decompose(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), indices=idx)
+        pred = predict(model, views, np.arange(len(idx)), state.device, amp=cfg.amp)
+        step, through = state.steps[k]
+        frames.append(prediction_frame(k, step, through, state.rows.iloc[idx].reset_index(drop=True), pred))
+    return pd.concat(frames, ignore_index=True)
+
+
+def fold_scores(pred: pd.DataFrame, mode: str) -> dict[int, dict]:
+    """Per fold: rmse, pcc, ccc macro-averaged over domains (as the run's 'overall' group)."""
+    from learners import metrics as M
+
+    out = {}
+    for k, part in pred.groupby("fold", sort=True):
+        scores = M.domain_scores(part, mode)
+        out[int(k)] = {m: float(scores[m].mean()) for m in MODEL_METRICS}
+    return out
+
+
+def _mean_sd(values) -> tuple[float, float]:
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
+    if not len(v):
+        return float("nan"), float("nan")
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else float("nan")
+
+
+# ---------------------------------------------------------------- the command
+def stress(runs: list[str | Path], data: str | Path | None = None, sources: str | list | None = None,
+           corruptions: str | list = "all", severities: str | list = "1-5", base: str = "gt", seed: int = 0,
+           out: str | Path | None = None, threads: int | None = None, progress: bool = True,
+           log=print) -> dict[str, Path]:
+    """Stress-test trained runs; returns the folders written (``run label -> folder``, ``compare``)."""
+    from learners.protocol import load_config, torch_threads
+
+    from ..dataset import load_dataset
+    from ..decomposition import resize_image
+    from ..io import read_rgb
+
+    runs = [Path(r) for r in runs]
+    if not runs:
+        raise StressError("stress: give at least one run folder")
+    explicit = sources is not None
+    source_names = parse_list(sources if sources is not None else DEFAULT_SOURCES)
+    kinds = parse_corruptions(corruptions)
+    levels = parse_severities(severities)
+    if kinds and base not in source_names:
+        source_names.insert(0, base)
+    first_cfg = load_config(runs[0]) if (runs[0] / "config.yaml").exists() else None
+    if data is None:
+        if first_cfg is None:
+            raise StressError(f"{runs[0]}: not a run folder (no config.yaml)")
+        data = first_cfg.data
+    df = load_dataset(data)
+    states = [_load_run(r, df) for r in runs]
+    _labels(states)
+    built = _sources(source_names + [NONE], explicit, log)
+    if kinds and base not in built:
+        raise StressError(f"--base {base!r} cannot run here, so corruptions have nothing to wrap")
+    settings = [s for s in build_settings(source_names, kinds, levels, base) if s.source in built]
+    union = df[df["image_id"].isin(set().union(*[s.test_fold for s in states]))].reset_index(drop=True)
+    sizes = {tuple(s.cfg.size) for s in states}
+    log(f"stress: {len(states)} run(s), {len(union)} test images, {len(settings)} settings "
+        f"({', '.join(dict.fromkeys(s.source for s in settings))}; corruptions {', '.join(kinds) or 'none'} at "
+        f"severities {','.join(map(str, levels))})")
+    reduced, quality, stats = detect_all(union, settings, built, sizes, seed, progress)
+    for src in built.values():
+        src.close()
+    pos = {i: n for n, i in enumerate(union["image_id"])}
+
+    images = {}
+    for size in sizes:
+        images[size] = np.stack([resize_image(read_rgb(p), size).transpose(2, 0, 1) for p in union["image_path"]])
+    reference = Setting("gt") if "gt" in built and Setting("gt") in settings else Setting(base if kinds else
+                                                                                          settings[0].source)
+    records, predictions = [], []
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(states) * len(settings), desc="predicting", unit="setting", disable=not progress,
+               leave=False)
+    for state in states:
+        cfg = state.cfg
+        sel = np.array([pos[i] for i in state.rows["image_id"]])
+        size = tuple(cfg.size)
+        fold_values = {}
+        with torch_threads(threads if threads is not None else cfg.threads):
+            for s in settings:
+                red = [reduced[s][size][i] for i in sel]
+                pred = predict_setting(state, images[size][sel], red)
+                fold_values[s] = fold_scores(pred, cfg.mode)
+                predictions.append(pred.assign(run=state.label, source=s.source, corruption=s.corruption,
+                                               severity=s.severity))
+                bar.update(1)
+        ref = fold_values[reference]
+        for s in settings:
+            fv = fold_values[s]
+            rec = {"run": state.label, "run_path": str(state.path), "strategy": cfg.strategy, "arch": cfg.arch,
+                   "regime": cfg.regime, "source": s.source, "corruption": s.corruption, "severity": s.severity,
+                   "setting": s.label, "n_images": len(state.rows), "folds": len(fv), **stats[s]}
+            for m in MODEL_METRICS:
+                rec[m], rec[f"{m}_sd"] = _mean_sd([fv[k][m] for k in fv])
+                sign = 1 if m == "rmse" else -1
+                rec[f"d_{m}"], rec[f"d_{m}_sd"] = _mean_sd([sign * (fv[k][m] - ref[k][m]) for k in fv if k in ref])
+            for m in MODEL_METRICS:
+                for k in sorted(fv):
+                    rec[f"{m}_fold{k}"] = fv[k][m]
+            rec["reference"] = reference.label
+            q = quality[s].report().overall if quality is not None else {}
+            for c in QUALITY_COLUMNS:
+                rec[c] = q.get(c, float("nan"))
+            records.append(rec)
+    bar.close()
+    table = pd.DataFrame(records)
+    mce = mce_table(table, base, levels, kinds, [s.label for s in states])
+    qual = quality_table(quality, settings) if quality is not None else pd.DataFrame()
+    preds = pd.concat(predictions, ignore_index=True)
+    meta = {"runs": [str(s.path) for s in states], "labels": [s.label for s in states], "data": str(data),
+            "sources": {n: src.describe() for n, src in built.items()}, "base": base, "corruptions": kinds,
+            "severities": levels, "seed": seed, "reference": reference.label, "images": len(union),
+            "severity_table": "edd_sim.segmentation.corruptions (severity_table_markdown())"}
+
+    written = {}
+    if len(states) == 1:
+        dest = Path(out) if out is not None else states[0].path / "stress"
+        write_outputs(dest, table, mce, qual, preds, meta, log)
+        written[states[0].label] = dest
+        return written
+    for state in states:
+        dest = state.path / "stress"
+        part = table[table["run"] == state.label]
+        write_outputs(dest, part, mce[mce["run"] == state.label], qual, preds[preds["run"] == state.label],
+                      {**meta, "runs": [str(state.path)], "labels": [state.label]}, log)
+        written[state.label] = dest
+    dest = Path(out) if out is not None else runs[0].parent / ("stress-" + "-vs-".join(r.name for r in runs))
+    write_outputs(dest, table, mce, qual, preds, meta, log)
+    written["compare"] = dest
+    return written
+
+
+# ---------------------------------------------------------------- tables
+def mce_table(table: pd.DataFrame, base: str, levels: list[int], kinds: list[str], runs: list[str]) -> pd.DataFrame:
+    """The mCE-style summary (see the module docstring), one row per run and kind plus a 'mean' row."""
+    rows = []
+    folds = sorted(int(c[len("rmse_fold"):]) for c in table.columns if c.startswith("rmse_fold"))
+
+    def value(run, source, corruption, severity, metric, k):
+        hit = table[(table["run"] == run) & (table["source"] == source) & (table["corruption"] == corruption)
+                    & (table["severity"] == severity)]
+        return float(hit[f"{metric}_fold{k}"].iloc[0]) if len(hit) else float("nan")
+
+    increase = {}  # (run, kind) -> per-fold increase
+    for run in runs:
+        for kind in kinds:
+            per_fold = {"rmse_mean": [], "rmse_increase": [], "ce_nomask": [], "d_ccc_mean": []}
+            for k in folds:
+                clean = value(run, base, NONE, 0, "rmse", k)
+                nomask = value(run, NONE, NONE, 0, "rmse", k)
+                e = [value(run, base, kind, s, "rmse", k) for s in levels]
+                c = [value(run, base, NONE, 0, "ccc", k) - value(run, base, kind, s, "ccc", k) for s in levels]
+                inc = float(np.mean(e)) - clean
+                per_fold["rmse_mean"].append(float(np.mean(e)))
+                per_fold["rmse_increase"].append(inc)
+                per_fold["ce_nomask"].append(inc / (nomask - clean) if nomask - clean > MIN_DAMAGE else float("nan"))
+                per_fold["d_ccc_mean"].append(float(np.mean(c)))
+            increase[run, kind] = per_fold["rmse_increase"]
+            row = {"run": run, "source": base, "corruption": kind}
+            for key, vals in per_fold.items():
+                row[key], row[f"{key}_sd"] = _mean_sd(vals)
+            rows.append(row)
+    ref = runs[0]
+    for row in rows:
+        if len(runs) > 1:
+            num, den = np.mean(increase[row["run"], row["corruption"]]), np.mean(increase[ref, row["corruption"]])
+            row["ce_vs_ref"] = float(num / den) if abs(den) > MIN_DAMAGE else float("nan")
+            row["ref_run"] = ref
+    out = pd.DataFrame(rows)
+    if out.empty:
+        return out
+    means = []
+    for run in runs:
+        part = out[out["run"] == run]
+        mean = {"run": run, "source": base, "corruption": "mean"}
+        for col in part.columns:
+            if col not in ("run", "source", "corruption", "ref_run") and not col.endswith("_sd"):
+                mean[col] = float(np.nanmean(part[col])) if part[col].notna().any() else float("nan")
+        if "ref_run" in part.columns:
+            mean["ref_run"] = ref
+        means.append(mean)
+    return pd.concat([out, pd.DataFrame(means)], ignore_index=True)
+
+
+def quality_table(quality: dict, settings: list[Setting]) -> pd.DataFrame:
+    rows = []
+    for s in settings:
+        for r in quality[s].report().rows:
+            rows.append({"source": s.source, "corruption": s.corruption, "severity": s.severity, **r})
+    return pd.DataFrame(rows)
+
+
+def plot_table(table: pd.DataFrame, base: str, several: bool) -> pd.DataFrame:
+    """robustness.csv: plot-ready rows; every corruption's curve starts at the clean base (severity 0)."""
+    cols = ["source", "corruption", "severity", "rmse", "rmse_sd", "pcc", "pcc_sd", "ccc", "ccc_sd", "pq"]
+    parts = []
+    for run, part in table.groupby("run", sort=False):
+        clean = part[(part["source"] == base) & (part["corruption"] == NONE)]
+        rows = [part]
+        for kind in part.loc[part["corruption"] != NONE, "corruption"].unique():
+            rows.append(clean.assign(corruption=kind))
+        p = pd.concat(rows, ignore_index=True)
+        if several:
+            p = p.assign(source=[f"{run}/{s}" for s in p["source"]])
+        parts.append(p[cols])
+    out = pd.concat(parts, ignore_index=True)
+    return out.sort_values(["source", "corruption", "severity"], kind="stable").reset_index(drop=True)
+
+
+# ---------------------------------------------------------------- figure
+CORRUPTION_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+                     "#bcbd22", "#7f7f7f"]
+SOURCE_GREYS = {"gt": "#000000", "none": "#888888", "hog": "#a0522d", "mediapipe": "#6a5acd",
+                "grounded-sam": "#2e8b57"}
+RUN_STYLES = [("-", "o"), ("--", "s"), (":", "^"), ("-.", "d")]
+PANEL_TITLES = {"rmse": "RMSE (1-5 scale, lower is better)", "pcc": "PCC (higher is better)",
+                "ccc": "CCC (higher is better)", "pq": "mask PQ vs ground truth", "miou": "mIoU of matched agents"}
+
+
+def robustness_figure(table: pd.DataFrame, base: str = "gt", metrics=("rmse", "ccc", "pq"),
+                      path: str | Path | None = None, title: str | None = None):
+    """Metric against severity: a colour per corruption, a line style per run; the base source's clean
+    value at severity 0; other sources (hog, mediapipe, no masks) as horizontal lines. Mask-quality
+    panels (pq, miou) draw each curve once (the masks do not depend on the run)."""
+    from viz.plots import _plt, save_figure
+
+    plt = _plt()
+    runs = list(dict.fromkeys(table["run"]))
+    kinds = [k for k in dict.fromkeys(table["corruption"]) if k != NONE]
+    others = [s for s in dict.fromkeys(table["source"]) if s != base or not kinds]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.1 * len(metrics), 3.5), squeeze=False)
+    handles = {}
+    for ax, m in zip(axes[0], metrics):
+        model_metric = m in MODEL_METRICS
+        for r, run in enumerate(runs if model_metric else runs[:1]):
+            ls, marker = RUN_STYLES[r % len(RUN_STYLES)]
+            part = table[table["run"] == run]
+            clean = part[(part["source"] == base) & (part["corruption"] == NONE)]
+            for c, kind in enumerate(kinds):
+                curve = pd.concat([clean, part[(part["source"] == base) & (part["corruption"] == kind)]])
+                curve = curve.sort_values("severity")
+                sd = curve[f"{m}_sd"] if model_metric and f"{m}_sd" in curve else None
+                label = f"{base}+{kind}" + (f" [{run}]" if len(runs) > 1 and model_metric else "")
+                h = ax.errorbar(curve["severity"], curve[m], yerr=sd, ls=ls, marker=marker, ms=3.5, lw=1.4,
+                                capsize=2, color=CORRUPTION_COLORS[c % len(CORRUPTION_COLORS)], label=label)
+                handles.setdefault(label, h)
+            for src in others:
+                row = part[(part["source"] == src) & (part["corruption"] == NONE)]
+                if not len(row) or not np.isfinite(row[m].iloc[0]):
+                    continue
+                label = (f"{src}" if src != NONE else "no masks") + (f" [{run}]" if len(runs) > 1 and model_metric
+                                                                     else "")
+                h = ax.axhline(float(row[m].iloc[0]), color=SOURCE_GREYS.get(src, "#555555"), ls=ls, lw=1.0,
+                               alpha=0.8, label=label)
+                handles.setdefault(label, h)
+        ax.set_title(PANEL_TITLES.get(m, m), fontsize=9)
+        ax.set_xlabel("severity (0 = clean)")
+        ax.grid(alpha=0.3)
+        sev = sorted(set(table["severity"]) | {0})
+        ax.set_xticks(sev)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(6, len(handles)), fontsize=7,
+               frameon=False, bbox_to_anchor=(0.5, -0.02))
+    n_rows = math.ceil(len(handles) / min(6, max(1, len(handles))))
+    fig.suptitle(title or f"EDD under mask error: {' vs '.join(runs)} (mean ± SD over folds)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.05 + 0.045 * n_rows, 1, 1))
+    if path is not None:
+        save_figure(fig, path, dpi=100)
+    return fig
+
+
+# ---------------------------------------------------------------- writing
+def _fmt(v, sd=None, digits=3) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "--"
+    s = f"{v:.{digits}f}"
+    if sd is not None and np.isfinite(sd):
+        s += f" ± {sd:.{digits}f}"
+    return s
+
+
+def summary_markdown(table: pd.DataFrame, mce: pd.DataFrame, meta: dict) -> str:
+    lines = [f"# Stress test: {', '.join(meta['labels'])}", "",
+             f"Data: `{meta['data']}`, {meta['images']} test images (each fold's test split, predicted by that "
+             f"fold's model). Corruptions wrap `{meta['base']}` (seed {meta['seed']}); severities "
+             f"{', '.join(map(str, meta['severities']))}. Drops (Δ, positive = worse) are relative to "
+             f"`{meta['reference']}`. Mean ± SD over folds.", "",
+             "| run | source | corruption | severity | RMSE | PCC | CCC | ΔRMSE | ΔCCC | PQ | mIoU | missed "
+             "| spurious | merged | split |", "|" + " --- |" * 15]
+    for r in table.to_dict("records"):
+        lines.append("| " + " | ".join([
+            r["run"], r["source"], r["corruption"], str(r["severity"]), _fmt(r["rmse"], r["rmse_sd"]),
+            _fmt(r["pcc"], r["pcc_sd"]), _fmt(r["ccc"], r["ccc_sd"]), _fmt(r["d_rmse"], r["d_rmse_sd"]),
+            _fmt(r["d_ccc"]), _fmt(r["pq"]), _fmt(r["miou"]),
+            *[str(int(r[c])) if np.isfinite(r[c]) else "--" for c in ("missed", "spurious", "merged", "split")],
+        ]) + " |")
+    if not mce.empty:
+        several = "ce_vs_ref" in mce.columns
+        lines += ["", "## mCE-style summary (per corruption, over severities)", "",
+                  "`rmse_increase` = mean over severities of RMSE − RMSE(clean base); `ce_nomask` = that / "
+                  "(RMSE(no masks) − RMSE(clean)); " + ("`ce_vs_ref` = rmse_increase / the reference run's "
+                                                        f"(`{mce['ref_run'].iloc[0]}`)." if several else ""), "",
+                  "| run | corruption | mean RMSE | RMSE increase | ce_nomask | mean ΔCCC |"
+                  + (" ce_vs_ref |" if several else ""),
+                  "|" + " --- |" * (6 + several)]
+        for r in mce.to_dict("records"):
+            lines.append("| " + " | ".join([r["run"], r["corruption"], _fmt(r["rmse_mean"]),
+                                            _fmt(r["rmse_increase"], r.get("rmse_increase_sd")),
+                                            _fmt(r["ce_nomask"], digits=2), _fmt(r["d_ccc_mean"])]
+                                           + ([_fmt(r["ce_vs_ref"], digits=2)] if several else [])) + " |")
+        lines += [""]
+        for run, part in mce[mce["corruption"] != "mean"].groupby("run", sort=False):
+            ranked = part.sort_values("rmse_increase", ascending=False)
+            lines.append(f"- {run}: the errors that hurt most (RMSE increase): " + ", ".join(
+                f"{r['corruption']} ({r['rmse_increase']:+.3f})" for r in ranked.to_dict("records")))
+    nomask = table[(table["source"] == NONE)]
+    for r in nomask.to_dict("records"):
+        lines.append(f"- {r['run']}: no masks at all: RMSE {_fmt(r['rmse'])} (Δ {_fmt(r['d_rmse'])})")
+    lines += ["", "Severity levels: `python -c \"from edd_sim.segmentation import severity_table_markdown as t; "
+              "print(t())\"`.", ""]
+    return "\n".join(lines)
+
+
+def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: pd.DataFrame,
+                  predictions: pd.DataFrame, meta: dict, log=print) -> None:
+    from learners.protocol import write_csv, write_text
+
+    from viz.plots import _plt
+
+    dest = Path(dest)
+    several = table["run"].nunique() > 1
+    write_csv(dest / "robustness.csv", plot_table(table, meta["base"], several))
+    write_csv(dest / "details" / "robustness-full.csv", table)
+    write_csv(dest / "details" / "mce.csv", mce)
+    if not quality.empty:
+        write_csv(dest / "details" / "quality.csv", quality)
+    write_csv(dest / "details" / "predictions.csv", predictions)
+    doc = {"meta": meta, "rows": _jsonable(table), "mce": _jsonable(mce)}
+    write_text(dest / "robustness.json", json.dumps(doc, indent=1, allow_nan=False))
+    write_text(dest / "summary.md", summary_markdown(table, mce, meta))
+    fig = robustness_figure(table, meta["base"], path=dest / "robustness.png")
+    _plt().close(fig)
+    log(f"wrote {dest}: robustness.csv, robustness.json, robustness.png, summary.md, details/")
+
+
+def _jsonable(df: pd.DataFrame) -> list[dict]:
+    out = []
+    for r in df.to_dict("records"):
+        r = {k: v.item() if isinstance(v, np.generic) else v for k, v in r.items()}
+        out.append({k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in r.items()})
+    return out
