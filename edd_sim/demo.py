@@ -166,7 +166,7 @@ def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:
     from .probe import probe_run
 
     return probe_run(run, list(cfg.shifts), per_shift=cfg.per_shift, seed=cfg.seed + 1, out=out / "probe",
-                     pairs=cfg.pairs)["summary"]
+                     pairs=cfg.pairs, workers=cfg.workers, threads=cfg.threads)["summary"]
 
 
 def _recording(run: Path, path: Path, log) -> Path:

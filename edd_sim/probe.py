@@ -861,6 +861,7 @@ def probe_command(
 ) -> None:
     """Probe a trained run on rendered shifts: metrics per shift and severity beside the unshifted
     baseline, counterfactual consistency, branch attribution, sim-to-real gap; a report folder."""
+    from .counterfactual import CounterfactualError
     from .dataset import DatasetError
     from .decomposition import DecompositionError
     from .render import parse_size
@@ -872,7 +873,8 @@ def probe_command(
                             domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
                             data_dir=data_dir, size=(width, height), workers=workers, threads=threads, folds=folds,
                             device=device, rrd_images=rrd_images, progress=not quiet, log=typer.echo)
-    except (ProbeError, SpecError, DatasetError, DecompositionError, FileNotFoundError, ValueError) as exc:
+    except (ProbeError, SpecError, DatasetError, DecompositionError, CounterfactualError, FileNotFoundError,
+            ValueError) as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2)
     typer.echo("\nwritten:")

@@ -165,6 +165,8 @@ def plot_attribution(attribution: pd.DataFrame, path: Path):
         sel = part[part["branch"] == b].set_index("set").reindex(sets)
         ax.bar(x - 0.4 + w * (j + 0.5), sel["delta"], w * 0.95, yerr=sel["delta_sd"].fillna(0), capsize=2,
                color=BRANCH_COLORS.get(b, "#777777"), label=f"{b} branch → training mean")
+    top = float((part["delta"] + part["delta_sd"].fillna(0)).max()) if len(part) else 0.0
+    ax.set_ylim(0, max(0.02, 1.15 * top))  # an untrained head's ~1e-7 moves stay flat
     ax.set_xticks(x, sets, rotation=45, ha="right", fontsize=7)
     ax.set_ylabel("mean |Δ prediction| (1-5 scale)")
     ax.set_title("branch attribution: how much predictions move without each branch", fontsize=9)
