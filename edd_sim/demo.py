@@ -156,10 +156,11 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
 
 
 def _stress(cfg: DemoConfig, run: Path, data: Path, out: Path) -> Path:
-    from .segmentation.stress import stress_run
+    from .segmentation.stress import stress
 
-    return stress_run([run], data, sources=("gt",), corruptions=cfg.corruptions, severities=cfg.severities,
-                      out=out / "stress")["summary"]
+    written = stress([run], data, sources=["gt"], corruptions=list(cfg.corruptions),
+                     severities=list(cfg.severities), seed=cfg.seed, out=out / "stress", threads=cfg.threads or None)
+    return next(iter(written.values())) / "summary.md"
 
 
 def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:

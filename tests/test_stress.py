@@ -178,7 +178,8 @@ def _table(runs=("bbox", "silhouette"), folds=2):
         for source, kind, sev, rmse in cases:
             row = {"run": run, "source": source, "corruption": kind, "severity": sev, "rmse": rmse, "rmse_sd": 0.01,
                    "pcc": 0.5, "pcc_sd": 0.0, "ccc": 0.4 - (rmse - clean), "ccc_sd": 0.0,
-                   "pq": 1.0 - 0.1 * sev if source == "gt" else 0.2, "miou": 0.9}
+                   "pq": 1.0 - 0.1 * sev if source == "gt" else 0.2, "miou": 0.9,
+                   "d_rmse": rmse - clean, "d_rmse_sd": 0.0, "d_ccc": rmse - clean, "d_ccc_sd": 0.0}
             for k in range(folds):
                 row[f"rmse_fold{k}"] = rmse + 0.01 * k
                 row[f"ccc_fold{k}"] = row["ccc"]
@@ -207,7 +208,7 @@ def test_mce_summary_and_plot_table(tmp_path):
     assert {"bbox/gt", "silhouette/gt", "bbox/hog"} <= set(both["source"])
 
     fig = S.robustness_figure(table, "gt", path=tmp_path / "r.png")
-    assert (tmp_path / "r.png").stat().st_size > 10_000 and len(fig.axes) == 3
+    assert (tmp_path / "r.png").stat().st_size > 10_000 and len(fig.axes) == 4
     from viz.plots import robustness_curves  # the viewer's plot reads robustness.csv as it is
 
     robustness_curves(plot, path=tmp_path / "c.png")

@@ -46,8 +46,8 @@ Output folder (``RUN/stress`` by default; with several runs each run gets its ow
                           corruption's curve), rmse, rmse_sd, pcc, pcc_sd, ccc, ccc_sd, pq
                           (the one CSV at the top, read by viz: `edd-sim view RUN`, run_report)
     robustness.json       everything below plus the settings (sources' names, versions, settings)
-    robustness.png        RMSE, CCC and mask PQ against severity, a curve per corruption,
-                          real sources as horizontal lines
+    robustness.png        RMSE, its paired increase, the CCC drop and mask PQ against severity,
+                          a curve per corruption, other sources as horizontal lines
     summary.md            the tables in Markdown, and which errors hurt most
     details/robustness-full.csv  one row per run x setting: n_images, detections per image, ms per
                           image, metrics mean/sd and per fold, drops, PQ/SQ/RQ/mIoU, TIDE counts
@@ -546,24 +546,28 @@ SOURCE_GREYS = {"gt": "#000000", "none": "#888888", "hog": "#a0522d", "mediapipe
                 "grounded-sam": "#2e8b57"}
 RUN_STYLES = [("-", "o"), ("--", "s"), (":", "^"), ("-.", "d")]
 PANEL_TITLES = {"rmse": "RMSE (1-5 scale, lower is better)", "pcc": "PCC (higher is better)",
-                "ccc": "CCC (higher is better)", "pq": "mask PQ vs ground truth", "miou": "mIoU of matched agents"}
+                "ccc": "CCC (higher is better)", "d_rmse": "RMSE increase vs GT masks (paired)",
+                "d_pcc": "PCC drop vs GT masks", "d_ccc": "CCC drop vs GT masks (paired)",
+                "pq": "mask PQ vs ground truth", "miou": "mIoU of matched agents"}
 
 
-def robustness_figure(table: pd.DataFrame, base: str = "gt", metrics=("rmse", "ccc", "pq"),
+def robustness_figure(table: pd.DataFrame, base: str = "gt", metrics=("rmse", "d_rmse", "d_ccc", "pq"),
                       path: str | Path | None = None, title: str | None = None):
     """Metric against severity: a colour per corruption, a line style per run; the base source's clean
-    value at severity 0; other sources (hog, mediapipe, no masks) as horizontal lines. Mask-quality
-    panels (pq, miou) draw each curve once (the masks do not depend on the run)."""
+    value at severity 0; other sources (hog, mediapipe, no masks) as horizontal lines. Model metrics
+    (rmse, pcc, ccc and the drops d_*) show ± SD over folds; mask-quality panels (pq, sq, rq, miou)
+    draw each curve once (the masks do not depend on the run)."""
+    from matplotlib.lines import Line2D
+
     from viz.plots import _plt, save_figure
 
     plt = _plt()
     runs = list(dict.fromkeys(table["run"]))
     kinds = [k for k in dict.fromkeys(table["corruption"]) if k != NONE]
     others = [s for s in dict.fromkeys(table["source"]) if s != base or not kinds]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(4.1 * len(metrics), 3.5), squeeze=False)
-    handles = {}
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.3), squeeze=False)
     for ax, m in zip(axes[0], metrics):
-        model_metric = m in MODEL_METRICS
+        model_metric = m.removeprefix("d_") in MODEL_METRICS
         for r, run in enumerate(runs if model_metric else runs[:1]):
             ls, marker = RUN_STYLES[r % len(RUN_STYLES)]
             part = table[table["run"] == run]
@@ -571,30 +575,32 @@ def robustness_figure(table: pd.DataFrame, base: str = "gt", metrics=("rmse", "c
             for c, kind in enumerate(kinds):
                 curve = pd.concat([clean, part[(part["source"] == base) & (part["corruption"] == kind)]])
                 curve = curve.sort_values("severity")
-                sd = curve[f"{m}_sd"] if model_metric and f"{m}_sd" in curve else None
-                label = f"{base}+{kind}" + (f" [{run}]" if len(runs) > 1 and model_metric else "")
-                h = ax.errorbar(curve["severity"], curve[m], yerr=sd, ls=ls, marker=marker, ms=3.5, lw=1.4,
-                                capsize=2, color=CORRUPTION_COLORS[c % len(CORRUPTION_COLORS)], label=label)
-                handles.setdefault(label, h)
+                sd = curve[f"{m}_sd"].fillna(0) if model_metric and f"{m}_sd" in curve else None
+                ax.errorbar(curve["severity"] + 0.06 * (r - (len(runs) - 1) / 2), curve[m], yerr=sd, ls=ls,
+                            marker=marker, ms=3.5, lw=1.4, capsize=2, elinewidth=0.8,
+                            color=CORRUPTION_COLORS[c % len(CORRUPTION_COLORS)])
             for src in others:
                 row = part[(part["source"] == src) & (part["corruption"] == NONE)]
-                if not len(row) or not np.isfinite(row[m].iloc[0]):
-                    continue
-                label = (f"{src}" if src != NONE else "no masks") + (f" [{run}]" if len(runs) > 1 and model_metric
-                                                                     else "")
-                h = ax.axhline(float(row[m].iloc[0]), color=SOURCE_GREYS.get(src, "#555555"), ls=ls, lw=1.0,
-                               alpha=0.8, label=label)
-                handles.setdefault(label, h)
+                if len(row) and np.isfinite(row[m].iloc[0]):
+                    ax.axhline(float(row[m].iloc[0]), color=SOURCE_GREYS.get(src, "#555555"), ls=ls, lw=1.1,
+                               alpha=0.85)
         ax.set_title(PANEL_TITLES.get(m, m), fontsize=9)
-        ax.set_xlabel("severity (0 = clean)")
+        ax.set_xlabel("severity (0 = clean)", fontsize=8)
+        ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
-        sev = sorted(set(table["severity"]) | {0})
-        ax.set_xticks(sev)
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(6, len(handles)), fontsize=7,
-               frameon=False, bbox_to_anchor=(0.5, -0.02))
-    n_rows = math.ceil(len(handles) / min(6, max(1, len(handles))))
+        ax.set_xticks(sorted(set(table["severity"]) | {0}))
+    handles = [Line2D([], [], color=CORRUPTION_COLORS[c % len(CORRUPTION_COLORS)], marker="o", ms=3.5, lw=1.4,
+                      label=f"{base}+{kind}") for c, kind in enumerate(kinds)]
+    handles += [Line2D([], [], color=SOURCE_GREYS.get(s, "#555555"), lw=1.1, label="no masks" if s == NONE else s)
+                for s in others]
+    if len(runs) > 1:
+        handles += [Line2D([], [], color="black", ls=RUN_STYLES[r % len(RUN_STYLES)][0],
+                           marker=RUN_STYLES[r % len(RUN_STYLES)][1], ms=3.5, lw=1.2, label=f"run: {run}")
+                    for r, run in enumerate(runs)]
+    ncol = min(len(handles), 12)
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=7.5, frameon=False)
     fig.suptitle(title or f"EDD under mask error: {' vs '.join(runs)} (mean ± SD over folds)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.05 + 0.045 * n_rows, 1, 1))
+    fig.tight_layout(rect=(0, 0.04 + 0.05 * math.ceil(len(handles) / ncol), 1, 1))
     if path is not None:
         save_figure(fig, path, dpi=100)
     return fig
