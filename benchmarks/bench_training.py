@@ -129,15 +129,18 @@ def main() -> None:
     model, _ = build_model(args.arch, "none")
     model.to(device)
     settings = TrainSettings(batch_size=args.batch, epochs=args.epochs, patience=10 ** 6)
+    precise = TrainSettings(batch_size=args.batch, epochs=args.epochs, patience=10 ** 6, precise_bn=True)
     # warm-up (first-call kernel selection) outside the timings
     bare_loop(model, views[: args.batch], targets[: args.batch], args.batch, args.batch, device)
     bare_views, bare_targets = views[: 2 * len(train_idx)].contiguous(), targets[: 2 * len(train_idx)]
-    rounds = []  # (samples, train_s, epoch_s, bare_s): pipeline and bare loop alternate, so a busy
-    for _ in range(args.rounds):  # machine slows both alike; the best round of each is reported
+    rounds = []  # (samples, train_s, epoch_s, bare_s, precise_s): pipeline and bare loop alternate, so a
+    for _ in range(args.rounds):  # busy machine slows both alike; the best round of each is reported
         hist = train_step(model, views, targets, train_idx, val_idx, settings, seed=0, device=device, replay=buffer)
         samples = sum(h["samples"] for h in hist)
         bare_s = bare_loop(model, bare_views, bare_targets, args.batch, samples, device)
-        rounds.append((samples, sum(h["train_s"] for h in hist), sum(h["epoch_s"] for h in hist), bare_s))
+        hist_p = train_step(model, views, targets, train_idx, val_idx, precise, seed=0, device=device, replay=buffer)
+        rounds.append((samples, sum(h["train_s"] for h in hist), sum(h["epoch_s"] for h in hist), bare_s,
+                       sum(h["train_s"] for h in hist_p)))
     samples = rounds[0][0]
     pipe = samples / min(r[1] for r in rounds)
     with_val = samples / min(r[2] for r in rounds)
@@ -149,6 +152,9 @@ def main() -> None:
           f"per-round ratios {', '.join(f'{x:.0%}' for x in paired)})")
     print(f"   bare forward+backward loop  {bare:8.2f} img/s")
     print(f"   pipeline incl. validation   {with_val:8.2f} img/s   ({len(val_idx)} val images per epoch)")
+    with_bn = samples / min(r[4] for r in rounds)
+    print(f"   pipeline with PreciseBN     {with_bn:8.2f} img/s   ({with_bn / bare:.1%} of the bare loop; the "
+          "default for random encoders: one more forward pass per epoch)")
 
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\n3. peak memory: process max RSS {rss:.0f} MiB", end="")

@@ -72,13 +72,6 @@ def render(
     typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")
 
 
-from learners import cli as _learn_cli  # noqa: E402  (torch is imported inside the commands)
-
-app.command("train")(_learn_cli.train)
-app.command("evaluate")(_learn_cli.evaluate)
-app.command("table")(_learn_cli.table)
-
-
 @app.command()
 def generate(
     out: Path = typer.Option(..., help="Dataset root; written as OUT/Rendered/<Robot>/..."),
@@ -117,44 +110,45 @@ def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered).
     typer.echo(render_text(summarise(table)))
 
 
-from viz.cli import view as _view  # noqa: E402  (rerun is imported inside the command)
+from .demo import DemoConfig as _DemoConfig  # noqa: E402  (plain dataclass; no heavy imports)
 
-app.command("view")(_view)
+_DEMO = _DemoConfig()
 
 
 @app.command()
 def demo(
-    out: Path = typer.Option(Path("out/demo"), help="Where everything goes."),
-    per_domain: int = typer.Option(24, min=6, help="Rendered images per domain."),
-    seed: int = typer.Option(0, help="Seed of the rendered sequence."),
-    workers: int = typer.Option(2, min=1, help="Render workers."),
+    out: Path = typer.Option(_DEMO.out, help="Where everything goes."),
+    per_domain: int = typer.Option(_DEMO.per_domain, min=6, help="Rendered images per domain."),
+    seed: int = typer.Option(_DEMO.seed, help="Seed of the rendered sequence."),
+    workers: int = typer.Option(_DEMO.workers, min=1, help="Render workers."),
     data: Path = typer.Option(None, help="Real MannersDB+/OfficeDB root: train on it instead of rendered data."),
-    folds: int = typer.Option(2, min=2, help="Cross-validation folds."),
-    epochs: int = typer.Option(6, min=1, help="Maximum epochs per domain."),
+    folds: int = typer.Option(_DEMO.folds, min=2, help="Cross-validation folds."),
+    epochs: int = typer.Option(_DEMO.epochs, min=1, help="Maximum epochs per domain."),
 ) -> None:
     """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
-    from .demo import DemoConfig, run_demo
+    from .demo import run_demo
 
-    written = run_demo(DemoConfig(out, per_domain, seed, workers, data, folds, epochs), log=typer.echo)
+    written = run_demo(_DemoConfig(out, per_domain, seed, workers, data, folds, epochs), log=typer.echo)
     typer.echo("\nwritten:")
     for name, path in written.items():
         typer.echo(f"  {name:14} {path}")
 
 
+# Commands that live beside the code they drive; each imports torch, sapien or rerun inside itself.
+from learners import cli as _learners_cli  # noqa: E402
+from viz.cli import view as _view  # noqa: E402
+
+from .probe import probe_command as _probe  # noqa: E402
+from .segmentation import cli as _segmentation_cli  # noqa: E402
 from .sequence import sequence_command as _sequence  # noqa: E402
 from .shifts import shifts_command as _shifts  # noqa: E402
 
-app.command("sequence")(_sequence)
-app.command("shifts")(_shifts)
-
-from .segmentation import cli as _seg_cli  # noqa: E402  (segmenters and torch are imported inside)
-
-app.command("segment")(_seg_cli.segment)
-app.command("stress")(_seg_cli.stress)
-
-from .probe import probe_command as _probe  # noqa: E402  (torch and the renderer are imported inside)
-
-app.command("probe")(_probe)
+for _name, _command in {
+    "train": _learners_cli.train, "evaluate": _learners_cli.evaluate, "table": _learners_cli.table,
+    "segment": _segmentation_cli.segment, "stress": _segmentation_cli.stress,
+    "sequence": _sequence, "shifts": _shifts, "probe": _probe, "view": _view,
+}.items():
+    app.command(_name)(_command)
 
 
 def main() -> None:

@@ -5,9 +5,10 @@ With no data supplied, on 2 CPU cores in about a quarter of an hour:
 1. generate a six-domain rendered sequence (the paper's domains) in the real datasets'
    layout, with its summary and a contact sheet;
 2. train EDD (dual-branch, bbox decomposition) with replay in the Default order, beside
-   a single-branch baseline (full image) with replay and EDD without replay (FT);
+   EDD with the silhouette decomposition, a single-branch baseline (full image) with
+   replay and EDD without replay (FT);
 3. evaluate them and write the paper-style results table;
-4. stress-test EDD with two mask-corruption kinds at three severities;
+4. stress-test bbox and silhouette EDD with two mask-corruption kinds at three severities;
 5. probe EDD on two rendered shifts and on counterfactual pairs;
 6. write the report (``report.md``) and Rerun recordings.
 
@@ -15,7 +16,7 @@ With ``data`` (the real MannersDB+ / OfficeDB root) it trains on the real images
 instead — decomposed from a cached Detections file of the best segmentation source
 available here — and probes on rendered shifts.
 
-The default is deliberately small (few images, 2 folds, few epochs, 128x72 training
+The default is deliberately small (60 images per domain, 2 folds, 10 epochs, 128x72 training
 resolution, encoders from random weights unless ImageNet weights are present): it
 shows every stage working, not the paper's numbers.
 """
@@ -31,6 +32,7 @@ from .constants import PAPER_DOMAINS
 
 RUNS = {  # name: (arch, regime, strategy)
     "edd-cl": ("dual", "cl", "bbox"),
+    "edd-sil-cl": ("dual", "cl", "silhouette"),
     "single-cl": ("single", "cl", "nodec"),
     "edd-ft": ("dual", "ft", "bbox"),
 }
@@ -39,12 +41,12 @@ RUNS = {  # name: (arch, regime, strategy)
 @dataclass(frozen=True)
 class DemoConfig:
     out: Path = Path("out/demo")
-    per_domain: int = 24
+    per_domain: int = 60
     seed: int = 0
     workers: int = 2
     data: Path | None = None  # real datasets: train on them instead of the rendered sequence
     folds: int = 2
-    epochs: int = 6
+    epochs: int = 10
     train_size: tuple[int, int] = (72, 128)  # H, W
     threads: int = 0  # torch threads; 0 = torch's default
     corruptions: tuple[str, ...] = ("missed", "dilate")
@@ -73,8 +75,8 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
     written.update({f"run {name}": path for name, path in runs.items()})
     log("[3/6] results table")
     written["results"] = step("results", lambda: _results(runs, out))
-    log(f"[4/6] stress test of edd-cl: {', '.join(cfg.corruptions)} at severities {cfg.severities}")
-    written["stress"] = step("stress", lambda: _stress(cfg, runs["edd-cl"], data, out))
+    log(f"[4/6] stress test of edd-cl vs edd-sil-cl: {', '.join(cfg.corruptions)} at severities {cfg.severities}")
+    written["stress"] = step("stress", lambda: _stress(cfg, [runs["edd-cl"], runs["edd-sil-cl"]], data, out))
     log(f"[5/6] probe of edd-cl: {', '.join(cfg.shifts)} and counterfactual pairs")
     written["probe"] = step("probe", lambda: _probe(cfg, runs["edd-cl"], out))
     log("[6/6] report and Rerun recording")
@@ -124,25 +126,37 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
     return runs
 
 
-def _real_detections(data: Path, out: Path, log) -> Path:
-    """Detections for the real images from the best source that runs here."""
+def _segmenter() -> str:
+    """The best segmentation source that runs here, for real images (they have no ground-truth masks)."""
     from .segmentation.grounded_sam import missing_packages, missing_weights
+
+    return "grounded-sam" if not missing_packages() and not missing_weights() else "mediapipe"
+
+
+def _real_detections(data: Path, out: Path, log) -> Path:
     from .segmentation.segment import segment_dataset
 
-    source = "grounded-sam" if not missing_packages() and not missing_weights() else "mediapipe"
+    source = _segmenter()
     log(f"    segmenting the real images with {source}")
     return segment_dataset(data, source, out=out / f"detections-{source}.npz", robot="Pepper")
 
 
 def _results(runs: dict[str, Path], out: Path) -> Path:
-    """The paper-style table (one row per run) as markdown and CSV."""
+    """The paper-style table (one row per run, the no-image floor and the rendered ceiling) as markdown and CSV."""
     import pandas as pd
+    from learners import metrics as M
+    from learners.protocol import load_config, mean_baseline, run_order
 
     from .io import atomic_write
 
+    summaries = {name: json.loads((run / "metrics.json").read_text())["summary"] for name, run in runs.items()}
+    first = next(iter(runs.values()))
+    order, mode = run_order(first), load_config(first).mode
+    summaries["train mean (no image)"] = M.summarise(mean_baseline(first), order, mode)["summary"]
+    if (truth := _norm_model_predictions(first)) is not None:
+        summaries["norm model (noise-free truth)"] = M.summarise(truth, order, mode)["summary"]
     rows = []
-    for name, run in runs.items():
-        summary = json.loads((run / "metrics.json").read_text())["summary"]
+    for name, summary in summaries.items():
         row = {"run": name}
         for group in ("overall", "home", "office"):
             for metric in ("rmse", "pcc", "ccc", "bwt"):
@@ -155,12 +169,34 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
     return atomic_write(out / "results.md", (frame.to_markdown(index=False) + "\n").encode())
 
 
-def _stress(cfg: DemoConfig, run: Path, data: Path, out: Path) -> Path:
+def _norm_model_predictions(run: Path):
+    """The ceiling on rendered data: the norm model's expected scores (before rater noise) as predictions."""
+    import pandas as pd
+    from learners import metrics as M
+    from learners.protocol import load_config, read_predictions
+
+    from .constants import ACTIONS
+    from .dataset import load_dataset
+
+    cfg = load_config(run)
+    table = load_dataset(cfg.data, robot=cfg.robot)
+    if "scene_path" not in table or table["scene_path"].isna().any():
+        return None  # real data: no noise-free truth
+    expected = {str(r.image_id): json.loads(Path(r.scene_path).read_text())["expected"] for r in table.itertuples()}
+    pred = read_predictions(run)
+    values = [[expected[str(i)][a] for a in ACTIONS] for i in pred["image_id"]]
+    pred[M.PRED] = pd.DataFrame(values, index=pred.index)
+    return pred
+
+
+def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
+    """Both runs side by side under the same corruptions; each run also gets its own RUN/stress."""
     from .segmentation.stress import stress
 
-    written = stress([run], data, sources=["gt"], corruptions=list(cfg.corruptions),
-                     severities=list(cfg.severities), seed=cfg.seed, out=out / "stress", threads=cfg.threads or None)
-    return next(iter(written.values())) / "summary.md"
+    base = "gt" if cfg.data is None else _segmenter()  # real images: corrupt the segmenter's masks
+    written = stress(runs, data, sources=[base], corruptions=list(cfg.corruptions), severities=list(cfg.severities),
+                     base=base, seed=cfg.seed, out=out / "stress", threads=cfg.threads or None)
+    return written["compare"] / "summary.md"
 
 
 def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:

@@ -13,6 +13,15 @@ import cv2
 import numpy as np
 
 
+def _file_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+FILE_MODE = _file_mode()  # what open() would give a new file (mkstemp's own files are 0600)
+
+
 @contextmanager
 def atomic_path(path: Path | str, suffix: str = ""):
     """Yield a temporary path beside ``path``; on success it is renamed onto ``path``,
@@ -23,6 +32,7 @@ def atomic_path(path: Path | str, suffix: str = ""):
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

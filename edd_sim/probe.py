@@ -859,8 +859,9 @@ def probe_command(
     rrd_images: int = typer.Option(2, min=0, help="Images per domain of each set in probe.rrd (0: no recording)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
-    """Probe a trained run on rendered shifts: metrics per shift and severity beside the unshifted
-    baseline, counterfactual consistency, branch attribution, sim-to-real gap; a report folder."""
+    """Probe a trained run on rendered shifts: metrics per shift beside the unshifted baseline.
+
+    Also counterfactual consistency, branch attribution and the sim-to-real gap; writes a report folder."""
     from .counterfactual import CounterfactualError
     from .dataset import DatasetError
     from .decomposition import DecompositionError

@@ -51,6 +51,8 @@ def train(
     threads: int = typer.Option(0, help="torch CPU threads (0: torch's default; 1 is fastest on a busy machine)."),
     cache: Optional[Path] = typer.Option(None, help="Cache folder for prepared images and views (default RUN/cache)."),
     mode: str = typer.Option("image", help="PCC/CCC: image (per image across actions) | action."),
+    precise_bn: str = typer.Option("auto", help="Recompute BatchNorm statistics before each validation: auto "
+                                   "(when encoders start from random weights; not in the paper) | on | off."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N trained steps (tests)."),
 ) -> None:
@@ -67,6 +69,7 @@ def train(
         detections=str(detections) if detections else None, robot=robot, batch_size=batch_size, lr=lr,
         patience=patience, buffer=buffer, decoys=decoys, size=_size(size), seed=seed, device=device,
         workers=workers, threads=threads, cache=str(cache) if cache else None, mode=mode,
+        precise_bn=precise_bn,
     )
     try:
         if run_experiment(cfg, out, progress=not quiet, stop_after=stop_after) is None:

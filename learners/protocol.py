@@ -86,10 +86,12 @@ class RunConfig:
     threads: int = 0  # torch CPU threads; 0 = torch's default
     cache: str | None = None  # default: RUN/cache
     mode: str = "image"  # PCC/CCC mode: image | action
+    precise_bn: str = "auto"  # auto (on when the encoders start from random weights) | on | off
 
-    def settings(self) -> TrainSettings:
+    def settings(self, random_encoders: bool = False) -> TrainSettings:
+        precise = self.precise_bn == "on" or (self.precise_bn == "auto" and random_encoders)
         return TrainSettings(self.lr, self.batch_size, self.epochs, self.warmup, self.clip, self.patience,
-                             self.min_delta, self.amp)
+                             self.min_delta, self.amp, precise)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -106,6 +108,9 @@ class RunConfig:
 # Fields that do not change results (bit-identical resuming also wants the same threads): a resumed
 # run may differ in these.
 VOLATILE = ("workers", "threads", "cache")
+
+
+CONSTANT_PREDICTION = 1e-4  # SD over test images (0-1 scale) below which a model is said to ignore its input
 
 
 def seed_of(*parts) -> int:
@@ -186,6 +191,8 @@ def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
         raise ProtocolError(f"--weights {cfg.weights}: no such file (use imagenet, none or a weights file)")
     if cfg.folds < 2:
         raise ProtocolError(f"--folds must be at least 2, got {cfg.folds}")
+    if cfg.precise_bn not in ("auto", "on", "off"):
+        raise ProtocolError(f"--precise-bn {cfg.precise_bn!r}: expected auto, on or off")
     if not 0 < cfg.val_fraction < 1:
         raise ProtocolError(f"val_fraction must be in (0, 1), got {cfg.val_fraction}")
     counts = df["domain"].value_counts()
@@ -395,7 +402,8 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
                 ebar.update(1)
                 ebar.set_postfix(epoch=row["epoch"], val=f"{row['val_loss']:.4f}", best=f"{row['best_val']:.4f}")
 
-            hist = train_step(model, views, targets_d, train_idx, val_idx, cfg.settings(),
+            settings = cfg.settings(random_encoders=not weights_info["loaded"])
+            hist = train_step(model, views, targets_d, train_idx, val_idx, settings,
                               seed_of(cfg.seed, "train", k, s), device, buffer, on_epoch)
             ebar.close()
             best = min(h["val_loss"] for h in hist)
@@ -405,6 +413,11 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
                 buffer.add_domain(name, parts["train"][domain_of[parts["train"]] == name],
                                   np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
             pred = predict(model, views, test, device, amp=cfg.amp)
+            if len(test) > 1 and float(pred.std(0).max()) < CONSTANT_PREDICTION:
+                log(f"WARNING: fold {k + 1} after {name}: the model predicts the same scores for every test "
+                    "image (its output does not depend on the input). With encoders from random weights and "
+                    "few training steps, BatchNorm's running statistics have not settled; train on more "
+                    "images or epochs, or use --weights imagenet.")
             write_csv(fdir / f"predictions-step{s}.csv", prediction_frame(k, s, name, df.iloc[test], pred))
             state = {"step": s, "model": {n: t.cpu() for n, t in model.state_dict().items()},
                      "buffer": buffer.state_dict() if buffer is not None else None, "history": history,
@@ -427,6 +440,7 @@ def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device) ->
 
     resolved = {
         "order": list(order), "weights": weights_info, "device": str(device),
+        "precise_bn": cfg.settings(random_encoders=not weights_info["loaded"]).precise_bn,
         "images_per_domain": {d: int(n) for d, n in df["domain"].value_counts().reindex(order).items()},
         "versions": {"python": platform.python_version(), "torch": str(torch.__version__),
                      "torchvision": str(torchvision.__version__)},
@@ -471,6 +485,26 @@ def run_order(run: str | Path) -> list[str]:
 
 
 # ---------------------------------------------------------------- evaluation of a finished run
+def mean_baseline(run: str | Path) -> pd.DataFrame:
+    """predictions.csv of a predictor that ignores the image, on the run's own splits and test images.
+
+    At each step of each fold it predicts the mean training scores of the domains trained
+    through so far. The floor a model must beat: per-image PCC/CCC across the nine actions
+    already rewards knowing which actions are usually appropriate.
+    """
+    run = Path(run)
+    cfg, order = load_config(run), run_order(run)
+    predictions = read_predictions(run)
+    splits = pd.read_csv(run / "splits.csv", dtype={"image_id": str})
+    scores = load_dataset(cfg.data, robot=cfg.robot).astype({"image_id": str}).set_index("image_id")[list(ACTIONS)]
+    parts = []
+    for (k, s), part in predictions.groupby(["fold", "step"], sort=True):
+        through = order if cfg.regime == "joint" else order[: s + 1]
+        train = splits[(splits["fold"] == k) & (splits["part"] == "train") & splits["domain"].isin(through)]
+        parts.append(part.assign(**dict(zip(M.PRED, scores.loc[train["image_id"]].to_numpy(float).mean(0)))))
+    return pd.concat(parts, ignore_index=True)
+
+
 def load_fold_model(run: str | Path, k: int, cfg: RunConfig | None = None, device="cpu"):
     """Fold k's model after its last completed step."""
     import torch

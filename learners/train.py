@@ -6,6 +6,14 @@ fp16 autocast + GradScaler on CUDA only, batch 32, up to 60 epochs with early
 stopping on the validation loss (patience 15, min delta 0.003) restoring the best
 weights. MSE on targets scaled to [0, 1].
 
+``precise_bn`` (not in the paper; the run turns it on when the encoders start
+from random weights): before each validation the BatchNorm running statistics are
+recomputed on the epoch's training samples (torch's ``swa_utils.update_bn``, the
+"PreciseBN" of Wu & Johnson 2021). Randomly initialised MobileNetV2 trained for a
+few dozen steps at lr 0.003 otherwise keeps running statistics of much older
+weights, and in eval mode its features stop depending on the image: the model
+predicts one constant score vector.
+
 With a replay buffer (CL) every epoch mixes the n current samples with n replay
 samples split evenly over the past domains (the paper's 1:1 mixing), shuffled
 together. All randomness (shuffling, replay draws, dropout) comes from ``seed``,
@@ -39,6 +47,7 @@ class TrainSettings:
     patience: int = 15
     min_delta: float = 0.003
     amp: bool = True  # fp16 autocast + GradScaler, used on CUDA only
+    precise_bn: bool = False  # recompute BatchNorm statistics on the epoch's samples before validating
 
 
 def linear_schedule(optimizer, total_steps: int, warmup: float = 0.05):
@@ -86,6 +95,16 @@ def val_loss(model, views, targets, idx, device, batch: int = 128, amp: bool = T
     return float(np.mean((pred - true) ** 2))
 
 
+def update_bn(model: nn.Module, views: torch.Tensor, idx, device, batch: int) -> None:
+    """Recompute every BatchNorm's running mean and variance on ``views[idx]`` (train-mode forward, no grad)."""
+    from torch.optim.swa_utils import update_bn as _update_bn
+
+    idx = torch.as_tensor(idx)
+    batches = (views[idx[lo : lo + batch].to(views.device)].to(device) for lo in range(0, len(idx), batch))
+    with torch.no_grad():
+        _update_bn(batches, model)
+
+
 def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, train_idx, val_idx,
                settings: TrainSettings, seed: int, device, replay: ReplayBuffer | None = None,
                on_epoch: Callable[[dict], None] | None = None) -> list[dict]:
@@ -127,6 +146,8 @@ def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, tra
                 schedule.step()
                 total += float(loss.detach()) * len(sel)
                 seen += len(sel)
+            if settings.precise_bn:
+                update_bn(model, views, order, device, settings.batch_size)
             train_time = time.perf_counter() - start
             val = val_loss(model, views, targets, val_idx, device, amp=settings.amp)
             improved = val < best - settings.min_delta

@@ -51,6 +51,14 @@ def test_writer_loader_round_trip(dataset: Path):
     assert manifest["domains"] == {d: 3 for d in DOMAINS} and manifest["seed"] == 5
 
 
+def test_written_files_are_readable_like_any_new_file(dataset: Path):
+    """Atomic writes go through mkstemp (mode 0600); the renamed file gets open()'s usual mode."""
+    from edd_sim.io import FILE_MODE
+
+    modes = {p.stat().st_mode & 0o777 for p in dataset.rglob("*") if p.is_file()}
+    assert modes == {FILE_MODE} and FILE_MODE & 0o044  # readable by group and others under the usual umask
+
+
 def test_same_seed_same_dataset_byte_for_byte(dataset: Path, tmp_path: Path):
     generate(DOMAINS, 3, seed=5, out=tmp_path, progress=False)
     assert _files(tmp_path) == _files(dataset)

@@ -385,6 +385,58 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
     assert res.exit_code == 0, res.output
     assert len(pd.read_csv(tmp_path / "t.csv")) == 2
 
+    # random encoders: PreciseBN is on by default and recorded
+    import yaml
+
+    assert yaml.safe_load((full / "config.yaml").read_text())["resolved"]["precise_bn"] is True
+
+    # the no-image floor: each fold and step predicts the mean training scores of the domains seen so far
+    from edd_sim.constants import ACTIONS
+    from edd_sim.dataset import load_dataset
+    from learners.protocol import mean_baseline
+
+    floor = mean_baseline(full)
+    assert len(floor) == len(preds) and (floor[M.TRUE].to_numpy() == preds[M.TRUE].to_numpy()).all()
+    splits = pd.read_csv(full / "splits.csv")
+    scores = load_dataset(tiny_data).set_index("image_id")[list(ACTIONS)]
+    train = splits[(splits["fold"] == 1) & (splits["part"] == "train") & (splits["domain"] == "Home")]
+    step0 = floor[(floor["fold"] == 1) & (floor["step"] == 0)]
+    np.testing.assert_allclose(step0[M.PRED].to_numpy(), np.tile(scores.loc[train["image_id"]].mean(), (6, 1)))
+
+
+def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
+    """Stale running statistics make a random MobileNetV2's eval-mode features ignore the image; update_bn
+    recomputes them on the given samples, so eval mode then normalises like train mode on that batch."""
+    import torch
+
+    from learners.networks import build_model
+    from learners.train import update_bn
+
+    torch.manual_seed(0)
+    model, _ = build_model("single", "none")
+    views = torch.randint(0, 256, (64, 1, 3, 36, 64), dtype=torch.uint8)
+    x = model.normalise(views[:, 0])
+    model.eval()
+    with torch.no_grad():
+        stale = model.encoder(x)
+    assert float(stale.std(0).max()) < 1e-3  # untouched statistics (mean 0, var 1): features collapse
+    update_bn(model, views, np.arange(64), "cpu", batch=64)
+    with torch.no_grad():
+        fresh = model.encoder(x)
+        model.train()
+        batch = model.encoder(x)
+    assert float(fresh.std(0).mean()) > 0.1
+    # equal up to the unbiased (running) vs biased (batch) variance, compounded over the layers
+    assert np.corrcoef(fresh.numpy().ravel(), batch.numpy().ravel())[0, 1] > 0.99
+    assert float((fresh - batch).abs().mean()) < 0.1
+
+
+def test_precise_bn_setting():
+    cfg = RunConfig(data="x")
+    assert cfg.settings(random_encoders=True).precise_bn and not cfg.settings(random_encoders=False).precise_bn
+    assert RunConfig(data="x", precise_bn="on").settings().precise_bn
+    assert not RunConfig(data="x", precise_bn="off").settings(random_encoders=True).precise_bn
+
 
 def test_named_orders_resolve():
     from edd_sim.constants import PAPER_DOMAINS

@@ -1,0 +1,59 @@
+"""`make demo`'s orchestrator end to end, at a tiny size: rendered default and the real-data path."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fixtures import write_fixture_dataset  # noqa: E402
+
+from edd_sim.constants import PAPER_DOMAINS  # noqa: E402
+from edd_sim.dataset import load_dataset  # noqa: E402
+from edd_sim.demo import RUNS, DemoConfig, run_demo  # noqa: E402
+
+TINY = dict(per_domain=6, folds=2, epochs=1, train_size=(36, 64), workers=1, threads=1, severities=(2,),
+            shifts=("dim:3",), per_shift=1, pairs=1)
+
+
+def _check_report(written: dict, out) -> str:
+    for name in ("results", "stress", "probe", "recording", "report", *[f"run {r}" for r in RUNS]):
+        assert written[name].exists(), name
+    results = pd.read_csv(out / "results.csv")
+    assert list(results["run"]) == list(RUNS)
+    report = (out / "report.md").read_text()
+    assert "| edd-cl" in report and "stress/summary.md" in report and "probe/summary.md" in report
+    assert written["recording"].stat().st_size > 10_000
+    # the stress test compares the bbox and silhouette runs on the same corruptions
+    full = pd.read_csv(out / "stress" / "details" / "robustness-full.csv")
+    assert set(full["strategy"]) == {"bbox", "silhouette"}
+    assert set(full["corruption"]) == {"none", "missed", "dilate"}
+    return report
+
+
+@pytest.mark.slow
+def test_demo_on_rendered_default(tmp_path):
+    out = tmp_path / "demo"
+    written = run_demo(DemoConfig(out=out, **TINY), log=lambda *a: None)
+    report = _check_report(written, out)
+    assert "rendered images per paper domain" in report
+    assert written["contact sheet"].exists()
+    assert len(load_dataset(out / "data")) == 6 * len(PAPER_DOMAINS)
+
+
+@pytest.mark.slow
+def test_demo_on_real_data_layout(tmp_path):
+    """DATA=...: trains on the (here: fixture) real layout, which has no masks, from a segmenter's Detections."""
+    pytest.importorskip("mediapipe")
+    real = write_fixture_dataset(tmp_path / "real", domains=PAPER_DOMAINS, per_domain=6, sidecars=False,
+                                 collection="OfficeDB")
+    out = tmp_path / "demo"
+    written = run_demo(DemoConfig(out=out, data=real, **TINY), log=lambda *a: None)
+    report = _check_report(written, out)
+    assert "real datasets at" in report
+    assert (out / "detections-mediapipe.npz").exists()
+    gap = pd.read_csv(out / "probe" / "sim_to_real.csv")
+    assert set(gap["comparison"]) == {"sim-to-real"}, "a run trained on real data reports the sim-to-real gap"
