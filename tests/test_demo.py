@@ -19,11 +19,11 @@ TINY = dict(per_domain=6, folds=2, epochs=1, train_size=(36, 64), workers=1, thr
             shifts=("dim:3",), per_shift=1, pairs=1)
 
 
-def _check_report(written: dict, out) -> str:
+def _check_report(written: dict, out, references: list[str]) -> str:
     for name in ("results", "stress", "probe", "recording", "report", *[f"run {r}" for r in RUNS]):
         assert written[name].exists(), name
     results = pd.read_csv(out / "results.csv")
-    assert list(results["run"]) == list(RUNS)
+    assert list(results["run"]) == [*RUNS, *references]
     report = (out / "report.md").read_text()
     assert "| edd-cl" in report and "stress/summary.md" in report and "probe/summary.md" in report
     assert written["recording"].stat().st_size > 10_000
@@ -38,7 +38,7 @@ def _check_report(written: dict, out) -> str:
 def test_demo_on_rendered_default(tmp_path):
     out = tmp_path / "demo"
     written = run_demo(DemoConfig(out=out, **TINY), log=lambda *a: None)
-    report = _check_report(written, out)
+    report = _check_report(written, out, ["train mean (no image)", "norm model (noise-free truth)"])
     assert "rendered images per paper domain" in report
     assert written["contact sheet"].exists()
     assert len(load_dataset(out / "data")) == 6 * len(PAPER_DOMAINS)
@@ -52,7 +52,7 @@ def test_demo_on_real_data_layout(tmp_path):
                                  collection="OfficeDB")
     out = tmp_path / "demo"
     written = run_demo(DemoConfig(out=out, data=real, **TINY), log=lambda *a: None)
-    report = _check_report(written, out)
+    report = _check_report(written, out, ["train mean (no image)"])  # real data: no noise-free truth
     assert "real datasets at" in report
     assert (out / "detections-mediapipe.npz").exists()
     gap = pd.read_csv(out / "probe" / "sim_to_real.csv")
