@@ -6,6 +6,7 @@ Heavy imports (torch, sapien, rerun) happen inside the commands so that
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -132,6 +133,9 @@ def demo(
     typer.echo("\nwritten:")
     for name, path in written.items():
         typer.echo(f"  {name:14} {path}")
+    bin_dir = Path(sys.executable).parent  # the venv's scripts, also when it is not activated
+    typer.echo(f"\nread {written['report']}; browse the run in Rerun: {bin_dir / 'rerun'} {written['recording']}  "
+               f"(or: {bin_dir / 'edd-sim'} view {written['run edd-cl']} --web)")
 
 
 # Commands that live beside the code they drive; each imports torch, sapien or rerun inside itself.
