@@ -1,6 +1,6 @@
 """``make demo`` / ``edd-sim demo``: the whole loop on a built-in default.
 
-With no data supplied, on 2 CPU cores in about a quarter of an hour:
+With no data supplied, on 2 CPU cores in about 12 minutes:
 
 1. generate a six-domain rendered sequence (the paper's domains) in the real datasets'
    layout, with its summary and a contact sheet;
