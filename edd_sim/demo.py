@@ -105,6 +105,14 @@ def _data(cfg: DemoConfig, out: Path, written: dict, log) -> Path:
     return out / "data"
 
 
+def _contact_sheet(table, path: Path) -> Path:
+    """Two scenes per domain with their mask overlays."""
+    from viz.plots import scene_sheet
+
+    scene_sheet(table, path, n=2 * table["domain"].nunique(), columns=4, tile_width=256)
+    return path
+
+
 def _weights() -> str:
     from learners.networks import find_imagenet_weights
 
@@ -240,21 +248,3 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
         *[f"- {name}: {seconds:.0f} s" for name, seconds in timings.items()],
     ]
     return atomic_write(out / "report.md", "\n".join(lines).encode())
-
-
-def _contact_sheet(table, path: Path, per_domain: int = 2) -> Path:
-    from viz.contact_sheet import contact_sheet
-
-    from .dataset import instance_kinds, read_instance_map
-    from .frame import Frame, InstanceInfo
-    from .io import read_rgb, write_png
-
-    frames, labels = [], []
-    for _, rows in table.groupby("domain", sort=False):
-        for _, row in rows.head(per_domain).iterrows():
-            instances = read_instance_map(row["mask_path"])
-            kinds = instance_kinds(row["scene_path"])
-            info = {k: InstanceInfo(kind, k - 1, int((instances == k).sum())) for k, kind in kinds.items()}
-            frames.append(Frame(read_rgb(row["image_path"]), instances, info))
-            labels.append(row["image_id"])
-    return write_png(path, contact_sheet(frames, labels, columns=4, tile_width=256))
