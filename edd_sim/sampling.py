@@ -360,6 +360,14 @@ def sample_people(spec: DomainSpec, room: Room, furniture: list[Furniture], layo
     seats = seats_of(furniture)
     rng.shuffle(seats)
     seat_kinds = {i: furniture[i].kind for i, *_ in seats}
+    def place_free(kind: str) -> None:  # standing humans and animals: anywhere free, facing anywhere
+        spot = _free_point(layout, AGENT_RADIUS[kind], rng, room)
+        if spot is not None:
+            x, y, shape = spot
+            layout.add(shape)
+            agents.append(Agent(kind, round(x, 3), round(y, 3), round(rng.uniform(0, 360), 2),
+                                **_appearance(spec, kind, rng)))
+
     for kind in humans:
         sits = seats and rng.random() < (p.seated if kind == "adult" else p.seated / 2)
         if sits:
@@ -367,20 +375,10 @@ def sample_people(spec: DomainSpec, room: Room, furniture: list[Furniture], layo
             lying = seat_kinds[index] == "sofa" and rng.random() < 0.15
             agents.append(Agent(kind, round(x, 3), round(y, 3), round(yaw % 360, 2), posture="lying" if lying else "sitting",
                                 seat=index, seat_height=seat_h, **_appearance(spec, kind, rng)))
-            continue
-        spot = _free_point(layout, AGENT_RADIUS[kind], rng, room)
-        if spot is None:
-            continue
-        x, y, shape = spot
-        layout.add(shape)
-        agents.append(Agent(kind, round(x, 3), round(y, 3), round(rng.uniform(0, 360), 2), **_appearance(spec, kind, rng)))
+        else:
+            place_free(kind)
     for kind in ["dog"] * n_dogs + ["cat"] * n_cats:
-        spot = _free_point(layout, AGENT_RADIUS[kind], rng, room)
-        if spot is None:
-            continue
-        x, y, shape = spot
-        layout.add(shape)
-        agents.append(Agent(kind, round(x, 3), round(y, 3), round(rng.uniform(0, 360), 2), **_appearance(spec, kind, rng)))
+        place_free(kind)
     return agents, groups
 
 

@@ -41,10 +41,10 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import yaml
 
 from .scene_config import Camera, Furniture, Lighting, SceneConfig
-from .spec import FLOOR_MATERIALS, ROBOT_PLACEMENTS, DomainSpec, SpecError, _Reader, get_spec, load_palettes, spec_files
+from .spec import (FLOOR_MATERIALS, ROBOT_PLACEMENTS, DomainSpec, SpecError, _Reader, get_spec, load_palettes,
+                   read_yaml, spec_files)
 
 MAX_SEVERITY = 5
 SHIFT_NAME = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")
@@ -196,12 +196,7 @@ def _default_shifts() -> dict[str, Shift]:
 
 
 def _load(path: Path) -> dict[str, Shift]:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ShiftError(f"{path}: not valid YAML: {exc}") from None
-    except OSError as exc:
-        raise ShiftError(f"{path}: cannot read: {exc.strerror}") from None
+    data = read_yaml(path, ShiftError)
     try:
         return parse_shifts(data, str(path))
     except ShiftError:

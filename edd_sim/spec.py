@@ -320,15 +320,19 @@ def parse_spec(data: Any, path: str) -> DomainSpec:
     )
 
 
-def load_spec(path: str | Path) -> DomainSpec:
-    path = Path(path)
+def read_yaml(path: Path, error: type[Exception] | None = None):
+    """The parsed YAML file, or ``error`` (SpecError by default) naming the file."""
+    error = error or SpecError
     try:
-        data = yaml.safe_load(path.read_text())
+        return yaml.safe_load(Path(path).read_text())
     except yaml.YAMLError as exc:
-        raise SpecError(f"{path}: not valid YAML: {exc}") from None
+        raise error(f"{path}: not valid YAML: {exc}") from None
     except OSError as exc:
-        raise SpecError(f"{path}: cannot read: {exc.strerror}") from None
-    return parse_spec(data, str(path))
+        raise error(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def load_spec(path: str | Path) -> DomainSpec:
+    return parse_spec(read_yaml(Path(path)), str(path))
 
 
 # ---------------------------------------------------------------- registry
@@ -339,10 +343,7 @@ def spec_files(directory: Path | None = None) -> dict[str, Path]:
     for path in sorted(directory.glob("*.yaml")):
         if path.name in ("sequences.yaml", "shifts.yaml"):
             continue
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise SpecError(f"{path}: not valid YAML: {exc}") from None
+        data = read_yaml(path) or {}
         domain = data.get("domain") if isinstance(data, dict) else None
         if domain is None:
             raise SpecError(f"{path}: field 'domain': is required")
@@ -363,7 +364,7 @@ def get_spec(domain: str) -> DomainSpec:
 def load_sequences(path: Path | None = None) -> dict[str, tuple[str, ...]]:
     """Named domain orders from ``scenes/sequences.yaml``; every domain must have a spec."""
     path = path or scenes_dir() / "sequences.yaml"
-    data = yaml.safe_load(path.read_text())
+    data = read_yaml(path)
     known = spec_files(path.parent)
     reader = _Reader(str(path), data)
     orders = {}
@@ -381,7 +382,7 @@ def load_sequences(path: Path | None = None) -> dict[str, tuple[str, ...]]:
 def load_palettes() -> dict[str, tuple[tuple[float, float, float], ...]]:
     """Named colour palettes (sRGB 0-1) from ``assets/palettes.yaml``."""
     path = assets_dir() / "palettes.yaml"
-    data = yaml.safe_load(path.read_text())
+    data = read_yaml(path)
     palettes = {}
     for name, colours in data.items():
         parsed = []
