@@ -244,7 +244,7 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
         f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",
         f"- probe: [{rel(written['probe'])}]({rel(written['probe'])})",
         f"- Rerun recording: `rerun {written['recording']}` (or `edd-sim view {written['run edd-cl']} --web`)",
-        "", "## Time per step", "",
+        "", "## Time per step (this invocation: data and runs already complete in OUT are reused)", "",
         *[f"- {name}: {seconds:.0f} s" for name, seconds in timings.items()],
     ]
     return atomic_write(out / "report.md", "\n".join(lines).encode())
