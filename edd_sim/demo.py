@@ -151,11 +151,11 @@ def _real_detections(data: Path, out: Path, log) -> Path:
 
 def _results(runs: dict[str, Path], out: Path) -> Path:
     """The paper-style table (one row per run, the no-image floor and the rendered ceiling) as markdown and CSV."""
-    import pandas as pd
     from learners import metrics as M
-    from learners.protocol import load_config, mean_baseline, run_order
+    from learners.protocol import load_config, mean_baseline, run_order, write_csv
 
     from .io import atomic_write
+    from .probe_report import markdown_table
 
     summaries = {name: json.loads((run / "metrics.json").read_text())["summary"] for name, run in runs.items()}
     first = next(iter(runs.values()))
@@ -163,18 +163,9 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
     summaries["train mean (no image)"] = M.summarise(mean_baseline(first), order, mode)["summary"]
     if (truth := _norm_model_predictions(first)) is not None:
         summaries["norm model (noise-free truth)"] = M.summarise(truth, order, mode)["summary"]
-    rows = []
-    for name, summary in summaries.items():
-        row = {"run": name}
-        for group in ("overall", "home", "office"):
-            for metric in ("rmse", "pcc", "ccc", "bwt"):
-                v = summary[group][metric]
-                row[f"{group} {metric.upper()}"] = (f"{v['mean']:.2f} ± {v['sd']:.2f}" if v.get("sd") is not None
-                                                     else f"{v['mean']:.2f}") if v["mean"] is not None else "--"
-        rows.append(row)
-    frame = pd.DataFrame(rows)
-    frame.to_csv(out / "results.csv", index=False)
-    return atomic_write(out / "results.md", (frame.to_markdown(index=False) + "\n").encode())
+    frame = M.paper_table(summaries)
+    write_csv(out / "results.csv", frame)
+    return atomic_write(out / "results.md", (markdown_table(frame.columns, frame.to_numpy()) + "\n").encode())
 
 
 def _norm_model_predictions(run: Path):
@@ -239,7 +230,7 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
         f"Data: {'real datasets at ' + str(cfg.data) if cfg.data else f'{cfg.per_domain} rendered images per paper domain'}; "
         f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain, training at {cfg.train_size[1]}x{cfg.train_size[0]}, "
         f"encoders from {'ImageNet' if _weights() == 'imagenet' else 'random'} weights.", "",
-        "## Results (mean ± SD over folds; RMSE and BWT lower is better)", "",
+        "## Results (mean (SD) over folds; RMSE and BWT lower is better)", "",
         Path(written["results"]).read_text(), "",
         f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",
         f"- probe: [{rel(written['probe'])}]({rel(written['probe'])})",

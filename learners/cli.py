@@ -123,32 +123,22 @@ def _label(run: Path) -> str:
     return f"{run.name} [{cfg['arch']} {cfg['regime']} {cfg['strategy']} {order}]"
 
 
-def _cell(v: dict) -> str:
-    if v["mean"] is None:
-        return "--"
-    return f"{v['mean']:.2f} ({v['sd']:.2f})" if v["sd"] is not None else f"{v['mean']:.2f}"
-
-
 def _print_rows(rows):
-    import pandas as pd
     from rich.console import Console
     from rich.table import Table
 
-    from learners.metrics import GROUPS, METRICS
+    from learners.metrics import paper_table
 
+    frame = paper_table({label: summary["summary"] for label, summary in rows})
     tab = Table(title="mean (SD) over folds; RMSE, BWT lower is better; PCC, CCC higher")
     tab.add_column("run")
-    records = []
-    for g in GROUPS:
-        for m in METRICS:
-            tab.add_column(f"{g.title()} {m.upper()}", justify="right")
-    for label, summary in rows:
-        cells = [_cell(summary["summary"][g][m]) for g in GROUPS for m in METRICS]
-        tab.add_row(label, *cells)
-        records.append({"run": label, **{f"{g} {m}": c for (g, m), c in
-                                         zip([(g, m) for g in GROUPS for m in METRICS], cells)}})
+    for column in frame.columns[1:]:
+        group, metric = column.split(" ")
+        tab.add_column(f"{group.title()} {metric.upper()}", justify="right")
+    for record in frame.itertuples(index=False):
+        tab.add_row(*record)
     Console(width=250).print(tab)
-    return pd.DataFrame(records)
+    return frame
 
 
 def _print_summary(run: Path) -> None:

@@ -148,3 +148,17 @@ def summary_table(summary: dict) -> pd.DataFrame:
             rows.append({"group": group, "metric": metric, "mean": v["mean"], "sd": v["sd"],
                          **{f"fold{k}": x for k, x in zip(summary["folds"], v["folds"])}})
     return pd.DataFrame(rows)
+
+
+def paper_table(summaries: dict[str, dict]) -> pd.DataFrame:
+    """The paper's Tables IV-VII: one row per label, a "mean (SD)" cell per group and metric.
+
+    ``summaries`` maps a row label to a :func:`summarise` result's ``summary`` part.
+    """
+    def cell(v: dict) -> str:
+        if v["mean"] is None:
+            return "--"
+        return f"{v['mean']:.2f} ({v['sd']:.2f})" if v["sd"] is not None else f"{v['mean']:.2f}"
+
+    return pd.DataFrame([{"run": label, **{f"{g} {m}": cell(summary[g][m]) for g in GROUPS for m in METRICS}}
+                         for label, summary in summaries.items()])
