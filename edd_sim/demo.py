@@ -152,40 +152,22 @@ def _real_detections(data: Path, out: Path, log) -> Path:
 def _results(runs: dict[str, Path], out: Path) -> Path:
     """The paper-style table (one row per run, the no-image floor and the rendered ceiling) as markdown and CSV."""
     from learners import metrics as M
-    from learners.protocol import load_config, mean_baseline, run_order, write_csv
+    from learners.protocol import load_config, mean_baseline, noise_free_predictions, run_order, write_csv
 
+    from .dataset import load_dataset
     from .io import atomic_write
     from .probe_report import markdown_table
 
     summaries = {name: json.loads((run / "metrics.json").read_text())["summary"] for name, run in runs.items()}
-    first = next(iter(runs.values()))
-    order, mode = run_order(first), load_config(first).mode
-    summaries["train mean (no image)"] = M.summarise(mean_baseline(first), order, mode)["summary"]
-    if (truth := _norm_model_predictions(first)) is not None:
-        summaries["norm model (noise-free truth)"] = M.summarise(truth, order, mode)["summary"]
+    first = next(iter(runs.values()))  # every run shares the data, seed and folds, hence the splits
+    cfg, order = load_config(first), run_order(first)
+    table = load_dataset(cfg.data, robot=cfg.robot)
+    summaries["train mean (no image)"] = M.summarise(mean_baseline(first, table), order, cfg.mode)["summary"]
+    if (truth := noise_free_predictions(first, table)) is not None:
+        summaries["norm model (noise-free truth)"] = M.summarise(truth, order, cfg.mode)["summary"]
     frame = M.paper_table(summaries)
     write_csv(out / "results.csv", frame)
     return atomic_write(out / "results.md", (markdown_table(frame.columns, frame.to_numpy()) + "\n").encode())
-
-
-def _norm_model_predictions(run: Path):
-    """The ceiling on rendered data: the norm model's expected scores (before rater noise) as predictions."""
-    import pandas as pd
-    from learners import metrics as M
-    from learners.protocol import load_config, read_predictions
-
-    from .constants import ACTIONS
-    from .dataset import load_dataset
-
-    cfg = load_config(run)
-    table = load_dataset(cfg.data, robot=cfg.robot)
-    if "scene_path" not in table or table["scene_path"].isna().any():
-        return None  # real data: no noise-free truth
-    expected = {str(r.image_id): json.loads(Path(r.scene_path).read_text())["expected"] for r in table.itertuples()}
-    pred = read_predictions(run)
-    values = [[expected[str(i)][a] for a in ACTIONS] for i in pred["image_id"]]
-    pred[M.PRED] = pd.DataFrame(values, index=pred.index)
-    return pred
 
 
 def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:

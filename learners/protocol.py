@@ -485,24 +485,45 @@ def run_order(run: str | Path) -> list[str]:
 
 
 # ---------------------------------------------------------------- evaluation of a finished run
-def mean_baseline(run: str | Path) -> pd.DataFrame:
+def mean_baseline(run: str | Path, table: pd.DataFrame | None = None) -> pd.DataFrame:
     """predictions.csv of a predictor that ignores the image, on the run's own splits and test images.
 
     At each step of each fold it predicts the mean training scores of the domains trained
     through so far. The floor a model must beat: per-image PCC/CCC across the nine actions
-    already rewards knowing which actions are usually appropriate.
+    already rewards knowing which actions are usually appropriate. ``table``: the run's
+    dataset, if already loaded.
     """
     run = Path(run)
     cfg, order = load_config(run), run_order(run)
     predictions = read_predictions(run)
     splits = pd.read_csv(run / "splits.csv", dtype={"image_id": str})
-    scores = load_dataset(cfg.data, robot=cfg.robot).astype({"image_id": str}).set_index("image_id")[list(ACTIONS)]
+    table = load_dataset(cfg.data, robot=cfg.robot) if table is None else table
+    scores = table.astype({"image_id": str}).set_index("image_id")[list(ACTIONS)]
     parts = []
     for (k, s), part in predictions.groupby(["fold", "step"], sort=True):
         through = order if cfg.regime == "joint" else order[: s + 1]
         train = splits[(splits["fold"] == k) & (splits["part"] == "train") & splits["domain"].isin(through)]
         parts.append(part.assign(**dict(zip(M.PRED, scores.loc[train["image_id"]].to_numpy(float).mean(0)))))
     return pd.concat(parts, ignore_index=True)
+
+
+def noise_free_predictions(run: str | Path, table: pd.DataFrame | None = None) -> pd.DataFrame | None:
+    """predictions.csv with the norm model's expected scores (before rater noise) as predictions: the
+    ceiling on rendered data. None where the sidecars hold no expected scores (real data)."""
+    run = Path(run)
+    cfg = load_config(run)
+    table = load_dataset(cfg.data, robot=cfg.robot) if table is None else table
+    if "scene_path" not in table or table["scene_path"].isna().any():
+        return None
+    expected = {}
+    for image_id, path in zip(table["image_id"].astype(str), table["scene_path"]):
+        scene = json.loads(Path(path).read_text())
+        if "expected" not in scene:
+            return None
+        expected[image_id] = [scene["expected"][a] for a in ACTIONS]
+    predictions = read_predictions(run)
+    values = np.array([expected[i] for i in predictions["image_id"].astype(str)], float)
+    return predictions.assign(**dict(zip(M.PRED, values.T)))
 
 
 def load_fold_model(run: str | Path, k: int, cfg: RunConfig | None = None, device="cpu"):

@@ -403,6 +403,11 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
     step0 = floor[(floor["fold"] == 1) & (floor["step"] == 0)]
     np.testing.assert_allclose(step0[M.PRED].to_numpy(), np.tile(scores.loc[train["image_id"]].mean(), (6, 1)))
 
+    # the noise-free ceiling needs the norm model's expected scores, which fixture sidecars do not hold
+    from learners.protocol import noise_free_predictions
+
+    assert noise_free_predictions(full) is None
+
 
 def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
     """Stale running statistics make a random MobileNetV2's eval-mode features ignore the image; update_bn
