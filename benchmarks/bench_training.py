@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import resource
 import sys
 import tempfile
@@ -129,7 +130,7 @@ def main() -> None:
     model, _ = build_model(args.arch, "none")
     model.to(device)
     settings = TrainSettings(batch_size=args.batch, epochs=args.epochs, patience=10 ** 6)
-    precise = TrainSettings(batch_size=args.batch, epochs=args.epochs, patience=10 ** 6, precise_bn=True)
+    precise = dataclasses.replace(settings, precise_bn=True)
     # warm-up (first-call kernel selection) outside the timings
     bare_loop(model, views[: args.batch], targets[: args.batch], args.batch, args.batch, device)
     bare_views, bare_targets = views[: 2 * len(train_idx)].contiguous(), targets[: 2 * len(train_idx)]

@@ -370,6 +370,7 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
                 raise ProtocolError(f"{out} was started with encoder weights loaded={old_weights['loaded']} "
                                     f"but now loaded={weights_info['loaded']}; use another --out")
             _write_config(out, cfg, order, df, weights_info, device)
+        settings = cfg.settings(random_encoders=not weights_info["loaded"])
         buffer = ReplayBuffer(cfg.buffer) if cfg.regime == "cl" else None
         history, done = [], -1
         if ckpt_path.exists():
@@ -402,7 +403,6 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
                 ebar.update(1)
                 ebar.set_postfix(epoch=row["epoch"], val=f"{row['val_loss']:.4f}", best=f"{row['best_val']:.4f}")
 
-            settings = cfg.settings(random_encoders=not weights_info["loaded"])
             hist = train_step(model, views, targets_d, train_idx, val_idx, settings,
                               seed_of(cfg.seed, "train", k, s), device, buffer, on_epoch)
             ebar.close()

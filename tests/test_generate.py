@@ -53,10 +53,10 @@ def test_writer_loader_round_trip(dataset: Path):
 
 def test_written_files_are_readable_like_any_new_file(dataset: Path):
     """Atomic writes go through mkstemp (mode 0600); the renamed file gets open()'s usual mode."""
-    from edd_sim.io import FILE_MODE
-
+    umask = os.umask(0)
+    os.umask(umask)
     modes = {p.stat().st_mode & 0o777 for p in dataset.rglob("*") if p.is_file()}
-    assert modes == {FILE_MODE} and FILE_MODE & 0o044  # readable by group and others under the usual umask
+    assert modes == {0o666 & ~umask}
 
 
 def test_same_seed_same_dataset_byte_for_byte(dataset: Path, tmp_path: Path):
