@@ -436,6 +436,21 @@ def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
     assert float((fresh - batch).abs().mean()) < 0.1
 
 
+@pytest.mark.slow
+def test_a_model_that_ignores_its_input_is_reported(tmp_path, tiny_data):
+    """Without PreciseBN a randomly initialised model trained for one step predicts one constant vector."""
+    from learners.protocol import run_experiment
+
+    logged = []
+    run_experiment(_cfg(tiny_data, precise_bn="off"), tmp_path / "off", progress=False, log=logged.append)
+    assert any("predicts the same scores for every test image" in line for line in logged)
+    preds = pd.read_csv(tmp_path / "off" / "predictions.csv")
+    assert preds.groupby(["fold", "step"])[M.PRED].std().max().max() < 1e-3
+    logged.clear()
+    run_experiment(_cfg(tiny_data, precise_bn="on"), tmp_path / "on", progress=False, log=logged.append)
+    assert not any("predicts the same scores" in line for line in logged)
+
+
 def test_precise_bn_setting():
     cfg = RunConfig(data="x")
     assert cfg.settings(random_encoders=True).precise_bn and not cfg.settings(random_encoders=False).precise_bn
