@@ -29,6 +29,8 @@ class Frame:
     rgb: np.ndarray  # uint8 HxWx3
     instances: np.ndarray  # int32 HxW
     table: dict[int, InstanceInfo] = field(default_factory=dict)
+    semantic: np.ndarray | None = None  # uint8 HxW class index (render.semantic_classes), dense frames only
+    depth: np.ndarray | None = None  # float32 HxW metres along the view axis, dense frames only
 
     @property
     def hidden(self) -> list[int]:

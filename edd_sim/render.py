@@ -9,12 +9,14 @@ entity ids are mapped to instance ids ``k = agent index + 1`` (0 = environment).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .assets import Part, agent_parts, furniture_parts, work_circle_part
+from .assets import Part, agent_parts, furniture_parts, furniture_recipes, work_circle_part
+from .constants import AGENT_KINDS
 from .frame import Frame, InstanceInfo
 from .scene_config import Camera, SceneConfig
 
@@ -110,6 +112,27 @@ def scene_items(config: SceneConfig) -> list[Item]:
     return items
 
 
+def semantic_classes() -> tuple[str, ...]:
+    """The per-pixel classes of a dense frame: room shell, the work circle, each furniture kind of
+    ``assets/recipes.yaml`` (sorted) and each agent kind."""
+    return ("floor", "wall", "work-circle", *sorted(furniture_recipes()), *AGENT_KINDS)
+
+
+def semantic_class(item_name: str) -> int:
+    """Index in :func:`semantic_classes` of a :func:`scene_items` item by its name."""
+    classes = _semantic_index()
+    if item_name.startswith("wall-"):
+        return classes["wall"]
+    if item_name.startswith(("furniture-", "agent-")):
+        return classes[item_name.split("-", 2)[2]]
+    return classes[item_name]
+
+
+@functools.lru_cache(maxsize=1)
+def _semantic_index() -> dict[str, int]:
+    return {name: i for i, name in enumerate(semantic_classes())}
+
+
 def yaw_quaternion(yaw: float) -> list[float]:
     """SAPIEN's (w, x, y, z) quaternion of a rotation by ``yaw`` degrees about z."""
     half = math.radians(yaw) / 2
@@ -172,12 +195,14 @@ class Renderer:
         """Replace the scene's contents with ``config``; returns entity id -> instance id."""
         self.clear()
         instance_of: dict[int, int] = {}
+        self._semantic = {}
         for item in scene_items(config):
             if item.box is not None:
                 half, color, roughness = item.box
-                self._add_box(item.pose[:3], half, color, roughness, item.name)
-                continue
-            entity = self._add(list(item.parts), *item.pose, item.name)
+                entity = self._add_box(item.pose[:3], half, color, roughness, item.name)
+            else:
+                entity = self._add(list(item.parts), *item.pose, item.name)
+            self._semantic[entity.per_scene_id] = semantic_class(item.name)
             if item.agent >= 0:
                 instance_of[entity.per_scene_id] = item.agent + 1
         self.scene.set_ambient_light(list(config.lighting.ambient))
@@ -197,7 +222,8 @@ class Renderer:
         instance_of = self.build(config)
         return self.draw(config, instance_of)
 
-    def draw(self, config: SceneConfig, instance_of: dict[int, int]) -> Frame:
+    def draw(self, config: SceneConfig, instance_of: dict[int, int], dense: bool = False) -> Frame:
+        """The frame; ``dense`` adds the per-pixel class map and depth (simulator-only supervision)."""
         self.scene.update_render()
         self.camera.take_picture()
         color = self.camera.get_picture("Color")
@@ -209,7 +235,15 @@ class Renderer:
         instances = lookup[entity_ids]
         counts = np.bincount(instances.ravel(), minlength=len(config.agents) + 1)
         table = {i + 1: InstanceInfo(a.kind, i, int(counts[i + 1])) for i, a in enumerate(config.agents)}
-        return Frame(rgb=rgb, instances=instances, table=table)
+        if not dense:
+            return Frame(rgb=rgb, instances=instances, table=table)
+        classes = np.zeros_like(lookup, dtype=np.uint8)  # 0 (floor) where nothing was built: never hit inside a room
+        for entity_id, c in self._semantic.items():
+            if entity_id < len(classes):
+                classes[entity_id] = c
+        depth = -self.camera.get_picture("Position")[..., 2]  # OpenGL camera space: the camera looks down -z
+        return Frame(rgb=rgb, instances=instances, table=table, semantic=classes[entity_ids],
+                     depth=depth.astype(np.float32))
 
 
 def render(config: SceneConfig, width: int = 256, height: int = 144) -> Frame:

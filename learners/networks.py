@@ -19,10 +19,11 @@ from torch import nn
 
 from edd_sim.constants import ACTIONS, IMAGENET_MEAN, IMAGENET_STD
 
+from .weights import IMAGENET_FILE, features_state, imagenet_path, init_kind, read_card, resolve
+
 FEATURES = 1280
 HEAD = (512, 256, 128)
 DROPOUT = 0.3
-IMAGENET_FILE = "mobilenet_v2-b0353104.pth"  # torchvision MobileNet_V2_Weights.IMAGENET1K_V1
 _WARNED: set[str] = set()  # warn once per process and path
 
 
@@ -50,7 +51,7 @@ def regression_head(in_features: int, hidden=HEAD, outputs: int = len(ACTIONS),
     return nn.Sequential(*layers, nn.Linear(in_features, outputs))
 
 
-class _Normalise(nn.Module):
+class Normalise(nn.Module):
     def __init__(self):
         super().__init__()
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1) * 255, persistent=False)
@@ -67,7 +68,7 @@ class DualBranch(nn.Module):
 
     def __init__(self):
         super().__init__()
-        self.normalise = _Normalise()
+        self.normalise = Normalise()
         self.social = Encoder()
         self.environment = Encoder()
         self.head = regression_head(2 * FEATURES)
@@ -88,7 +89,7 @@ class SingleBranch(nn.Module):
 
     def __init__(self):
         super().__init__()
-        self.normalise = _Normalise()
+        self.normalise = Normalise()
         self.encoder = Encoder()
         self.head = regression_head(FEATURES)
 
@@ -102,50 +103,38 @@ class SingleBranch(nn.Module):
 ARCHS = {"dual": DualBranch, "single": SingleBranch}
 
 
-def imagenet_path() -> Path:
-    """Where torchvision keeps MobileNetV2's ImageNet weights in the torch hub cache."""
-    return Path(torch.hub.get_dir()) / "checkpoints" / IMAGENET_FILE
-
-
 def find_imagenet_weights() -> Path | None:
     """The local ImageNet weights file of MobileNetV2, or None (nothing is ever downloaded)."""
     path = imagenet_path()
     return path if path.is_file() else None
 
 
-def _features_state(state: dict) -> dict:
-    """The ``features.*`` entries of a MobileNetV2 state dict (full model or features only)."""
-    if "state_dict" in state and isinstance(state["state_dict"], dict):
-        state = state["state_dict"]
-    if any(k.startswith("features.") for k in state):
-        return {k[len("features."):]: v for k, v in state.items() if k.startswith("features.")}
-    return state
-
-
 def load_encoder_weights(model: nn.Module, weights: str = "imagenet") -> dict:
-    """Initialise the encoders: ``imagenet`` (torch hub cache), ``none`` or a file path.
+    """Initialise the encoders from ``weights`` (:mod:`learners.weights`: imagenet, none, a shipped
+    short name or a file path). Never downloads.
 
-    Never downloads. Returns what happened, for the run config:
-    ``{"weights": ..., "path": ..., "loaded": bool}``; prints a loud warning when
-    ImageNet weights were asked for but are not on this machine.
+    Returns what happened, for the run config: ``{"weights", "path", "loaded", "init"}``;
+    prints a loud warning when ImageNet weights were asked for but are not on this machine.
+    Raises :class:`learners.weights.WeightsError` for a missing, corrupt or foreign file.
     """
-    if weights == "none":
-        return {"weights": "none", "path": None, "loaded": False}
-    path = imagenet_path() if weights == "imagenet" else Path(weights)
-    if not path.exists():
-        if weights != "imagenet":
-            raise FileNotFoundError(f"--weights {weights}: no such file")
-        if str(path) not in _WARNED:
+    path = resolve(weights)
+    if path is None or not path.exists():
+        if weights == "imagenet" and str(path) not in _WARNED:
             _WARNED.add(str(path))
             print(f"\n{'!' * 78}\nWARNING: MobileNetV2 ImageNet weights not found at {path}.\n"
                   "The encoders start from RANDOM weights (results will not match the paper).\n"
-                  f"Put torchvision's {IMAGENET_FILE} there, or pass --weights PATH.\n{'!' * 78}\n",
-                  file=sys.stderr, flush=True)
-        return {"weights": weights, "path": str(path), "loaded": False}
-    state = _features_state(torch.load(path, map_location="cpu", weights_only=True))
+                  f"Put torchvision's {IMAGENET_FILE} there, or pass --weights sim (sim-pretrained) or PATH.\n"
+                  f"{'!' * 78}\n", file=sys.stderr, flush=True)
+        return {"weights": weights, "path": str(path) if path else None, "loaded": False, "init": "random"}
+    state = features_state(path)
     for encoder in model.encoders():
         encoder.features.load_state_dict(state, strict=True)
-    return {"weights": weights, "path": str(path), "loaded": True}
+    info = {"weights": weights, "path": str(path), "loaded": True, "init": init_kind(weights, True)}
+    card = read_card(path)
+    if card is not None:
+        corpus = card["corpus"]
+        info["card"] = {k: corpus.get(k) for k in ("domains", "seed", "per_domain", "size")} | {"sha256": card["sha256"]}
+    return info
 
 
 def build_model(arch: str = "dual", weights: str = "imagenet") -> tuple[nn.Module, dict]:

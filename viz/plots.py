@@ -223,3 +223,34 @@ def run_report(run_dir: str | Path, out: str | Path | None = None) -> list[Path]
         plt.close(fig)
         written.append(out / "robustness.png")
     return written
+
+
+# ---------------------------------------------------------------- learning curves
+def learning_curve_plot(table: pd.DataFrame, path: str | Path | None = None):
+    """Fraction of the floor-to-ceiling gap closed against images per domain (``edd-sim curve``'s
+    table): one line per training size and encoder init, the learned references dashed."""
+    plt = _plt()
+    metrics = [m for m in ("rmse", "pcc", "ccc") if f"gap_{m}" in table]
+    fig, axes = plt.subplots(1, max(1, len(metrics)), figsize=(4.2 * max(1, len(metrics)), 3.6), squeeze=False)
+    runs = table[table["row"].str.startswith("EDD")]
+    refs = table[~table["row"].str.startswith("EDD") & ~table["row"].isin(["train mean (no image)",
+                                                                          "norm model (noise-free truth)"])]
+    for ax, m in zip(axes[0], metrics):
+        for i, ((size, init), part) in enumerate(runs.groupby(["size", "init"], sort=True)):
+            part = part.sort_values("per_domain")
+            ax.errorbar(part["per_domain"], part[f"gap_{m}"], yerr=part[f"gap_{m}_sd"], marker="o", capsize=3,
+                        color=DOMAIN_COLORS[i % len(DOMAIN_COLORS)], label=f"EDD {size}, {init}")
+        for j, (label, part) in enumerate(refs.groupby("row", sort=True)):
+            part = part.sort_values("per_domain")
+            ax.plot(part["per_domain"], part[f"gap_{m}"], ls="--", marker="s", ms=4, color="0.35" if j else "0.6",
+                    label=label)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.axhline(1, color="k", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_xticks(sorted(table["per_domain"].unique()), [str(v) for v in sorted(table["per_domain"].unique())])
+        ax.set_xlabel("images per domain")
+        ax.set_ylabel(f"fraction of the {m.upper()} gap closed")
+        ax.set_title(f"{m.upper()}: 0 = no-image floor, 1 = noise-free ceiling", fontsize=9)
+    axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    fig.tight_layout()
+    return _finish(fig, path)

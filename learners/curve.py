@@ -1,0 +1,98 @@
+"""``edd-sim curve``: learning curves that say where the learner's bottleneck is.
+
+Each point is one ``train`` run (a run folder under ``OUT/runs/``, resumable like any
+other) on the first N images per domain of a dataset, at one training size, from one
+encoder initialisation. Beside every point the reference predictors of
+:mod:`learners.references` run on the very same splits: the no-image floor, the
+noise-free ceiling (rendered data), the perception oracle and the mask-geometry head.
+Each metric is also reported as the **fraction of the floor-to-ceiling gap** it closes,
+computed per fold with that fold's floor and ceiling, then averaged (SD over folds).
+
+Writes ``OUT/curve.csv`` (one row per point and reference, mean and SD of every
+figure) and ``OUT/curve.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .references import LABELS, fraction_of_gap, reference_summaries
+
+METRICS = ("rmse", "pcc", "ccc")
+LEARNED = ("oracle", "geometry")
+
+
+def point_name(per_domain: int, size: tuple[int, int], weights: str) -> str:
+    return f"n{per_domain}-{size[1]}x{size[0]}-{Path(weights).stem if weights not in ('none', 'imagenet', 'sim') else weights}"
+
+
+def _folds(summary: dict, metric: str) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in summary["summary"]["overall"][metric]["folds"]], float)
+
+
+def _row(summary: dict, floor: dict, ceiling: dict | None) -> dict:
+    row = {}
+    for m in METRICS:
+        v = _folds(summary, m)
+        row[m], row[f"{m}_sd"] = float(np.nanmean(v)), float(np.nanstd(v, ddof=1)) if len(v) > 1 else float("nan")
+        if ceiling is not None:
+            gap = np.array([fraction_of_gap(x, f, c) for x, f, c in zip(v, _folds(floor, m), _folds(ceiling, m))])
+            row[f"gap_{m}"] = float(np.nanmean(gap))
+            row[f"gap_{m}_sd"] = float(np.nanstd(gap, ddof=1)) if len(gap) > 1 else float("nan")
+    return row
+
+
+def epochs_to_best(run: Path) -> float:
+    """Mean over folds and steps of the epoch with the best validation loss."""
+    history = pd.read_csv(run / "history.csv")
+    best = history.loc[history.groupby(["fold", "step"])["val_loss"].idxmin(), "epoch"]
+    return float(best.mean())
+
+
+def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights: list[str], out: str | Path,
+              references=("floor", "ceiling", *LEARNED), progress: bool = True, log=print) -> pd.DataFrame:
+    """Train every (N, size, weights) point of ``base`` (a RunConfig) and tabulate it with the references."""
+    from viz.plots import learning_curve_plot
+
+    from .protocol import run_experiment, write_csv
+
+    out = Path(out)
+    rows, seen_n = [], set()
+    table = pd.DataFrame()
+    for n, size, w in itertools.product(per_domain, sizes, weights):
+        cfg = dataclasses.replace(base, per_domain=n, size=tuple(size), weights=w)
+        run = out / "runs" / point_name(n, size, w)
+        log(f"curve point: {n} images per domain, {size[1]}x{size[0]}, weights {w}")
+        t0 = time.perf_counter()
+        run_experiment(cfg, run, progress=progress, log=log)
+        wall = time.perf_counter() - t0
+        first = n not in seen_n  # the references depend on the splits, hence on N only
+        refs = reference_summaries(run, references if first else ("floor", "ceiling"))
+        floor, ceiling = refs[LABELS["floor"]], refs.get(LABELS["ceiling"])
+        resolved = _resolved(run)
+        common = {"per_domain": n, "size": f"{size[1]}x{size[0]}", "regime": cfg.regime}
+        rows.append({**common, "row": f"EDD ({cfg.arch})", "init": resolved["weights"].get("init", w),
+                     "precise_bn": resolved.get("precise_bn"),
+                     **_row(json.loads((run / "metrics.json").read_text()), floor, ceiling),
+                     "epochs_to_best": epochs_to_best(run), "train_s": round(wall, 1)})
+        if first:
+            rows += [{**common, "row": label, **_row(summary, floor, ceiling)} for label, summary in refs.items()]
+        seen_n.add(n)
+        table = pd.DataFrame(rows)
+        write_csv(out / "curve.csv", table)
+    learning_curve_plot(table, out / "curve.png")
+    log(f"wrote {out / 'curve.csv'} and {out / 'curve.png'}")
+    return table
+
+
+def _resolved(run: Path) -> dict:
+    import yaml
+
+    return yaml.safe_load((run / "config.yaml").read_text())["resolved"]

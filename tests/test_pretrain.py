@@ -1,0 +1,161 @@
+"""Sim pretraining (edd-sim pretrain), the weights it writes and the checks train makes of them."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchvision")
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fixtures import write_fixture_dataset  # noqa: E402
+from learners import weights as W  # noqa: E402
+from learners.pretrain import IGNORE, PretrainConfig, PretrainError, class_weights, dense_loss, dense_net  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory):
+    """A tiny real pretraining run: 2 domains x 3 rendered scenes, 1 epoch at 64x36."""
+    from learners.pretrain import pretrain
+
+    out = tmp_path_factory.mktemp("pretrain")
+    cfg = PretrainConfig(domains=("Kitchen", "Lobby"), per_domain=3, seed=7, size=(36, 64), epochs=1,
+                         batch_size=4, workers=1, threads=1)
+    weights = pretrain(cfg, out, progress=False, log=lambda *_: None)
+    return cfg, out, weights
+
+
+def test_pretrain_writes_torchvision_features_weights_and_a_card(pretrained):
+    from torchvision.models import mobilenet_v2
+
+    cfg, out, weights = pretrained
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    mobilenet_v2(weights=None).features.load_state_dict(state, strict=True)  # torchvision-compatible
+    card = json.loads((out / "encoder.json").read_text())
+    assert card["sha256"] == hashlib.sha256(weights.read_bytes()).hexdigest()
+    assert card["corpus"]["domains"] == ["Kitchen", "Lobby"] and card["corpus"]["n_scenes"] == 6
+    assert card["corpus"]["seed"] == 7 and card["paper_domains_in_corpus"] == []
+    assert "adult" in card["targets"]["semantic_classes"] and card["steps"] == 5  # 18 views / batch 4
+    assert len(card["history"]) == 1 and np.isfinite(card["history"][0]["loss"])
+    assert card["wall_time_s"]["train"] > 0
+
+
+def test_pretrain_resumes_and_refuses_other_settings(pretrained):
+    from learners.pretrain import pretrain
+
+    cfg, out, weights = pretrained
+    before = weights.read_bytes()
+    logs = []
+    pretrain(cfg, out, progress=False, log=logs.append)  # everything is there: nothing is rendered or trained again
+    assert not any("pretrain epoch" in line for line in logs) and weights.read_bytes() == before
+    import dataclasses
+
+    with pytest.raises(PretrainError, match="other settings .*seed"):
+        pretrain(dataclasses.replace(cfg, seed=8), out, progress=False)
+
+
+def test_dense_targets_ignore_hidden_pixels(pretrained):
+    from learners.pretrain import load_corpus
+
+    cfg, out, _ = pretrained
+    corpus = load_corpus(sorted((out / "corpus").glob("*.npz")), cfg)
+    assert len(corpus.views) == 3 * 6
+    full, social, env = corpus.semantic[0], corpus.semantic[1], corpus.semantic[2]
+    assert (full != IGNORE).all()  # the full image: every pixel has a class
+    agent = social != IGNORE  # the social view: only the agents' silhouettes carry targets
+    assert 0 < agent.mean() < 0.5 and (env[agent] == IGNORE).all()
+
+
+def test_dense_net_shapes_and_loss():
+    torch.manual_seed(0)
+    net = dense_net(5)
+    logits, depth = net(torch.randint(0, 255, (2, 3, 36, 64), dtype=torch.uint8))
+    assert logits.shape == (2, 5, 36, 64) and depth.shape == (2, 36, 64)
+    semantic = torch.full((2, 36, 64), IGNORE, dtype=torch.uint8)
+    semantic[:, :10] = 1
+    loss, ce, l1 = dense_loss(logits, depth, semantic, torch.ones(2, 36, 64), torch.ones(5), 1.0)
+    assert torch.isfinite(loss) and l1.item() == pytest.approx(depth[:, :10].abs().mean().item(), rel=1e-5)
+    w = class_weights(np.array([[0, 0, 0, 1, IGNORE]], np.uint8), 3)
+    assert w[2] == 0 and w[1] > w[0]
+
+
+def test_bad_pretrain_settings():
+    from learners.pretrain import check_config
+
+    for kw, message in [({"domains": ("Atlantis",)}, "unknown domain"), ({"epochs": 0}, "--epochs"),
+                        ({"lr": float("nan")}, "--lr"), ({"size": (8, 8)}, "--size")]:
+        with pytest.raises(PretrainError, match=message):
+            check_config(PretrainConfig(**kw))
+
+
+# ---------------------------------------------------------------- weights checks
+def test_weights_of_another_architecture_or_corrupt_are_refused(tmp_path):
+    from torchvision.models import resnet18
+
+    torch.save(resnet18(weights=None).state_dict(), tmp_path / "resnet.pt")
+    with pytest.raises(W.WeightsError, match="not MobileNetV2 features weights"):
+        W.features_state(tmp_path / "resnet.pt")
+    (tmp_path / "junk.pt").write_bytes(b"\x00garbage" * 100)
+    with pytest.raises(W.WeightsError, match="not a readable torch weights file"):
+        W.features_state(tmp_path / "junk.pt")
+    with pytest.raises(W.WeightsError, match="no such file"):
+        W.resolve(str(tmp_path / "nope.pt"))
+
+
+def test_card_overlap_and_mismatch_are_refused(pretrained, tmp_path):
+    cfg, out, weights = pretrained
+    card = W.read_card(weights)
+    W.check_card(card, weights, ["Home", "BigOffice-2"], [1, 2, 3])  # disjoint: fine
+    with pytest.raises(W.WeightsError, match="pretrained on Kitchen"):
+        W.check_card(card, weights, ["Home", "Kitchen"], [])
+    from edd_sim.sampling import scene_seed
+
+    with pytest.raises(W.WeightsError, match="scene seed"):
+        W.check_card(card, weights, ["Home"], [scene_seed(7, "Lobby", 2)])
+    other = tmp_path / "encoder.pt"  # a card that describes another file
+    other.write_bytes(weights.read_bytes() + b"x")
+    (tmp_path / "encoder.json").write_text(json.dumps(card))
+    with pytest.raises(W.WeightsError, match="describes another file"):
+        W.read_card(other)
+
+
+def test_train_refuses_bad_weights_before_any_work(pretrained, tmp_path):
+    """One line, exit 2, no run folder, for a corrupt file and for a card that overlaps the data."""
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+
+    _, _, weights = pretrained
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "Kitchen"), 4, size=(64, 36))
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not torch")
+    args = ["train", str(data), "--domains", "Home,Kitchen", "--folds", "2", "--epochs", "1", "--size", "64x36",
+            "--quiet"]
+    for w, message in [(junk, "not a readable torch weights file"), (weights, "pretrained on Kitchen")]:
+        out = tmp_path / f"run-{w.stem}"
+        res = CliRunner().invoke(app, [*args, "--weights", str(w), "--out", str(out)])
+        assert res.exit_code == 2 and message in res.output, res.output
+        assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
+        assert not out.exists() or not any(p for p in out.iterdir() if p.name != ".lock")
+
+
+def test_sim_weights_load_into_both_branches_and_are_recorded(pretrained):
+    from learners.networks import build_model
+
+    _, _, weights = pretrained
+    model, info = build_model("dual", str(weights))
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    for encoder in model.encoders():
+        assert torch.equal(encoder.features[0][0].weight, state["0.0.weight"])
+    assert info["loaded"] and info["init"] == "sim" and info["card"]["domains"] == ["Kitchen", "Lobby"]
+
+
+def test_shipped_weights_are_listed():
+    names = [name for name, _, _ in W.available()]
+    assert names[0] == "imagenet" and "sim" in names
