@@ -15,9 +15,16 @@ with ``split('_', 2)`` into robot, domain and ref, and scores are averaged per i
 
 Duplicates: repeated ``IMAGE_ID`` rows are normal (one per rater). It is an error
 when (a) an annotation file has a ``Rater`` column and the same (IMAGE_ID, Rater)
-pair appears twice, or (b) the same ``IMAGE_ID`` is annotated in two different
-``<COLLECTION>/<Robot>`` folders (it would name two different images, and the
-image id is the key of predictions and Detections files).
+pair appears twice, (b) a file without a ``Rater`` column repeats a row verbatim
+(every column, the Reason too: a copied line counts one rater twice; raters who
+really answered alike are told apart by a ``Rater`` column), or (c) the same
+``IMAGE_ID`` is annotated in two different ``<COLLECTION>/<Robot>`` folders (it
+would name two different images, and the image id is the key of predictions and
+Detections files).
+
+Files and folders whose names start with ``.`` are never read (temporaries live in
+``.tmp/``; see :func:`edd_sim.io.atomic_path`). An image ref must be a plain name
+(no path separators, no ``..``): it becomes part of the mask and sidecar paths.
 
 Every error is a :class:`DatasetError` naming the file (and the CSV line where
 there is one).
@@ -35,6 +42,8 @@ import pandas as pd
 from .constants import ACTIONS, PAPER_DOMAINS, SCORE_MAX, SCORE_MIN
 
 DOMAIN_ID = re.compile(r"^[A-Z][A-Za-z0-9]*(-[A-Za-z0-9]+)*$")
+REF = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+ -]*$")  # one path component once ".." is excluded
+MIN_IMAGE_SIDE = 32  # pixels; smaller images get a warning
 REQUIRED_COLUMNS = ("IMAGE_ID", *ACTIONS)
 RATER_COLUMN = "Rater"
 COLUMNS = ("image_id", "image_path", "robot", "domain", "ref", *ACTIONS, "n_raters", "mask_path", "scene_path",
@@ -57,11 +66,16 @@ def known_domains() -> set[str]:
     return known
 
 
+def _visible(paths, base: Path):
+    """``paths`` without hidden ones below ``base`` (a name starting with ``.``: temporaries, backups)."""
+    return [p for p in paths if not any(part.startswith(".") for part in p.relative_to(base).parts)]
+
+
 def _robot_dirs(root: Path) -> list[Path]:
     """Folders that hold ``Annotations/`` at ROOT/<COLLECTION>/<Robot> or ROOT/<Robot>."""
-    dirs = sorted({p.parent.parent for p in root.glob("*/*/Annotations/*.csv")})
+    dirs = sorted({p.parent.parent for p in _visible(root.glob("*/*/Annotations/*.csv"), root)})
     if not dirs:
-        dirs = sorted({p.parent.parent for p in root.glob("*/Annotations/*.csv")})
+        dirs = sorted({p.parent.parent for p in _visible(root.glob("*/Annotations/*.csv"), root)})
     return dirs
 
 
@@ -90,6 +104,11 @@ def _check_rows(path: Path, table: pd.DataFrame, known: set[str]) -> pd.DataFram
             raise DatasetError(f"{path}: line {line[i]}: IMAGE_ID {value!r} is not <Robot>_<Domain>_<ref>")
     parts = ids.str.split("_", n=2, expand=True)
     table = table.assign(robot=parts[0], domain=parts[1], ref=parts[2])
+    unsafe = [i for i, ref in enumerate(table["ref"]) if not REF.match(ref) or ".." in ref]
+    if unsafe:
+        i = unsafe[0]
+        raise DatasetError(f"{path}: line {line[i]}: IMAGE_ID {ids.iloc[i]!r}: its ref {table['ref'].iloc[i]!r} "
+                           "must be a plain name (letters, digits, . _ + - and spaces; no '/' or '..')")
     for domain in table["domain"].unique():
         first = int(line[np.flatnonzero(table["domain"].to_numpy() == domain)[0]])
         if not DOMAIN_ID.match(domain):
@@ -112,12 +131,20 @@ def _check_rows(path: Path, table: pd.DataFrame, known: set[str]) -> pd.DataFram
             r = int(np.flatnonzero(dup)[0])
             raise DatasetError(f"{path}: line {line[r]}: rater {table[RATER_COLUMN].iloc[r]} rated "
                                f"{ids.iloc[r]} twice")
+    else:
+        key = pd.util.hash_pandas_object(table.drop(columns=["robot", "domain", "ref"]), index=False)
+        dup = key.duplicated(keep=False).to_numpy()
+        if dup.any():
+            rows = np.flatnonzero(key.to_numpy() == key.iloc[int(np.flatnonzero(dup)[0])])
+            raise DatasetError(f"{path}: lines {line[rows[0]]} and {line[rows[1]]} are the same row for "
+                               f"{ids.iloc[rows[0]]} (a copied line counts one rater twice); remove the copy, or "
+                               f"add a {RATER_COLUMN} column if two raters really answered alike")
     return table
 
 
 def _image_index(images: Path) -> tuple[set[str], dict[str, list[str]]]:
     """File names in Images/ and, for MannersDB+ home naming, ref -> names ``<ref>_*.png``."""
-    names = {p.name for p in images.glob("*.png")} if images.is_dir() else set()
+    names = {p.name for p in images.glob("*.png") if not p.name.startswith(".")} if images.is_dir() else set()
     by_ref: dict[str, list[str]] = {}
     for name in names:
         by_ref.setdefault(name.split("_", 1)[0], []).append(name)
@@ -142,7 +169,7 @@ def _find_image(folder: Path, names: set[str], by_ref: dict[str, list[str]], dom
 def _folder_rows(folder: Path, known: set[str], robot: str | None, wanted) -> pd.DataFrame:
     """One row per image annotated in ``folder/Annotations/*.csv`` (raters pooled over its files)."""
     tables = []
-    for csv in sorted((folder / "Annotations").glob("*.csv")):
+    for csv in sorted(_visible((folder / "Annotations").glob("*.csv"), folder)):
         table = _check_rows(csv, _read_csv(csv), known)
         mismatch = table["robot"].str.lower() != folder.name.lower()
         if mismatch.any():
@@ -221,6 +248,51 @@ def load_dataset(root: str | Path, robot: str | None = None, domains=None) -> pd
     for column in ("mask_path", "scene_path"):
         df[column] = df[column].astype(object).where(df[column].notna(), None)
     return df
+
+
+PNG_COLOURS = {0: "greyscale", 2: "RGB", 3: "palette", 4: "greyscale+alpha", 6: "RGBA"}
+
+
+def _image_format(path: str) -> tuple[str | None, int, int]:
+    """(what it is if not 8-bit RGB, else None; width; height) from the file's header."""
+    with open(path, "rb") as f:
+        head = f.read(26)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":  # PNG: IHDR has the bit depth
+        depth, colour = head[24], head[25]
+        w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        odd = None if (depth, colour) == (8, 2) else f"{depth}-bit {PNG_COLOURS.get(colour, colour)}"
+        return odd, w, h
+    from PIL import Image
+
+    with Image.open(path) as image:
+        return (None if image.mode == "RGB" else f"mode {image.mode}"), *image.size
+
+
+def image_warnings(df: pd.DataFrame, min_side: int = MIN_IMAGE_SIDE) -> list[str]:
+    """Warnings (one line each, with the count) for images that are not 8-bit RGB or are tiny.
+
+    Reads only the image headers. Both still load (converted to 8-bit RGB, resized to
+    the training size), but the results may not mean what they seem. A file that is not
+    a readable image is a DatasetError naming it.
+    """
+    from PIL import UnidentifiedImageError
+
+    odd, small = [], []
+    for path in df["image_path"]:
+        try:
+            what, w, h = _image_format(path)
+        except (OSError, UnidentifiedImageError) as exc:
+            raise DatasetError(f"{path}: not a readable image ({exc})") from None
+        if what:
+            odd.append(f"{Path(path).name}: {what}")
+        if min(w, h) < min_side:
+            small.append(f"{Path(path).name}: {w}x{h}")
+    out = []
+    if odd:
+        out.append(f"{len(odd)} of {len(df)} images are not 8-bit RGB and are converted to it (e.g. {odd[0]})")
+    if small:
+        out.append(f"{len(small)} of {len(df)} images are smaller than {min_side} px on a side (e.g. {small[0]})")
+    return out
 
 
 # ---------------------------------------------------------------- rendered sidecars

@@ -90,21 +90,63 @@ def save_detections(path: str | Path, detections: Mapping[str, Detections], meta
     return path
 
 
+ARRAYS = {"image_ids": "U", "shape": "i", "first": "i", "classes": "U", "boxes": "f", "scores": "f", "rle": "u",
+          "rle_first": "i"}  # name -> numpy dtype kind
+
+
+def _check_arrays(a: dict) -> str | None:
+    """What is inconsistent in a Detections file's arrays (the format above), or None."""
+    missing = [k for k in ARRAYS if k not in a]
+    if missing:
+        return f"missing arrays {missing}"
+    wrong = [f"{k} ({a[k].dtype})" for k, kind in ARRAYS.items() if a[k].dtype.kind != kind and a[k].size]
+    if wrong:
+        return f"arrays of the wrong type: {', '.join(wrong)}"
+    n, m = len(a["image_ids"]), len(a["classes"])
+    first, rle_first = a["first"].astype(np.int64), a["rle_first"].astype(np.int64)
+    checks = [
+        (a["image_ids"].ndim == 1 and len(set(a["image_ids"].tolist())) == n, "image_ids must be unique"),
+        (a["shape"].shape == (n, 2) and (a["shape"] > 0).all(), f"shape must be {n} x 2 positive sizes"),
+        (first.shape == (n + 1,) and first[0] == 0 and first[-1] == m and (np.diff(first) >= 0).all(),
+         f"first must rise from 0 to {m} over {n + 1} entries"),
+        (a["boxes"].shape == (m, 4) and a["scores"].shape == (m,), f"boxes must be {m} x 4 and scores {m}"),
+        (rle_first.shape == (m + 1,) and rle_first[0] == 0 and rle_first[-1] == len(a["rle"])
+         and (np.diff(rle_first) >= 0).all(), f"rle_first must rise from 0 to {len(a['rle'])} over {m + 1} entries"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            return message
+    pixels = np.repeat(a["shape"].astype(np.int64).prod(1), np.diff(first))  # each instance's H*W
+    runs = np.concatenate([[0], np.cumsum(a["rle"], dtype=np.int64)])
+    bad = np.flatnonzero(runs[rle_first[1:]] - runs[rle_first[:-1]] != pixels)
+    if len(bad):
+        image = int(np.searchsorted(first, bad[0], side="right") - 1)
+        return f"the mask of instance {int(bad[0])} ({a['image_ids'][image]}) does not cover its image"
+    return None
+
+
 class DetectionsFile(Mapping):
     """Lazy mapping image_id -> Detections over a file written by :func:`save_detections`."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        try:
-            data = np.load(self.path, allow_pickle=False)
-            header = json.loads(bytes(data["format"]).decode())
-        except (OSError, ValueError, KeyError) as exc:
-            raise ValueError(f"{self.path}: not a Detections file: {exc}") from None
-        if header.get("format") != FORMAT or header.get("version") != VERSION:
-            raise ValueError(f"{self.path}: not a {FORMAT} v{VERSION} file (found {header.get('format')} "
-                             f"v{header.get('version')})")
-        self.meta: dict = header["meta"]
-        self._a = {k: data[k] for k in data.files if k != "format"}
+        if not self.path.is_file():
+            raise ValueError(f"{self.path}: no such file")
+        try:  # a truncated or empty file fails in zipfile, numpy or json: all of them mean the same here
+            with np.load(self.path, allow_pickle=False) as data:
+                header = json.loads(bytes(data["format"]).decode())
+                arrays = {k: data[k] for k in data.files if k != "format"}
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"{self.path}: not a Detections file (empty, truncated or corrupt: "
+                             f"{type(exc).__name__}: {exc})") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("version") != VERSION:
+            found = header if not isinstance(header, dict) else f"{header.get('format')} v{header.get('version')}"
+            raise ValueError(f"{self.path}: not a {FORMAT} v{VERSION} file (found {found})")
+        self.meta: dict = header.get("meta") if isinstance(header.get("meta"), dict) else {}
+        problem = _check_arrays(arrays)
+        if problem:
+            raise ValueError(f"{self.path}: corrupt Detections file: {problem}")
+        self._a = arrays
         self._index = {str(k): i for i, k in enumerate(self._a["image_ids"])}
 
     def __getitem__(self, image_id: str) -> Detections:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 
 from .constants import ACTIONS
@@ -21,7 +23,9 @@ def summarise(table: pd.DataFrame) -> dict[str, pd.DataFrame]:
     if "Home" in means.index:
         out["vs_home"] = _with_rms(means - means.loc["Home"])
     if "scene_path" in table and table["scene_path"].notna().all() and len(table):
-        out["norms_vs_home"] = _with_rms(norm_shift(table))
+        shift = norm_shift(table)
+        if shift is not None:
+            out["norms_vs_home"] = _with_rms(shift)
     return out
 
 
@@ -31,12 +35,14 @@ def _with_rms(diff: pd.DataFrame) -> pd.DataFrame:
     return diff
 
 
-def norm_shift(table: pd.DataFrame) -> pd.DataFrame:
+def norm_shift(table: pd.DataFrame) -> pd.DataFrame | None:
     """Per domain, the mean change of the norm model's scores when the same rendered
     scenes are judged with the domain's own norms instead of Home's: the part of
-    the label difference that is the environment's, with the arrangement held fixed."""
+    the label difference that is the environment's, with the arrangement held fixed.
+    None when a scene sidecar holds no SceneConfig (sidecars of other tools)."""
     import json
 
+    from .dataset import DatasetError
     from .norm_model import expected_scores
     from .scene_config import SceneConfig
     from .spec import get_spec
@@ -47,7 +53,13 @@ def norm_shift(table: pd.DataFrame) -> pd.DataFrame:
         spec = get_spec(domain)
         shifts = []
         for path in group["scene_path"]:
-            config = SceneConfig.from_dict(json.loads(open(path).read())["config"])
+            try:
+                scene = json.loads(Path(path).read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise DatasetError(f"{path}: cannot read scene file: {exc}") from None
+            if not isinstance(scene, dict) or "config" not in scene:
+                return None
+            config = SceneConfig.from_dict(scene["config"])
             shifts.append(expected_scores(config, spec) - expected_scores(config, home))
         rows[domain] = pd.Series(sum(shifts) / len(shifts), index=list(ACTIONS))
     return pd.DataFrame(rows).T

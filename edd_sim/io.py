@@ -20,15 +20,20 @@ def _file_mode() -> int:
 
 
 FILE_MODE = _file_mode()  # what open() would give a new file (mkstemp's own files are 0600)
+TEMP_DIR = ".tmp"  # temporaries live in DIR/.tmp/, where no loader pattern (DIR/*.csv, ...) can match them
 
 
 @contextmanager
 def atomic_path(path: Path | str, suffix: str = ""):
-    """Yield a temporary path beside ``path``; on success it is renamed onto ``path``,
-    on failure removed. ``suffix`` keeps writers that add an extension (numpy) happy."""
+    """Yield a temporary path in ``path``'s folder's ``.tmp/``; on success it is renamed onto
+    ``path``, on failure removed. A kill in between leaves the temporary in ``.tmp/``, which
+    the loaders never read and the next run of the command sweeps
+    (:func:`edd_sim.guard.sweep_temporaries`). ``suffix`` (default: ``path``'s) keeps writers
+    that add an extension (numpy) happy."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix)
+    tmp_dir = path.parent / TEMP_DIR
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=tmp_dir, prefix=f"{path.name}.", suffix=suffix or path.suffix)
     os.close(fd)
     try:
         yield Path(tmp)
