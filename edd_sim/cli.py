@@ -85,13 +85,15 @@ def generate(
 ) -> None:
     """Render and label a dataset in the real datasets' layout (resumable)."""
     from .generate import generate as run
+    from .guard import interruptible
     from .render import parse_size
     from .spec import SpecError
 
     try:
         width, height = parse_size(size)
-        collection = run([d.strip() for d in domains.split(",") if d.strip()], per_domain, seed, out, width, height,
-                         workers, robot)
+        with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
+            collection = run([d.strip() for d in domains.split(",") if d.strip()], per_domain, seed, out, width,
+                             height, workers, robot)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")
@@ -101,13 +103,16 @@ def generate(
 def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered)."),
          robot: str = typer.Option(None, help="Only this robot's images (e.g. Pepper).")) -> None:
     """Summarise a dataset: images per domain, score means and SDs, rater counts, norms vs Home."""
-    from .dataset import DatasetError, load_dataset
+    from .dataset import DatasetError, image_warnings, load_dataset
     from .info import render_text, summarise
 
     try:
         table = load_dataset(data, robot=robot)
+        warnings = image_warnings(table)
     except DatasetError as exc:
         _fail(str(exc))
+    for warning in warnings:
+        typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)
     typer.echo(render_text(summarise(table)))
 
 

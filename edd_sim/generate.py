@@ -8,7 +8,16 @@ whose sidecar exists, so an interrupted run resumes. The annotation CSVs and the
 manifest are rebuilt from the sidecars at the end, in a fixed order, so a resumed run
 ends byte for byte like an uninterrupted one (the manifest's timestamps aside).
 
-Workers are processes, each with its own SAPIEN renderer.
+Before the first scene: every input is checked (domains, their specs sampled once,
+the robot name, ``OUT`` writable), ``OUT`` is locked against a second writer
+(:func:`edd_sim.guard.output_lock`) and ``Rendered/manifest.json`` records the
+settings with the run still ``unfinished``. A folder made with another seed, size or
+robot is refused, and so is resuming an unfinished run with other domains or images
+per domain; a finished dataset may be extended (more domains, more per domain: the
+same files as one run making all of them).
+
+Workers are processes, each with its own SAPIEN renderer; they die with the parent
+(also on ``kill -9``) and ignore Ctrl-C, which the parent handles.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ import csv
 import io
 import json
 import os
+import signal
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -29,8 +39,9 @@ from tqdm import tqdm
 
 from . import __version__
 from .constants import ACTIONS
+from .guard import GuardError, check_robot, die_with_parent, output_lock
 from .io import atomic_write, encode_png, write_json
-from .sampling import sample_scene, scene_seed, stage_rng
+from .sampling import SamplingError, sample_scene, scene_seed, stage_rng
 
 COLLECTION = "Rendered"
 N_RATERS = 3
@@ -86,10 +97,14 @@ def annotate(config, spec, seed: int) -> dict:
 _RENDERER = None
 
 
-def init_worker(workers: int) -> None:
-    """Run in each worker before SAPIEN loads: share the cores among workers, since
-    Mesa's software renderer (llvmpipe) otherwise starts one thread per core in every
-    worker and they fight over the same cores."""
+def init_worker(workers: int, parent: int | None = None) -> None:
+    """Run in each worker before SAPIEN loads: die with the parent process ``parent``,
+    leave Ctrl-C to it, and share the cores among workers, since Mesa's software renderer
+    (llvmpipe) otherwise starts one thread per core in every worker and they fight over
+    the same cores."""
+    if parent is not None:
+        die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
 
 
@@ -109,7 +124,11 @@ def run_job(job: Job) -> str:
     seed = scene_seed(job.seed, job.domain, job.index)
     if job.scene_fn is None:
         spec = get_spec(job.domain)
-        config = sample_scene(spec, seed)
+        try:
+            config = sample_scene(spec, seed)
+        except SamplingError as exc:
+            raise GenerateError(f"{spec_file(job.domain)}: scene {job.index} cannot be sampled ({exc}); "
+                                "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
     frame = _renderer(job.width, job.height).render(config)
@@ -129,6 +148,108 @@ def run_job(job: Job) -> str:
 
 
 # ---------------------------------------------------------------- the dataset
+class GenerateError(ValueError):
+    """Bad generate input or a folder that holds another dataset; raised before any scene is rendered."""
+
+
+def spec_file(domain: str):
+    from .spec import spec_files
+
+    return spec_files().get(domain, domain)
+
+
+def check_request(domains: list[str], per_domain: int, seed: int, width: int, height: int, workers: int,
+                  robot: str, scene_fn=None) -> None:
+    """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError)."""
+    from .spec import get_spec
+
+    if not domains:
+        raise GenerateError("--domains: no domain given")
+    repeated = sorted({d for d in domains if domains.count(d) > 1})
+    if repeated:
+        raise GenerateError(f"--domains: {', '.join(repeated)} given twice")
+    for name, value, low in (("--per-domain", per_domain, 1), ("--workers", workers, 1)):
+        if not isinstance(value, int) or value < low:
+            raise GenerateError(f"{name} must be an integer of at least {low}, got {value!r}")
+    if not (16 <= width <= 3840 and 16 <= height <= 2160):
+        raise GenerateError(f"size {width}x{height}: width must be 16-3840 and height 16-2160 pixels")
+    try:
+        check_robot(robot)
+    except GuardError as exc:
+        raise GenerateError(str(exc)) from None
+    for domain in domains:
+        spec = get_spec(domain)  # unknown domains and bad specs fail before any work
+        if scene_fn is None:
+            try:  # a spec can be valid and still leave no room for what it asks for
+                sample_scene(spec, scene_seed(seed, domain, 0))
+            except SamplingError as exc:
+                raise GenerateError(f"{spec_file(domain)}: the spec is valid but its scenes cannot be sampled "
+                                    f"({exc}); loosen it (room size, counts, placement)") from None
+
+
+def _settings(seed: int, width: int, height: int, robot: str) -> dict:
+    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": N_RATERS}
+
+
+def _read_manifest(path: Path) -> dict:
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise GenerateError(f"{path}: unreadable ({exc}); this folder's settings are unknown: use another --out") \
+            from None
+    if not isinstance(data, dict):
+        raise GenerateError(f"{path}: not a dataset manifest; use another --out")
+    return data
+
+
+def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: list[str], per_domain: int,
+                  settings: dict) -> None:
+    """Refuse to add scenes of other settings to what ``folder`` holds."""
+    for key, value in settings.items():
+        if previous and key in previous and previous[key] != value:
+            raise GenerateError(f"{manifest_path}: this dataset was made with {key}={previous[key]!r}, not "
+                                f"{value!r}; use another --out or the same settings to resume it")
+    unfinished = previous.get("unfinished")
+    if unfinished and (unfinished["domains"] != domains or unfinished["per_domain"] != per_domain):
+        raise GenerateError(f"{manifest_path}: an unfinished run of --domains {','.join(unfinished['domains'])} "
+                            f"--per-domain {unfinished['per_domain']} is in this folder; run it again with those "
+                            "settings to finish it first, or use another --out")
+    if not previous:  # a folder from before manifests were written first: check one scene's seed
+        for domain in domains:
+            for sidecar in sorted((folder / "Scenes").glob(f"{domain}_*.json"))[:1]:
+                index = sidecar.stem[len(domain) + 1:]
+                expected = scene_seed(settings["seed"], domain, int(index)) if index.isdigit() else None
+                try:
+                    found = json.loads(sidecar.read_text()).get("seed")
+                except (OSError, json.JSONDecodeError):
+                    found = None
+                if found != expected:
+                    raise GenerateError(f"{sidecar}: this scene was not made with --seed {settings['seed']}; "
+                                        "use another --out")
+
+
+def _run_jobs(todo: list[Job], workers: int, bar) -> None:
+    if workers <= 1:
+        for job in todo:
+            run_job(job)
+            bar.update()
+        return
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
+                               initargs=(workers, os.getpid()))
+    try:
+        for future in as_completed([pool.submit(run_job, job) for job in todo]):
+            future.result()
+            bar.update()
+    except BaseException:  # Ctrl-C, a failed scene: stop now, not after the queued scenes
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public way before 3.14
+            process.kill()
+        raise
+    pool.shutdown()
+
+
 def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
@@ -145,47 +266,31 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
     """Write (or complete) a rendered dataset; returns the collection folder.
 
     ``scene_fn(domain, index, scene_seed) -> (SceneConfig, DomainSpec)`` replaces sampling
-    (shifted sets, counterfactual pairs); see :class:`Job`."""
-    from .spec import get_spec
-
-    for domain in domains:
-        get_spec(domain)  # unknown domains and bad specs fail before any work
-    if per_domain < 1:
-        raise ValueError(f"--per-domain must be at least 1, got {per_domain}")
-    collection = Path(out) / COLLECTION
-    folder = collection / robot
-    manifest_path = collection / "manifest.json"
-    previous = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    for key, value in (("seed", seed), ("size", [width, height]), ("robot", robot)):
-        if previous and previous.get(key) != value:
-            raise ValueError(f"{manifest_path}: this dataset was made with {key}={previous.get(key)!r}, not {value!r}; "
-                             "use another --out or the same settings to resume it")
-    names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-    todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn)
-            for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
-    bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
-    if workers <= 1:
-        for job in todo:
-            run_job(job)
-            bar.update()
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
-                                 initargs=(workers,)) as pool:
-            for future in as_completed([pool.submit(run_job, job) for job in todo]):
-                future.result()
-                bar.update()
-    bar.close()
-    for domain in domains:
-        atomic_write(folder / "Annotations" / f"{domain}.csv", _annotation_csv(folder, domain, names[domain]))
-    domains_done = {**previous.get("domains", {}), **{d: per_domain for d in domains}}
-    write_json(manifest_path, {
-        "generator": f"edd-sim {__version__}",
-        "robot": robot,
-        "domains": domains_done,
-        "seed": seed,
-        "size": [width, height],
-        "n_raters": N_RATERS,
-        "created": previous.get("created", datetime.now(timezone.utc).isoformat(timespec="seconds")),
-        "updated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-    })
+    (shifted sets, counterfactual pairs); see :class:`Job`. Bad input, a folder of
+    another dataset and a folder another process is writing raise GenerateError /
+    SpecError / GuardError before anything is written."""
+    domains = list(domains)
+    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn)
+    with output_lock(out, "edd-sim generate"):
+        collection = Path(out) / COLLECTION
+        folder = collection / robot
+        manifest_path = collection / "manifest.json"
+        previous = _read_manifest(manifest_path)
+        settings = _settings(seed, width, height, robot)
+        _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
+        now = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        manifest = {"generator": f"edd-sim {__version__}", **settings, "domains": previous.get("domains", {}),
+                    "created": previous.get("created", now), "updated": now}
+        write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
+        names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
+        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn)
+                for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
+        bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
+        _run_jobs(todo, workers, bar)
+        bar.close()
+        for domain in domains:
+            atomic_write(folder / "Annotations" / f"{domain}.csv", _annotation_csv(folder, domain, names[domain]))
+        manifest["domains"] = {**manifest["domains"], **{d: per_domain for d in domains}}
+        manifest["updated"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        write_json(manifest_path, manifest)
     return collection

@@ -718,6 +718,7 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
 
     from learners.protocol import read_predictions, torch_threads
 
+    from .guard import output_lock
     from .spec import spec_files
 
     t0 = time.perf_counter()
@@ -734,7 +735,7 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
     known = set(spec_files())
     width, height = size
     robot = cfg.robot or "Pepper"
-    with torch_threads(threads):
+    with output_lock(out, "edd-sim probe"), torch_threads(threads):
         log(f"probe of {run} ({cfg.arch}-branch, {cfg.regime}, {cfg.strategy}; folds {pr.folds}) -> {out}")
         _training_means(pr, max(1, workers), log)
         if data_dir is not None:
@@ -868,12 +869,17 @@ def probe_command(
     from .render import parse_size
     from .spec import SpecError
 
+    from .guard import interruptible
+
     try:
         width, height = parse_size(size)
-        written = probe_run(run, shifts, per_shift, seed, out, pairs,
-                            domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
-                            data_dir=data_dir, size=(width, height), workers=workers, threads=threads, folds=folds,
-                            device=device, rrd_images=rrd_images, progress=not quiet, log=typer.echo)
+        with interruptible("rendered sets are kept under the report folder's render/: run the same command again "
+                           "to resume"):
+            written = probe_run(run, shifts, per_shift, seed, out, pairs,
+                                domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
+                                data_dir=data_dir, size=(width, height), workers=workers, threads=threads,
+                                folds=folds, device=device, rrd_images=rrd_images, progress=not quiet,
+                                log=typer.echo)
     except (ProbeError, SpecError, DatasetError, DecompositionError, CounterfactualError, FileNotFoundError,
             ValueError) as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)

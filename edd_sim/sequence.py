@@ -85,11 +85,16 @@ def train_command(out: str | Path, domains: Sequence[str]) -> str:
 
 def make_sequence(domains: Sequence[str], per_domain: int, seed: int, out: str | Path, width: int = 256,
                   height: int = 144, workers: int = 1, robot: str = "Pepper", progress: bool = True) -> tuple[Path, Path]:
-    """Render and label ``domains`` into ``out`` and write its ``sequence.yaml``; returns both paths."""
-    from .generate import generate
+    """Render and label ``domains`` into ``out`` and write its ``sequence.yaml``; returns both paths.
 
-    collection = generate(list(domains), per_domain, seed, Path(out), width, height, workers, robot, progress)
-    return collection, write_sequence(out, domains)
+    ``out`` stays locked from the first scene to the order file (:func:`edd_sim.guard.output_lock`)."""
+    from .generate import check_request, generate
+    from .guard import output_lock
+
+    check_request(list(domains), per_domain, seed, width, height, workers, robot)  # before the folder is made
+    with output_lock(out, "edd-sim sequence"):
+        collection = generate(list(domains), per_domain, seed, Path(out), width, height, workers, robot, progress)
+        return collection, write_sequence(out, domains)
 
 
 def sequence_command(
@@ -103,6 +108,7 @@ def sequence_command(
     robot: str = typer.Option("Pepper", help="Robot name used in IMAGE_ID and folder names."),
 ) -> None:
     """Generate a whole new domain sequence (given or sampled domains) and print the train command."""
+    from .guard import interruptible
     from .render import parse_size
     from .spec import SpecError
 
@@ -110,7 +116,8 @@ def sequence_command(
         width, height = parse_size(size)
         chosen = choose_domains(domains.split(",") if domains is not None else None, sample, seed)
         typer.echo(f"sequence: {' -> '.join(chosen)}")
-        collection, path = make_sequence(chosen, per_domain, seed, out, width, height, workers, robot)
+        with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
+            collection, path = make_sequence(chosen, per_domain, seed, out, width, height, workers, robot)
     except (SpecError, ValueError) as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2)

@@ -48,13 +48,15 @@ def segment(
 ) -> None:
     """Run a segmentation source (optionally corrupted) over a dataset and cache its Detections in one file."""
     from ..dataset import DatasetError
+    from ..guard import interruptible
     from .segment import SegmentError, segment_dataset
 
     try:
-        segment_dataset(data, source, corrupt or [], seed, out, robot=robot,
-                        domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
-                        settings=_settings(setting), chunk=chunk, overwrite=overwrite, progress=not quiet,
-                        stop_after=stop_after, log=typer.echo)
+        with interruptible(f"finished chunks are kept beside {out}: run the same command again to resume"):
+            segment_dataset(data, source, corrupt or [], seed, out, robot=robot,
+                            domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
+                            settings=_settings(setting), chunk=chunk, overwrite=overwrite, progress=not quiet,
+                            stop_after=stop_after, log=typer.echo)
     except (SegmentError, DatasetError, ImportError, FileNotFoundError, ValueError, TypeError) as exc:
         _fail(exc)
 

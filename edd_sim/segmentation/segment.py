@@ -16,6 +16,8 @@ atomically). Run the same command again and it continues after the last chunk; a
 different source, settings, corruptions or seed in the same folder is refused.
 At the end the chunks are merged into OUT (atomically) and the folder is removed.
 An OUT that already holds the same meta for the same images is left as it is.
+While it runs, ``.<OUT name>.lock`` beside OUT is locked: a second ``segment`` to the
+same OUT is refused (:func:`edd_sim.guard.output_lock`).
 """
 
 from __future__ import annotations
@@ -113,19 +115,34 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
     the source. Returns OUT, or None when ``stop_after`` images were done (as an
     interruption would leave it; tests of resuming).
     """
-    from tqdm import tqdm
-
-    from ..dataset import load_dataset
-    from ..detections_io import load_detections, save_detections
+    from ..dataset import image_warnings, load_dataset
+    from ..guard import output_lock
     from .corruptions import CorruptedSource, build_source, parse_corruption
 
     out = Path(out)
+    if out.is_dir():
+        raise SegmentError(f"--out {out}: is a folder; expected the Detections file to write, e.g. {out}/dets.npz")
     corruptions = [parse_corruption(c) for c in corruptions]
     if isinstance(source, Source):
         src = CorruptedSource(source, corruptions, seed) if corruptions else source
     else:
         src = build_source(source, corruptions, seed, **(settings or {}))
-    df = load_dataset(data, robot=robot, domains=domains)
+    try:
+        df = load_dataset(data, robot=robot, domains=domains)
+        for warning in image_warnings(df):
+            log(f"warning: {warning}")
+        with output_lock(out, "edd-sim segment", file=True):
+            return _segment(df, src, out, data, robot, domains, chunk, overwrite, progress, stop_after, log)
+    finally:
+        src.close()
+
+
+def _segment(df, src, out: Path, data, robot, domains, chunk, overwrite, progress, stop_after, log) -> Path | None:
+    from tqdm import tqdm
+
+    from ..detections_io import load_detections, save_detections
+    from ..io import write_json
+
     ids = [str(i) for i in df["image_id"]]
     meta = {**source_meta(src), "dataset": str(Path(data).resolve()), "robot": robot,
             "domains": list(domains) if domains else None, "images": len(ids), "edd_sim": _version()}
@@ -139,7 +156,6 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
         diff = _same_run(old.meta, meta)
         if not diff and set(old) == set(ids):
             log(f"{out} is up to date ({len(ids)} images, source {meta['source']})")
-            src.close()
             return out
         raise SegmentError(f"{out} already holds Detections of a different run (differs in: "
                            f"{', '.join(diff) or 'images'}); pass --overwrite or another --out")
@@ -148,7 +164,10 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
     chunks: list[Path] = []
     if state_dir.exists():
         state_file = state_dir / "state.json"
-        old = json.loads(state_file.read_text()) if state_file.exists() else None
+        try:
+            old = json.loads(state_file.read_text()) if state_file.exists() else None
+        except (OSError, json.JSONDecodeError):  # written by an older version, not atomically: start over
+            old = None
         if old is not None and not _same_run(old, meta):
             chunks = sorted(state_dir.glob("chunk-*.npz"))
             for c in chunks:
@@ -161,7 +180,7 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
         else:
             shutil.rmtree(state_dir)
     state_dir.mkdir(parents=True, exist_ok=True)
-    (state_dir / "state.json").write_text(json.dumps(meta, indent=1))
+    write_json(state_dir / "state.json", meta)
 
     todo = [r for r in df.to_dict("records") if str(r["image_id"]) not in done]
     bar = tqdm(total=len(ids), initial=len(ids) - len(todo), desc=f"segment {meta['source']}", unit="img",
@@ -190,7 +209,6 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
         flush()
     finally:
         bar.close()
-        src.close()
 
     merged = ChainedDetections(load_detections(c) for c in chunks)
     missing = [i for i in ids if i not in merged]

@@ -360,11 +360,14 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
 
     from ..dataset import load_dataset
     from ..decomposition import resize_image
+    from ..guard import check_output
     from ..io import read_rgb
 
     runs = [Path(r) for r in runs]
     if not runs:
         raise StressError("stress: give at least one run folder")
+    if out is not None:
+        check_output(out)  # a file in the way fails now, not after the predictions
     explicit = sources is not None
     source_names = parse_list(sources if sources is not None else DEFAULT_SOURCES)
     kinds = parse_corruptions(corruptions)
@@ -664,19 +667,22 @@ def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: p
 
     from viz.plots import _plt
 
+    from ..guard import output_lock
+
     dest = Path(dest)
     several = table["run"].nunique() > 1
-    write_csv(dest / "robustness.csv", plot_table(table, meta["base"], several))
-    write_csv(dest / "details" / "robustness-full.csv", table)
-    write_csv(dest / "details" / "mce.csv", mce)
-    if not quality.empty:
-        write_csv(dest / "details" / "quality.csv", quality)
-    write_csv(dest / "details" / "predictions.csv", predictions)
-    doc = {"meta": meta, "rows": _jsonable(table), "mce": _jsonable(mce)}
-    write_text(dest / "robustness.json", json.dumps(doc, indent=1, allow_nan=False))
-    write_text(dest / "summary.md", summary_markdown(table, mce, meta))
-    fig = robustness_figure(table, meta["base"], path=dest / "robustness.png")
-    _plt().close(fig)
+    with output_lock(dest, "edd-sim stress"):
+        write_csv(dest / "robustness.csv", plot_table(table, meta["base"], several))
+        write_csv(dest / "details" / "robustness-full.csv", table)
+        write_csv(dest / "details" / "mce.csv", mce)
+        if not quality.empty:
+            write_csv(dest / "details" / "quality.csv", quality)
+        write_csv(dest / "details" / "predictions.csv", predictions)
+        doc = {"meta": meta, "rows": _jsonable(table), "mce": _jsonable(mce)}
+        write_text(dest / "robustness.json", json.dumps(doc, indent=1, allow_nan=False))
+        write_text(dest / "summary.md", summary_markdown(table, mce, meta))
+        fig = robustness_figure(table, meta["base"], path=dest / "robustness.png")
+        _plt().close(fig)
     log(f"wrote {dest}: robustness.csv, robustness.json, robustness.png, summary.md, details/")
 
 
