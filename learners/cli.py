@@ -18,16 +18,31 @@ def _fail(exc: Exception) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
+    from edd_sim.render import parse_size
+
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise typer.BadParameter(f"expected WIDTHxHEIGHT like 256x144, got {text!r}") from None
+        w, h = parse_size(text)
+    except ValueError as exc:
+        _fail(ValueError(f"--{exc}"))
     return h, w
+
+
+def _errors() -> tuple:
+    """The user errors that train and evaluate report in one line."""
+    from learners.protocol import ProtocolError
+
+    from edd_sim.dataset import DatasetError
+    from edd_sim.decomposition import DecompositionError
+    from edd_sim.guard import GuardError
+
+    return ProtocolError, DatasetError, DecompositionError, GuardError, FileNotFoundError
 
 
 def train(
     data: Path = typer.Argument(..., help="Dataset root (ROOT/<COLLECTION>/<Robot>/Images|Annotations)."),
-    out: Path = typer.Option(..., "--out", help="Run folder (an existing run with the same config resumes)."),
+    out: Path = typer.Option(..., "--out", help="Run folder (an existing run of the same config and data resumes)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Start afresh: remove what the run folder --out holds "
+                                   "(only a run folder) before training."),
     regime: str = typer.Option("cl", help="cl (replay) | ft (no replay) | joint (all domains at once)."),
     arch: str = typer.Option("dual", help="dual | single."),
     strategy: Optional[str] = typer.Option(None, help="bbox | silhouette | closeup | nodec "
@@ -57,10 +72,9 @@ def train(
     stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N trained steps (tests)."),
 ) -> None:
     """Train and evaluate a learner with k-fold domain-stratified cross-validation."""
-    from learners.protocol import ProtocolError, RunConfig, run_experiment
+    from learners.protocol import RunConfig, run_experiment
 
-    from edd_sim.dataset import DatasetError
-    from edd_sim.decomposition import DecompositionError
+    from edd_sim.guard import interruptible
 
     cfg = RunConfig(
         data=str(data), regime=regime, arch=arch, strategy=strategy or ("nodec" if arch == "single" else "bbox"),
@@ -72,9 +86,10 @@ def train(
         precise_bn=precise_bn,
     )
     try:
-        if run_experiment(cfg, out, progress=not quiet, stop_after=stop_after) is None:
-            return
-    except (ProtocolError, DatasetError, DecompositionError, FileNotFoundError) as exc:
+        with interruptible(f"completed steps are kept in {out}: run the same command again to resume"):
+            if run_experiment(cfg, out, progress=not quiet, stop_after=stop_after, overwrite=overwrite) is None:
+                return
+    except _errors() as exc:
         _fail(exc)
     _print_summary(out)
 
@@ -86,14 +101,11 @@ def evaluate(
     mode: Optional[str] = typer.Option(None, help="PCC/CCC mode: image | action (default: the run's)."),
 ) -> None:
     """Recompute a run's metrics from predictions.csv, or evaluate it on another dataset."""
-    from learners.protocol import ProtocolError, evaluate_run
-
-    from edd_sim.dataset import DatasetError
-    from edd_sim.decomposition import DecompositionError
+    from learners.protocol import evaluate_run
 
     try:
         summary = evaluate_run(run, str(data) if data else None, str(detections) if detections else None, mode)
-    except (ProtocolError, DatasetError, DecompositionError, FileNotFoundError) as exc:
+    except _errors() as exc:
         _fail(exc)
     _print_rows([(run.name, summary)])
 
@@ -108,7 +120,10 @@ def table(
         path = run / "metrics.json"
         if not path.exists():
             _fail(FileNotFoundError(f"{path}: missing (run `edd-sim evaluate {run}` or finish training)"))
-        rows.append((_label(run), json.loads(path.read_text())))
+        try:
+            rows.append((_label(run), json.loads(path.read_text())))
+        except (*_errors(), json.JSONDecodeError) as exc:
+            _fail(exc if not isinstance(exc, json.JSONDecodeError) else ValueError(f"{path}: not JSON ({exc})"))
     frame = _print_rows(rows)
     if csv:
         frame.to_csv(csv, index=False)
@@ -116,11 +131,11 @@ def table(
 
 
 def _label(run: Path) -> str:
-    import yaml
+    from learners.protocol import load_config
 
-    cfg = yaml.safe_load((run / "config.yaml").read_text())["config"]
-    order = ",".join(cfg["domains"]) if cfg.get("domains") else cfg.get("order")
-    return f"{run.name} [{cfg['arch']} {cfg['regime']} {cfg['strategy']} {order}]"
+    cfg = load_config(run)
+    order = ",".join(cfg.domains) if cfg.domains else cfg.order
+    return f"{run.name} [{cfg.arch} {cfg.regime} {cfg.strategy} {order}]"
 
 
 def _print_rows(rows):

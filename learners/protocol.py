@@ -42,10 +42,12 @@ import pandas as pd
 import yaml
 
 from edd_sim.constants import ACTIONS
-from edd_sim.dataset import DOMAIN_ID, known_domains, load_dataset
+from edd_sim.dataset import DOMAIN_ID, image_warnings, known_domains, load_dataset
+from edd_sim.guard import check_robot, clear_output, output_lock
 from edd_sim.io import atomic_path
 
 from . import metrics as M
+from .fingerprint import VOLATILE, resume_changes, run_fingerprint  # noqa: F401  (VOLATILE: the public name)
 from .replay import ReplayBuffer
 from .train import TrainSettings, predict, train_step
 
@@ -105,9 +107,6 @@ class RunConfig:
         return cls(**d)
 
 
-# Fields that do not change results (bit-identical resuming also wants the same threads): a resumed
-# run may differ in these.
-VOLATILE = ("workers", "threads", "cache")
 
 
 CONSTANT_PREDICTION = 1e-4  # SD over test images (0-1 scale) below which a model is said to ignore its input
@@ -171,6 +170,43 @@ def resolve_order(cfg: RunConfig) -> list[str]:
     return order
 
 
+MODES = ("image", "action")
+
+
+def check_settings(cfg: RunConfig) -> None:
+    """The numeric and named settings, before the dataset is read: one ProtocolError naming the option."""
+    def integer(name, value, low):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ProtocolError(f"{name} must be an integer of at least {low}, got {value!r}")
+
+    def number(name, value, ok, allowed):
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or not ok(value):
+            raise ProtocolError(f"{name} must be {allowed}, got {value!r}")
+
+    integer("--epochs", cfg.epochs, 1)
+    integer("--batch-size", cfg.batch_size, 2)  # BatchNorm needs two samples per batch
+    integer("--patience", cfg.patience, 0)
+    integer("--buffer", cfg.buffer, 1 if cfg.regime == "cl" else 0)
+    integer("--decoys", cfg.decoys, 0)
+    integer("--workers", cfg.workers, 1)
+    integer("--threads", cfg.threads, 0)
+    number("--lr", cfg.lr, lambda v: v > 0, "a positive finite number (the paper: 0.003)")
+    number("warmup", cfg.warmup, lambda v: 0 <= v < 1, "in [0, 1)")
+    number("clip", cfg.clip, lambda v: v > 0, "a positive finite number")
+    number("min_delta", cfg.min_delta, lambda v: v >= 0, "a finite number >= 0")
+    if len(cfg.size) != 2 or not (16 <= cfg.size[1] <= 3840 and 16 <= cfg.size[0] <= 2160):
+        raise ProtocolError(f"--size {'x'.join(map(str, cfg.size[::-1]))}: width must be 16-3840 and height "
+                            "16-2160 pixels")
+    if cfg.mode not in MODES:
+        raise ProtocolError(f"--mode {cfg.mode!r}: expected {' or '.join(MODES)}")
+    if cfg.robot is not None:
+        try:
+            check_robot(cfg.robot)
+        except ValueError as exc:
+            raise ProtocolError(str(exc)) from None
+    _device(cfg.device)
+
+
 def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
     """Every bad input the issue lists, before any training."""
     from edd_sim.decomposition import get_strategy
@@ -215,6 +251,7 @@ def load_inputs(cfg: RunConfig):
     from edd_sim.decomposition import DecompositionError, check_detections
     from edd_sim.detections_io import load_detections
 
+    check_settings(cfg)
     order = resolve_order(cfg)
     df = load_dataset(cfg.data, robot=cfg.robot)
     check_inputs(cfg, df, order)
@@ -225,7 +262,7 @@ def load_inputs(cfg: RunConfig):
         try:
             detections = load_detections(cfg.detections)
         except (OSError, ValueError) as exc:
-            raise ProtocolError(f"--detections {cfg.detections}: {exc}") from None
+            raise ProtocolError(f"--detections {exc}") from None
     try:
         check_detections(df, detections)
     except DecompositionError as exc:
@@ -247,19 +284,58 @@ def write_text(path: Path, text: str) -> None:
     _atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text))
 
 
-def load_config(run: str | Path) -> RunConfig:
+def read_run_yaml(run: str | Path) -> dict:
+    """A run's ``config.yaml`` as written by ``train`` (``config``, ``resolved``, ``fingerprint``), checked."""
     path = Path(run) / "config.yaml"
     if not path.exists():
         raise ProtocolError(f"{run}: not a run folder (no config.yaml)")
-    return RunConfig.from_dict(yaml.safe_load(path.read_text())["config"])
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        raise ProtocolError(f"{path}: not readable YAML ({where}{getattr(exc, 'problem', None) or exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict) \
+            or not isinstance(data.get("resolved"), dict) or not isinstance(data["resolved"].get("order"), list):
+        raise ProtocolError(f"{path}: not a run's config.yaml (expected 'config' and 'resolved' with the order, "
+                            "as `edd-sim train` writes them)")
+    return data
+
+
+def load_config(run: str | Path) -> RunConfig:
+    path = Path(run) / "config.yaml"
+    data = read_run_yaml(run)["config"]
+    fields = {f.name for f in dataclasses.fields(RunConfig)}
+    unknown, missing = sorted(set(data) - fields), "data" not in data
+    if unknown or missing:
+        what = f"unknown field(s) {', '.join(unknown)}" if unknown else "field 'data' missing"
+        raise ProtocolError(f"{path}: field 'config': {what} (not written by this edd-sim's train)")
+    try:
+        cfg = RunConfig.from_dict(data)
+    except (TypeError, ValueError) as exc:
+        raise ProtocolError(f"{path}: field 'config': not a run config ({exc})") from None
+    if not isinstance(cfg.data, str) or not isinstance(cfg.folds, int) or cfg.folds < 1:
+        raise ProtocolError(f"{path}: field 'config': 'data' must be a path and 'folds' a positive integer")
+    return cfg
 
 
 def _device(name: str):
+    """The torch device of ``auto | cpu | cuda[:N]``; ProtocolError where it is not available."""
     import torch
 
+    cuda = torch.cuda.is_available()
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
+        return torch.device("cuda" if cuda else "cpu")
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError):
+        device = None
+    if device is None or device.type not in ("cpu", "cuda"):
+        raise ProtocolError(f"--device {name!r}: expected auto, cpu or cuda[:N]")
+    if device.type == "cuda" and (not cuda or (device.index or 0) >= torch.cuda.device_count()):
+        have = f"{torch.cuda.device_count()} CUDA device(s)" if cuda else "no CUDA device (torch.cuda.is_available() is False)"
+        raise ProtocolError(f"--device {name}: this machine has {have}; use --device cpu or auto")
+    return device
 
 
 def prediction_frame(fold, step, through, rows: pd.DataFrame, pred01: np.ndarray) -> pd.DataFrame:
@@ -310,17 +386,40 @@ def torch_threads(n: int):
 
 
 def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,
-                   stop_after: int | None = None) -> Path | None:
+                   stop_after: int | None = None, overwrite: bool = False) -> Path | None:
     """Train and evaluate ``cfg`` into the run folder ``out`` (resuming what is already there).
 
-    ``stop_after`` ends the call after that many newly trained steps, as an
+    Every input is checked before anything is written; ``out`` is locked against a
+    second writer, and a run there made from other data or settings (its fingerprint,
+    :mod:`learners.fingerprint`) is refused unless ``overwrite`` (which empties ``out``
+    first). ``stop_after`` ends the call after that many newly trained steps, as an
     interruption would (for tests of resuming); it then returns None.
     """
+    out = Path(out)
     with torch_threads(cfg.threads):
-        return _run(cfg, Path(out), progress, log, stop_after)
+        inputs = load_inputs(cfg)
+        for warning in image_warnings(inputs[0]):
+            log(f"warning: {warning}")
+        with output_lock(out, "edd-sim train"):
+            if overwrite:
+                clear_output(out, "config.yaml", "a run folder")
+            return _run(cfg, out, inputs, progress, log, stop_after)
 
 
-def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
+def _resume_check(out: Path, cfg: RunConfig, df, fingerprint: dict, log) -> dict | None:
+    """The recorded weights of the run in ``out`` (None: a new run); ProtocolError if it is another run."""
+    if not (out / "config.yaml").exists():
+        return None
+    recorded = read_run_yaml(out)
+    found = resume_changes(out, recorded, cfg, fingerprint, df)
+    if found:
+        raise ProtocolError(f"{out} holds a run with a different config or data ({'; '.join(found)}); to start "
+                            f"afresh add --overwrite (it removes what {out} holds) or use another --out")
+    log(f"resuming the run in {out}")
+    return recorded["resolved"].get("weights")
+
+
+def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path | None:
     import torch
     from tqdm import tqdm
 
@@ -328,19 +427,12 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
 
     from .networks import build_model
 
-    df, order, detections = load_inputs(cfg)
-    if (out / "config.yaml").exists():
-        old = load_config(out).to_dict()
-        new = cfg.to_dict()
-        diff = [k for k in new if k not in VOLATILE and old.get(k) != new[k]]
-        if diff:
-            raise ProtocolError(f"{out} holds a run with a different config ({', '.join(diff)}); "
-                                "use another --out")
-        old_weights = yaml.safe_load((out / "config.yaml").read_text())["resolved"]["weights"]
-        log(f"resuming the run in {out}")
-    else:
-        old_weights = None
+    df, order, detections = inputs
     device = _device(cfg.device)
+    with torch.random.fork_rng():  # what the encoders start from, for the fingerprint (and a bad file fails here)
+        _, weights_info = build_model(cfg.arch, cfg.weights)
+    fingerprint = run_fingerprint(cfg, df, weights_info, device, torch.get_num_threads())
+    old_weights = _resume_check(out, cfg, df, fingerprint, log)
     cache = Path(cfg.cache) if cfg.cache else out / "cache"
     folds = make_folds(df["domain"].to_numpy(), cfg.folds, cfg.val_fraction, cfg.seed)
     splits = pd.concat([pd.DataFrame({"fold": k, "image_id": df["image_id"].to_numpy()[idx], "domain":
@@ -369,7 +461,7 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
             if old_weights is not None and old_weights["loaded"] != weights_info["loaded"]:
                 raise ProtocolError(f"{out} was started with encoder weights loaded={old_weights['loaded']} "
                                     f"but now loaded={weights_info['loaded']}; use another --out")
-            _write_config(out, cfg, order, df, weights_info, device)
+            _write_config(out, cfg, order, df, weights_info, device, fingerprint)
         settings = cfg.settings(random_encoders=not weights_info["loaded"])
         buffer = ReplayBuffer(cfg.buffer) if cfg.regime == "cl" else None
         history, done = [], -1
@@ -434,7 +526,7 @@ def _run(cfg: RunConfig, out: Path, progress, log, stop_after) -> Path | None:
     return finish_run(out, cfg, order, log)
 
 
-def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device) -> None:
+def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device, fingerprint: dict) -> None:
     import torch
     import torchvision
 
@@ -446,7 +538,8 @@ def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device) ->
                      "torchvision": str(torchvision.__version__)},
         "command": " ".join(sys.argv),
     }
-    write_text(out / "config.yaml", yaml.safe_dump({"config": cfg.to_dict(), "resolved": resolved}, sort_keys=False))
+    write_text(out / "config.yaml", yaml.safe_dump({"config": cfg.to_dict(), "resolved": resolved,
+                                                    "fingerprint": fingerprint}, sort_keys=False))
 
 
 def finish_run(out: Path, cfg: RunConfig, order: list[str], log=print) -> Path:
@@ -481,7 +574,7 @@ def read_predictions(run: str | Path) -> pd.DataFrame:
 
 
 def run_order(run: str | Path) -> list[str]:
-    return yaml.safe_load((Path(run) / "config.yaml").read_text())["resolved"]["order"]
+    return read_run_yaml(run)["resolved"]["order"]
 
 
 # ---------------------------------------------------------------- evaluation of a finished run
@@ -593,21 +686,28 @@ def evaluate_run(run: str | Path, data: str | None = None, detections: str | Non
     run = Path(run)
     cfg = load_config(run)
     mode = mode or cfg.mode
+    if mode not in MODES:
+        raise ProtocolError(f"--mode {mode!r}: expected {' or '.join(MODES)}")
     order = run_order(run)
-    if data is None:
-        name = "metrics" if mode == cfg.mode else f"metrics-{mode}"
-        summary = write_metrics(run, read_predictions(run), order, mode, name)
-        log(f"wrote {run / (name + '.json')} and {run / (name + '.csv')}")
+    with output_lock(run, "edd-sim evaluate"):
+        if data is None:
+            name = "metrics" if mode == cfg.mode else f"metrics-{mode}"
+            summary = write_metrics(run, read_predictions(run), order, mode, name)
+            log(f"wrote {run / (name + '.json')} and {run / (name + '.csv')}")
+            return summary
+        df = load_dataset(data, robot=cfg.robot)
+        dets, det_id = None, "gt"
+        if detections:
+            try:
+                dets = load_detections(detections)
+            except ValueError as exc:
+                raise ProtocolError(f"--detections {exc}") from None
+            det_id = f"{Path(detections).resolve()}:{os.stat(detections).st_mtime_ns}"
+        with torch_threads(cfg.threads):
+            predictions = predict_with_run(run, df, dets, det_id)
+        eval_order = [d for d in order if d in set(df["domain"])] + sorted(set(df["domain"]) - set(order))
+        dest = run / "eval" / Path(data).resolve().name
+        write_csv(dest / "predictions.csv", predictions)
+        summary = write_metrics(dest, predictions, eval_order, mode)
+        log(f"wrote {dest}: predictions.csv, metrics.json, metrics.csv")
         return summary
-    df = load_dataset(data, robot=cfg.robot)
-    dets, det_id = None, "gt"
-    if detections:
-        dets, det_id = load_detections(detections), f"{Path(detections).resolve()}:{os.stat(detections).st_mtime_ns}"
-    with torch_threads(cfg.threads):
-        predictions = predict_with_run(run, df, dets, det_id)
-    eval_order = [d for d in order if d in set(df["domain"])] + sorted(set(df["domain"]) - set(order))
-    dest = run / "eval" / Path(data).resolve().name
-    write_csv(dest / "predictions.csv", predictions)
-    summary = write_metrics(dest, predictions, eval_order, mode)
-    log(f"wrote {dest}: predictions.csv, metrics.json, metrics.csv")
-    return summary
