@@ -6,9 +6,13 @@ inside the command so ``edd-sim --help`` stays instant.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import shutil
+import socket
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import List, Optional
@@ -35,10 +39,81 @@ def viewer_executable() -> str | None:
     return str(local) if local.is_file() else shutil.which("rerun")
 
 
+def server_executable() -> str | None:
+    """The rerun binary itself (the venv's ``rerun`` is a Python wrapper that would outlive a kill of its child)."""
+    try:
+        import rerun_cli
+    except ImportError:
+        return viewer_executable()
+    exe = Path(rerun_cli.__file__).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+    return str(exe) if exe.is_file() else viewer_executable()
+
+
+LOOPBACK = "127.0.0.1"
+
+
+def _is_loopback(address: str) -> bool:
+    try:
+        return address == "localhost" or ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return False
+
+
+def _check_bind(address: str) -> str:
+    try:
+        ipaddress.ip_address(address)
+    except ValueError:
+        if address != "localhost":
+            _fail(f"--bind {address!r}: expected an IP address such as 127.0.0.1 (this machine only), "
+                  "0.0.0.0 (every IPv4 interface) or :: (every interface)")
+    return LOOPBACK if address == "localhost" else address
+
+
+def serve_web(exe: str, bind: str, port: int, grpc_port: int, origins=(), timeout: float = 20.0
+              ) -> tuple[subprocess.Popen, str]:
+    """Start the rerun binary as web viewer + gRPC server bound to ``bind``; returns (process, gRPC URL to log to).
+
+    ``origins``: web pages besides localhost's that may read the gRPC server (CORS).
+
+    The Python SDK's ``serve_grpc`` / ``serve_web_viewer`` (rerun-sdk 0.41) take no bind
+    address and listen on every interface, so the server is the CLI's, which has
+    ``--bind``. It dies with this process (also on ``kill -9``).
+    """
+    from edd_sim.guard import die_with_parent
+
+    parent = os.getpid()
+    command = [exe, "--serve-web", "--bind", bind, "--port", str(grpc_port), "--web-viewer-port", str(port)]
+    for origin in origins:
+        command += ["--cors-allow-origin", origin]
+    log = tempfile.TemporaryFile()  # a file, not a pipe: a long-running server must never block on its log
+    proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                            preexec_fn=lambda: die_with_parent(parent))
+    local = bind if bind not in ("0.0.0.0", "::") else LOOPBACK  # where this process reaches the server
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            log.seek(0)
+            err = log.read().decode("utf-8", "replace").strip().splitlines()
+            raise RuntimeError(f"the rerun server exited ({err[-1] if err else 'no message'})")
+        try:
+            with socket.create_connection((local, grpc_port), timeout=0.5), \
+                    socket.create_connection((local, port), timeout=0.5):
+                break
+        except OSError:
+            time.sleep(0.1)
+    else:
+        proc.kill()
+        raise RuntimeError(f"the rerun server did not listen on ports {port} and {grpc_port} within {timeout:.0f} s")
+    host = f"[{local}]" if ":" in local else local
+    return proc, f"rerun+http://{host}:{grpc_port}/proxy"
+
+
 def view(
     target: Path = typer.Argument(..., help="A dataset root (real or rendered) or a run folder (config.yaml, ...)."),
     save: Optional[Path] = typer.Option(None, "--save", help="Write a recording (.rrd) instead of opening a viewer."),
     web: bool = typer.Option(False, "--web", help="Serve the web viewer on localhost and print its address."),
+    bind: str = typer.Option(LOOPBACK, "--bind", help="--web: the address to listen on (default 127.0.0.1: this "
+                             "machine only; 0.0.0.0 serves the data to the network)."),
     strategy: Optional[str] = typer.Option(None, help="Decomposition strategy of the views: bbox | silhouette | "
                                            "closeup | nodec (default bbox; a run uses its own)."),
     detections: Optional[List[Path]] = typer.Option(None, "--detections", help="A Detections file (.npz) to show "
@@ -50,11 +125,12 @@ def view(
     serve_seconds: float = typer.Option(0, hidden=True, help="--web: stop after this many seconds (0 = Ctrl-C)."),
 ) -> None:
     """Browse a dataset or a run in Rerun: frames, masks, views, scores; training curves and R."""
+    if web:
+        bind = _check_bind(bind)
     if save is None and not web and not has_display():
         _fail("no display here (DISPLAY / WAYLAND_DISPLAY unset), so the native viewer cannot open.\n"
               f"  write a recording:  edd-sim view {target} --save out.rrd   (open it elsewhere: rerun out.rrd)\n"
               f"  or serve the web viewer:  edd-sim view {target} --web   (then open the printed address)")
-    import rerun as rr
     from tqdm import tqdm
 
     from edd_sim.dataset import DatasetError, load_dataset
@@ -103,17 +179,28 @@ def view(
         what = f"dataset {target} ({len(table)} images, strategy {strategy})"
 
     rec = R.new_recording()
+    server = None
     if save is not None:
         save.parent.mkdir(parents=True, exist_ok=True)
         rec.save(save, default_blueprint=blueprint)
     elif web:
+        exe = server_executable()
+        if exe is None:
+            _fail("the rerun binary was not found (rerun_cli, beside this Python or on PATH); use --save")
+        if not _is_loopback(bind):
+            typer.secho(f"warning: --bind {bind}: the viewer and its data are served to every machine that can "
+                        f"reach this one on ports {port} and {grpc_port}", fg=typer.colors.YELLOW, err=True)
+        host = "localhost" if _is_loopback(bind) else (socket.gethostname() if bind in ("0.0.0.0", "::") else bind)
+        host = f"[{host}]" if ":" in host else host
+        page = f"http://{host}:{port}"
         try:
-            uri = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=blueprint)
-            rr.serve_web_viewer(web_port=port, open_browser=False, connect_to=uri)
-        except Exception as exc:  # port in use, no web viewer in this build
+            server, uri = serve_web(exe, bind, port, grpc_port, origins=() if _is_loopback(bind) else (page,))
+        except RuntimeError as exc:  # port in use, no web viewer in this build
             _fail(f"cannot serve the web viewer: {exc}")
-        typer.echo(f"web viewer: http://localhost:{port}/?url={quote(uri, safe='')}\n"
-                   f"  (gRPC: {uri}; a native viewer can connect with `rerun --connect {uri}`)")
+        rec.connect_grpc(uri, default_blueprint=blueprint)
+        shown = f"rerun+http://{host}:{grpc_port}/proxy"  # as a browser reaches it
+        typer.echo(f"web viewer: {page}/?url={quote(shown, safe='')}\n"
+                   f"  (gRPC: {shown}; a native viewer can connect with `rerun --connect {shown}`)")
     else:
         exe = viewer_executable()
         if exe is None:
@@ -142,7 +229,11 @@ def view(
         typer.echo("serving; press Ctrl-C to stop")
         try:
             deadline = time.monotonic() + serve_seconds if serve_seconds > 0 else None
-            while deadline is None or time.monotonic() < deadline:
+            while (deadline is None or time.monotonic() < deadline) and server.poll() is None:
                 time.sleep(0.2)
         except KeyboardInterrupt:
             pass
+        finally:
+            rec.disconnect()
+            server.terminate()
+            server.wait(10)
