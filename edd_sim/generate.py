@@ -28,6 +28,7 @@ import json
 import os
 import signal
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from multiprocessing import get_context
@@ -98,14 +99,34 @@ _RENDERER = None
 
 
 def init_worker(workers: int, parent: int | None = None) -> None:
-    """Run in each worker before SAPIEN loads: die with the parent process ``parent``,
-    leave Ctrl-C to it, and share the cores among workers, since Mesa's software renderer
-    (llvmpipe) otherwise starts one thread per core in every worker and they fight over
-    the same cores."""
+    """Run in each worker before SAPIEN loads: die with the parent process (also on ``kill -9``)
+    and share the cores among workers, since Mesa's software renderer (llvmpipe) otherwise
+    starts one thread per core in every worker and they fight over the same cores.
+
+    Given its ``parent``'s PID (as :func:`worker_pool` does, which stops the workers itself
+    on Ctrl-C) the worker also leaves Ctrl-C to the parent, so that one line, not a
+    traceback per worker, is printed."""
+    die_with_parent(parent or os.getppid())
     if parent is not None:
-        die_with_parent(parent)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
+
+
+@contextmanager
+def worker_pool(workers: int):
+    """A pool of ``workers`` spawned render processes that die with this one and leave Ctrl-C
+    to it; on any exception in the block (Ctrl-C, a failed task) queued tasks are cancelled and
+    the workers killed at once instead of finishing the queue."""
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
+                               initargs=(workers, os.getpid()))
+    try:
+        yield pool
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public way before 3.14
+            process.kill()
+        raise
+    pool.shutdown()
 
 
 def _renderer(width: int, height: int):
@@ -236,18 +257,10 @@ def _run_jobs(todo: list[Job], workers: int, bar) -> None:
             run_job(job)
             bar.update()
         return
-    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
-                               initargs=(workers, os.getpid()))
-    try:
+    with worker_pool(workers) as pool:
         for future in as_completed([pool.submit(run_job, job) for job in todo]):
             future.result()
             bar.update()
-    except BaseException:  # Ctrl-C, a failed scene: stop now, not after the queued scenes
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public way before 3.14
-            process.kill()
-        raise
-    pool.shutdown()
 
 
 def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
