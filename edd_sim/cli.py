@@ -133,8 +133,10 @@ def demo(
 ) -> None:
     """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
     from .demo import run_demo
+    from .guard import interruptible
 
-    written = run_demo(_DemoConfig(out, per_domain, seed, workers, data, folds, epochs), log=typer.echo)
+    with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
+        written = run_demo(_DemoConfig(out, per_domain, seed, workers, data, folds, epochs), log=typer.echo)
     typer.echo("\nwritten:")
     for name, path in written.items():
         typer.echo(f"  {name:14} {path}")

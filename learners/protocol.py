@@ -47,7 +47,7 @@ from edd_sim.guard import check_robot, clear_output, output_lock
 from edd_sim.io import atomic_path
 
 from . import metrics as M
-from .fingerprint import VOLATILE, resume_changes, run_fingerprint  # noqa: F401  (VOLATILE: the public name)
+from .fingerprint import resume_changes, run_fingerprint
 from .replay import ReplayBuffer
 from .train import TrainSettings, predict, train_step
 

@@ -84,9 +84,12 @@ def stress(
     from .stress import StressError
     from .stress import stress as run
 
+    from ..guard import interruptible
+
     try:
-        written = run(runs, data, sources, corruptions, severities, base, seed, out, threads, progress=not quiet,
-                      log=typer.echo)
+        with interruptible("stress writes its results at the end, so nothing was written: run it again"):
+            written = run(runs, data, sources, corruptions, severities, base, seed, out, threads,
+                          progress=not quiet, log=typer.echo)
     except (StressError, ProtocolError, DatasetError, DecompositionError, ImportError, FileNotFoundError,
             ValueError) as exc:
         _fail(exc)
