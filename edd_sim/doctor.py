@@ -50,19 +50,12 @@ def _torch() -> list[Check]:
 
         cuda = torch.cuda.is_available()
         checks.append(Check("CUDA", cuda, torch.cuda.get_device_name(0) if cuda else "not available: training runs on the CPU", False))
-        try:
-            from learners.networks import find_imagenet_weights
+        from learners.weights import available
 
-            path = find_imagenet_weights()
-        except ImportError:
-            path = None
-            from torch.hub import get_dir
-
-            candidate = Path(get_dir()) / "checkpoints" / "mobilenet_v2-b0353104.pth"
-            path = candidate if candidate.exists() else None
-        checks.append(Check("ImageNet weights (MobileNetV2)", path is not None,
-                            str(path) if path else "not found in the torch hub cache: encoders start from random "
-                            "weights unless --weights PATH is given", False))
+        for name, path, detail in available():
+            checks.append(Check(f"encoder weights --weights {name}", path is not None, detail +
+                                ("" if path or name != "imagenet" else ": encoders start from random weights unless "
+                                 "--weights sim or PATH is given"), False))
     return checks
 
 

@@ -23,30 +23,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .references import LABELS, fraction_of_gap, reference_summaries
+from .references import LABELS, gap_row, reference_summaries
 
-METRICS = ("rmse", "pcc", "ccc")
 LEARNED = ("oracle", "geometry")
 
 
 def point_name(per_domain: int, size: tuple[int, int], weights: str) -> str:
     return f"n{per_domain}-{size[1]}x{size[0]}-{Path(weights).stem if weights not in ('none', 'imagenet', 'sim') else weights}"
-
-
-def _folds(summary: dict, metric: str) -> np.ndarray:
-    return np.array([np.nan if v is None else v for v in summary["summary"]["overall"][metric]["folds"]], float)
-
-
-def _row(summary: dict, floor: dict, ceiling: dict | None) -> dict:
-    row = {}
-    for m in METRICS:
-        v = _folds(summary, m)
-        row[m], row[f"{m}_sd"] = float(np.nanmean(v)), float(np.nanstd(v, ddof=1)) if len(v) > 1 else float("nan")
-        if ceiling is not None:
-            gap = np.array([fraction_of_gap(x, f, c) for x, f, c in zip(v, _folds(floor, m), _folds(ceiling, m))])
-            row[f"gap_{m}"] = float(np.nanmean(gap))
-            row[f"gap_{m}_sd"] = float(np.nanstd(gap, ddof=1)) if len(gap) > 1 else float("nan")
-    return row
 
 
 def epochs_to_best(run: Path) -> float:
@@ -80,10 +63,10 @@ def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights
         common = {"per_domain": n, "size": f"{size[1]}x{size[0]}", "regime": cfg.regime}
         rows.append({**common, "row": f"EDD ({cfg.arch})", "init": resolved["weights"].get("init", w),
                      "precise_bn": resolved.get("precise_bn"),
-                     **_row(json.loads((run / "metrics.json").read_text()), floor, ceiling),
+                     **gap_row(json.loads((run / "metrics.json").read_text()), floor, ceiling),
                      "epochs_to_best": epochs_to_best(run), "train_s": round(wall, 1)})
         if first:
-            rows += [{**common, "row": label, **_row(summary, floor, ceiling)} for label, summary in refs.items()]
+            rows += [{**common, "row": label, **gap_row(summary, floor, ceiling)} for label, summary in refs.items()]
         seen_n.add(n)
         table = pd.DataFrame(rows)
         write_csv(out / "curve.csv", table)

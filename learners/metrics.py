@@ -162,3 +162,19 @@ def paper_table(summaries: dict[str, dict]) -> pd.DataFrame:
 
     return pd.DataFrame([{"run": label, **{f"{g} {m}": cell(summary[g][m]) for g in GROUPS for m in METRICS}}
                          for label, summary in summaries.items()])
+
+
+def paired_difference(summary: dict, base: dict) -> dict:
+    """``summary - base`` fold by fold (both :func:`summarise` ``summary`` parts on the same splits), as a
+    summary of the same shape: the mean and SD over folds of the paired differences. Differences on
+    the same test images cancel the fold-to-fold variation both runs share."""
+    out = {}
+    for group, metrics in summary.items():
+        out[group] = {}
+        for metric, v in metrics.items():
+            a = np.array([np.nan if x is None else x for x in v["folds"]], float)
+            b = np.array([np.nan if x is None else x for x in base[group][metric]["folds"]], float)
+            if len(a) != len(b):
+                raise ValueError(f"paired difference needs the same folds: {len(a)} vs {len(b)}")
+            out[group][metric] = _mean_sd(list(a - b))
+    return out

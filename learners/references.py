@@ -227,11 +227,11 @@ def _ceiling(run: Path, table: pd.DataFrame) -> pd.DataFrame | None:
     return predictions.assign(**dict(zip(M.PRED, values.T)))
 
 
-def _learned(make: Callable[[pd.DataFrame], np.ndarray]):
+def _learned(make: Callable[[pd.DataFrame], np.ndarray], needs: str):
     def reference(run: Path, table: pd.DataFrame) -> pd.DataFrame | None:
         from .protocol import load_config, run_order
 
-        if not _rendered(table):
+        if not _rendered(table) or needs not in _scene(table["scene_path"].iloc[0]):
             return None
         order = run_order(run)
         table = table[table["domain"].isin(order)].reset_index(drop=True)
@@ -245,8 +245,8 @@ def _learned(make: Callable[[pd.DataFrame], np.ndarray]):
 REFERENCES: dict[str, Callable[[Path, pd.DataFrame], pd.DataFrame | None]] = {
     "floor": _floor,
     "ceiling": _ceiling,
-    "oracle": _learned(oracle_features),
-    "geometry": _learned(geometry_features),
+    "oracle": _learned(oracle_features, "features"),
+    "geometry": _learned(geometry_features, "instances"),
 }
 
 
@@ -296,3 +296,24 @@ def fraction_of_gap(value: float, floor: float, ceiling: float) -> float:
     both are ``(value - floor) / (ceiling - floor)``. 0 = the floor, 1 = the ceiling."""
     gap = ceiling - floor
     return float("nan") if not gap else (value - floor) / gap
+
+
+def _folds(summary: dict, metric: str, group: str = "overall") -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in summary["summary"][group][metric]["folds"]], float)
+
+
+def gap_row(summary: dict, floor: dict, ceiling: dict | None, metrics=("rmse", "pcc", "ccc")) -> dict:
+    """Overall mean and SD over folds of each metric and, with a ceiling, of the fraction of the
+    floor-to-ceiling gap it closes (per fold, with that fold's floor and ceiling): keys ``rmse``,
+    ``rmse_sd``, ``gap_rmse``, ``gap_rmse_sd``, ... (``summary``s as :func:`learners.metrics.summarise`)."""
+    def mean_sd(v):
+        return float(np.nanmean(v)), float(np.nanstd(v, ddof=1)) if np.isfinite(v).sum() > 1 else float("nan")
+
+    row = {}
+    for m in metrics:
+        v = _folds(summary, m)
+        row[m], row[f"{m}_sd"] = mean_sd(v)
+        if ceiling is not None:
+            gap = np.array([fraction_of_gap(x, f, c) for x, f, c in zip(v, _folds(floor, m), _folds(ceiling, m))])
+            row[f"gap_{m}"], row[f"gap_{m}_sd"] = mean_sd(gap)
+    return row

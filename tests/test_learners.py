@@ -81,7 +81,9 @@ def test_weights_missing_file_and_path(tmp_path, monkeypatch, capsys):
     info = load_encoder_weights(model, str(tmp_path / "w.pth"))
     assert info["loaded"] is True
     assert torch.equal(model.encoder.features[0][0].weight, ref.features[0][0].weight)
-    with pytest.raises(FileNotFoundError):
+    from learners.weights import WeightsError
+
+    with pytest.raises(WeightsError, match="no such file"):
         load_encoder_weights(model, str(tmp_path / "nope.pth"))
 
 

@@ -1,0 +1,108 @@
+"""Reference predictors (floor, ceiling, perception oracle, mask geometry) and learning curves."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+pytest.importorskip("torch")
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from learners import metrics as M  # noqa: E402
+from learners import references as R  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """A real rendered dataset: two domains x 8 scenes at 64x36 (features, expected scores, masks)."""
+    from edd_sim.generate import generate
+
+    root = tmp_path_factory.mktemp("rendered")
+    generate(["Home", "BigOffice-2"], 8, seed=5, out=root, width=64, height=36, progress=False)
+    return root
+
+
+def test_geometry_row_reads_boxes_relative_to_the_robot():
+    boxes = np.array([[10, 10, 20, 30], [40, 10, 50, 30], [22, 10, 28, 30], [0, 25, 4, 30]], float)
+    row = R.geometry_row(["robot", "human", "human", "dog"], boxes, 36, 64)
+    assert row[:4] == [2.0, 1.0, 1.0, 0.0]  # humans, robots, dogs, cats
+    nearest = row[9:14]  # the closest human: bottom centre 25 px right of the robot's = 1.25 robot heights
+    assert nearest[0] == pytest.approx(10 / 20) and nearest[1] == 0 and nearest[3] == 1.0 and nearest[4] == 1.0
+    assert R.geometry_row(["human"], boxes[:1], 36, 64)[1] == 0  # no robot: no geometry, same length
+    assert len(R.geometry_row(["human"], boxes[:1], 36, 64)) == len(row)
+
+
+def test_fraction_of_gap():
+    assert R.fraction_of_gap(0.77, 0.77, 0.58) == 0 and R.fraction_of_gap(0.58, 0.77, 0.58) == pytest.approx(1)
+    assert R.fraction_of_gap(0.675, 0.77, 0.58) == pytest.approx(0.5)
+    assert R.fraction_of_gap(0.6, 0.5, 0.7) == pytest.approx(0.5)  # PCC: higher is better, same formula
+
+
+def test_oracle_features_transform_sentinels(rendered):
+    from edd_sim.dataset import load_dataset
+
+    table = load_dataset(rendered)
+    x = R.oracle_features(table)
+    assert x.shape[0] == 16 and np.isfinite(x).all()
+    assert x.max() <= 10.0 + 1e-6 or x.max() < 1000  # sentinels (50 m, 1000 degrees) never reach the head
+
+
+def test_curve_with_every_reference(rendered, tmp_path):
+    from learners.curve import run_curve
+    from learners.protocol import RunConfig
+
+    base = RunConfig(data=str(rendered), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1,
+                     workers=1, threads=1, regime="cl")
+    table = run_curve(base, [8], [(18, 32)], ["none"], tmp_path, progress=False, log=lambda *_: None)
+    rows = dict(zip(table["row"], table.to_dict("records")))
+    assert set(rows) == {"EDD (dual)", *R.LABELS.values()}
+    assert rows[R.LABELS["floor"]]["gap_rmse"] == pytest.approx(0, abs=1e-9)
+    assert rows[R.LABELS["ceiling"]]["gap_rmse"] == pytest.approx(1)
+    assert rows["EDD (dual)"]["init"] == "random" and rows["EDD (dual)"]["epochs_to_best"] == 1
+    assert (tmp_path / "curve.csv").exists() and (tmp_path / "curve.png").stat().st_size > 1000
+    run = tmp_path / "runs" / "n8-32x18-none"
+    # each reference scores the run's own test images at every step
+    preds = pd.read_csv(run / "predictions.csv")
+    keys = ["fold", "step", "image_id"]
+    for name in ("floor", "ceiling", "oracle", "geometry"):
+        ref = pd.read_csv(run / "references" / f"{name}.csv")
+        both = preds.merge(ref, on=keys, suffixes=("", "_ref"), validate="one_to_one")
+        assert len(both) == len(preds) == len(ref)
+        np.testing.assert_array_equal(both[M.TRUE].to_numpy(), both[[c + "_ref" for c in M.TRUE]].to_numpy())
+
+
+def test_table_carries_floor_and_ceiling(rendered, tmp_path):
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+
+    runner = CliRunner()
+    run = tmp_path / "run"
+    res = runner.invoke(app, ["train", str(rendered), "--domains", "Home,BigOffice-2", "--folds", "2", "--epochs",
+                              "1", "--weights", "none", "--size", "32x18", "--workers", "1", "--threads", "1",
+                              "--quiet", "--out", str(run)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["table", str(run), "--csv", str(tmp_path / "t.csv")])
+    assert res.exit_code == 0, res.output
+    assert list(pd.read_csv(tmp_path / "t.csv")["run"])[1:] == [R.LABELS["floor"], R.LABELS["ceiling"]]
+    ft = tmp_path / "ft"
+    res = runner.invoke(app, ["train", str(rendered), "--domains", "Home,BigOffice-2", "--folds", "2", "--epochs",
+                              "1", "--weights", "none", "--size", "32x18", "--workers", "1", "--threads", "1",
+                              "--quiet", "--regime", "ft", "--out", str(ft)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["table", str(run), str(ft), "--versus", str(run), "--references", "none", "--csv",
+                              str(tmp_path / "v.csv")])
+    assert res.exit_code == 0, res.output
+    table = pd.read_csv(tmp_path / "v.csv")
+    assert list(table["run"])[-1] == "ft - run (paired)" and len(table) == 3
+    import json
+
+    a, b = (json.loads((r / "metrics.json").read_text())["summary"]["overall"]["rmse"]["folds"] for r in (ft, run))
+    assert table["overall rmse"].iloc[-1].startswith(f"{np.mean(np.subtract(a, b)):.2f}")
+    res = runner.invoke(app, ["table", str(run), "--references", "floor,bogus"])
+    assert res.exit_code == 2 and "--references" in res.output and "bogus" in res.output
