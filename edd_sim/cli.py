@@ -67,9 +67,9 @@ def render(
     try:
         spec = get_spec(domain)
         width, height = parse_size(size)
+        written = render_scenes(spec, n, seed, out, width, height)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
-    written = render_scenes(spec, n, seed, out, width, height)
     typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")
 
 

@@ -96,8 +96,7 @@ def output_lock(target: str | Path, command: str, file: bool = False):
 
     Creates the folder (or the file's folder) if needed and fails with a GuardError when
     it cannot be written or another process holds the lock. Sweeps stale temporaries
-    when it takes the lock and this run's empty ``.tmp/`` folders when the block succeeds.
-    Re-entrant within a process.
+    when it takes the lock. Re-entrant within a process.
     """
     target = Path(target)
     folder = target.parent if file else target
@@ -131,7 +130,6 @@ def output_lock(target: str | Path, command: str, file: bool = False):
     try:
         sweep_temporaries(folder, prefix)  # what a killed writer left
         yield lock
-        sweep_temporaries(folder, prefix)  # the empty .tmp/ folders of this run
     except BaseException:
         failed = True
         raise

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +32,14 @@ def atomic_path(path: Path | str, suffix: str = ""):
     that add an extension (numpy) happy."""
     path = Path(path)
     tmp_dir = path.parent / TEMP_DIR
-    tmp_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=tmp_dir, prefix=f"{path.name}.", suffix=suffix or path.suffix)
+    for attempt in range(3):
+        tmp_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            fd, tmp = tempfile.mkstemp(dir=tmp_dir, prefix=f"{path.name}.", suffix=suffix or path.suffix)
+            break
+        except FileNotFoundError:  # another writer removed the empty .tmp/ in between: make it again
+            if attempt == 2:
+                raise
     os.close(fd)
     try:
         yield Path(tmp)
@@ -42,6 +48,8 @@ def atomic_path(path: Path | str, suffix: str = ""):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        with suppress(OSError):
+            os.rmdir(tmp_dir)  # only when empty: finished writes leave no .tmp/ behind
 
 
 def atomic_write(path: Path | str, data: bytes) -> Path:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .guard import output_lock
 from .io import write_json, write_png
 from .render import Renderer
 from .sampling import sample_scene, scene_seed
@@ -17,18 +18,20 @@ def render_scenes(spec: DomainSpec, n: int, seed: int, out: Path, width: int = 2
     """Render ``n`` scenes of ``spec``; returns the SceneConfig JSON paths."""
     from viz.contact_sheet import contact_sheet
 
-    renderer = renderer or Renderer(width, height)
     out = Path(out)
-    written, frames, labels = [], [], []
-    for i in tqdm(range(n), desc=f"render {spec.domain}", unit="scene"):
-        config = sample_scene(spec, scene_seed(seed, spec.domain, i))
-        frame = renderer.render(config)
-        name = f"{spec.domain}_{i}"
-        write_png(out / "rgb" / f"{name}.png", frame.rgb)
-        write_png(out / "instances" / f"{name}.png", frame.instances.astype("uint16"))
-        table = {str(k): {"kind": v.kind, "agent": v.agent, "pixels": v.pixels} for k, v in frame.table.items()}
-        written.append(write_json(out / "scenes" / f"{name}.json", {"config": config.to_dict(), "instances": table}))
-        frames.append(frame)
-        labels.append(name)
-    write_png(out / "contact-sheet.png", contact_sheet(frames, labels))
+    with output_lock(out, "edd-sim render"):
+        renderer = renderer or Renderer(width, height)
+        written, frames, labels = [], [], []
+        for i in tqdm(range(n), desc=f"render {spec.domain}", unit="scene"):
+            config = sample_scene(spec, scene_seed(seed, spec.domain, i))
+            frame = renderer.render(config)
+            name = f"{spec.domain}_{i}"
+            write_png(out / "rgb" / f"{name}.png", frame.rgb)
+            write_png(out / "instances" / f"{name}.png", frame.instances.astype("uint16"))
+            table = {str(k): {"kind": v.kind, "agent": v.agent, "pixels": v.pixels} for k, v in frame.table.items()}
+            written.append(write_json(out / "scenes" / f"{name}.json", {"config": config.to_dict(),
+                                                                        "instances": table}))
+            frames.append(frame)
+            labels.append(name)
+        write_png(out / "contact-sheet.png", contact_sheet(frames, labels))
     return written

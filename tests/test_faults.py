@@ -225,7 +225,10 @@ def test_temporaries_are_never_loaded_and_are_swept(tmp_path):
             assert tmp.parent == target.parent / ".tmp" and not tmp.name.startswith(".")
             tmp.write_text("half")
             raise RuntimeError("killed")
-    assert not target.exists() and list((target.parent / ".tmp").iterdir()) == []
+    assert not target.exists() and not (target.parent / ".tmp").exists()
+    with atomic_path(target) as tmp:
+        tmp.write_text("whole")
+    assert target.read_text() == "whole" and list(target.parent.iterdir()) == [target]  # no .tmp/ left
 
     # the next writer sweeps its output, but not a folder inside it that is another output (its own lock)
     (data / ".tmp").mkdir()
@@ -235,8 +238,7 @@ def test_temporaries_are_never_loaded_and_are_swept(tmp_path):
         (nested / ".tmp").mkdir()
         (nested / ".tmp" / "summary.md.abcdefgh.md").write_text("in flight")
         assert sweep_temporaries(data) == 3
-        assert (nested / ".tmp" / "summary.md.abcdefgh.md").exists()
-    assert not (nested / ".tmp").exists()  # the nested writer swept its own when it finished
+    assert (nested / ".tmp" / "summary.md.abcdefgh.md").exists()  # the nested writer's, for its own next run
     assert not (folder / "Annotations" / ".tmp").exists() and not (folder / "Images" / ".tmp").exists()
     assert (folder / "Annotations" / ".Home.csv.a1b2c3d4.csv").exists()  # not ours to remove, and never read
 
