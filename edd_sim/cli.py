@@ -156,6 +156,7 @@ from .shifts import shifts_command as _shifts  # noqa: E402
 
 for _name, _command in {
     "train": _learners_cli.train, "evaluate": _learners_cli.evaluate, "table": _learners_cli.table,
+    "pretrain": _learners_cli.pretrain, "curve": _learners_cli.curve,
     "segment": _segmentation_cli.segment, "stress": _segmentation_cli.stress,
     "sequence": _sequence, "shifts": _shifts, "probe": _probe, "view": _view,
 }.items():

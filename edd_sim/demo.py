@@ -30,12 +30,22 @@ from pathlib import Path
 
 from .constants import PAPER_DOMAINS
 
-RUNS = {  # name: (arch, regime, strategy)
-    "edd-cl": ("dual", "cl", "bbox"),
-    "edd-sil-cl": ("dual", "cl", "silhouette"),
-    "single-cl": ("single", "cl", "nodec"),
-    "edd-ft": ("dual", "ft", "bbox"),
+RUNS = {  # name: (arch, regime, strategy, order)
+    "edd-cl": ("dual", "cl", "bbox", "default"),
+    "edd-sil-cl": ("dual", "cl", "silhouette", "default"),
+    "single-cl": ("single", "cl", "nodec", "default"),
+    "edd-ft": ("dual", "ft", "bbox", "default"),
+    "edd-joint": ("dual", "joint", "bbox", "default"),
+    "edd-cl-cup": ("dual", "cl", "bbox", "complexity-up"),
 }
+# The paper's claims, each a paired comparison with edd-cl on the same folds: (run, what it tests, metric).
+CLAIMS = (
+    ("edd-ft", "CL vs FT: replay reduces forgetting (BWT)", "bwt"),
+    ("edd-joint", "joint training is the upper bound (RMSE)", "rmse"),
+    ("single-cl", "dual vs single branch (RMSE)", "rmse"),
+    ("edd-sil-cl", "bbox vs silhouette decomposition (RMSE)", "rmse"),
+    ("edd-cl-cup", "order: Default vs Complexity-up (RMSE)", "rmse"),
+)
 
 
 @dataclass(frozen=True)
@@ -47,8 +57,11 @@ class DemoConfig:
     data: Path | None = None  # real datasets: train on them instead of the rendered sequence
     folds: int = 2
     epochs: int = 10
+    patience: int = 15
+    freeze_blocks: int = 0  # MobileNetV2 blocks kept frozen with the sim-pretrained encoder (learners.frozen)
     train_size: tuple[int, int] = (72, 128)  # H, W
     threads: int = 0  # torch threads; 0 = torch's default
+    weights: str = "auto"  # auto: imagenet if present, else the shipped sim-pretrained encoder, else none
     corruptions: tuple[str, ...] = ("missed", "dilate")
     severities: tuple[int, ...] = (1, 3, 5)
     shifts: tuple[str, ...] = ("dim:3", "nao")
@@ -113,10 +126,20 @@ def _contact_sheet(table, path: Path) -> Path:
     return path
 
 
-def _weights() -> str:
+def _weights(cfg: DemoConfig) -> str:
+    """``auto``: ImageNet where its file is here (the paper's path), else the shipped sim-pretrained
+    encoder, else random weights."""
     from learners.networks import find_imagenet_weights
+    from learners.weights import shipped_path
 
-    return "imagenet" if find_imagenet_weights() else "none"
+    if cfg.weights != "auto":
+        return cfg.weights
+    if find_imagenet_weights():
+        return "imagenet"
+    return "sim" if shipped_path("sim").is_file() else "none"
+
+
+INIT_NAMES = {"imagenet": "ImageNet", "sim": "sim-pretrained (edd-sim pretrain)", "none": "random"}
 
 
 def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
@@ -124,12 +147,14 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
 
     detections = _real_detections(data, out, log) if cfg.data is not None else None
     runs = {}
-    for name, (arch, regime, strategy) in RUNS.items():
-        run_cfg = RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order="default",
-                            folds=cfg.folds, epochs=cfg.epochs, weights=_weights(), size=cfg.train_size,
+    weights = _weights(cfg)
+    for name, (arch, regime, strategy, order) in RUNS.items():
+        run_cfg = RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order=order,
+                            folds=cfg.folds, epochs=cfg.epochs, patience=cfg.patience, weights=weights,
+                            freeze_blocks=cfg.freeze_blocks if weights == "sim" else 0, size=cfg.train_size,
                             threads=cfg.threads, detections=str(detections) if detections else None,
                             robot="Pepper" if cfg.data is not None else None)
-        log(f"    {name}: {arch}-branch, {regime}, {strategy}")
+        log(f"    {name}: {arch}-branch, {regime}, {strategy}, order {order}")
         runs[name] = run_experiment(run_cfg, out / "runs" / name, progress=True, log=log)
     return runs
 
@@ -150,24 +175,61 @@ def _real_detections(data: Path, out: Path, log) -> Path:
 
 
 def _results(runs: dict[str, Path], out: Path) -> Path:
-    """The paper-style table (one row per run, the no-image floor and the rendered ceiling) as markdown and CSV."""
-    from learners import metrics as M
-    from learners.protocol import load_config, mean_baseline, noise_free_predictions, run_order, write_csv
+    """The paper-style table (one row per run, then the reference rows: no-image floor, noise-free
+    ceiling, perception oracle, mask geometry) and the fraction of the floor-to-ceiling gap each run
+    closes, as markdown and CSV."""
+    import pandas as pd
 
-    from .dataset import load_dataset
+    from learners import metrics as M
+    from learners.protocol import write_csv
+    from learners.references import LABELS, gap_row, reference_summaries
+
     from .io import atomic_write
     from .probe_report import markdown_table
 
-    summaries = {name: json.loads((run / "metrics.json").read_text())["summary"] for name, run in runs.items()}
+    summaries = {name: json.loads((run / "metrics.json").read_text()) for name, run in runs.items()}
     first = next(iter(runs.values()))  # every run shares the data, seed and folds, hence the splits
-    cfg, order = load_config(first), run_order(first)
-    table = load_dataset(cfg.data, robot=cfg.robot)
-    summaries["train mean (no image)"] = M.summarise(mean_baseline(first, table), order, cfg.mode)["summary"]
-    if (truth := noise_free_predictions(first, table)) is not None:
-        summaries["norm model (noise-free truth)"] = M.summarise(truth, order, cfg.mode)["summary"]
-    frame = M.paper_table(summaries)
+    refs = reference_summaries(first, tuple(LABELS))
+    frame = M.paper_table({label: s["summary"] for label, s in {**summaries, **refs}.items()})
     write_csv(out / "results.csv", frame)
-    return atomic_write(out / "results.md", (markdown_table(frame.columns, frame.to_numpy()) + "\n").encode())
+    text = markdown_table(frame.columns, frame.to_numpy()) + "\n"
+    floor, ceiling = refs[LABELS["floor"]], refs.get(LABELS["ceiling"])
+    if ceiling is not None:
+        gaps = {label: gap_row(s, floor, ceiling) for label, s in {**summaries, **refs}.items()}
+        cols = ["run", "RMSE gap closed", "PCC gap closed", "CCC gap closed", "PCC - floor", "CCC - floor"]
+        fpcc, fccc = gaps[LABELS["floor"]]["pcc"], gaps[LABELS["floor"]]["ccc"]
+        rows = [[label, *(f"{g[f'gap_{m}']:.2f} ({g[f'gap_{m}_sd']:.2f})" for m in ("rmse", "pcc", "ccc")),
+                 f"{g['pcc'] - fpcc:+.3f}", f"{g['ccc'] - fccc:+.3f}"] for label, g in gaps.items()]
+        write_csv(out / "gap.csv", pd.DataFrame(rows, columns=cols))
+        text += ("\nFraction of the floor-to-ceiling gap closed (0 = the no-image floor, 1 = the noise-free "
+                 "ceiling; per fold, mean (SD)):\n\n" + markdown_table(cols, rows) + "\n")
+    claims = claims_table(summaries)
+    write_csv(out / "claims.csv", claims)
+    text += ("\nThe paper's claims, each a paired comparison with edd-cl on the same folds (difference = run - "
+             "edd-cl, mean (SD) over folds; *outside noise* when |mean| > 2 SD):\n\n"
+             + markdown_table(claims.columns, claims.to_numpy()) + "\n")
+    return atomic_write(out / "results.md", text.encode())
+
+
+def claims_table(summaries: dict[str, dict]):
+    """One row per entry of CLAIMS present in ``summaries`` (run name -> metrics.json content)."""
+    import numpy as np
+    import pandas as pd
+
+    from learners.metrics import paired_difference
+
+    rows = []
+    for run, claim, metric in CLAIMS:
+        if run not in summaries or "edd-cl" not in summaries:
+            continue
+        a, b = summaries[run]["summary"]["overall"][metric], summaries["edd-cl"]["summary"]["overall"][metric]
+        d = paired_difference(summaries[run]["summary"], summaries["edd-cl"]["summary"])["overall"][metric]
+        sd = d["sd"] if d["sd"] is not None else float("nan")
+        verdict = "outside noise" if np.isfinite(sd) and abs(d["mean"]) > 2 * sd else "within noise"
+        rows.append([claim, run, metric.upper(), f"{a['mean']:.3f}", f"{b['mean']:.3f}",
+                     f"{d['mean']:+.3f} ({sd:.3f})", verdict])
+    return pd.DataFrame(rows, columns=["claim", "run", "metric", "run value", "edd-cl value", "difference",
+                                       "verdict"])
 
 
 def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
@@ -211,7 +273,7 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
         "# edd-sim demo report", "",
         f"Data: {'real datasets at ' + str(cfg.data) if cfg.data else f'{cfg.per_domain} rendered images per paper domain'}; "
         f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain, training at {cfg.train_size[1]}x{cfg.train_size[0]}, "
-        f"encoders from {'ImageNet' if _weights() == 'imagenet' else 'random'} weights.", "",
+        f"encoders from {INIT_NAMES.get(_weights(cfg), _weights(cfg))} weights.", "",
         "## Results (mean (SD) over folds; RMSE and BWT lower is better)", "",
         Path(written["results"]).read_text(), "",
         f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",

@@ -11,6 +11,8 @@ from typing import Optional
 
 import typer
 
+from learners.pretrain import EXTRA_DOMAINS  # numpy only: the CLI stays quick
+
 
 def _fail(exc: Exception) -> None:
     typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
@@ -34,8 +36,9 @@ def _errors() -> tuple:
     from edd_sim.dataset import DatasetError
     from edd_sim.decomposition import DecompositionError
     from edd_sim.guard import GuardError
+    from learners.weights import WeightsError
 
-    return ProtocolError, DatasetError, DecompositionError, GuardError, FileNotFoundError
+    return ProtocolError, DatasetError, DecompositionError, GuardError, WeightsError, FileNotFoundError
 
 
 def train(
@@ -51,7 +54,8 @@ def train(
     domains: Optional[str] = typer.Option(None, help="Explicit domain order A,B,C (overrides --order)."),
     folds: int = typer.Option(5, help="Cross-validation folds."),
     epochs: int = typer.Option(60, help="Maximum epochs per domain."),
-    weights: str = typer.Option("imagenet", help="imagenet (torch hub cache) | none | PATH."),
+    weights: str = typer.Option("imagenet", help="imagenet (torch hub cache) | none | sim (the shipped "
+                                "sim-pretrained encoder, see edd-sim pretrain) | PATH."),
     detections: Optional[Path] = typer.Option(None, help="Detections file (real data); default: GT masks."),
     robot: Optional[str] = typer.Option(None, help="Keep one robot's images (the paper: Pepper)."),
     batch_size: int = typer.Option(32, help="Batch size."),
@@ -68,6 +72,10 @@ def train(
     mode: str = typer.Option("image", help="PCC/CCC: image (per image across actions) | action."),
     precise_bn: str = typer.Option("auto", help="Recompute BatchNorm statistics before each validation: auto "
                                    "(when encoders start from random weights; not in the paper) | on | off."),
+    per_domain: int = typer.Option(0, help="Use the first N images of each domain (0: all; learning curves)."),
+    freeze_blocks: int = typer.Option(0, help="Keep the first K of MobileNetV2's 19 blocks at their initial "
+                                      "weights and train the rest on their cached outputs (0: fine-tune all, the "
+                                      "paper; for pretrained encoders)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
     stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N trained steps (tests)."),
 ) -> None:
@@ -83,7 +91,7 @@ def train(
         detections=str(detections) if detections else None, robot=robot, batch_size=batch_size, lr=lr,
         patience=patience, buffer=buffer, decoys=decoys, size=_size(size), seed=seed, device=device,
         workers=workers, threads=threads, cache=str(cache) if cache else None, mode=mode,
-        precise_bn=precise_bn,
+        precise_bn=precise_bn, per_domain=per_domain, freeze_blocks=freeze_blocks,
     )
     try:
         with interruptible(f"completed steps are kept in {out}: run the same command again to resume"):
@@ -113,8 +121,21 @@ def evaluate(
 def table(
     runs: list[Path] = typer.Argument(..., help="Finished run folders (one table row each)."),
     csv: Optional[Path] = typer.Option(None, help="Also write the table as CSV."),
+    versus: Optional[Path] = typer.Option(None, help="Also print each run minus this run (same data, seed and "
+                                          "folds), fold by fold: mean (SD) of the paired differences."),
+    references: str = typer.Option("floor,ceiling", help="Reference rows on the first run's splits: floor "
+                                   "(no image), ceiling (noise-free norm model), oracle (head on the 29 features), "
+                                   "geometry (head on GT mask geometry); 'none' for none."),
 ) -> None:
-    """Paper-style table (Tables IV-VII): RMSE/PCC/CCC/BWT, Overall/Home/Office, mean (SD)."""
+    """Paper-style table (Tables IV-VII): RMSE/PCC/CCC/BWT, Overall/Home/Office, mean (SD), with the
+    no-image floor and the noise-free ceiling."""
+    from learners.references import REFERENCES
+
+    names = [] if references.strip() == "none" else [r.strip() for r in references.split(",") if r.strip()]
+    unknown = [r for r in names if r not in REFERENCES]
+    if unknown:
+        _fail(ValueError(f"--references {references}: unknown {', '.join(unknown)}; allowed: "
+                         f"{', '.join(REFERENCES)} or none"))
     rows = []
     for run in runs:
         path = run / "metrics.json"
@@ -124,6 +145,25 @@ def table(
             rows.append((_label(run), json.loads(path.read_text())))
         except (*_errors(), json.JSONDecodeError) as exc:
             _fail(exc if not isinstance(exc, json.JSONDecodeError) else ValueError(f"{path}: not JSON ({exc})"))
+    if names:
+        from learners.references import reference_summaries
+
+        try:
+            rows += list(reference_summaries(runs[0], names).items())
+        except _errors() as exc:
+            _fail(exc)
+    if versus is not None:
+        from learners.metrics import paired_difference
+
+        base = json.loads((versus / "metrics.json").read_text()) if (versus / "metrics.json").exists() else None
+        if base is None:
+            _fail(FileNotFoundError(f"--versus {versus}: no metrics.json (not a finished run)"))
+        try:
+            rows += [(f"{run.name} - {versus.name} (paired)",
+                      {"summary": paired_difference(summary["summary"], base["summary"])})
+                     for run, (_, summary) in zip(runs, rows) if run.resolve() != versus.resolve()]
+        except ValueError as exc:
+            _fail(exc)
     frame = _print_rows(rows)
     if csv:
         frame.to_csv(csv, index=False)
@@ -160,3 +200,77 @@ def _print_summary(run: Path) -> None:
     path = run / "metrics.json"
     if path.exists():
         _print_rows([(run.name, json.loads(path.read_text()))])
+
+
+def _ints(option: str, text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise typer.BadParameter(f"{option}: expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise typer.BadParameter(f"{option}: expected positive integers, got {text!r}")
+    return values
+
+
+def pretrain(
+    out: Path = typer.Option(..., "--out", help="Output folder: corpus/, checkpoint.pt, encoder.pt, encoder.json."),
+    domains: str = typer.Option(",".join(EXTRA_DOMAINS),
+                                help="Corpus domains (keep them outside the sequences you evaluate on)."),
+    per_domain: int = typer.Option(400, help="Scenes per domain."),
+    seed: int = typer.Option(1000, help="Corpus seed (keep it apart from every evaluation set's seed)."),
+    size: str = typer.Option("128x72", help="Training resolution WIDTHxHEIGHT (match the train --size)."),
+    epochs: int = typer.Option(6, help="Epochs over the corpus (three views per scene)."),
+    batch_size: int = typer.Option(32, help="Batch size."),
+    lr: float = typer.Option(0.002, help="Peak learning rate (one-cycle schedule)."),
+    workers: int = typer.Option(2, help="Rendering processes."),
+    threads: int = typer.Option(0, help="torch CPU threads (0: torch's default)."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Pretrain the MobileNetV2 encoder on rendered scenes (per-pixel classes and depth), ImageNet's stand-in."""
+    from learners.pretrain import PretrainConfig, PretrainError
+    from learners.pretrain import pretrain as run
+
+    cfg = PretrainConfig(domains=tuple(d.strip() for d in domains.split(",") if d.strip()), per_domain=per_domain,
+                         seed=seed, size=_size(size), epochs=epochs, batch_size=batch_size, lr=lr, workers=workers,
+                         threads=threads)
+    from edd_sim.guard import interruptible
+
+    try:
+        with interruptible(f"the rendered corpus and finished epochs are kept in {out}: run the same command "
+                           "again to resume"):
+            run(cfg, out, progress=not quiet)
+    except (PretrainError, *_errors()) as exc:
+        _fail(exc)
+
+
+def curve(
+    data: Path = typer.Argument(..., help="Dataset root (rendered: with sidecars, for the ceiling and oracle rows)."),
+    out: Path = typer.Option(..., "--out", help="Output folder: runs/<point>/, curve.csv, curve.png."),
+    per_domain: str = typer.Option("60,200,600", help="Images per domain, one point each."),
+    sizes: str = typer.Option("128x72", "--size", help="Training sizes WIDTHxHEIGHT, comma-separated."),
+    weights: str = typer.Option("none,sim", help="Encoder inits, comma-separated (none | sim | imagenet | PATH)."),
+    regime: str = typer.Option("cl", help="cl | ft | joint."),
+    arch: str = typer.Option("dual", help="dual | single."),
+    order: str = typer.Option("default", help="A named order of scenes/sequences.yaml."),
+    folds: int = typer.Option(2, help="Cross-validation folds."),
+    epochs: int = typer.Option(12, help="Maximum epochs per domain."),
+    patience: int = typer.Option(4, help="Early-stopping patience (epochs)."),
+    freeze_blocks: int = typer.Option(0, help="MobileNetV2 blocks kept frozen for pretrained inits (random "
+                                      "encoders are always trained whole)."),
+    seed: int = typer.Option(42, help="Seed."),
+    threads: int = typer.Option(0, help="torch CPU threads (0: torch's default)."),
+    quiet: bool = typer.Option(False, help="No progress bars."),
+) -> None:
+    """Learning curves: EDD at several data sizes, training sizes and encoder inits, with the reference rows."""
+    from learners.curve import run_curve
+    from learners.protocol import RunConfig
+
+    base = RunConfig(data=str(data), regime=regime, arch=arch, strategy="nodec" if arch == "single" else "bbox",
+                     order=order, folds=folds, epochs=epochs, patience=patience, seed=seed, threads=threads,
+                     freeze_blocks=freeze_blocks)
+    try:
+        table = run_curve(base, _ints("--per-domain", per_domain), [_size(s) for s in sizes.split(",") if s.strip()],
+                          [w.strip() for w in weights.split(",") if w.strip()], out, progress=not quiet)
+    except _errors() as exc:
+        _fail(exc)
+    typer.echo(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))

@@ -41,7 +41,10 @@ def epochs_to_best(run: Path) -> float:
 
 def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights: list[str], out: str | Path,
               references=("floor", "ceiling", *LEARNED), progress: bool = True, log=print) -> pd.DataFrame:
-    """Train every (N, size, weights) point of ``base`` (a RunConfig) and tabulate it with the references."""
+    """Train every (N, size, weights) point of ``base`` (a RunConfig) and tabulate it with the references.
+
+    ``base.freeze_blocks`` applies to pretrained encoders only: random ones (``none``) are always
+    trained whole (frozen random blocks would only measure random features)."""
     from viz.plots import learning_curve_plot
 
     from .protocol import run_experiment, write_csv
@@ -50,7 +53,8 @@ def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights
     rows, seen_n = [], set()
     table = pd.DataFrame()
     for n, size, w in itertools.product(per_domain, sizes, weights):
-        cfg = dataclasses.replace(base, per_domain=n, size=tuple(size), weights=w)
+        cfg = dataclasses.replace(base, per_domain=n, size=tuple(size), weights=w,
+                                  freeze_blocks=0 if w == "none" else base.freeze_blocks)
         run = out / "runs" / point_name(n, size, w)
         log(f"curve point: {n} images per domain, {size[1]}x{size[0]}, weights {w}")
         t0 = time.perf_counter()
@@ -62,7 +66,7 @@ def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights
         resolved = _resolved(run)
         common = {"per_domain": n, "size": f"{size[1]}x{size[0]}", "regime": cfg.regime}
         rows.append({**common, "row": f"EDD ({cfg.arch})", "init": resolved["weights"].get("init", w),
-                     "precise_bn": resolved.get("precise_bn"),
+                     "frozen_blocks": cfg.freeze_blocks, "precise_bn": resolved.get("precise_bn"),
                      **gap_row(json.loads((run / "metrics.json").read_text()), floor, ceiling),
                      "epochs_to_best": epochs_to_best(run), "train_s": round(wall, 1)})
         if first:

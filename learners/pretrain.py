@@ -133,12 +133,11 @@ def _chunks(cfg: PretrainConfig) -> list[tuple[str, int, list[int]]]:
 
 def build_corpus(cfg: PretrainConfig, out: Path, progress: bool = True) -> list[Path]:
     """Render the corpus into ``out/corpus`` (chunks already there are kept): the files, in order."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from multiprocessing import get_context
+    from concurrent.futures import as_completed
 
     from tqdm import tqdm
 
-    from edd_sim.generate import init_worker
+    from edd_sim.generate import worker_pool
     from edd_sim.io import atomic_path
 
     folder = out / "corpus"
@@ -156,8 +155,7 @@ def build_corpus(cfg: PretrainConfig, out: Path, progress: bool = True) -> list[
             save(d, c, _render_chunk(d, cfg.seed, idx, cfg.render_size, cfg.size))
             bar.update(len(idx))
     elif todo:
-        with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn"), initializer=init_worker,
-                                 initargs=(cfg.workers,)) as pool:
+        with worker_pool(cfg.workers) as pool:
             futures = {pool.submit(_render_chunk, d, cfg.seed, idx, cfg.render_size, cfg.size): (d, c, idx)
                        for d, c, idx in todo}
             for future in as_completed(futures):
@@ -258,7 +256,17 @@ def dense_loss(logits, log_depth, semantic, depth, weights, depth_weight: float)
 
 # ---------------------------------------------------------------- training
 def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True, log=print) -> Path:
-    """Render the corpus, train, and write ``encoder.pt`` + ``encoder.json``; resumes what ``out`` holds."""
+    """Render the corpus, train, and write ``encoder.pt`` + ``encoder.json``; resumes what ``out`` holds
+    (holding its output lock)."""
+    from edd_sim.guard import output_lock
+
+    check_config(cfg)
+    out = Path(out)
+    with output_lock(out, "edd-sim pretrain"):
+        return _pretrain(cfg, out, progress, log)
+
+
+def _pretrain(cfg: PretrainConfig, out: Path, progress: bool, log) -> Path:
     import torch
     from tqdm import tqdm
 
@@ -267,8 +275,6 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True, log=pr
 
     from .protocol import torch_threads
 
-    check_config(cfg)
-    out = Path(out)
     settings_path = out / "settings.json"
     if settings_path.exists():
         old = json.loads(settings_path.read_text())
@@ -276,7 +282,6 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True, log=pr
         if diff:
             raise PretrainError(f"{out} holds a pretraining run with other settings ({', '.join(diff)}); "
                                 "use another --out")
-    out.mkdir(parents=True, exist_ok=True)
     write_json(settings_path, cfg.to_dict())
     t0 = time.perf_counter()
     paths = build_corpus(cfg, out, progress)

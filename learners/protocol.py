@@ -48,6 +48,7 @@ from edd_sim.io import atomic_path
 
 from . import metrics as M
 from .fingerprint import resume_changes, run_fingerprint
+from .frozen import BLOCKS, Tail, freeze, trunk_outputs
 from .replay import ReplayBuffer
 from .train import TrainSettings, predict, train_step
 
@@ -68,7 +69,7 @@ class RunConfig:
     domains: tuple[str, ...] = ()  # explicit order
     folds: int = 5
     epochs: int = 60
-    weights: str = "imagenet"  # imagenet | none | PATH
+    weights: str = "imagenet"  # imagenet | none | sim (shipped, sim-pretrained) | PATH
     detections: str | None = None  # a Detections file; None = ground-truth masks of rendered data
     robot: str | None = None
     batch_size: int = 32
@@ -89,6 +90,8 @@ class RunConfig:
     cache: str | None = None  # default: RUN/cache
     mode: str = "image"  # PCC/CCC mode: image | action
     precise_bn: str = "auto"  # auto (on when the encoders start from random weights) | on | off
+    per_domain: int = 0  # train on the first N images of each domain (by reference number); 0 = all
+    freeze_blocks: int = 0  # MobileNetV2 blocks kept at their initial weights (learners.frozen); 0 = the paper
 
     def settings(self, random_encoders: bool = False) -> TrainSettings:
         precise = self.precise_bn == "on" or (self.precise_bn == "auto" and random_encoders)
@@ -188,6 +191,11 @@ def check_settings(cfg: RunConfig) -> None:
     integer("--patience", cfg.patience, 0)
     integer("--buffer", cfg.buffer, 1 if cfg.regime == "cl" else 0)
     integer("--decoys", cfg.decoys, 0)
+    integer("--per-domain", cfg.per_domain, 0)
+    integer("--freeze-blocks", cfg.freeze_blocks, 0)
+    if cfg.freeze_blocks > BLOCKS:
+        raise ProtocolError(f"--freeze-blocks must be at most {BLOCKS} (MobileNetV2 has {BLOCKS} feature blocks), "
+                            f"got {cfg.freeze_blocks}")
     integer("--workers", cfg.workers, 1)
     integer("--threads", cfg.threads, 0)
     number("--lr", cfg.lr, lambda v: v > 0, "a positive finite number (the paper: 0.003)")
@@ -223,8 +231,6 @@ def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
     if strategy.n_views != ARCHS[cfg.arch].n_views:
         raise ProtocolError(f"strategy {cfg.strategy!r} makes {strategy.n_views} view(s) but the {cfg.arch}-branch "
                             f"network takes {ARCHS[cfg.arch].n_views} (single-branch goes with --strategy nodec)")
-    if cfg.weights not in ("imagenet", "none") and not Path(cfg.weights).is_file():
-        raise ProtocolError(f"--weights {cfg.weights}: no such file (use imagenet, none or a weights file)")
     if cfg.folds < 2:
         raise ProtocolError(f"--folds must be at least 2, got {cfg.folds}")
     if cfg.precise_bn not in ("auto", "on", "off"):
@@ -251,12 +257,20 @@ def load_inputs(cfg: RunConfig):
     from edd_sim.decomposition import DecompositionError, check_detections
     from edd_sim.detections_io import load_detections
 
+    from .weights import WeightsError, check_weights
+
     check_settings(cfg)
     order = resolve_order(cfg)
     df = load_dataset(cfg.data, robot=cfg.robot)
+    if cfg.per_domain:
+        df = df.groupby("domain", sort=False).head(cfg.per_domain).reset_index(drop=True)
     check_inputs(cfg, df, order)
     df = df[df["domain"].isin(order)]
     df = df.iloc[np.argsort([order.index(d) for d in df["domain"]], kind="stable")].reset_index(drop=True)
+    try:  # the file, its architecture and its pretraining card against this data
+        check_weights(cfg.weights, df, order)
+    except WeightsError as exc:
+        raise ProtocolError(str(exc)) from None
     detections = None
     if cfg.detections:
         try:
@@ -481,6 +495,10 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         else:
             targets_d = targets
         model.to(device)
+        learner, inputs = model, views  # with frozen blocks: the tail, on their outputs computed once
+        if cfg.freeze_blocks:
+            freeze(model, cfg.freeze_blocks)
+            inputs, learner = trunk_outputs(model, views, cfg.freeze_blocks, device), Tail(model, cfg.freeze_blocks)
         test = parts["test"]
         for s, step_domains in enumerate(steps):
             if s <= done:
@@ -495,7 +513,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
                 ebar.update(1)
                 ebar.set_postfix(epoch=row["epoch"], val=f"{row['val_loss']:.4f}", best=f"{row['best_val']:.4f}")
 
-            hist = train_step(model, views, targets_d, train_idx, val_idx, settings,
+            hist = train_step(learner, inputs, targets_d, train_idx, val_idx, settings,
                               seed_of(cfg.seed, "train", k, s), device, buffer, on_epoch)
             ebar.close()
             best = min(h["val_loss"] for h in hist)
@@ -504,7 +522,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
             if buffer is not None:
                 buffer.add_domain(name, parts["train"][domain_of[parts["train"]] == name],
                                   np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
-            pred = predict(model, views, test, device, amp=cfg.amp)
+            pred = predict(learner, inputs, test, device, amp=cfg.amp)
             if len(test) > 1 and float(pred.std(0).max()) < CONSTANT_PREDICTION:
                 log(f"WARNING: fold {k + 1} after {name}: the model predicts the same scores for every test "
                     "image (its output does not depend on the input). With encoders from random weights and "
@@ -578,47 +596,6 @@ def run_order(run: str | Path) -> list[str]:
 
 
 # ---------------------------------------------------------------- evaluation of a finished run
-def mean_baseline(run: str | Path, table: pd.DataFrame | None = None) -> pd.DataFrame:
-    """predictions.csv of a predictor that ignores the image, on the run's own splits and test images.
-
-    At each step of each fold it predicts the mean training scores of the domains trained
-    through so far. The floor a model must beat: per-image PCC/CCC across the nine actions
-    already rewards knowing which actions are usually appropriate. ``table``: the run's
-    dataset, if already loaded.
-    """
-    run = Path(run)
-    cfg, order = load_config(run), run_order(run)
-    predictions = read_predictions(run)
-    splits = pd.read_csv(run / "splits.csv", dtype={"image_id": str})
-    table = load_dataset(cfg.data, robot=cfg.robot) if table is None else table
-    scores = table.astype({"image_id": str}).set_index("image_id")[list(ACTIONS)]
-    parts = []
-    for (k, s), part in predictions.groupby(["fold", "step"], sort=True):
-        through = order if cfg.regime == "joint" else order[: s + 1]
-        train = splits[(splits["fold"] == k) & (splits["part"] == "train") & splits["domain"].isin(through)]
-        parts.append(part.assign(**dict(zip(M.PRED, scores.loc[train["image_id"]].to_numpy(float).mean(0)))))
-    return pd.concat(parts, ignore_index=True)
-
-
-def noise_free_predictions(run: str | Path, table: pd.DataFrame | None = None) -> pd.DataFrame | None:
-    """predictions.csv with the norm model's expected scores (before rater noise) as predictions: the
-    ceiling on rendered data. None where the sidecars hold no expected scores (real data)."""
-    run = Path(run)
-    cfg = load_config(run)
-    table = load_dataset(cfg.data, robot=cfg.robot) if table is None else table
-    if "scene_path" not in table or table["scene_path"].isna().any():
-        return None
-    expected = {}
-    for image_id, path in zip(table["image_id"].astype(str), table["scene_path"]):
-        scene = json.loads(Path(path).read_text())
-        if "expected" not in scene:
-            return None
-        expected[image_id] = [scene["expected"][a] for a in ACTIONS]
-    predictions = read_predictions(run)
-    values = np.array([expected[i] for i in predictions["image_id"].astype(str)], float)
-    return predictions.assign(**dict(zip(M.PRED, values.T)))
-
-
 def load_fold_model(run: str | Path, k: int, cfg: RunConfig | None = None, device="cpu"):
     """Fold k's model after its last completed step."""
     import torch

@@ -38,7 +38,9 @@ def _check_report(written: dict, out, references: list[str]) -> str:
 def test_demo_on_rendered_default(tmp_path):
     out = tmp_path / "demo"
     written = run_demo(DemoConfig(out=out, **TINY), log=lambda *a: None)
-    report = _check_report(written, out, ["train mean (no image)", "norm model (noise-free truth)"])
+    report = _check_report(written, out, ["train mean (no image)", "norm model (noise-free truth)",
+                                          "perception oracle (29 features)", "mask geometry (GT masks)"])
+    assert "Fraction of the floor-to-ceiling gap closed" in report and (out / "gap.csv").exists()
     assert "rendered images per paper domain" in report
     assert written["contact sheet"].exists()
     assert len(load_dataset(out / "data")) == 6 * len(PAPER_DOMAINS)

@@ -385,7 +385,7 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
 
     res = runner.invoke(app, ["table", str(full), str(part), "--csv", str(tmp_path / "t.csv")])
     assert res.exit_code == 0, res.output
-    assert len(pd.read_csv(tmp_path / "t.csv")) == 2
+    assert list(pd.read_csv(tmp_path / "t.csv")["run"])[2:] == ["train mean (no image)"]  # fixtures: no ceiling
 
     # random encoders: PreciseBN is on by default and recorded
     import yaml
@@ -395,9 +395,9 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
     # the no-image floor: each fold and step predicts the mean training scores of the domains seen so far
     from edd_sim.constants import ACTIONS
     from edd_sim.dataset import load_dataset
-    from learners.protocol import mean_baseline
+    from learners.references import reference_predictions
 
-    floor = mean_baseline(full)
+    floor = reference_predictions(full, "floor")
     assert len(floor) == len(preds) and (floor[M.TRUE].to_numpy() == preds[M.TRUE].to_numpy()).all()
     splits = pd.read_csv(full / "splits.csv")
     scores = load_dataset(tiny_data).set_index("image_id")[list(ACTIONS)]
@@ -406,9 +406,7 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
     np.testing.assert_allclose(step0[M.PRED].to_numpy(), np.tile(scores.loc[train["image_id"]].mean(), (6, 1)))
 
     # the noise-free ceiling needs the norm model's expected scores, which fixture sidecars do not hold
-    from learners.protocol import noise_free_predictions
-
-    assert noise_free_predictions(full) is None
+    assert reference_predictions(full, "ceiling") is None
 
 
 def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
