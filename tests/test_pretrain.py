@@ -159,3 +159,47 @@ def test_sim_weights_load_into_both_branches_and_are_recorded(pretrained):
 def test_shipped_weights_are_listed():
     names = [name for name, _, _ in W.available()]
     assert names[0] == "imagenet" and "sim" in names
+
+
+# ---------------------------------------------------------------- frozen blocks
+@pytest.mark.parametrize("k", [14, 19])
+def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_path, pretrained, k):
+    import pandas as pd
+
+    from learners import metrics as M
+    from learners.protocol import RunConfig, evaluate_run, load_fold_model, run_experiment
+
+    _, _, weights = pretrained
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=2,
+                    weights=str(weights), size=(36, 64), workers=1, threads=1, freeze_blocks=k)
+    run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    model, _ = load_fold_model(run, 0, cfg)
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    for encoder in model.encoders():  # the frozen blocks kept their pretrained weights and BatchNorm statistics
+        frozen = {n: t for n, t in encoder.features.state_dict().items() if int(n.split(".")[0]) < k}
+        assert frozen and all(torch.equal(t, state[n]) for n, t in frozen.items())
+    assert not torch.equal(model.head[0].weight, build_fresh_head(cfg, k))  # and the head trained
+    evaluate_run(run, str(data), log=lambda *_: None)  # the whole network on the views, as stress and probe use it
+    preds = pd.read_csv(run / "predictions.csv")
+    again = pd.read_csv(run / "eval" / "data" / "predictions.csv").sort_values(["fold", "image_id"])
+    final = preds[preds["step"] == 1].sort_values(["fold", "image_id"])
+    np.testing.assert_allclose(again[M.PRED].to_numpy(), final[M.PRED].to_numpy(), atol=1e-6)
+
+
+def build_fresh_head(cfg, k):
+    """The head's first weights as the run initialised them (seeded per fold), before training."""
+    from learners.networks import build_model
+    from learners.protocol import seed_of
+
+    with torch.random.fork_rng():
+        torch.manual_seed(seed_of(cfg.seed, "init", 0))
+        model, _ = build_model(cfg.arch, cfg.weights)
+    return model.head[0].weight
+
+
+def test_freeze_blocks_range_is_checked(tmp_path):
+    from learners.protocol import ProtocolError, RunConfig, check_settings
+
+    with pytest.raises(ProtocolError, match="--freeze-blocks must be at most 19"):
+        check_settings(RunConfig(data=str(tmp_path), freeze_blocks=20))
