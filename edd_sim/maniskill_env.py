@@ -9,12 +9,15 @@ same room; on a GPU, ManiSkill's batched rendering applies.
 
 On the CPU use ``sim_backend="physx_cpu", render_backend="cpu"`` (one env at a time).
 There is no robot to control (``robot_uids="none"``): the Pepper-like robot is a
-static social agent like the others, and actions are ignored.
+static social agent like the others, and actions are ignored. For a robot that moves
+and a reward, see ``EDDSocialWalk-v1`` (:mod:`edd_sim.social_env`), which builds its
+scenes with this module's :func:`build_actors`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import sapien
@@ -22,13 +25,79 @@ import torch
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs.pose import Pose
 
-from .render import camera_pose_matrix, scene_items, yaw_quaternion
+from .render import Item, camera_pose_matrix, scene_items, yaw_quaternion
 from .sampling import sample_scene
 from .scene_config import SceneConfig
 from .spec import get_spec
 
 ENV_ID = "EDDSocialScene-v1"
+
+
+def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[int] | None = None,
+                 kinematic: Callable[[Item], bool] = lambda item: False) -> list[tuple[Item, object]]:
+    """Every :func:`scene_items` item of ``config`` as a ManiSkill actor: ``[(item, actor)]``.
+
+    Static unless ``kinematic(item)``; ``scene_idxs`` puts them in some parallel scenes only."""
+    materials: dict[tuple, sapien.render.RenderMaterial] = {}
+
+    def material(color, roughness):
+        key = (tuple(color), roughness)
+        if key not in materials:
+            materials[key] = sapien.render.RenderMaterial(base_color=[*color, 1.0], roughness=roughness)
+        return materials[key]
+
+    built = []
+    for item in scene_items(config):
+        builder = scene.create_actor_builder()
+        if item.box is not None:
+            half, color, roughness = item.box
+            builder.add_box_visual(half_size=half, material=material(color, roughness))
+        for part in item.parts:
+            builder.add_visual_from_file(part.mesh, material=material(part.color, part.roughness))
+        x, y, z, yaw = item.pose
+        builder.initial_pose = sapien.Pose([x, y, z], yaw_quaternion(yaw))
+        if scene_idxs is not None:
+            builder.set_scene_idxs(scene_idxs)
+        name = item.name + suffix
+        built.append((item, builder.build_kinematic(name=name) if kinematic(item) else builder.build_static(name=name)))
+    return built
+
+
+def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None) -> None:
+    """``config``'s lights (not the ambient light, which ManiSkill shares between parallel scenes)."""
+    room = config.room
+    for light in config.lighting.lights:
+        if light.kind == "directional":
+            scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+                                        shadow_scale=max(room.width, room.depth), shadow_map_size=1024,
+                                        scene_idxs=scene_idxs)
+        else:
+            scene.add_point_light(list(light.position), list(light.color), scene_idxs=scene_idxs)
+
+
+def instance_lookup(instance_of: dict[int, int]) -> np.ndarray:
+    """Actor id -> instance id table (0 = environment)."""
+    table = np.zeros(max(instance_of, default=0) + 1, np.int32)
+    for actor_id, k in instance_of.items():
+        table[actor_id] = k
+    return table
+
+
+def to_instances(lookup: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """ManiSkill's per-actor segmentation ids -> edd-sim instance ids (ids past the table are environment)."""
+    ids = np.asarray(ids).astype(np.int64)
+    inside = (ids >= 0) & (ids < len(lookup))
+    return np.where(inside, lookup[np.clip(ids, 0, len(lookup) - 1)], 0).astype(np.int32)
+
+
+def camera_config(configs: list[SceneConfig], width: int, height: int) -> CameraConfig:
+    """The elevated camera of each parallel scene (one field of view for all: the first scene's)."""
+    poses = [sapien.Pose(camera_pose_matrix(c.camera)) for c in configs]
+    pose = poses[0] if len(poses) == 1 else Pose.create_from_pq([p.p for p in poses], [p.q for p in poses])
+    return CameraConfig("camera", pose, width, height, fov=math.radians(configs[0].camera.fovy), near=0.05, far=60.0,
+                        shader_pack="default")
 
 
 @register_env(ENV_ID, max_episode_steps=1)
@@ -52,43 +121,16 @@ class EDDSocialSceneEnv(BaseEnv):
         super()._reconfigure(options)
 
     def _load_scene(self, options: dict) -> None:
-        self.instance_of = {}
-        materials: dict[tuple, sapien.render.RenderMaterial] = {}
-
-        def material(color, roughness):
-            key = (tuple(color), roughness)
-            if key not in materials:
-                materials[key] = sapien.render.RenderMaterial(base_color=[*color, 1.0], roughness=roughness)
-            return materials[key]
-
-        for item in scene_items(self.config):
-            builder = self.scene.create_actor_builder()
-            if item.box is not None:
-                half, color, roughness = item.box
-                builder.add_box_visual(half_size=half, material=material(color, roughness))
-            for part in item.parts:
-                builder.add_visual_from_file(part.mesh, material=material(part.color, part.roughness))
-            x, y, z, yaw = item.pose
-            builder.initial_pose = sapien.Pose([x, y, z], yaw_quaternion(yaw))
-            actor = builder.build_static(name=item.name)
-            if item.agent >= 0:
-                self.instance_of[int(actor.per_scene_id[0])] = item.agent + 1
+        self.instance_of = {int(actor.per_scene_id[0]): item.agent + 1
+                            for item, actor in build_actors(self.scene, self.config) if item.agent >= 0}
 
     def _load_lighting(self, options: dict) -> None:
-        lighting, room = self.config.lighting, self.config.room
-        self.scene.set_ambient_light(list(lighting.ambient))
-        for light in lighting.lights:
-            if light.kind == "directional":
-                self.scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
-                                                 shadow_scale=max(room.width, room.depth), shadow_map_size=1024)
-            else:
-                self.scene.add_point_light(list(light.position), list(light.color))
+        self.scene.set_ambient_light(list(self.config.lighting.ambient))
+        add_lights(self.scene, self.config)
 
     @property
     def _default_sensor_configs(self):
-        camera = self.config.camera
-        return [CameraConfig("camera", sapien.Pose(camera_pose_matrix(camera)), self.width, self.height,
-                             fov=math.radians(camera.fovy), near=0.05, far=60.0, shader_pack="default")]
+        return [camera_config([self.config], self.width, self.height)]
 
     @property
     def _default_human_render_camera_configs(self):
@@ -116,7 +158,4 @@ class EDDSocialSceneEnv(BaseEnv):
     # -- frames -------------------------------------------------------------
     def instance_map(self, segmentation: np.ndarray) -> np.ndarray:
         """ManiSkill's per-actor segmentation ids -> edd-sim instance ids (0 = environment)."""
-        lookup = np.zeros(max(int(segmentation.max()), max(self.instance_of, default=0)) + 1, np.int32)
-        for actor_id, k in self.instance_of.items():
-            lookup[actor_id] = k
-        return lookup[segmentation]
+        return to_instances(instance_lookup(self.instance_of), segmentation)

@@ -54,16 +54,13 @@ EDD run's prediction on the rendered frame (``info["predicted"]``; :class:`RunSc
 
 from __future__ import annotations
 
-import math
 
 import gymnasium as gym
 import numpy as np
-import sapien
 import torch
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.actor import Actor
 from mani_skill.utils.structs.pose import Pose
@@ -72,7 +69,8 @@ from .appropriateness import RunScorer, ScorerError, action_index, norm_scores
 from .base_motion import Footprints, ego_target, with_robot_pose
 from .constants import ACTIONS, MANNERSDB_FEATURES
 from .features import scene_features
-from .render import camera_pose_matrix, scene_items, yaw_quaternion
+from .maniskill_env import add_lights, build_actors, camera_config, instance_lookup, to_instances
+from .render import Item, yaw_quaternion
 from .sampling import SamplingError, sample_scene
 from .scene_config import SceneConfig
 from .spec import SpecError, get_spec
@@ -223,63 +221,27 @@ class SocialWalkEnv(BaseEnv):
         return x, y, yaw % 360
 
     def _load_scene(self, options: dict) -> None:
-        materials: dict[tuple, sapien.render.RenderMaterial] = {}
-
-        def material(color, roughness):
-            key = (tuple(color), roughness)
-            if key not in materials:
-                materials[key] = sapien.render.RenderMaterial(base_color=[*color, 1.0], roughness=roughness)
-            return materials[key]
-
-        robots, circles, self._instance_of = [], [], []
+        robots, circles, self._lookups = [], [], []
         for i, config in enumerate(self.configs):
-            instance_of = {}
-            for item in scene_items(config):
-                builder = self.scene.create_actor_builder()
-                if item.box is not None:
-                    half, color, roughness = item.box
-                    builder.add_box_visual(half_size=half, material=material(color, roughness))
-                for part in item.parts:
-                    builder.add_visual_from_file(part.mesh, material=material(part.color, part.roughness))
-                x, y, z, yaw = item.pose
-                builder.initial_pose = sapien.Pose([x, y, z], yaw_quaternion(yaw))
-                name = item.name if self.num_envs == 1 else f"{item.name}-env{i}"
-                if self.num_envs > 1:
-                    builder.set_scene_idxs([i])
-                moving = item.agent == 0 or item.name == "work-circle"
-                actor = builder.build_kinematic(name=name) if moving else builder.build_static(name=name)
-                if item.agent >= 0:
-                    instance_of[int(actor.per_scene_id[0])] = item.agent + 1
-                if item.agent == 0:
-                    robots.append(actor)
-                elif item.name == "work-circle":
-                    circles.append(actor)
-            self._instance_of.append(instance_of)
+            several = self.num_envs > 1
+            built = build_actors(self.scene, config, f"-env{i}" if several else "", [i] if several else None,
+                                 kinematic=_moves)
+            self._lookups.append(instance_lookup({int(actor.per_scene_id[0]): item.agent + 1
+                                                  for item, actor in built if item.agent >= 0}))
+            robots += [actor for item, actor in built if item.agent == 0]
+            circles += [actor for item, actor in built if item.name == "work-circle"]
         self.robot = robots[0] if len(robots) == 1 else Actor.merge(robots, name="robot")
         self.work_circle = circles[0] if len(circles) == 1 else Actor.merge(circles, name="work-circle")
-        self._lookups = [_lookup(m) for m in self._instance_of]
 
     def _load_lighting(self, options: dict) -> None:
         # ManiSkill's ambient light is one for all parallel scenes: the first scene's
         self.scene.set_ambient_light(list(self.configs[0].lighting.ambient))
         for i, config in enumerate(self.configs):
-            room, idxs = config.room, [i] if self.num_envs > 1 else None
-            for light in config.lighting.lights:
-                if light.kind == "directional":
-                    self.scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
-                                                     shadow_scale=max(room.width, room.depth), shadow_map_size=1024,
-                                                     scene_idxs=idxs)
-                else:
-                    self.scene.add_point_light(list(light.position), list(light.color), scene_idxs=idxs)
+            add_lights(self.scene, config, [i] if self.num_envs > 1 else None)
 
     @property
     def _default_sensor_configs(self):
-        configs = self.configs
-        poses = [sapien.Pose(camera_pose_matrix(c.camera)) for c in configs]
-        pose = poses[0] if len(poses) == 1 else Pose.create_from_pq([p.p for p in poses], [p.q for p in poses])
-        # one field of view for all parallel scenes: the first scene's
-        return [CameraConfig("camera", pose, self.width, self.height, fov=math.radians(configs[0].camera.fovy),
-                             near=0.05, far=60.0, shader_pack="default")]
+        return [camera_config(self.configs, self.width, self.height)]
 
     @property
     def _default_human_render_camera_configs(self):
@@ -361,7 +323,7 @@ class SocialWalkEnv(BaseEnv):
         self.capture_sensor_data()
         data = self.scene.sensors["camera"].get_obs(rgb=True, depth=False, position=False, segmentation=True)
         ids = data["segmentation"][..., 0].cpu().numpy()
-        instances = np.stack([_map(lookup, ids[i]) for i, lookup in enumerate(self._lookups)])
+        instances = np.stack([to_instances(lookup, ids[i]) for i, lookup in enumerate(self._lookups)])
         frame = {"rgb": data["rgb"], "segmentation": torch.from_numpy(instances)}
         self._frame_cache = (self._version, frame)
         return frame
@@ -411,18 +373,9 @@ class SocialWalkEnv(BaseEnv):
         return self.scene.get_sim_state()
 
 
-def _lookup(instance_of: dict[int, int]) -> np.ndarray:
-    table = np.zeros(max(instance_of, default=0) + 1, np.int32)
-    for actor_id, k in instance_of.items():
-        table[actor_id] = k
-    return table
-
-
-def _map(lookup: np.ndarray, ids: np.ndarray) -> np.ndarray:
-    """Per-actor segmentation ids -> instance ids (ids past the table are environment: 0)."""
-    ids = ids.astype(np.int64)
-    inside = (ids >= 0) & (ids < len(lookup))
-    return np.where(inside, lookup[np.clip(ids, 0, len(lookup) - 1)], 0).astype(np.int32)
+def _moves(item: Item) -> bool:
+    """The robot and its work circle are kinematic (they move); everything else is static."""
+    return item.agent == 0 or item.name == "work-circle"
 
 
 def _numpy(value):

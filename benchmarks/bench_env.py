@@ -1,0 +1,84 @@
+"""Steps per second of EDDSocialWalk-v1, two settings in the same run (alternating rounds).
+
+    nice -n 10 .venv/bin/python benchmarks/bench_env.py [--steps 50] [--rounds 5] [--size 256x144]
+    .venv/bin/python benchmarks/bench_env.py --gpu --num-envs 16   # where a GPU is lent
+
+On the CPU ManiSkill allows one env per process, so the two sides are one env with
+rendering (``obs_mode="rgb+segmentation"``: a frame per step) and without
+(``obs_mode="state"``: footprints, features and the norm model only). With ``--gpu``
+the sides are 1 and N parallel envs of ``EDDSocialWalkBatched-v1`` on
+``physx_cuda`` (steps/s counts env-steps: N per call). The headline is
+``benchmarks/measure.py``'s median of per-round speed ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from measure import alternate  # noqa: E402
+
+from edd_sim.render import parse_size  # noqa: E402
+from edd_sim.social_env import BATCHED_ID, ENV_ID  # noqa: E402
+
+
+def runner(env, steps: int, seed: int, n: int | None = None):
+    """A callable that takes ``steps`` random in-space actions, resetting when an episode ends.
+
+    ``n`` is None for the plain env (unbatched numpy) and the number of parallel envs otherwise."""
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    shape = (3,) if n is None else (n, 3)
+
+    def ended(flags) -> bool:
+        return bool(np.any(flags.cpu().numpy() if hasattr(flags, "cpu") else flags))
+
+    def run() -> None:
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, shape).astype(np.float32))
+            if ended(terminated) or ended(truncated):
+                env.reset()
+
+    return run
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=50, help="steps per side per round")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--size", default="256x144")
+    parser.add_argument("--domain", default="Home")
+    parser.add_argument("--gpu", action="store_true", help="1 vs N parallel envs on physx_cuda")
+    parser.add_argument("--num-envs", type=int, default=16)
+    args = parser.parse_args()
+    width, height = parse_size(args.size)
+    common = dict(domain=args.domain, width=width, height=height, intent="Carry Drinks")
+    if args.gpu:
+        sides = {"1 env": 1, f"{args.num_envs} envs": args.num_envs}
+        envs = {name: gym.make(BATCHED_ID, num_envs=n, sim_backend="physx_cuda", render_backend="gpu",
+                               obs_mode="rgb+segmentation", **common) for name, n in sides.items()}
+        work = {name: args.steps * n for name, n in sides.items()}
+        fns = {name: runner(envs[name], args.steps, 0, n) for name, n in sides.items()}
+    else:
+        sides = {"state (no rendering)": "state", "rgb+segmentation": "rgb+segmentation"}
+        envs = {name: gym.make(ENV_ID, obs_mode=mode, max_episode_steps=10 ** 6, **common) for name, mode in sides.items()}
+        work = {name: args.steps for name in sides}
+        fns = {name: runner(env, args.steps, 0) for name, env in envs.items()}
+    timings = alternate(fns, rounds=args.rounds)
+    baseline, candidate = list(sides)
+    print(f"EDDSocialWalk ({args.domain}, {width}x{height}, {args.steps} steps per side per round)")
+    print(timings.summary())
+    for name, secs in timings.seconds.items():
+        print(f"{name:>24}: {work[name] / np.median(secs):.1f} env-steps/s")
+    print(timings.ratio(candidate, baseline))
+    for env in envs.values():
+        env.close()
+
+
+if __name__ == "__main__":
+    main()
