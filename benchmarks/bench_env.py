@@ -1,20 +1,23 @@
 """Steps per second of EDDSocialWalk-v1, two settings in the same run (alternating rounds).
 
     nice -n 10 .venv/bin/python benchmarks/bench_env.py [--steps 50] [--rounds 5] [--size 256x144]
+    nice -n 10 .venv/bin/python benchmarks/bench_env.py --vector 2      # also 2 envs in 2 processes
     .venv/bin/python benchmarks/bench_env.py --gpu --num-envs 16   # where a GPU is lent
 
-On the CPU ManiSkill allows one env per process, so the two sides are one env with
-rendering (``obs_mode="rgb+segmentation"``: a frame per step) and without
-(``obs_mode="state"``: footprints, features and the norm model only). With ``--gpu``
-the sides are 1 and N parallel envs of ``EDDSocialWalkBatched-v1`` on
-``physx_cuda`` (steps/s counts env-steps: N per call). The headline is
-``benchmarks/measure.py``'s median of per-round speed ratios.
+On the CPU ManiSkill allows one env per process, so the sides are one env with
+rendering (``obs_mode="rgb+segmentation"``: a frame per step), one without
+(``obs_mode="state"``: footprints, features and the norm model only) and ``--vector N``
+rendering envs in N processes (gymnasium's ``AsyncVectorEnv``, ``0`` leaves it out).
+With ``--gpu`` the sides are 1 and N parallel envs of ``EDDSocialWalkBatched-v1`` on
+``physx_cuda``. Steps/s counts env-steps (N per call of a vector of N). The headlines
+are ``benchmarks/measure.py``'s medians of per-round speed ratios.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
@@ -47,14 +50,22 @@ def runner(env, steps: int, seed: int, n: int | None = None):
     return run
 
 
+def make_env(**kwargs):
+    """``gym.make`` of the walking env (module level: AsyncVectorEnv's spawned workers unpickle it)."""
+    import edd_sim.social_env  # noqa: F401 - registers the env id in the worker
+
+    return gym.make(ENV_ID, **kwargs)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=50, help="steps per side per round")
+    parser.add_argument("--steps", type=int, default=50, help="steps per env per side per round")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--size", default="256x144")
     parser.add_argument("--domain", default="Home")
     parser.add_argument("--gpu", action="store_true", help="1 vs N parallel envs on physx_cuda")
-    parser.add_argument("--num-envs", type=int, default=16)
+    parser.add_argument("--num-envs", type=int, default=16, help="with --gpu")
+    parser.add_argument("--vector", type=int, default=2, help="CPU: N envs in N processes (0: leave out)")
     args = parser.parse_args()
     width, height = parse_size(args.size)
     common = dict(domain=args.domain, width=width, height=height, intent="Carry Drinks")
@@ -65,17 +76,27 @@ def main() -> None:
         work = {name: args.steps * n for name, n in sides.items()}
         fns = {name: runner(envs[name], args.steps, 0, n) for name, n in sides.items()}
     else:
-        sides = {"state (no rendering)": "state", "rgb+segmentation": "rgb+segmentation"}
-        envs = {name: gym.make(ENV_ID, obs_mode=mode, max_episode_steps=10 ** 6, **common) for name, mode in sides.items()}
-        work = {name: args.steps for name in sides}
+        sides = {"1 env, state": 1, "1 env, rgb+segmentation": 1}
+        envs = {name: make_env(obs_mode=name.split(", ")[1], max_episode_steps=10 ** 6, **common) for name in sides}
         fns = {name: runner(env, args.steps, 0) for name, env in envs.items()}
+        if args.vector > 0:
+            name = f"{args.vector} envs, rgb+segmentation"
+            sides[name] = args.vector
+            envs[name] = gym.vector.AsyncVectorEnv(
+                [partial(make_env, max_episode_steps=10 ** 6, **common)] * args.vector, context="spawn")
+            fns[name] = runner(envs[name], args.steps, 0, args.vector)
+        work = {name: args.steps * n for name, n in sides.items()}
     timings = alternate(fns, rounds=args.rounds)
-    baseline, candidate = list(sides)
-    print(f"EDDSocialWalk ({args.domain}, {width}x{height}, {args.steps} steps per side per round)")
+    names = list(sides)
+    print(f"EDDSocialWalk ({args.domain}, {width}x{height}, {args.steps} steps per env per side per round)")
     print(timings.summary())
     for name, secs in timings.seconds.items():
-        print(f"{name:>24}: {work[name] / np.median(secs):.1f} env-steps/s")
-    print(timings.ratio(candidate, baseline))
+        print(f"{name:>32}: {work[name] / np.median(secs):.1f} env-steps/s")
+    print(timings.ratio(names[1], names[0]))
+    if len(names) > 2:  # N envs do N times the work of one per round: the env-steps/s ratio
+        r = [work[names[2]] / c / (work[names[1]] / b) for b, c in zip(timings.seconds[names[1]], timings.seconds[names[2]])]
+        print(f"{names[2]} / {names[1]} env-steps/s: median {np.median(r):.3f} (min {min(r):.3f}, max {max(r):.3f}) "
+              f"over {len(r)} rounds")
     for env in envs.values():
         env.close()
 
