@@ -130,13 +130,23 @@ def demo(
     data: Path = typer.Option(None, help="Real MannersDB+/OfficeDB root: train on it instead of rendered data."),
     folds: int = typer.Option(_DEMO.folds, min=2, help="Cross-validation folds."),
     epochs: int = typer.Option(_DEMO.epochs, min=1, help="Maximum epochs per domain."),
+    weights: str = typer.Option(_DEMO.weights, help="Encoder init: auto (imagenet if its file is here, else the "
+                                "shipped sim-pretrained encoder) | imagenet | sim | none | PATH."),
 ) -> None:
     """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
     from .demo import run_demo
     from .guard import interruptible
 
-    with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
-        written = run_demo(_DemoConfig(out, per_domain, seed, workers, data, folds, epochs), log=typer.echo)
+    from learners.cli import _errors
+
+    from .generate import GenerateError
+
+    try:
+        with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
+            written = run_demo(_DemoConfig(out=out, per_domain=per_domain, seed=seed, workers=workers, data=data,
+                                           folds=folds, epochs=epochs, weights=weights), log=typer.echo)
+    except (*_errors(), GenerateError) as exc:
+        _fail(str(exc))
     typer.echo("\nwritten:")
     for name, path in written.items():
         typer.echo(f"  {name:14} {path}")

@@ -2,12 +2,16 @@
 
 With no data supplied, on 2 CPU cores in about 12 minutes:
 
-1. generate a six-domain rendered sequence (the paper's domains) in the real datasets'
-   layout, with its summary and a contact sheet;
+1. generate a six-domain rendered sequence (the paper's domains, 200 images each) in the
+   real datasets' layout, with its summary and a contact sheet;
 2. train EDD (dual-branch, bbox decomposition) with replay in the Default order, beside
    EDD with the silhouette decomposition, a single-branch baseline (full image) with
-   replay and EDD without replay (FT);
-3. evaluate them and write the paper-style results table;
+   replay, EDD without replay (FT), EDD trained jointly on all domains and EDD with
+   replay in the Complexity-up order;
+3. evaluate them and write the paper-style results table with the reference rows (the
+   no-image floor, the noise-free ceiling, the perception oracle, mask geometry), the
+   fraction of the floor-to-ceiling gap each closes, and the paper's claims as paired
+   comparisons with EDD;
 4. stress-test bbox and silhouette EDD with two mask-corruption kinds at three severities;
 5. probe EDD on two rendered shifts and on counterfactual pairs;
 6. write the report (``report.md``) and Rerun recordings.
@@ -16,9 +20,11 @@ With ``data`` (the real MannersDB+ / OfficeDB root) it trains on the real images
 instead — decomposed from a cached Detections file of the best segmentation source
 available here — and probes on rendered shifts.
 
-The default is deliberately small (60 images per domain, 2 folds, 10 epochs, 128x72 training
-resolution, encoders from random weights unless ImageNet weights are present): it
-shows every stage working, not the paper's numbers.
+Encoders start from ImageNet weights where their file is here (the paper), otherwise from
+the shipped sim-pretrained encoder (``edd-sim pretrain``) with its first 14 blocks frozen
+(``learners.frozen``), otherwise from random weights. The default is small (2 folds, up to
+15 epochs per domain with patience 5, 128x72): it shows every stage working and where the
+learner stands against its references, not the paper's numbers.
 """
 
 from __future__ import annotations
@@ -51,14 +57,14 @@ CLAIMS = (
 @dataclass(frozen=True)
 class DemoConfig:
     out: Path = Path("out/demo")
-    per_domain: int = 60
+    per_domain: int = 200
     seed: int = 0
     workers: int = 2
     data: Path | None = None  # real datasets: train on them instead of the rendered sequence
     folds: int = 2
-    epochs: int = 10
-    patience: int = 15
-    freeze_blocks: int = 0  # MobileNetV2 blocks kept frozen with the sim-pretrained encoder (learners.frozen)
+    epochs: int = 15
+    patience: int = 5
+    freeze_blocks: int = 14  # MobileNetV2 blocks kept frozen with the sim-pretrained encoder (learners.frozen)
     train_size: tuple[int, int] = (72, 128)  # H, W
     threads: int = 0  # torch threads; 0 = torch's default
     weights: str = "auto"  # auto: imagenet if present, else the shipped sim-pretrained encoder, else none
@@ -81,6 +87,12 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
         log(f"    ({timings[name]:.0f} s)")
         return result
 
+    if cfg.weights != "auto":  # a bad --weights fails before any rendering
+        from learners.weights import features_state, resolve
+
+        path = resolve(cfg.weights)
+        if path is not None and path.is_file():
+            features_state(path)
     log(f"[1/6] data -> {out / 'data'}")
     data = step("data", lambda: _data(cfg, out, written, log))
     log("[2/6] training " + ", ".join(RUNS))

@@ -453,6 +453,14 @@ class SamplingError(RuntimeError):
     pass
 
 
+PEOPLE_ATTEMPTS = 4
+
+
+def retry_seed(seed: int, attempt: int) -> int:
+    """The people and robot stages' seed for a scene's ``attempt``-th redraw (attempt 0 is ``seed``)."""
+    return int(np.random.SeedSequence([int(seed), 0x9E0F1E, int(attempt)]).generate_state(1)[0])
+
+
 def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
     """The SceneConfig of ``spec`` for ``seed`` (the same seed gives the same config)."""
     room = sample_room(spec, stage_rng(seed, "room"))
@@ -460,10 +468,17 @@ def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
     layout = Layout(room)
     layout.add(Point(camera.position[0], camera.position[1]).buffer(0.7))  # keep the lens clear
     furniture, music = sample_furniture(spec, room, camera, layout, seed)
-    agents, groups = sample_people(spec, room, furniture, layout, seed)
-    robot = place_robot(spec, agents, groups, layout, camera, room, seed)
+    robot, placed = None, layout
+    for attempt in range(PEOPLE_ATTEMPTS):  # a crowd can leave the robot no room: draw the people again
+        placed = Layout(room, list(layout.solid), list(layout.flat), list(layout.wall))
+        people_seed = seed if attempt == 0 else retry_seed(seed, attempt)  # attempt 0: scenes as they always were
+        agents, groups = sample_people(spec, room, furniture, placed, people_seed)
+        robot = place_robot(spec, agents, groups, placed, camera, room, people_seed)
+        if robot is not None:
+            break
     if robot is None:
-        raise SamplingError(f"{spec.domain} seed {seed}: no free place for the robot in view of the camera")
+        raise SamplingError(f"{spec.domain} seed {seed}: no free place for the robot in view of the camera "
+                            f"({PEOPLE_ATTEMPTS} draws of the people)")
     work_radius = round(float(stage_rng(seed, "work-radius").uniform(0.5, 3.0)), 3)
     return SceneConfig(
         domain=spec.domain, seed=int(seed), room=room, furniture=tuple(furniture), agents=(robot, *agents),

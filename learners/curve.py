@@ -47,6 +47,8 @@ def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights
     trained whole (frozen random blocks would only measure random features)."""
     from viz.plots import learning_curve_plot
 
+    from edd_sim.io import atomic_write
+
     from .protocol import run_experiment, write_csv
 
     out = Path(out)
@@ -70,13 +72,34 @@ def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights
                      **gap_row(json.loads((run / "metrics.json").read_text()), floor, ceiling),
                      "epochs_to_best": epochs_to_best(run), "train_s": round(wall, 1)})
         if first:
-            rows += [{**common, "row": label, **gap_row(summary, floor, ceiling)} for label, summary in refs.items()]
+            rows += [{**common, "size": "", "row": label, **gap_row(summary, floor, ceiling)}  # any size
+                     for label, summary in refs.items()]
         seen_n.add(n)
         table = pd.DataFrame(rows)
         write_csv(out / "curve.csv", table)
     learning_curve_plot(table, out / "curve.png")
-    log(f"wrote {out / 'curve.csv'} and {out / 'curve.png'}")
+    atomic_write(out / "curve.md", curve_markdown(table).encode())
+    log(f"wrote {out / 'curve.csv'}, {out / 'curve.md'} and {out / 'curve.png'}")
     return table
+
+
+def curve_markdown(table: pd.DataFrame) -> str:
+    """The curve as a markdown table: each figure as mean (SD) over folds, and its fraction of the gap."""
+    from edd_sim.probe_report import markdown_table
+
+    def cell(row, key):
+        mean, sd = row.get(key), row.get(f"{key}_sd")
+        if mean is None or pd.isna(mean):
+            return "--"
+        return f"{mean:.3f} ({sd:.3f})" if sd is not None and not pd.isna(sd) else f"{mean:.3f}"
+
+    cols = ["images/domain", "size", "row", "init", "RMSE", "RMSE gap closed", "PCC", "PCC gap closed", "CCC",
+            "CCC gap closed", "epochs to best"]
+    rows = [[int(r["per_domain"]), r["size"], r["row"], r.get("init") if isinstance(r.get("init"), str) else "",
+             cell(r, "rmse"), cell(r, "gap_rmse"), cell(r, "pcc"), cell(r, "gap_pcc"), cell(r, "ccc"),
+             cell(r, "gap_ccc"), f"{r['epochs_to_best']:.1f}" if not pd.isna(r.get("epochs_to_best")) else ""]
+            for r in table.to_dict("records")]
+    return markdown_table(cols, rows) + "\n"
 
 
 def _resolved(run: Path) -> dict:

@@ -226,3 +226,16 @@ def test_render_cli_writes_images_masks_and_configs(tmp_path: Path):
     assert (tmp_path / "contact-sheet.png").exists()
     bad = CliRunner().invoke(app, ["render", "--domain", "Hallway", "--size", "big"])
     assert bad.exit_code == 2 and "expected WIDTHxHEIGHT" in bad.output
+
+
+def test_a_crowd_that_leaves_the_robot_no_room_is_drawn_again():
+    """SmallOffice scene 125 of dataset seed 0: its first draw of people leaves no free place for the robot
+    in view (make demo at 200 images per domain stopped there); the sampler draws the people again."""
+    from edd_sim.sampling import retry_seed, sample_scene, scene_seed
+    from edd_sim.spec import get_spec
+
+    spec = get_spec("SmallOffice")
+    seed = scene_seed(0, "SmallOffice", 125)
+    config = sample_scene(spec, seed)
+    assert config.seed == seed and config.agents[0].kind == "robot"
+    assert retry_seed(seed, 1) != seed and retry_seed(seed, 1) == retry_seed(seed, 1)
