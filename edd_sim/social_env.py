@@ -134,6 +134,8 @@ class SocialWalkEnv(BaseEnv):
         _check_choice("control", control, CONTROLS)
         obs_mode = kwargs.get("obs_mode") or self.SUPPORTED_OBS_MODES[0]
         _check_choice("obs_mode", obs_mode, self.SUPPORTED_OBS_MODES)
+        if not all(isinstance(v, int) and lo <= v <= hi for v, lo, hi in ((width, 16, 3840), (height, 16, 2160))):
+            raise SocialEnvError(f"size {width!r}x{height!r}: width must be an integer 16-3840 and height 16-2160 pixels")
         if not (max_step > 0 and max_turn >= 0):
             raise SocialEnvError(f"max_step {max_step!r} / max_turn {max_turn!r}: max_step must be > 0 m, "
                                  "max_turn >= 0 degrees")

@@ -140,12 +140,13 @@ for options, word in (({"domain": "Nowhere"}, "unknown domain"), ({"shift": "qua
         assert word in str(exc) and "\\n" not in str(exc), exc
 env.close()
 for kwargs, word in (({"domain": "Nowhere"}, "known:"), ({"control": "joystick"}, "allowed: delta, pose"),
-                     ({"model": "no/such/run"}, "no config.yaml"), ({"num_envs": 2}, "physx_cuda")):
+                     ({"model": "no/such/run"}, "no config.yaml"), ({"num_envs": 2}, "physx_cuda"),
+                     ({"width": 8}, "width must be"), ({"obs_mode": "depth"}, "allowed: rgb+segmentation")):
     try:
-        gym.make(ENV_ID, width=64, height=36, **kwargs)
+        gym.make(ENV_ID, **{"width": 64, "height": 36, **kwargs})
         raise AssertionError(f"accepted {kwargs}")
     except ValueError as exc:
-        assert word in str(exc), exc
+        assert word in str(exc) and "\\n" not in str(exc), exc
 try:  # ManiSkill itself: several envs in one process need GPU physics
     gym.make(BATCHED_ID, num_envs=2, sim_backend="physx_cpu", render_backend="cpu", width=64, height=36)
     raise AssertionError("two CPU envs in one process")
