@@ -236,10 +236,12 @@ def learning_curve_plot(table: pd.DataFrame, path: str | Path | None = None):
     refs = table[~table["row"].str.startswith("EDD") & ~table["row"].isin(["train mean (no image)",
                                                                           "norm model (noise-free truth)"])]
     for ax, m in zip(axes[0], metrics):
-        for i, ((size, init), part) in enumerate(runs.groupby(["size", "init"], sort=True)):
+        keys = ["size", "init"] + (["frozen_blocks"] if "frozen_blocks" in runs else [])
+        for i, (key, part) in enumerate(runs.groupby(keys, sort=True)):
             part = part.sort_values("per_domain")
+            frozen = f", {int(key[2])} blocks frozen" if len(key) > 2 and key[2] else ""
             ax.errorbar(part["per_domain"], part[f"gap_{m}"], yerr=part[f"gap_{m}_sd"], marker="o", capsize=3,
-                        color=DOMAIN_COLORS[i % len(DOMAIN_COLORS)], label=f"EDD {size}, {init}")
+                        color=DOMAIN_COLORS[i % len(DOMAIN_COLORS)], label=f"EDD {key[0]}, {key[1]}{frozen}")
         for j, (label, part) in enumerate(refs.groupby("row", sort=True)):
             part = part.sort_values("per_domain")
             ax.plot(part["per_domain"], part[f"gap_{m}"], ls="--", marker="s", ms=4, color="0.35" if j else "0.6",
@@ -247,6 +249,7 @@ def learning_curve_plot(table: pd.DataFrame, path: str | Path | None = None):
         ax.axhline(0, color="k", lw=0.8)
         ax.axhline(1, color="k", lw=0.8, ls=":")
         ax.set_xscale("log")
+        ax.minorticks_off()
         ax.set_xticks(sorted(table["per_domain"].unique()), [str(v) for v in sorted(table["per_domain"].unique())])
         ax.set_xlabel("images per domain")
         ax.set_ylabel(f"fraction of the {m.upper()} gap closed")
