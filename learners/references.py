@@ -175,6 +175,7 @@ def learned_reference(cfg, order: list[str], splits: pd.DataFrame, features: np.
         part = {p: np.array([position[i] for i in splits[(splits["fold"] == k) & (splits["part"] == p)]["image_id"]],
                             np.int64) for p in ("train", "val", "test")}
         train_all = part["train"]
+        # standardised with the fold's whole training part (feature statistics, no labels), also under CL
         mean, std = x[train_all].mean(0).numpy(), x[train_all].std(0).numpy() + 1e-3
         with torch.random.fork_rng():
             torch.manual_seed(seed_of(cfg.seed, "reference-init", k))
