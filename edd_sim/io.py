@@ -20,6 +20,7 @@ def _file_mode() -> int:
 
 
 FILE_MODE = _file_mode()  # what open() would give a new file (mkstemp's own files are 0600)
+TEMP_ATTEMPTS = 20  # races with writers that remove an empty .tmp/ (see atomic_path)
 TEMP_DIR = ".tmp"  # temporaries live in DIR/.tmp/, where no loader pattern (DIR/*.csv, ...) can match them
 
 
@@ -32,13 +33,13 @@ def atomic_path(path: Path | str, suffix: str = ""):
     that add an extension (numpy) happy."""
     path = Path(path)
     tmp_dir = path.parent / TEMP_DIR
-    for attempt in range(3):
-        tmp_dir.mkdir(parents=True, exist_ok=True)
-        try:
+    for attempt in range(TEMP_ATTEMPTS):
+        try:  # another writer may remove the empty .tmp/ at any moment (even inside mkdir): make it again
+            tmp_dir.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=tmp_dir, prefix=f"{path.name}.", suffix=suffix or path.suffix)
             break
-        except FileNotFoundError:  # another writer removed the empty .tmp/ in between: make it again
-            if attempt == 2:
+        except (FileNotFoundError, FileExistsError):
+            if attempt == TEMP_ATTEMPTS - 1:
                 raise
     os.close(fd)
     try:

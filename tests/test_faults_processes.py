@@ -221,3 +221,22 @@ def test_a_worker_leaves_ctrl_c_to_its_parent_and_dies_with_it(tmp_path):
         wait_for(lambda: not alive(child), timeout=10, what="the worker to die with its parent")
     finally:
         parent.kill()
+
+
+def _hammer(args):
+    from edd_sim.io import atomic_write
+
+    folder, k = args
+    for i in range(1500):
+        atomic_write(Path(folder) / f"{k}-{i}.txt", b"x")
+    return k
+
+
+def test_atomic_writes_from_two_processes_into_one_folder(tmp_path):
+    """Two workers writing into one folder race on its .tmp/ (one removes it when empty while the other
+    makes it): every write lands and no .tmp/ is left (make demo once died of FileExistsError here)."""
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        assert pool.map(_hammer, [(str(tmp_path), 0), (str(tmp_path), 1)]) == [0, 1]
+    assert len(list(tmp_path.glob("*.txt"))) == 3000 and not (tmp_path / ".tmp").exists()
