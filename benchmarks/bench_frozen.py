@@ -28,7 +28,7 @@ from measure import alternate  # noqa: E402
 from edd_sim.constants import ACTIONS  # noqa: E402
 from edd_sim.dataset import load_dataset  # noqa: E402
 from edd_sim.decomposition import box_pools, decompose, prepare  # noqa: E402
-from learners.frozen import Tail, freeze, trunk_outputs  # noqa: E402
+from learners.frozen import Tail, trunk_outputs  # noqa: E402
 from learners.networks import build_model  # noqa: E402
 from learners.replay import ReplayBuffer  # noqa: E402
 from learners.train import TrainSettings, train_step  # noqa: E402
@@ -66,7 +66,6 @@ def main() -> None:
     sides = {"fine-tune all (paper)": fine_tune_all}
     for k in (int(v) for v in args.blocks.split(",")):
         model, _ = build_model("dual", "none")
-        freeze(model, k)
 
         def frozen(model=model, k=k):
             trunk = trunk_outputs(model, views, k, "cpu")

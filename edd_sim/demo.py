@@ -88,11 +88,9 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
         return result
 
     if cfg.weights != "auto":  # a bad --weights fails before any rendering
-        from learners.weights import features_state, resolve
+        from learners.weights import check_file
 
-        path = resolve(cfg.weights)
-        if path is not None and path.is_file():
-            features_state(path)
+        check_file(cfg.weights)
     log(f"[1/6] data -> {out / 'data'}")
     data = step("data", lambda: _data(cfg, out, written, log))
     log("[2/6] training " + ", ".join(RUNS))
@@ -277,6 +275,8 @@ def _recording(run: Path, path: Path, log) -> Path:
 def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[str, float]) -> Path:
     from .io import atomic_write
 
+    weights = _weights(cfg)
+
     def rel(path: Path) -> str:
         return str(Path(path).resolve().relative_to(out.resolve())) if str(Path(path).resolve()).startswith(
             str(out.resolve())) else str(path)
@@ -285,7 +285,7 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
         "# edd-sim demo report", "",
         f"Data: {'real datasets at ' + str(cfg.data) if cfg.data else f'{cfg.per_domain} rendered images per paper domain'}; "
         f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain, training at {cfg.train_size[1]}x{cfg.train_size[0]}, "
-        f"encoders from {INIT_NAMES.get(_weights(cfg), _weights(cfg))} weights.", "",
+        f"encoders from {INIT_NAMES.get(weights, weights)} weights.", "",
         "## Results (mean (SD) over folds; RMSE and BWT lower is better)", "",
         Path(written["results"]).read_text(), "",
         f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",

@@ -54,10 +54,3 @@ def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: 
         x = views[lo : lo + batch].to(device)
         out.append(torch.stack([e.features[:k](model.normalise(x[:, v])) for v, e in enumerate(model.encoders())], 1))
     return torch.cat(out)
-
-
-def freeze(model: nn.Module, k: int) -> None:
-    """Mark the first ``k`` blocks of every encoder as not trainable."""
-    for encoder in model.encoders():
-        for p in encoder.features[:k].parameters():
-            p.requires_grad_(False)

@@ -291,7 +291,7 @@ def _pretrain(cfg: PretrainConfig, out: Path, progress: bool, log) -> Path:
     log(f"corpus: {len(corpus.seeds)} scenes of {', '.join(cfg.domains)} -> {len(corpus.views)} views at "
         f"{cfg.size[1]}x{cfg.size[0]} ({render_s:.0f} s)")
     with torch_threads(cfg.threads):
-        history, train_s = _train(cfg, corpus, len(classes), out, progress, tqdm, log)
+        history, train_s = _train(cfg, corpus, len(classes), out, progress, log)
         model_state = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=True)["model"]
     features = {k[len("features."):]: v for k, v in model_state.items() if k.startswith("features.")}
     weights = out / "encoder.pt"
@@ -303,8 +303,9 @@ def _pretrain(cfg: PretrainConfig, out: Path, progress: bool, log) -> Path:
     return weights
 
 
-def _train(cfg: PretrainConfig, corpus: Corpus, n_classes: int, out: Path, progress, tqdm, log):
+def _train(cfg: PretrainConfig, corpus: Corpus, n_classes: int, out: Path, progress, log):
     import torch
+    from tqdm import tqdm
 
     from edd_sim.io import atomic_path
 

@@ -48,7 +48,7 @@ from edd_sim.io import atomic_path
 
 from . import metrics as M
 from .fingerprint import resume_changes, run_fingerprint
-from .frozen import BLOCKS, Tail, freeze, trunk_outputs
+from .frozen import BLOCKS, Tail, trunk_outputs
 from .replay import ReplayBuffer
 from .train import TrainSettings, predict, train_step
 
@@ -497,7 +497,6 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         model.to(device)
         learner, inputs = model, views  # with frozen blocks: the tail, on their outputs computed once
         if cfg.freeze_blocks:
-            freeze(model, cfg.freeze_blocks)
             inputs, learner = trunk_outputs(model, views, cfg.freeze_blocks, device), Tail(model, cfg.freeze_blocks)
         test = parts["test"]
         for s, step_domains in enumerate(steps):

@@ -148,13 +148,22 @@ def dataset_scene_seeds(table) -> list[int]:
     return [int(s) for s in seeds if s is not None]
 
 
-def check_weights(weights: str, table, order) -> Path | None:
-    """Everything about ``--weights`` that can fail, before training: the file, its card, the overlap.
-    Returns the file (None: random weights)."""
+def check_file(weights: str) -> Path | None:
+    """The file ``weights`` names, read and loaded into MobileNetV2 features to check it; None when
+    the encoders start from random weights (``none``, or ``imagenet`` without its file)."""
     path = resolve(weights)
     if path is None or not path.is_file():
         return None
     features_state(path)
+    return path
+
+
+def check_weights(weights: str, table, order) -> Path | None:
+    """Everything about ``--weights`` that can fail, before training: the file, its card, the overlap.
+    Returns the file (None: random weights)."""
+    path = check_file(weights)
+    if path is None:
+        return None
     card = read_card(path)
     if card is not None:
         check_card(card, path, order, dataset_scene_seeds(table))

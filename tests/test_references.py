@@ -49,7 +49,19 @@ def test_oracle_features_transform_sentinels(rendered):
     table = load_dataset(rendered)
     x = R.oracle_features(table)
     assert x.shape[0] == 16 and np.isfinite(x).all()
-    assert x.max() <= 10.0 + 1e-6 or x.max() < 1000  # sentinels (50 m, 1000 degrees) never reach the head
+    # each distance becomes (capped distance, absent flag), each direction (sin, cos): the sentinels
+    # (50 m, 1000 degrees) never reach the head
+    assert x.shape[1] == 29 + len(R._DISTANCE) + len(R._DIRECTION)
+    col = 0
+    for name in R.MANNERSDB_FEATURES:
+        if name in R._DIRECTION:
+            assert np.abs(x[:, col : col + 2]).max() <= 1.0
+            col += 2
+        elif name in R._DISTANCE:
+            assert x[:, col].max() <= 10.0 and set(np.unique(x[:, col + 1])) <= {0.0, 1.0}
+            col += 2
+        else:
+            col += 1
 
 
 def test_curve_with_every_reference(rendered, tmp_path):
