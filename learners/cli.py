@@ -65,6 +65,8 @@ def train(
     batch_size: int = typer.Option(32, help="Batch size."),
     lr: float = typer.Option(0.003, help="Adam learning rate."),
     patience: int = typer.Option(15, help="Early-stopping patience (epochs)."),
+    min_delta: float = typer.Option(0.003, help="Early stopping: the least drop of the validation loss ([0, 1]-"
+                                    "scaled MSE) that counts as an improvement (the paper: 0.003)."),
     buffer: int = typer.Option(60, help="Replay buffer size (cl)."),
     decoys: int = typer.Option(10, help="Decoy boxes m (bbox)."),
     size: str = typer.Option("256x144", help="Training resolution WIDTHxHEIGHT."),
@@ -105,7 +107,7 @@ def train(
         order=None if domains else order, domains=tuple(d.strip() for d in domains.split(",") if d.strip())
         if domains else (), folds=folds, epochs=epochs, weights=weights,
         detections=str(detections) if detections else None, robot=robot, batch_size=batch_size, lr=lr,
-        patience=patience, buffer=buffer, decoys=decoys, size=_size(size), seed=seed, device=device,
+        patience=patience, min_delta=min_delta, buffer=buffer, decoys=decoys, size=_size(size), seed=seed, device=device,
         workers=workers, threads=threads, cache=str(cache) if cache else None, mode=mode,
         precise_bn=precise_bn, per_domain=per_domain, freeze_blocks=freeze_blocks,
     )

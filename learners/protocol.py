@@ -232,7 +232,7 @@ def check_settings(cfg: RunConfig) -> None:
     number("--lr", cfg.lr, lambda v: v > 0, "a positive finite number (the paper: 0.003)")
     number("warmup", cfg.warmup, lambda v: 0 <= v < 1, "in [0, 1)")
     number("clip", cfg.clip, lambda v: v > 0, "a positive finite number")
-    number("min_delta", cfg.min_delta, lambda v: v >= 0, "a finite number >= 0")
+    number("--min-delta", cfg.min_delta, lambda v: v >= 0, "a finite number >= 0")
     if len(cfg.size) != 2 or not (16 <= cfg.size[1] <= 3840 and 16 <= cfg.size[0] <= 2160):
         raise ProtocolError(f"--size {'x'.join(map(str, cfg.size[::-1]))}: width must be 16-3840 and height "
                             "16-2160 pixels")

@@ -194,5 +194,33 @@ def write_results(done, runs: dict, out: Path) -> dict:
     text = ("The paper's table for every finished trial (mean (SD) over folds; RMSE and BWT lower is better), "
             "with the no-image floor and the noise-free ceiling on the same splits.\n\n"
             + markdown_table(frame.columns, frame.to_numpy()) + "\n")
+    written = {"results": out / "results.md", "results.csv": out / "results.csv"}
+    gaps = gap_table(done, runs)
+    if gaps is not None:
+        write_csv(out / "gap.csv", gaps)
+        shown = gaps.copy()
+        for m in ("rmse", "pcc", "ccc"):
+            shown[f"{m.upper()} gap closed"] = [f"{v:.2f} ({sd:.2f})" for v, sd in zip(gaps[f"gap_{m}"], gaps[f"gap_{m}_sd"])]
+        shown = shown[["trial", "RMSE gap closed", "PCC gap closed", "CCC gap closed"]]
+        text += ("\nFraction of the floor-to-ceiling gap each trial closes (0: the no-image floor, 1: the "
+                 "noise-free ceiling), mean (SD) over folds, each fold against its own floor and ceiling.\n\n"
+                 + markdown_table(shown.columns, shown.to_numpy()) + "\n")
+        written["gap.csv"] = out / "gap.csv"
     atomic_write(out / "results.md", text.encode())
-    return {"results": out / "results.md", "results.csv": out / "results.csv"}
+    return written
+
+
+def gap_table(done, runs: dict) -> pd.DataFrame | None:
+    """Per finished trial, the fraction of the floor-to-ceiling gap closed (RMSE, PCC, CCC; mean and SD
+    over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data)."""
+    from .references import LABELS, gap_row, reference_summaries
+
+    rows = []
+    for t in done:
+        refs = reference_summaries(runs[t.name], ("floor", "ceiling"))
+        ceiling = refs.get(LABELS["ceiling"])
+        if ceiling is None:
+            return None
+        summary = json.loads((runs[t.name] / "metrics.json").read_text())
+        rows.append({"trial": t.name, **gap_row(summary, refs[LABELS["floor"]], ceiling)})
+    return pd.DataFrame(rows)

@@ -14,7 +14,8 @@ A spec is YAML::
     resources: {cpu: 1, gpu: 0}          # per trial (Ray Tune); gpu may be a fraction
     max_failures: 1                      # Tune re-runs of a failed trial (a lost worker, a crash)
 
-``grid`` may also be a list of such mappings: the union of their products (the paper runs
+A bundle value may carry a ``label``: the trial's name for it instead of its values joined
+(``{label: er-buffer300, regime: cl, buffer: 300}``). ``grid`` may also be a list of such mappings: the union of their products (the paper runs
 ``joint`` once per model, not once per order). The keys of ``fixed``, of field axes and of
 bundle values are :class:`learners.protocol.RunConfig`'s dataclass fields, read from the
 dataclass itself, so a field added there (``method``, ...) works in specs at once; values
@@ -182,8 +183,9 @@ def _combinations(path: Path, where: str, block, fields: dict):
         elif axis in NOT_IN_GRID:
             raise SweepError(f"{path}: {where}{axis}: set the data in the spec's data section")
         elif all(isinstance(v, dict) and v for v in options):
-            axes.append([(axis, "-".join(_label(x) for x in v.values()),
-                          _assignments(path, f"{where}{axis}[{i}].", v, fields)) for i, v in enumerate(options)])
+            axes.append([(axis, _label(v["label"]) if "label" in v else "-".join(_label(x) for x in v.values()),
+                          _assignments(path, f"{where}{axis}[{i}].", {k: x for k, x in v.items() if k != "label"},
+                                       fields)) for i, v in enumerate(options)])
         else:
             raise SweepError(f"{path}: unknown key {where}{axis}: not a run setting ({', '.join(fields)}), and "
                              "not a bundle axis (a list of mappings of run settings)")

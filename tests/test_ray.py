@@ -184,6 +184,11 @@ def test_shipped_specs_expand_to_their_grids():
     assert (paper.cpu, paper.gpu, paper.generate["per_domain"], paper.generate["size"]) == (4, 0.25, 334, (1920, 1080))
     demo = load_sweep("demo")
     assert len(demo.trials) >= 4 and all(t.config.threads == 1 for t in demo.trials)
+    recipe = {t.name: t.config for t in load_sweep("recipe").trials}  # bundles named by their label
+    assert list(recipe)[:2] == ["cl-paper-stop", "cl-min-delta-0"]
+    assert (recipe["cl-paper-stop"].min_delta, recipe["cl-min-delta-0"].min_delta) == (0.003, 0.0)
+    assert (recipe["joint-min-delta-0"].regime, recipe["cl-buffer300-lr3e-4"].buffer,
+            recipe["cl-buffer300-lr3e-4"].lr) == ("joint", 300, 0.0003)
 
 
 def test_spec_errors_name_the_file_and_the_key(tmp_path):

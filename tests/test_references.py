@@ -118,3 +118,32 @@ def test_table_carries_floor_and_ceiling(rendered, tmp_path):
     assert table["overall rmse"].iloc[-1].startswith(f"{np.mean(np.subtract(a, b)):.2f}")
     res = runner.invoke(app, ["table", str(run), "--references", "floor,bogus"])
     assert res.exit_code == 2 and "--references" in res.output and "bogus" in res.output
+
+
+def test_sweep_gap_table_is_each_folds_fraction_of_its_own_gap(rendered, tmp_path):
+    """``edd-sim sweep``'s gap table (results.md, gap.csv); ``--min-delta`` reaches the run's config."""
+    import json
+    import types
+
+    import yaml
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+    from learners.sweep_report import gap_table
+
+    run = tmp_path / "run"
+    res = CliRunner().invoke(app, ["train", str(rendered), "--domains", "Home,BigOffice-2", "--folds", "2",
+                                   "--epochs", "2", "--weights", "none", "--size", "32x18", "--workers", "1",
+                                   "--threads", "1", "--min-delta", "0", "--quiet", "--out", str(run)])
+    assert res.exit_code == 0, res.output
+    assert yaml.safe_load((run / "config.yaml").read_text())["config"]["min_delta"] == 0.0
+    row = gap_table([types.SimpleNamespace(name="a")], {"a": run}).iloc[0]
+    refs = R.reference_summaries(run, ("floor", "ceiling"))
+    folds = json.loads((run / "metrics.json").read_text())["summary"]["overall"]["rmse"]["folds"]
+    floor, ceiling = (refs[R.LABELS[k]]["summary"]["overall"]["rmse"]["folds"] for k in ("floor", "ceiling"))
+    expected = [R.fraction_of_gap(v, f, c) for v, f, c in zip(folds, floor, ceiling)]
+    assert row["trial"] == "a" and row["gap_rmse"] == pytest.approx(np.mean(expected))
+    assert row["gap_rmse_sd"] == pytest.approx(np.std(expected, ddof=1))
+    res = CliRunner().invoke(app, ["train", str(rendered), "--min-delta", "-1", "--out", str(tmp_path / "bad")])
+    assert res.exit_code == 2 and "--min-delta must be a finite number >= 0" in res.output
+    assert not (tmp_path / "bad").exists()
