@@ -10,6 +10,11 @@ order that alternates (``benchmarks/measure.py``); the workers are started and w
 (shader compile) before the first round, and each round writes to a fresh folder.
 Memory is each process's own peak (VmHWM), read by the worker itself. Aims (issue 3):
 pipeline >= 50 % of render-only at 256x144; 2 workers >= 1.7x one; < 1.5 GB/worker.
+
+A fourth side, one spawned worker held to one core (``LP_NUM_THREADS=1``, as each of the
+2 workers is), says why 2 workers are not 2x ``--workers 1``: a lone worker's renderer
+(Mesa llvmpipe) already rasterises on every core, so the single-process baseline is not
+single-core. 2 workers vs that one-core worker is the scaling of the pipeline itself.
 """
 
 from __future__ import annotations
@@ -25,7 +30,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
 
-from edd_sim.generate import Job, run_job, worker_pool  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from multiprocessing import get_context  # noqa: E402
+
+from edd_sim.generate import Job, init_worker, run_job, worker_pool  # noqa: E402
 from edd_sim.render import Renderer  # noqa: E402
 from edd_sim.sampling import sample_scene, scene_seed  # noqa: E402
 from edd_sim.spec import get_spec, spec_files  # noqa: E402
@@ -50,7 +58,9 @@ def main() -> None:
     configs = [sample_scene(get_spec(d), scene_seed(0, d, i)) for d in domains for i in range(args.per_domain)]
     n = len(configs)
     counter = itertools.count()
-    with tempfile.TemporaryDirectory() as tmp, worker_pool(2) as pool:
+    one_core = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=init_worker,
+                                   initargs=(os.cpu_count() or 1, os.getpid()))  # LP_NUM_THREADS=1
+    with tempfile.TemporaryDirectory() as tmp, worker_pool(2) as pool, one_core:
         def jobs() -> list[Job]:
             folder = f"{tmp}/run{next(counter)}"
             return [Job(d, i, 0, folder, "Pepper", 256, 144) for d in domains for i in range(args.per_domain)]
@@ -60,6 +70,7 @@ def main() -> None:
             renderer.render(c)
         _warm(f"{tmp}/warm")  # this process's pipeline renderer
         list(pool.map(_warm, [f"{tmp}/warm"] * 4))  # both workers started and warm
+        list(one_core.map(_warm, [f"{tmp}/warm"] * 2))
         peaks: dict[int, float] = {}
 
         def render_only():
@@ -74,7 +85,11 @@ def main() -> None:
             for pid, peak in pool.map(_job_with_peak, jobs()):
                 peaks[pid] = max(peak, peaks.get(pid, 0.0))
 
+        def one_core_worker():
+            list(one_core.map(run_job, jobs()))
+
         t = alternate({"render-only": render_only, "pipeline, 1 worker": one_worker,
+                       "pipeline, 1 worker on 1 core": one_core_worker,
                        "pipeline, 2 workers": two_workers}, rounds=args.rounds, warmup=False)
     main_peak = peak_memory_mib()
     print(f"scenes: {n} per side per round at 256x144 over {len(domains)} domains")
@@ -84,12 +99,16 @@ def main() -> None:
     print(f"pipeline (1 worker) speed / render-only: median {statistics.median(share):.0%} "
           f"(min {min(share):.0%}, max {max(share):.0%}) (aim >= 50%)")
     print(t.ratio("pipeline, 2 workers", "pipeline, 1 worker") + " (aim >= 1.7)")
+    print(t.ratio("pipeline, 1 worker", "pipeline, 1 worker on 1 core")
+          + " (what llvmpipe's own threads give one worker)")
+    print(t.ratio("pipeline, 2 workers", "pipeline, 1 worker on 1 core") + " (the pipeline's own scaling)")
     print(f"peak memory (VmHWM): this process {main_peak:.0f} MiB (render-only + 1-worker pipeline); workers "
           + ", ".join(f"{v:.0f}" for v in peaks.values()) + " MiB each (aim < 1536)")
     readme_row("bench_generate.py", "whole pipeline (sample, build, render, annotate, write) vs render-only; "
                "1 vs 2 workers",
                f"pipeline {statistics.median(share):.0%} of render-only (min {min(share):.0%}, max {max(share):.0%}); "
-               f"2 workers {t.headline('pipeline, 2 workers', 'pipeline, 1 worker')} one; "
+               f"2 workers {t.headline('pipeline, 2 workers', 'pipeline, 1 worker')} one "
+               f"({t.headline('pipeline, 2 workers', 'pipeline, 1 worker on 1 core')} one held to one core); "
                f"{max(peaks.values()):.0f} MiB per worker (VmHWM); {t.load_text()}")
 
 

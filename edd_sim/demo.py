@@ -1,8 +1,8 @@
 """``make demo`` / ``edd-sim demo``: the whole loop on a built-in default.
 
-With no data supplied, on 2 CPU cores in about 12 minutes:
+With no data supplied, on 2 CPU cores in about 15 minutes:
 
-1. generate a six-domain rendered sequence (the paper's domains, 200 images each) in the
+1. generate a six-domain rendered sequence (the paper's domains, 600 images each) in the
    real datasets' layout, with its summary and a contact sheet;
 2. train EDD (dual-branch, bbox decomposition) with replay in the Default order, beside
    EDD with the silhouette decomposition, a single-branch baseline (full image) with
@@ -12,7 +12,8 @@ With no data supplied, on 2 CPU cores in about 12 minutes:
    no-image floor, the noise-free ceiling, the perception oracle, mask geometry), the
    fraction of the floor-to-ceiling gap each closes, and the paper's claims as paired
    comparisons with EDD;
-4. stress-test bbox and silhouette EDD with two mask-corruption kinds at three severities;
+4. stress-test bbox and silhouette EDD with two mask-corruption kinds at three severities
+   (on the first 50 test images of each domain in each fold);
 5. probe EDD on two rendered shifts and on counterfactual pairs;
 6. write the report (``report.md``) and Rerun recordings.
 
@@ -22,9 +23,12 @@ available here — and probes on rendered shifts.
 
 Encoders start from ImageNet weights where their file is here (the paper), otherwise from
 the shipped sim-pretrained encoder (``edd-sim pretrain``) with all 19 blocks frozen, so only the
-LayerNorms and the head train (``learners.frozen``; the learning curve's best setting), otherwise from random weights. The default is small (2 folds, up to
-15 epochs per domain with patience 5, 128x72): it shows every stage working and where the
-learner stands against its references, not the paper's numbers.
+LayerNorms and the head train (``learners.frozen``; the learning curve's best setting),
+otherwise from random weights. The default is small (2 folds, 128x72) and its training
+recipe is not the paper's: a 300-sample replay buffer, lr 0.0003, up to 30 epochs per
+domain with patience 10 and no minimum improvement (``scenes/sweeps/recipe.yaml`` measured
+why, on other seeds). It shows every stage working and where the learner stands against
+its references, not the paper's numbers.
 """
 
 from __future__ import annotations
@@ -57,13 +61,20 @@ CLAIMS = (
 @dataclass(frozen=True)
 class DemoConfig:
     out: Path = Path("out/demo")
-    per_domain: int = 200
+    per_domain: int = 600
     seed: int = 0
     workers: int = 2
     data: Path | None = None  # real datasets: train on them instead of the rendered sequence
     folds: int = 2
-    epochs: int = 15
-    patience: int = 5
+    # The training recipe of scenes/sweeps/recipe.yaml's best trial (measured on seeds 1 and 2, not on the
+    # demo's seed 0): with the paper's min delta (0.003, a tenth of the loss) later domains keep their
+    # first epoch; without it, a 60-sample buffer forgets (README: "The training recipe").
+    epochs: int = 30
+    patience: int = 10
+    lr: float = 0.0003
+    min_delta: float = 0.0
+    buffer: int = 300
+    stress_per_domain: int = 50  # test images per domain and fold in the stress test
     freeze_blocks: int = 19  # MobileNetV2 blocks kept frozen with the sim-pretrained encoder (learners.frozen)
     train_size: tuple[int, int] = (72, 128)  # H, W
     threads: int = 0  # torch threads; 0 = torch's default
@@ -98,7 +109,8 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
     written.update({f"run {name}": path for name, path in runs.items()})
     log("[3/6] results table")
     written["results"] = step("results", lambda: _results(runs, out))
-    log(f"[4/6] stress test of edd-cl vs edd-sil-cl: {', '.join(cfg.corruptions)} at severities {cfg.severities}")
+    log(f"[4/6] stress test of edd-cl vs edd-sil-cl: {', '.join(cfg.corruptions)} at severities {cfg.severities} "
+        f"({cfg.stress_per_domain} test images per domain and fold)")
     written["stress"] = step("stress", lambda: _stress(cfg, [runs["edd-cl"], runs["edd-sil-cl"]], data, out))
     log(f"[5/6] probe of edd-cl: {', '.join(cfg.shifts)} and counterfactual pairs")
     written["probe"] = step("probe", lambda: _probe(cfg, runs["edd-cl"], out))
@@ -160,7 +172,9 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
     weights = _weights(cfg)
     for name, (arch, regime, strategy, order) in RUNS.items():
         run_cfg = RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order=order,
-                            folds=cfg.folds, epochs=cfg.epochs, patience=cfg.patience, weights=weights,
+                            folds=cfg.folds, epochs=cfg.epochs, patience=cfg.patience, lr=cfg.lr,
+                            min_delta=cfg.min_delta, buffer=cfg.buffer, weights=weights,
+                            cache=str(out / "cache" / f"{strategy}-{order}"),  # shared views and trunk outputs
                             freeze_blocks=cfg.freeze_blocks if weights == "sim" else 0, size=cfg.train_size,
                             threads=cfg.threads, detections=str(detections) if detections else None,
                             robot="Pepper" if cfg.data is not None else None)
@@ -248,7 +262,8 @@ def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
 
     base = "gt" if cfg.data is None else _segmenter()  # real images: corrupt the segmenter's masks
     written = stress(runs, data, sources=[base], corruptions=list(cfg.corruptions), severities=list(cfg.severities),
-                     base=base, seed=cfg.seed, out=out / "stress", threads=cfg.threads or None)
+                     base=base, seed=cfg.seed, out=out / "stress", threads=cfg.threads or None,
+                     per_domain=cfg.stress_per_domain)
     return written["compare"] / "summary.md"
 
 
@@ -284,8 +299,9 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
     lines = [
         "# edd-sim demo report", "",
         f"Data: {'real datasets at ' + str(cfg.data) if cfg.data else f'{cfg.per_domain} rendered images per paper domain'}; "
-        f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain, training at {cfg.train_size[1]}x{cfg.train_size[0]}, "
-        f"encoders from {INIT_NAMES.get(weights, weights)} weights.", "",
+        f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain (patience {cfg.patience}, min delta "
+        f"{cfg.min_delta}), lr {cfg.lr}, replay buffer {cfg.buffer}, training at "
+        f"{cfg.train_size[1]}x{cfg.train_size[0]}, encoders from {INIT_NAMES.get(weights, weights)} weights.", "",
         "## Results (mean (SD) over folds; RMSE and BWT lower is better)", "",
         Path(written["results"]).read_text(), "",
         f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",

@@ -282,6 +282,10 @@ def curve(
     folds: int = typer.Option(2, help="Cross-validation folds."),
     epochs: int = typer.Option(12, help="Maximum epochs per domain."),
     patience: int = typer.Option(4, help="Early-stopping patience (epochs)."),
+    min_delta: float = typer.Option(0.003, help="Early stopping: the least validation-loss drop that counts "
+                                    "(the paper: 0.003)."),
+    lr: float = typer.Option(0.003, help="Adam learning rate."),
+    buffer: int = typer.Option(60, help="Replay buffer size (cl)."),
     freeze_blocks: int = typer.Option(0, help="MobileNetV2 blocks kept frozen for pretrained inits (random "
                                       "encoders are always trained whole)."),
     seed: int = typer.Option(42, help="Seed."),
@@ -293,8 +297,8 @@ def curve(
     from learners.protocol import RunConfig
 
     base = RunConfig(data=str(data), regime=regime, arch=arch, strategy="nodec" if arch == "single" else "bbox",
-                     order=order, folds=folds, epochs=epochs, patience=patience, seed=seed, threads=threads,
-                     freeze_blocks=freeze_blocks)
+                     order=order, folds=folds, epochs=epochs, patience=patience, min_delta=min_delta, lr=lr,
+                     buffer=buffer, seed=seed, threads=threads, freeze_blocks=freeze_blocks)
     try:
         table = run_curve(base, _ints("--per-domain", per_domain), [_size(s) for s in sizes.split(",") if s.strip()],
                           [w.strip() for w in weights.split(",") if w.strip()], out, progress=not quiet)

@@ -10,11 +10,24 @@ itself is unchanged: saved, evaluated, stress-tested and probed as any other (tr
 tail compute exactly what the whole network computes).
 
 K counts ``mobilenet_v2().features`` blocks: 0 fine-tunes everything (the paper), 19
-freezes every convolution (only LayerNorm and the head train).
+freezes every convolution (only LayerNorm and the head train). With K = 19 nothing
+between the trunk and the global average pool trains, so the trunk outputs are pooled
+at once (N x V x 1280 x 1 x 1: the tail's pool of a 1 x 1 map is that map), 12 times less
+to hold and gather at 128x72.
+
+:func:`cached_trunk_outputs` keeps a fold's trunk outputs on disk beside its views, keyed
+by the views, the frozen weights, K, the device type and the torch thread count, so runs
+that share a cache folder and views (``edd-sim demo``'s CL, FT and joint runs) compute
+them once.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
 import torch
 from torch import nn
 
@@ -52,5 +65,35 @@ def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: 
     out = []
     for lo in range(0, len(views), batch):
         x = views[lo : lo + batch].to(device)
-        out.append(torch.stack([e.features[:k](model.normalise(x[:, v])) for v, e in enumerate(model.encoders())], 1))
+        maps = [e.features[:k](model.normalise(x[:, v])) for v, e in enumerate(model.encoders())]
+        if k == BLOCKS:  # nothing trains before the pool: pool now (the same numbers the tail's pool gives)
+            maps = [e.pool(m) for m, e in zip(maps, model.encoders())]
+        out.append(torch.stack(maps, 1))
     return torch.cat(out)
+
+
+def trunk_key(model: nn.Module, k: int, device, views_key: str) -> str:
+    """What a fold's trunk outputs depend on: the views (their cache key), the first ``k`` blocks'
+    weights and statistics, and how they are computed (device type, torch threads)."""
+    h = hashlib.sha256(f"{views_key}|{k}|{torch.device(device).type}|{torch.get_num_threads()}".encode())
+    for encoder in model.encoders():
+        for name, t in encoder.features[:k].state_dict().items():
+            h.update(name.encode() + t.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, path: str | Path,
+                         views_key: str) -> torch.Tensor:
+    """:func:`trunk_outputs`, stored as ``path`` (.npy) + ``path.json`` (its :func:`trunk_key`) and reused
+    while the key matches (on ``device``)."""
+    from edd_sim.io import atomic_path
+
+    path, key = Path(path), trunk_key(model, k, device, views_key)
+    meta = path.with_suffix(".json")
+    if path.exists() and meta.exists() and json.loads(meta.read_text()).get("key") == key:
+        return torch.from_numpy(np.load(path)).to(device)
+    out = trunk_outputs(model, views, k, device)
+    with atomic_path(path, ".npy") as tmp:
+        np.save(tmp, out.cpu().numpy())
+    meta.write_text(json.dumps({"key": key, "k": k, "shape": list(out.shape)}))
+    return out

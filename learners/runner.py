@@ -25,7 +25,7 @@ from edd_sim.guard import clear_output, output_lock
 
 from . import metrics as M
 from .fingerprint import resume_changes, run_fingerprint
-from .frozen import Tail, trunk_outputs
+from .frozen import Tail, cached_trunk_outputs, trunk_outputs
 from .methods.base import cpu_state
 from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, _atomic_write, _device, load_inputs,
                        make_folds, prediction_frame, read_run_yaml, save_pools, seed_of, torch_threads, write_csv,
@@ -148,7 +148,9 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         else:
             targets_d = targets
         model.to(device)
-        method = fold_method(cfg, model, views, targets_d, df, device, settings)
+        views_key = json.loads((cache / f"views-fold{k}.json").read_text())["key"]
+        method = fold_method(cfg, model, views, targets_d, df, device, settings,
+                             trunk_cache=(cache / f"trunk-fold{k}-k{cfg.freeze_blocks}.npy", views_key))
         if state is not None:
             method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
         test = parts["test"]
@@ -241,9 +243,10 @@ def run_steps(cfg: RunConfig, order: list[str]) -> tuple[list[list[str]], list[s
     return [[d] for d in order], list(order)
 
 
-def fold_method(cfg: RunConfig, model, views, targets, df, device, settings):
+def fold_method(cfg: RunConfig, model, views, targets, df, device, settings, trunk_cache=None):
     """The run's method, started on a fold: with ``--freeze-blocks`` it trains the tail on the
-    frozen blocks' outputs (computed once per fold), otherwise the whole model on the views."""
+    frozen blocks' outputs (computed once per fold; with ``trunk_cache`` = (path, views key) kept
+    there for other runs of the same views), otherwise the whole model on the views."""
     from .methods import FoldContext
 
     k = cfg.freeze_blocks
@@ -254,8 +257,12 @@ def fold_method(cfg: RunConfig, model, views, targets, df, device, settings):
     def to_inputs(v, m):
         return trunk_outputs(m, v, k, device) if k else v
 
+    if k and trunk_cache is not None:
+        inputs = cached_trunk_outputs(model, views, k, device, *trunk_cache)
+    else:
+        inputs = to_inputs(views, model)
     method = cfg.build_method()
-    method.start_fold(FoldContext(model=model, learner=wrap(model), inputs=to_inputs(views, model), views=views,
+    method.start_fold(FoldContext(model=model, learner=wrap(model), inputs=inputs, views=views,
                                   targets=targets, rows=df, device=device, settings=settings,
                                   buffer_size=cfg.buffer, amp=cfg.amp, wrap=wrap, to_inputs=to_inputs))
     return method

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
@@ -186,6 +187,16 @@ def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_pa
     again = pd.read_csv(run / "eval" / "data" / "predictions.csv").sort_values(["fold", "image_id"])
     final = preds[preds["step"] == 1].sort_values(["fold", "image_id"])
     np.testing.assert_allclose(again[M.PRED].to_numpy(), final[M.PRED].to_numpy(), atol=1e-6)
+
+    # a second run on the same views reuses the fold's trunk outputs from the shared cache: same predictions
+    trunk = run / "cache" / f"trunk-fold0-k{k}.npy"
+    stamp = trunk.stat().st_mtime_ns
+    if k == 19:  # pooled at once: N x V x 1280 x 1 x 1
+        assert np.load(trunk, mmap_mode="r").shape[2:] == (1280, 1, 1)
+    shared = run_experiment(dataclasses.replace(cfg, cache=str(run / "cache")), tmp_path / "shared",
+                            progress=False, log=lambda *_: None)
+    assert trunk.stat().st_mtime_ns == stamp
+    assert (shared / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
 
 
 def build_fresh_head(cfg, k):

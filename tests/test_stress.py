@@ -272,3 +272,18 @@ def test_stress_end_to_end_on_a_rendered_dataset(tmp_path):
     assert set(both["run"]) == {"bbox", "silhouette"} and set(both["strategy"]) == {"bbox", "silhouette"}
     assert (tmp_path / "sil/stress/robustness.csv").exists() and (tmp_path / "compare/robustness.png").exists()
     assert "ce_vs_ref" in pd.read_csv(tmp_path / "compare/details/mce.csv").columns
+
+    # a subset: the first test image of each domain in each fold (2 folds x 2 domains)
+    _invoke(["stress", run, "--data", data, "--sources", "gt", "--corruptions", "none", "--per-domain", "1",
+             "--out", tmp_path / "subset", "--quiet"])
+    sub = pd.read_csv(tmp_path / "subset/details/predictions.csv")
+    splits = pd.read_csv(run / "splits.csv")
+    first = splits[splits["part"] == "test"].groupby(["fold", "domain"]).head(1)
+    assert sorted(sub.loc[sub["source"] == "gt", "image_id"]) == sorted(first["image_id"])
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+
+    bad = CliRunner().invoke(app, ["stress", str(run), "--per-domain", "0", "--out", str(tmp_path / "bad")])
+    assert bad.exit_code == 2 and "--per-domain must be an integer of at least 1" in bad.output
+    assert not (tmp_path / "bad").exists()

@@ -96,6 +96,8 @@ def stress(
     out: Optional[Path] = typer.Option(None, help="Output folder (default RUN/stress; with several runs the "
                                        "comparison folder, default stress-RUN1-vs-RUN2 beside RUN1)."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads (default: the run's)."),
+    per_domain: Optional[int] = typer.Option(None, help="Only the first N test images of each domain in each "
+                                             "fold (default: all)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Evaluate trained runs with their test images decomposed from each source and corruption level."""
@@ -111,7 +113,7 @@ def stress(
     try:
         with interruptible("stress writes its results at the end, so nothing was written: run it again"):
             written = run(runs, data, sources, corruptions, severities, base, seed, out, threads,
-                          progress=not quiet, log=typer.echo)
+                          progress=not quiet, log=typer.echo, per_domain=per_domain)
     except (StressError, ProtocolError, DatasetError, DecompositionError, ImportError, FileNotFoundError,
             ValueError) as exc:
         _fail(exc)

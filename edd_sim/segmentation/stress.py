@@ -169,7 +169,7 @@ class RunState:
     device: object = None
 
 
-def _load_run(run: Path, df: pd.DataFrame) -> RunState:
+def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> RunState:
     from learners.protocol import ProtocolError, _device, load_config, load_fold_model, load_pools
 
     from ..decomposition import get_strategy
@@ -183,6 +183,8 @@ def _load_run(run: Path, df: pd.DataFrame) -> RunState:
         raise StressError(f"{run}: no splits.csv (not a trained run folder)")
     splits = pd.read_csv(splits_path)
     test = splits[splits["part"] == "test"]
+    if per_domain:
+        test = test.groupby(["fold", "domain"], sort=False).head(per_domain)
     test_fold = dict(zip(test["image_id"].astype(str), test["fold"].astype(int)))
     missing = [i for i in test_fold if i not in set(df["image_id"])]
     if missing:
@@ -354,8 +356,11 @@ def _mean_sd(values) -> tuple[float, float]:
 def stress(runs: list[str | Path], data: str | Path | None = None, sources: str | list | None = None,
            corruptions: str | list = "all", severities: str | list = "1-5", base: str = "gt", seed: int = 0,
            out: str | Path | None = None, threads: int | None = None, progress: bool = True,
-           log=print) -> dict[str, Path]:
-    """Stress-test trained runs; returns the folders written (``run label -> folder``, ``compare``)."""
+           log=print, per_domain: int | None = None) -> dict[str, Path]:
+    """Stress-test trained runs; returns the folders written (``run label -> folder``, ``compare``).
+
+    ``per_domain`` keeps the first N test images of each domain in each fold (in the order of the
+    run's splits.csv, i.e. of the dataset): a quicker run on a subset every run shares."""
     from learners.protocol import load_config, torch_threads
 
     from ..dataset import load_dataset
@@ -366,6 +371,8 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
     runs = [Path(r) for r in runs]
     if not runs:
         raise StressError("stress: give at least one run folder")
+    if per_domain is not None and (isinstance(per_domain, bool) or not isinstance(per_domain, int) or per_domain < 1):
+        raise StressError(f"--per-domain must be an integer of at least 1, got {per_domain!r}")
     if out is not None:
         check_output(out)  # a file in the way fails now, not after the predictions
     explicit = sources is not None
@@ -380,7 +387,7 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
             raise StressError(f"{runs[0]}: not a run folder (no config.yaml)")
         data = first_cfg.data
     df = load_dataset(data)
-    states = [_load_run(r, df) for r in runs]
+    states = [_load_run(r, df, per_domain) for r in runs]
     _labels(states)
     built = _sources(source_names + [NONE], explicit, log)
     if kinds and base not in built:
