@@ -63,7 +63,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         # first calls, timed apart: a fresh process's first image (imports, first decomposition) and first frame
         t = time.perf_counter()
-        from viz.rerun_log import dataset_blueprint, log_dataset, new_recording
+        from viz.rerun_blueprint import dataset_blueprint, new_recording
+        from viz.rerun_log import log_dataset
 
         rec = new_recording()
         rec.save(Path(tmp) / "first.rrd", default_blueprint=dataset_blueprint(a.strategy))

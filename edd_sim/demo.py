@@ -260,13 +260,14 @@ def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:
 
 
 def _recording(run: Path, path: Path, log) -> Path:
-    from viz import rerun_log as R
+    from viz.rerun_blueprint import new_recording, run_blueprint
+    from viz.rerun_run import log_run, read_run
 
-    files = R.read_run(run)
-    rec = R.new_recording()
+    files = read_run(run)
+    rec = new_recording()
     path.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(path, default_blueprint=R.run_blueprint(files, images=True))
-    R.log_run(files, rec, limit=60, log=log)
+    rec.save(path, default_blueprint=run_blueprint(files, images=True))
+    log_run(files, rec, limit=60, log=log)
     rec.flush()
     rec.disconnect()
     return path

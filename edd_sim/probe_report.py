@@ -79,7 +79,7 @@ def _plt():
 
 # ---------------------------------------------------------------- plots
 def robustness_frame(metrics: pd.DataFrame, source: str = "overall") -> pd.DataFrame:
-    """``viz.rerun_log.log_robustness``'s table (source, corruption, severity, metrics, _sd): the
+    """``viz.rerun_run.log_robustness``'s table (source, corruption, severity, metrics, _sd): the
     ``overall`` rows per shift, an ordered shift's with the baseline as severity 0 (a shift without
     a severity, e.g. another robot, is not a step away from the baseline: it has its one row)."""
     from .shifts import NO_SEVERITY
@@ -431,17 +431,19 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
     import rerun.blueprint as rrb
 
     from learners.protocol import seed_of
-    from viz import rerun_log as R
+    from viz.rerun_blueprint import _panels, dataset_layout, new_recording
+    from viz.rerun_log import ViewSettings, log_dataset
+    from viz.rerun_run import log_robustness
 
     layout = rrb.Vertical(rrb.TextDocumentView(origin="/probe/set", name="set"),
-                          R.dataset_layout(info["strategy"], predicted=True, name="probe images"), row_shares=[1, 10],
+                          dataset_layout(info["strategy"], predicted=True, name="probe images"), row_shares=[1, 10],
                           name="probe images")
     tabs = [layout]
     if robustness is not None and not robustness.empty:
         tabs.append(rrb.TimeSeriesView(origin="/stress", name="metrics vs severity (timeline 'severity')"))
     tabs.append(rrb.TextDocumentView(origin="/probe/summary", name="summary"))
-    blueprint = rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), *R._panels("image"), collapse_panels=False)
-    rec = R.new_recording()
+    blueprint = rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), *_panels("image"), collapse_panels=False)
+    rec = new_recording()
     path.parent.mkdir(parents=True, exist_ok=True)
     rec.save(path, default_blueprint=blueprint)
     start, counts = 0, {"images": 0, "predicted": 0}
@@ -451,9 +453,9 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
         if table.empty:
             continue
         pred = predictions[predictions["set"] == ps.name].groupby("image_id")[pred_cols].mean()
-        settings = R.ViewSettings(info["strategy"], tuple(info["train_size"]), int(info["decoys"]),
-                                  seed_of(info["run_seed"], "decoys"), (pools or {}).get(ps.name))
-        c = R.log_dataset(table, rec, info["strategy"], predictions=pred.reset_index(), views=settings, start=start)
+        settings = ViewSettings(info["strategy"], tuple(info["train_size"]), int(info["decoys"]),
+                                seed_of(info["run_seed"], "decoys"), (pools or {}).get(ps.name))
+        c = log_dataset(table, rec, info["strategy"], predictions=pred.reset_index(), views=settings, start=start)
         text = (f"**{ps.name}** · kind {ps.kind} · severity {ps.severity} · prediction = mean over fold models "
                 f"{info['folds']}")
         for i in range(len(table)):
@@ -464,7 +466,7 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
         counts["images"] += c["images"]
         counts["predicted"] += c["predicted"]
     if robustness is not None and not robustness.empty:
-        counts["curve_points"] = R.log_robustness(rec, robustness)
+        counts["curve_points"] = log_robustness(rec, robustness)
     rec.log("probe/summary", rr.TextDocument(summary, media_type=rr.MediaType.MARKDOWN), static=True)
     rec.flush()
     rec.disconnect()

@@ -216,7 +216,7 @@ def test_probe_end_to_end_through_the_cli(tmp_path: Path):
     info = json.loads((out / "probe.json").read_text())
     assert info["seed"] == 1 and info["folds"] == [0, 1]  # the training data's seed (0) + 1: not the training scenes
 
-    from viz.rerun_log import read_recording
+    from viz.rerun_blueprint import read_recording
 
     rec = read_recording(out / "probe.rrd")
     assert rec.rows["/scores/pred"] == 3 * 2 * 2 and "/probe/summary" in rec.static

@@ -40,8 +40,9 @@ def _contents(path) -> dict:
 
 def _record(table, path):
     from viz import rerun_log as RL
+    from viz.rerun_blueprint import new_recording
 
-    rec = RL.new_recording()
+    rec = new_recording()
     rec.save(path)
     RL.log_dataset(table, rec)
     rec.flush()
@@ -83,8 +84,8 @@ def test_batched_recording_holds_what_per_image_logs_held(table, tmp_path, monke
 
 
 def test_logging_a_dataset_does_not_import_torch(table, tmp_path):
-    code = ("import sys; from viz.rerun_log import log_dataset, new_recording; from edd_sim.dataset import "
-            f"load_dataset; rec = new_recording(); rec.save({str(tmp_path / 'x.rrd')!r}); "
+    code = ("import sys; from viz.rerun_log import log_dataset; from viz.rerun_blueprint import new_recording; "
+            f"from edd_sim.dataset import load_dataset; rec = new_recording(); rec.save({str(tmp_path / 'x.rrd')!r}); "
             f"log_dataset(load_dataset({str(table['image_path'][0]).split('/Rendered/')[0]!r}), rec); "
             "rec.flush(); print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

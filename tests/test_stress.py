@@ -16,6 +16,7 @@ from fixtures import write_fixture_dataset  # noqa: E402
 from edd_sim.dataset import gt_detections, load_dataset  # noqa: E402
 from edd_sim.detections_io import load_detections  # noqa: E402
 from edd_sim.segmentation import stress as S  # noqa: E402
+from edd_sim.segmentation import stress_report as SR  # noqa: E402
 from edd_sim.segmentation.segment import SegmentError, partial_dir, segment_dataset  # noqa: E402
 
 
@@ -189,7 +190,7 @@ def _table(runs=("bbox", "silhouette"), folds=2):
 
 def test_mce_summary_and_plot_table(tmp_path):
     table = _table()
-    mce = S.mce_table(table, "gt", [1, 3], ["missed", "dilate"], ["bbox", "silhouette"])
+    mce = SR.mce_table(table, "gt", [1, 3], ["missed", "dilate"], ["bbox", "silhouette"])
     row = mce[(mce["run"] == "bbox") & (mce["corruption"] == "missed")].iloc[0]
     assert row["rmse_increase"] == pytest.approx(0.1 * 2)  # mean of 0.1 and 0.3
     assert row["rmse_mean"] == pytest.approx(1.2 + 0.005)  # folds differ by 0.01
@@ -200,14 +201,14 @@ def test_mce_summary_and_plot_table(tmp_path):
     mean = mce[(mce["run"] == "silhouette") & (mce["corruption"] == "mean")].iloc[0]
     assert mean["rmse_increase"] == pytest.approx((0.4 + 0.1) / 2)
 
-    plot = S.plot_table(table[table["run"] == "bbox"], "gt", several=False)
+    plot = SR.plot_table(table[table["run"] == "bbox"], "gt", several=False)
     assert list(plot.columns[:3]) == ["source", "corruption", "severity"]
     missed = plot[(plot["source"] == "gt") & (plot["corruption"] == "missed")]
     assert list(missed["severity"]) == [0, 1, 3] and missed["rmse"].iloc[0] == pytest.approx(1.0)
-    both = S.plot_table(table, "gt", several=True)
+    both = SR.plot_table(table, "gt", several=True)
     assert {"bbox/gt", "silhouette/gt", "bbox/hog"} <= set(both["source"])
 
-    fig = S.robustness_figure(table, "gt", path=tmp_path / "r.png")
+    fig = SR.robustness_figure(table, "gt", path=tmp_path / "r.png")
     assert (tmp_path / "r.png").stat().st_size > 10_000 and len(fig.axes) == 4
     from viz.plots import robustness_curves  # the viewer's plot reads robustness.csv as it is
 
@@ -261,7 +262,7 @@ def test_stress_end_to_end_on_a_rendered_dataset(tmp_path):
     ran = ran[ran["step"] == ran["step"].max()].sort_values("image_id")
     np.testing.assert_allclose(mine[M.PRED].to_numpy(), ran[M.PRED].to_numpy(), atol=1e-5)
     # the viewer's run reader sees the table
-    from viz.rerun_log import read_run
+    from viz.rerun_run import read_run
 
     assert read_run(run).stress is not None and "rmse" in read_run(run).stress.columns
 

@@ -104,7 +104,7 @@ def detections_file(tmp_path_factory, table):
 
 
 def _save(args, tmp_path, name="out.rrd"):
-    from viz.rerun_log import read_recording
+    from viz.rerun_blueprint import read_recording
 
     path = tmp_path / name
     result = runner.invoke(app, ["view", *map(str, args), "--save", str(path)])
@@ -138,7 +138,8 @@ def test_detections_are_compared_with_gt(data, table, detections_file, tmp_path)
 
 
 def test_difference_image_and_iou_show_what_the_source_missed(table):
-    from viz.rerun_log import difference_image, log_dataset, new_recording
+    from viz.rerun_blueprint import new_recording
+    from viz.rerun_log import difference_image, log_dataset
 
     row = table.iloc[0].to_dict()
     gt = gt_detections(row)
@@ -216,7 +217,7 @@ def test_r_heatmap_labels_rows_columns_and_cells():
 
 
 def test_run_predictions_are_each_images_last_step(run_dir):
-    from viz.rerun_log import read_run, run_predictions
+    from viz.rerun_run import read_run, run_predictions
 
     run = read_run(run_dir)
     pred = run_predictions(run)
@@ -226,7 +227,7 @@ def test_run_predictions_are_each_images_last_step(run_dir):
 
 
 def test_metrics_markdown_has_the_groups_and_r(run_dir):
-    from viz.rerun_log import metrics_markdown, read_run
+    from viz.rerun_run import metrics_markdown, read_run
 
     run = read_run(run_dir)
     text = metrics_markdown(run.metrics, run.R, run.order, run.config)
@@ -238,7 +239,7 @@ def test_plots_write_pngs(run_dir, tmp_path):
     import cv2
 
     from viz.plots import r_matrix_heatmap, robustness_curves, run_report, training_curves
-    from viz.rerun_log import mean_r, read_run
+    from viz.rerun_run import mean_r, read_run
 
     run = read_run(run_dir)
     written = run_report(run_dir, tmp_path / "plots")
@@ -256,7 +257,8 @@ def test_plots_write_pngs(run_dir, tmp_path):
 
 
 def test_robustness_is_logged_on_a_severity_timeline(tmp_path):
-    from viz.rerun_log import log_robustness, new_recording, read_recording
+    from viz.rerun_blueprint import new_recording, read_recording
+    from viz.rerun_run import log_robustness
 
     rec = new_recording()
     rec.save(tmp_path / "s.rrd")

@@ -136,7 +136,9 @@ def view(
     from edd_sim.dataset import DatasetError, load_dataset
     from edd_sim.detections_io import load_detections
 
-    from . import rerun_log as R
+    from .rerun_blueprint import dataset_blueprint, new_recording, run_blueprint
+    from .rerun_log import log_dataset
+    from .rerun_run import is_run, log_run, read_run
 
     if not target.exists():
         _fail(f"{target}: no such dataset or run folder")
@@ -148,9 +150,9 @@ def view(
             _fail(f"--detections {path}: {exc}")
         dets[str(mapping.meta.get("source") or path.stem)] = mapping
     run = None
-    if R.is_run(target):
+    if is_run(target):
         try:
-            run = R.read_run(target)
+            run = read_run(target)
         except (OSError, ValueError) as exc:
             _fail(f"{target}: {exc}")
         if strategy and strategy != run.config.get("strategy"):
@@ -161,7 +163,7 @@ def view(
         data = run.config.get("data")
         images = bool(data) and Path(data).exists() and run.predictions is not None
         sources = ["run"] if images and run.config.get("detections") else []
-        blueprint = R.run_blueprint(run, images=images, sources=sources)
+        blueprint = run_blueprint(run, images=images, sources=sources)
         what = f"run {target}"
     else:
         try:
@@ -175,10 +177,10 @@ def view(
 
         if strategy not in STRATEGIES:
             _fail(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
-        blueprint = R.dataset_blueprint(strategy, sources=list(dets))
+        blueprint = dataset_blueprint(strategy, sources=list(dets))
         what = f"dataset {target} ({len(table)} images, strategy {strategy})"
 
-    rec = R.new_recording()
+    rec = new_recording()
     server = None
     if save is not None:
         save.parent.mkdir(parents=True, exist_ok=True)
@@ -211,12 +213,12 @@ def view(
     if run is not None:
         n = len(run.predictions["image_id"].unique()) if run.predictions is not None else 0
         bar = tqdm(total=min(n, limit or n), desc="logging run images", unit="img", leave=False)
-        counts = R.log_run(run, rec, limit=limit, progress=bar.update, log=typer.echo)
+        counts = log_run(run, rec, limit=limit, progress=bar.update, log=typer.echo)
         bar.close()
         counts.pop("run", None)
     else:
         bar = tqdm(total=len(table), desc="logging images", unit="img", leave=False)
-        counts = R.log_dataset(table, rec, strategy, detections=dets, progress=bar.update)
+        counts = log_dataset(table, rec, strategy, detections=dets, progress=bar.update)
         bar.close()
     rec.flush()
     elapsed = time.perf_counter() - start

@@ -6,7 +6,7 @@ a PNG (atomically). Inputs are plain tables, the same ones the Rerun logging rea
 - :func:`training_curves`: ``history.csv`` of a run (fold, step, trained_through,
   epoch, train_loss, val_loss, ...);
 - :func:`r_matrix_heatmap`: an R matrix (DataFrame: rows trained_through, columns
-  domains), e.g. ``folds/fold<k>/R.csv`` or :func:`viz.rerun_log.mean_r`;
+  domains), e.g. ``folds/fold<k>/R.csv`` or :func:`viz.rerun_run.mean_r`;
 - :func:`robustness_curves`: a table with columns source, corruption, severity and
   one column per metric (optionally ``<metric>_sd`` for error bars);
 - :func:`scene_sheet`: a contact sheet of dataset rows with their masks
@@ -203,7 +203,7 @@ def scene_sheet(table: pd.DataFrame, path: str | Path | None = None, n: int = 8,
 # ---------------------------------------------------------------- a run's pictures
 def run_report(run_dir: str | Path, out: str | Path | None = None) -> list[Path]:
     """training-curves.png, R-matrix.png (mean over folds) and robustness.png (if RUN/stress/*.csv) of a run."""
-    from .rerun_log import mean_r, read_run
+    from .rerun_run import mean_r, read_run
 
     run = read_run(run_dir)
     out = Path(out) if out is not None else run.path / "plots"
