@@ -448,6 +448,16 @@ def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.nd
 
 
 # ---------------------------------------------------------------- view cache
+def views_key(prepared: Prepared, strategy: str, pools=None, m: int = DECOYS, seed: int = 42, key: str = "") -> str:
+    """What :func:`cached_views` keys its file by: the prepared data (``key``, image ids), the strategy, m,
+    the seed and the pools."""
+    h = hashlib.sha256(f"{key}|{strategy}|{m}|{seed}|{len(prepared)}".encode())
+    h.update(prepared.image_ids.tobytes())
+    for d in sorted(pools or {}):
+        h.update(d.encode() + np.ascontiguousarray(pools[d]).tobytes())
+    return h.hexdigest()[:16]
+
+
 def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None, m: int = DECOYS,
                  seed: int = 42, key: str = ""):
     """:func:`decompose` all images, stored as ``path`` (.npy) + ``path.json`` (its key).
@@ -457,11 +467,7 @@ def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None
     import torch
 
     path = Path(path)
-    h = hashlib.sha256(f"{key}|{strategy}|{m}|{seed}|{len(prepared)}".encode())
-    h.update(prepared.image_ids.tobytes())
-    for d in sorted(pools or {}):
-        h.update(d.encode() + np.ascontiguousarray(pools[d]).tobytes())
-    digest = h.hexdigest()[:16]
+    digest = views_key(prepared, strategy, pools, m, seed, key)
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists() and json.loads(meta.read_text()).get("key") == digest:
         return torch.from_numpy(np.load(path))

@@ -33,13 +33,13 @@ from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, _atomic_wr
 
 
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
-    """The fold's views (the bbox pool from the fold's training images) and the pools."""
-    from edd_sim.decomposition import box_pools, cached_views, get_strategy
+    """The fold's views (the bbox pool from the fold's training images), the pools and the views' cache key."""
+    from edd_sim.decomposition import box_pools, cached_views, get_strategy, views_key
 
     pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
-    views = cached_views(prepared, cfg.strategy, cache / f"views-fold{k}.npy", pools, cfg.decoys,
-                         seed_of(cfg.seed, "decoys"), key=key)
-    return views, pools
+    seed = seed_of(cfg.seed, "decoys")
+    views = cached_views(prepared, cfg.strategy, cache / f"views-fold{k}.npy", pools, cfg.decoys, seed, key=key)
+    return views, pools, views_key(prepared, cfg.strategy, pools, cfg.decoys, seed, key)
 
 
 def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,
@@ -140,7 +140,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
             history, done = state["history"], state["step"]
         if done == len(steps) - 1 and (fdir / "R.csv").exists():
             continue
-        views, pools = _prepare_views(cfg, parts, k, cache, prepared, pkey)
+        views, pools, views_key = _prepare_views(cfg, parts, k, cache, prepared, pkey)
         if pools is not None:
             save_pools(fdir / "pools.npz", pools)
         if device.type == "cuda":
@@ -148,7 +148,6 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         else:
             targets_d = targets
         model.to(device)
-        views_key = json.loads((cache / f"views-fold{k}.json").read_text())["key"]
         method = fold_method(cfg, model, views, targets_d, df, device, settings,
                              trunk_cache=(cache / f"trunk-fold{k}-k{cfg.freeze_blocks}.npy", views_key))
         if state is not None:
