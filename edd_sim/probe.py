@@ -36,20 +36,21 @@ dataset root below it whose collection holds ``shift.json`` (written by
 the same seed is the baseline (rendered when absent), and a folder with ``pairs.json``
 (:func:`edd_sim.counterfactual.render_pairs`) gives the pairs.
 
+The network's parts live in :mod:`edd_sim.probe_model`, the sets (``--shifts``, rendering,
+finding, pairs) in :mod:`edd_sim.probe_sets`, the measures in :mod:`edd_sim.probe_metrics`.
 The report (:mod:`edd_sim.probe_report`) is a folder: ``summary.md`` with tables and PNGs,
 the CSVs, ``probe.json`` and ``probe.rrd``.
 """
+
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import time
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import TYPE_CHECKING, Callable, Optional, Sequence
 
 import numpy as np
 import typer
@@ -59,131 +60,12 @@ from .constants import ACTIONS
 from .probe_metrics import (  # noqa: F401  (re-exported: the probe's measures live in probe_metrics)
     BASELINE, BRANCHES, METRIC_NAMES, PAIR_KINDS, PRED, TRUE, _mean_sd, attribution_table, consistency,
     consistency_by_action, consistency_table, fold_domain_scores, pair_changes, shift_metrics, sim_to_real)
+from .probe_model import feature_means, predict_and_attribute
+from .probe_sets import (ProbeError, ProbeSet, _load_table, _render_key, find_sets, pair_sets, parse_shift_list,
+                         read_pairs, render_sets)
 
-
-class ProbeError(ValueError):
-    """Bad probe input (unknown shift, bad severity, missing run files), raised before rendering."""
-
-
-# ---------------------------------------------------------------- the --shifts argument
-def parse_shift_list(spec: str | Sequence[str] | None) -> list[tuple[str, int]]:
-    """``"dim:3,camera-low:1,3,nao"`` -> ``[("dim", 3), ("camera-low", 1), ("camera-low", 3), ("nao", 1)]``.
-
-    A shift name may carry severities after ``:`` (comma-separated; a bare number continues the
-    previous shift's list); without them the shift's declared ``severities`` are used. Severity 0
-    (the baseline, always included) is dropped. A list of such strings is read item by item.
-    """
-    from .shifts import get_shift
-
-    if spec is None:
-        return []
-    tokens = [t.strip() for part in ([spec] if isinstance(spec, str) else spec) for t in str(part).split(",")]
-    out: list[tuple[str, int]] = []
-    current = None
-    for token in (t for t in tokens if t):
-        if re.fullmatch(r"\d+", token):
-            if current is None:
-                raise ProbeError(f"--shifts: severity {token} before any shift name (use name:severity)")
-            levels = [int(token)]
-        else:
-            name, _, rest = token.partition(":")
-            try:
-                current = get_shift(name.strip())
-            except Exception as exc:  # ShiftError names the file and the known shifts
-                raise ProbeError(str(exc)) from None
-            levels = [int(v) for v in re.findall(r"\d+", rest)] if rest.strip() else list(current.severities)
-            if rest.strip() and not re.fullmatch(r"\s*\d+\s*", rest):
-                raise ProbeError(f"--shifts: bad severity {rest!r} for {name!r} (use name:3 or name:1,3)")
-        for level in levels:
-            try:
-                level = current.check_severity(level)
-            except Exception as exc:
-                raise ProbeError(str(exc)) from None
-            if level > 0 and (current.name, level) not in out:
-                out.append((current.name, level))
-    return out
-
-
-def set_label(shift: str, severity: int) -> str:
-    return BASELINE if shift == BASELINE else f"{shift}:{severity}"
-
-
-# ---------------------------------------------------------------- the network's parts
-def branch_features(model, views) -> list:
-    """The post-LayerNorm features of each branch (B x 1280 each), in the head's input order.
-
-    DualBranch: ``[social(views[:, 0]), environment(views[:, 1])]``; SingleBranch: ``[encoder(views[:, 0])]``.
-    """
-    if hasattr(model, "social") and hasattr(model, "environment"):
-        return [model.social(model.normalise(views[:, 0])), model.environment(model.normalise(views[:, 1]))]
-    return [model.encoder(model.normalise(views[:, 0]))]
-
-
-def head_output(model, features: Sequence) -> "torch.Tensor":  # noqa: F821
-    """The head on the concatenated branch features (= ``model(views)`` for the encoders' own features)."""
-    import torch
-
-    return model.head(torch.cat(list(features), 1) if len(features) > 1 else features[0])
-
-
-def _autocast(device, amp: bool):
-    from learners.train import _autocast as autocast
-
-    return autocast(device, amp)
-
-
-def feature_means(model, views, batch: int = 64, device="cpu", amp: bool = True) -> list:
-    """Each branch's mean feature (1280-d, float32, CPU) over ``views`` (uint8 N x V x 3 x H x W)."""
-    import torch
-
-    device = torch.device(device)
-    model.eval()
-    sums, n = None, 0
-    with torch.no_grad():
-        for lo in range(0, len(views), batch):
-            x = views[lo : lo + batch].to(device)
-            with _autocast(device, amp):
-                feats = [f.float() for f in branch_features(model, x)]
-            part = [f.sum(0).cpu() for f in feats]
-            sums = part if sums is None else [s + p for s, p in zip(sums, part)]
-            n += len(x)
-    if not n:
-        raise ValueError("feature_means: no images")
-    return [s / n for s in sums]
-
-
-def predict_and_attribute(model, views, means: Sequence | None = None, batch: int = 64, device="cpu",
-                          amp: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-    """(predictions on the [0, 1] scale N x 9, attribution N x branches or None).
-
-    Attribution of branch ``j`` for an image: mean over the 9 actions of ``|pred - pred_j|`` on
-    the 1-5 scale, where ``pred_j`` is the head's output with branch ``j``'s features replaced
-    by ``means[j]`` (the branch's training mean). ``means=None`` or a single-branch model: None.
-    """
-    import torch
-
-    device = torch.device(device)
-    model.eval()
-    preds, deltas = [], []
-    with torch.no_grad():
-        for lo in range(0, len(views), batch):
-            x = views[lo : lo + batch].to(device)
-            with _autocast(device, amp):
-                feats = branch_features(model, x)
-                full = head_output(model, feats).float()
-                preds.append(full.cpu())
-                if means is not None and len(feats) > 1:
-                    row = []
-                    for j in range(len(feats)):
-                        swapped = list(feats)
-                        swapped[j] = means[j].to(device=device, dtype=feats[j].dtype).expand_as(feats[j])
-                        out = head_output(model, swapped).float()
-                        row.append(4 * (full - out).abs().mean(1).cpu())
-                    deltas.append(torch.stack(row, 1))
-    pred = torch.cat(preds).double().numpy() if preds else np.zeros((0, len(ACTIONS)))
-    if means is None or not deltas:
-        return pred, None
-    return pred, torch.cat(deltas).double().numpy()
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 # ---------------------------------------------------------------- the run
@@ -300,18 +182,6 @@ def _baseline_means(pr: ProbeRun, prepared, pools_for) -> None:
 
 
 # ---------------------------------------------------------------- predicting a set
-@dataclass
-class ProbeSet:
-    """One rendered dataset the probe evaluates."""
-
-    name: str  # baseline | <shift>:<severity> | <kind>/<side> for pair sides
-    shift: str  # baseline, a shift name, or "pairs"
-    kind: str  # the shift's kind, "none" for the baseline, the pair kind for pair sides
-    severity: int
-    root: Path
-    table: pd.DataFrame | None = None
-
-
 def _set_pools(pr: ProbeRun, prepared):
     """fold -> decoy pools: the run's fold pools for its domains, the set's own boxes for others."""
     from .decomposition import box_pools, get_strategy
@@ -357,137 +227,6 @@ def predict_set(pr: ProbeRun, ps: ProbeSet, cache: Path, workers: int = 2, attri
                 frame[f"delta:{b}"] = delta[:, j]
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)
-
-
-# ---------------------------------------------------------------- counterfactual pairs
-def read_pairs(pairs_dir: str | Path) -> list[dict]:
-    """The records of ``pairs.json`` (kind, index, image_a/b, root_a/b, domain_a/b, true_change)."""
-    path = Path(pairs_dir) / "pairs.json"
-    if not path.is_file():
-        raise ProbeError(f"{path}: missing (render pairs with edd_sim.counterfactual.render_pairs)")
-    return json.loads(path.read_text())["pairs"]
-
-
-def pair_sets(pairs_dir: str | Path, records: list[dict] | None = None) -> list[ProbeSet]:
-    """One :class:`ProbeSet` per pair side dataset (``<kind>/a``, ``<kind>/b``), tables loaded."""
-    from .dataset import load_dataset
-
-    records = records if records is not None else read_pairs(pairs_dir)
-    roots = sorted({r[f"root_{s}"] for r in records for s in ("a", "b")})
-    out = []
-    for root in roots:
-        kind, side = root.split("/")
-        ps = ProbeSet(root, "pairs", kind, 0, Path(pairs_dir) / root)
-        ps.table = load_dataset(ps.root)
-        out.append(ps)
-    return out
-
-
-def norm_model_predictions(sets: Sequence[ProbeSet]) -> pd.DataFrame:
-    """Predictions of the norm model itself (each scene's ``expected`` scores from its sidecar), fold 0,
-    in :func:`predict_set`'s format: a reference "model" (its consistency is 1)."""
-    import pandas as pd
-
-    frames = []
-    for ps in sets:
-        expected = []
-        for path in ps.table["scene_path"]:
-            scene = json.loads(Path(path).read_text())
-            expected.append([scene["expected"][a] for a in ACTIONS])
-        frame = pd.DataFrame({"set": ps.name, "shift": ps.shift, "kind": ps.kind, "severity": ps.severity, "fold": 0,
-                              "step": 0, "image_id": ps.table["image_id"].to_numpy(),
-                              "domain": ps.table["domain"].to_numpy()})
-        frames.append(pd.concat([frame, pd.DataFrame(np.asarray(expected, float), columns=PRED),
-                                 pd.DataFrame(ps.table[list(ACTIONS)].to_numpy(float), columns=TRUE)], axis=1))
-    return pd.concat(frames, ignore_index=True)
-
-
-# ---------------------------------------------------------------- rendering / finding sets
-def _render_key(seed: int, width: int, height: int, robot: str, domains: Sequence[str]) -> str:
-    joined = "+".join(domains)
-    if len(joined) > 48:
-        joined = f"{len(domains)}domains-{zlib.crc32(joined.encode()):08x}"
-    return f"seed{seed}-{width}x{height}-{robot}-{joined}"
-
-
-def _shift_kind(name: str) -> str:
-    from .shifts import get_shift
-
-    return get_shift(name).kind
-
-
-def render_sets(domains: Sequence[str], shifts: Sequence[tuple[str, int]], per_shift: int, seed: int, folder: Path,
-                width: int, height: int, workers: int, robot: str, progress: bool, log) -> list[ProbeSet]:
-    """Render (or resume) the baseline and each (shift, severity) set under ``folder``."""
-    from .generate import generate
-    from .shifts import render_shifted
-
-    sets = [ProbeSet(BASELINE, BASELINE, "none", 0, folder / BASELINE)]
-    log(f"  rendering the unshifted baseline: {per_shift} per domain of {', '.join(domains)} -> {sets[0].root}")
-    generate(list(domains), per_shift, seed, sets[0].root, width, height, workers, robot, progress)
-    for name, severity in shifts:
-        root = folder / f"{name}-s{severity}"
-        log(f"  rendering shift {name} at severity {severity} -> {root}")
-        render_shifted(list(domains), name, severity, per_shift, seed, root, width, height, workers, robot, progress)
-        sets.append(ProbeSet(set_label(name, severity), name, _shift_kind(name), severity, root))
-    return sets
-
-
-def find_sets(data_dir: str | Path, shifts: Sequence[tuple[str, int]] = ()) -> dict:
-    """Rendered sets below ``data_dir``: ``{"shifted": [ProbeSet], "baseline": Path | None,
-    "pairs": Path | None, "seed", "size", "robot", "domains"}`` (see the module docstring)."""
-    data_dir = Path(data_dir)
-    if not data_dir.is_dir():
-        raise ProbeError(f"--data-dir {data_dir}: no such folder")
-    pairs_dirs = sorted(p.parent for p in data_dir.rglob("pairs.json"))
-    shifted, seeds, sizes, robots, domains = [], set(), set(), set(), []
-    wanted = set(shifts)
-    for marker in sorted(data_dir.rglob("shift.json")):
-        record = json.loads(marker.read_text())
-        if wanted and (record["shift"], int(record["severity"])) not in wanted:
-            continue
-        if int(record["severity"]) == 0:
-            continue
-        manifest = json.loads((marker.parent / "manifest.json").read_text())
-        seeds.add(int(manifest["seed"])), sizes.add(tuple(manifest["size"])), robots.add(manifest["robot"])
-        domains += [d for d in record["domains"] if d not in domains]
-        shifted.append(ProbeSet(set_label(record["shift"], int(record["severity"])), record["shift"], record["kind"],
-                                int(record["severity"]), marker.parent.parent))
-    if not shifted:
-        what = f" for {', '.join(f'{n}:{s}' for n, s in shifts)}" if shifts else ""
-        raise ProbeError(f"--data-dir {data_dir}: no shifted sets (<root>/Rendered/shift.json){what}")
-    if len(seeds) > 1 or len(sizes) > 1 or len(robots) > 1:
-        raise ProbeError(f"--data-dir {data_dir}: shifted sets of several seeds/sizes/robots {sorted(seeds)} "
-                         f"{sorted(sizes)} {sorted(robots)}; probe one at a time")
-    seed, size, robot = seeds.pop(), sizes.pop(), robots.pop()
-    baseline = None
-    for manifest in sorted(data_dir.rglob("manifest.json")):
-        collection = manifest.parent
-        if (collection / "shift.json").exists() or any(p in collection.parents for p in pairs_dirs):
-            continue
-        m = json.loads(manifest.read_text())
-        if int(m.get("seed", -1)) == seed and tuple(m.get("size", ())) == size and set(domains) <= set(m.get("domains", {})):
-            baseline = collection.parent
-            break
-    return {"shifted": shifted, "baseline": baseline, "pairs": pairs_dirs[0] if pairs_dirs else None, "seed": seed,
-            "size": size, "robot": robot, "domains": domains}
-
-
-def _load_table(ps: ProbeSet, domains: Sequence[str] | None, per_domain: int | None) -> ProbeSet:
-    import pandas as pd
-
-    from .dataset import load_dataset
-
-    table = load_dataset(ps.root)
-    if domains is not None and ps.shift in (BASELINE,):
-        table = table[table["domain"].isin(list(domains))]
-    if per_domain is not None:
-        table = table[table["ref"].astype(str).str.fullmatch(r"\d+") & (pd.to_numeric(table["ref"], errors="coerce")
-                                                                       < per_domain)]
-    ps.table = table.reset_index(drop=True)
-    if ps.table.empty:
-        raise ProbeError(f"{ps.root}: no images for the probe")
-    return ps
 
 
 # ---------------------------------------------------------------- the probe
@@ -626,10 +365,8 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
 
 
 __all__ = [
-    "BRANCHES", "ProbeError", "ProbeRun", "ProbeSet", "attribution_table", "branch_features", "consistency",
-    "consistency_by_action", "consistency_table", "feature_means", "find_sets", "head_output", "load_probe_run",
-    "norm_model_predictions", "pair_changes", "pair_sets", "parse_shift_list", "predict_and_attribute", "predict_set",
-    "probe_command", "probe_run", "read_pairs", "render_sets", "shift_metrics", "sim_to_real",
+    "BRANCHES", "ProbeRun", "attribution_table", "consistency", "consistency_by_action", "consistency_table",
+    "load_probe_run", "pair_changes", "predict_set", "probe_command", "probe_run", "shift_metrics", "sim_to_real",
 ]
 
 
