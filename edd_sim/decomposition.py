@@ -460,19 +460,13 @@ def views_key(prepared: Prepared, strategy: str, pools=None, m: int = DECOYS, se
 
 def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None, m: int = DECOYS,
                  seed: int = 42, key: str = ""):
-    """:func:`decompose` all images, stored as ``path`` (.npy) + ``path.json`` (its key).
-
-    Reused while the key (prepared data, strategy, m, seed, pools) matches.
-    """
+    """:func:`decompose` all images, stored as ``path`` (.npy) + ``path.json`` (its key,
+    :func:`views_key`) and reused while the key matches. Returns (views, key)."""
     import torch
 
-    path = Path(path)
+    from .io import cached_npy
+
     digest = views_key(prepared, strategy, pools, m, seed, key)
-    meta = path.with_suffix(".json")
-    if path.exists() and meta.exists() and json.loads(meta.read_text()).get("key") == digest:
-        return torch.from_numpy(np.load(path))
-    views = decompose(prepared, strategy, pools, m, seed)
-    with atomic_path(path, ".npy") as tmp:
-        np.save(tmp, views.numpy())
-    meta.write_text(json.dumps({"key": digest, "strategy": strategy, "m": m, "seed": seed, "n": len(prepared)}))
-    return views
+    views = cached_npy(path, digest, lambda: decompose(prepared, strategy, pools, m, seed).numpy(),
+                       strategy=strategy, m=m, seed=seed, n=len(prepared))
+    return torch.from_numpy(views), digest

@@ -206,7 +206,7 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
 
     from learners import metrics as M
     from learners.protocol import write_csv
-    from learners.references import LABELS, gap_row, reference_summaries
+    from learners.references import LABELS, gap_row, gap_text, reference_summaries
 
     from .io import atomic_write
     from .probe_report import markdown_table
@@ -222,7 +222,7 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
         gaps = {label: gap_row(s, floor, ceiling) for label, s in {**summaries, **refs}.items()}
         cols = ["run", "RMSE gap closed", "PCC gap closed", "CCC gap closed", "PCC - floor", "CCC - floor"]
         fpcc, fccc = gaps[LABELS["floor"]]["pcc"], gaps[LABELS["floor"]]["ccc"]
-        rows = [[label, *(f"{g[f'gap_{m}']:.2f} ({g[f'gap_{m}_sd']:.2f})" for m in ("rmse", "pcc", "ccc")),
+        rows = [[label, *(gap_text(g, m) for m in ("rmse", "pcc", "ccc")),
                  f"{g['pcc'] - fpcc:+.3f}", f"{g['ccc'] - fccc:+.3f}"] for label, g in gaps.items()]
         write_csv(out / "gap.csv", pd.DataFrame(rows, columns=cols))
         text += ("\nFraction of the floor-to-ceiling gap closed (0 = the no-image floor, 1 = the noise-free "

@@ -59,6 +59,20 @@ def atomic_write(path: Path | str, data: bytes) -> Path:
     return Path(path)
 
 
+def cached_npy(path: Path | str, key: str, make, **meta) -> np.ndarray:
+    """The array stored as ``path`` (.npy) if its ``path.json`` records ``key``, else ``make()`` stored
+    there (the array atomically, then the JSON with ``key`` and ``meta``)."""
+    path = Path(path)
+    info = path.with_suffix(".json")
+    if path.exists() and info.exists() and json.loads(info.read_text()).get("key") == key:
+        return np.load(path)
+    array = np.asarray(make())
+    with atomic_path(path, ".npy") as tmp:
+        np.save(tmp, array)
+    atomic_write(info, json.dumps({"key": key, **meta}).encode())
+    return array
+
+
 def json_bytes(data: Any) -> bytes:
     """The bytes :func:`write_json` writes (sorted keys, indent 1, final newline)."""
     return (json.dumps(data, indent=1, sort_keys=True) + "\n").encode()

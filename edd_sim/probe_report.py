@@ -431,7 +431,7 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
     import rerun.blueprint as rrb
 
     from learners.protocol import seed_of
-    from viz.rerun_blueprint import _panels, dataset_layout, new_recording
+    from viz.rerun_blueprint import panels, dataset_layout, new_recording
     from viz.rerun_log import ViewSettings, log_dataset
     from viz.rerun_run import log_robustness
 
@@ -442,7 +442,7 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
     if robustness is not None and not robustness.empty:
         tabs.append(rrb.TimeSeriesView(origin="/stress", name="metrics vs severity (timeline 'severity')"))
     tabs.append(rrb.TextDocumentView(origin="/probe/summary", name="summary"))
-    blueprint = rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), *_panels("image"), collapse_panels=False)
+    blueprint = rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), *panels("image"), collapse_panels=False)
     rec = new_recording()
     path.parent.mkdir(parents=True, exist_ok=True)
     rec.save(path, default_blueprint=blueprint)

@@ -24,10 +24,8 @@ them once.
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -86,14 +84,8 @@ def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, 
                          views_key: str) -> torch.Tensor:
     """:func:`trunk_outputs`, stored as ``path`` (.npy) + ``path.json`` (its :func:`trunk_key`) and reused
     while the key matches (on ``device``)."""
-    from edd_sim.io import atomic_path
+    from edd_sim.io import cached_npy
 
-    path, key = Path(path), trunk_key(model, k, device, views_key)
-    meta = path.with_suffix(".json")
-    if path.exists() and meta.exists() and json.loads(meta.read_text()).get("key") == key:
-        return torch.from_numpy(np.load(path)).to(device)
-    out = trunk_outputs(model, views, k, device)
-    with atomic_path(path, ".npy") as tmp:
-        np.save(tmp, out.cpu().numpy())
-    meta.write_text(json.dumps({"key": key, "k": k, "shape": list(out.shape)}))
-    return out
+    out = cached_npy(path, trunk_key(model, k, device, views_key),
+                     lambda: trunk_outputs(model, views, k, device).cpu().numpy(), k=k)
+    return torch.from_numpy(out).to(device)

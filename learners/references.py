@@ -303,6 +303,11 @@ def _folds(summary: dict, metric: str, group: str = "overall") -> np.ndarray:
     return np.array([np.nan if v is None else v for v in summary["summary"][group][metric]["folds"]], float)
 
 
+def gap_text(row: dict, metric: str) -> str:
+    """A :func:`gap_row`'s fraction of the gap for ``metric`` as a table cell: ``mean (SD)``."""
+    return f"{row[f'gap_{metric}']:.2f} ({row[f'gap_{metric}_sd']:.2f})"
+
+
 def gap_row(summary: dict, floor: dict, ceiling: dict | None, metrics=("rmse", "pcc", "ccc")) -> dict:
     """Overall mean and SD over folds of each metric and, with a ceiling, of the fraction of the
     floor-to-ceiling gap it closes (per fold, with that fold's floor and ceiling): keys ``rmse``,

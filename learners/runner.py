@@ -34,12 +34,12 @@ from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, _atomic_wr
 
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
     """The fold's views (the bbox pool from the fold's training images), the pools and the views' cache key."""
-    from edd_sim.decomposition import box_pools, cached_views, get_strategy, views_key
+    from edd_sim.decomposition import box_pools, cached_views, get_strategy
 
     pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
-    seed = seed_of(cfg.seed, "decoys")
-    views = cached_views(prepared, cfg.strategy, cache / f"views-fold{k}.npy", pools, cfg.decoys, seed, key=key)
-    return views, pools, views_key(prepared, cfg.strategy, pools, cfg.decoys, seed, key)
+    views, views_key = cached_views(prepared, cfg.strategy, cache / f"views-fold{k}.npy", pools, cfg.decoys,
+                                    seed_of(cfg.seed, "decoys"), key=key)
+    return views, pools, views_key
 
 
 def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,

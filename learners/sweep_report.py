@@ -176,7 +176,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
 
     from . import metrics as M
     from .protocol import run_order, write_csv
-    from .references import reference_summaries
+    from .references import gap_text, reference_summaries
 
     summaries = {t.name: json.loads((runs[t.name] / "metrics.json").read_text())["summary"] for t in done}
     first_of_order = {}
@@ -198,10 +198,9 @@ def write_results(done, runs: dict, out: Path) -> dict:
     gaps = gap_table(done, runs)
     if gaps is not None:
         write_csv(out / "gap.csv", gaps)
-        shown = gaps.copy()
-        for m in ("rmse", "pcc", "ccc"):
-            shown[f"{m.upper()} gap closed"] = [f"{v:.2f} ({sd:.2f})" for v, sd in zip(gaps[f"gap_{m}"], gaps[f"gap_{m}_sd"])]
-        shown = shown[["trial", "RMSE gap closed", "PCC gap closed", "CCC gap closed"]]
+        shown = pd.DataFrame([[r["trial"], *(gap_text(r, m) for m in ("rmse", "pcc", "ccc"))]
+                              for r in gaps.to_dict("records")],
+                             columns=["trial", "RMSE gap closed", "PCC gap closed", "CCC gap closed"])
         text += ("\nFraction of the floor-to-ceiling gap each trial closes (0: the no-image floor, 1: the "
                  "noise-free ceiling), mean (SD) over folds, each fold against its own floor and ceiling.\n\n"
                  + markdown_table(shown.columns, shown.to_numpy()) + "\n")

@@ -157,9 +157,11 @@ def test_decompose_image_and_view_cache(tmp_path, df, prepared):
     views = decompose_image(rgb, gt_detections(row), "bbox", pool=np.zeros((0, 4), np.float32),
                             size=(72, 128), image_id=row["image_id"], domain="Home")
     assert views.shape == (2, 72, 128, 3)
-    first = cached_views(prepared, "silhouette", tmp_path / "v.npy", key="k")
-    again = cached_views(prepared, "silhouette", tmp_path / "v.npy", key="k")
+    first, key = cached_views(prepared, "silhouette", tmp_path / "v.npy", key="k")
+    stamp = (tmp_path / "v.npy").stat().st_mtime_ns
+    again, same = cached_views(prepared, "silhouette", tmp_path / "v.npy", key="k")
     assert torch.equal(first, again) and (tmp_path / "v.json").exists()
+    assert same == key and (tmp_path / "v.npy").stat().st_mtime_ns == stamp  # reused, not rewritten
 
 
 def test_empty_detections_leave_the_image(prepared):

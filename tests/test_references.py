@@ -144,6 +144,12 @@ def test_sweep_gap_table_is_each_folds_fraction_of_its_own_gap(rendered, tmp_pat
     expected = [R.fraction_of_gap(v, f, c) for v, f, c in zip(folds, floor, ceiling)]
     assert row["trial"] == "a" and row["gap_rmse"] == pytest.approx(np.mean(expected))
     assert row["gap_rmse_sd"] == pytest.approx(np.std(expected, ddof=1))
+    from learners.sweep_report import write_results
+
+    trial = types.SimpleNamespace(name="a", config=types.SimpleNamespace(regime="cl"))
+    written = write_results([trial], {"a": run}, tmp_path / "sweep")
+    assert written["gap.csv"].exists()
+    assert f"| a | {R.gap_text(row, 'rmse')} | {R.gap_text(row, 'pcc')} |" in written["results"].read_text()
     res = CliRunner().invoke(app, ["train", str(rendered), "--min-delta", "-1", "--out", str(tmp_path / "bad")])
     assert res.exit_code == 2 and "--min-delta must be a finite number >= 0" in res.output
     assert not (tmp_path / "bad").exists()

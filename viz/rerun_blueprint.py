@@ -14,7 +14,8 @@ from .rerun_run import RunFiles
 
 
 # ---------------------------------------------------------------- blueprints
-def _panels(timeline: str):
+def panels(timeline: str):
+    """The side panels of every edd-sim blueprint: collapsed, the time panel paused on ``timeline``."""
     import rerun.blueprint as rrb
 
     return [rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
@@ -58,7 +59,7 @@ def dataset_layout(strategy: str = "bbox", sources=(), predicted: bool = False, 
 def dataset_blueprint(strategy: str = "bbox", sources=(), predicted: bool = False):
     import rerun.blueprint as rrb
 
-    return rrb.Blueprint(dataset_layout(strategy, sources, predicted), *_panels("image"), collapse_panels=False)
+    return rrb.Blueprint(dataset_layout(strategy, sources, predicted), *panels("image"), collapse_panels=False)
 
 
 def training_layout(run: RunFiles):
@@ -93,7 +94,7 @@ def run_blueprint(run: RunFiles, images: bool = True, sources=()):
                                    name="Images (switch the timeline to 'image')"))
     if run.stress is not None:
         tabs.append(rrb.TimeSeriesView(origin="/stress", name="robustness (timeline 'severity')"))
-    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0) if len(tabs) > 1 else tabs[0], *_panels("step"),
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0) if len(tabs) > 1 else tabs[0], *panels("step"),
                          collapse_panels=False)
 
 
