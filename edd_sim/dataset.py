@@ -296,19 +296,29 @@ def image_warnings(df: pd.DataFrame, min_side: int = MIN_IMAGE_SIDE) -> list[str
 
 
 # ---------------------------------------------------------------- rendered sidecars
-def instance_kinds(scene_path: str | Path) -> dict[int, str]:
-    """The instance table of a rendered scene: instance id -> agent kind.
-
-    Reads ``Scenes/<Domain>_<ref>.json``'s ``"instances"`` entry, a mapping from the
-    instance id (as a string) to ``{"kind": "adult"|"child"|"dog"|"cat"|"robot", ...}``
-    (or directly to the kind string).
-    """
+def read_scene(scene_path: str | Path) -> dict:
+    """A rendered scene's sidecar ``Scenes/<Domain>_<ref>.json``, parsed."""
     path = Path(scene_path)
     try:
         data = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise DatasetError(f"{path}: cannot read scene file: {exc}") from None
-    table = data.get("instances") if isinstance(data, dict) else None
+    if not isinstance(data, dict):
+        raise DatasetError(f"{path}: expected a JSON object")
+    return data
+
+
+def instance_kinds(scene_path: str | Path, scene: dict | None = None) -> dict[int, str]:
+    """The instance table of a rendered scene: instance id -> agent kind.
+
+    Reads ``Scenes/<Domain>_<ref>.json``'s ``"instances"`` entry (or that of ``scene``,
+    the file already read by :func:`read_scene`), a mapping from the instance id (as a
+    string) to ``{"kind": "adult"|"child"|"dog"|"cat"|"robot", ...}`` (or directly to
+    the kind string).
+    """
+    path = Path(scene_path)
+    data = read_scene(path) if scene is None else scene
+    table = data.get("instances")
     if not isinstance(table, dict):
         raise DatasetError(f"{path}: field 'instances': expected a mapping instance id -> {{'kind': ...}}")
     kinds = {}

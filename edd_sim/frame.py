@@ -76,10 +76,11 @@ class Detections:
     @classmethod
     def from_instances(cls, instances: np.ndarray, kinds: dict[int, str]) -> "Detections":
         """Ground truth: one detection per instance id present in the map."""
-        ids = [k for k in sorted(kinds) if k > 0 and (instances == k).any()]
+        present = np.bincount(instances.ravel()) if instances.size else np.zeros(1, np.int64)  # ids are >= 0
+        ids = [k for k in sorted(kinds) if 0 < k < len(present) and present[k]]
         if not ids:
             return cls.empty(*instances.shape)
-        masks = np.stack([instances == k for k in ids])
+        masks = instances[None] == np.asarray(ids, instances.dtype)[:, None, None]
         return cls(
             classes=[KIND_TO_CLASS[kinds[k]] for k in ids],
             boxes=boxes_from_masks(masks),

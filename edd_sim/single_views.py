@@ -31,11 +31,18 @@ def box_mask(boxes: np.ndarray, height: int, width: int) -> np.ndarray:
 
 
 def _keep(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    return np.where(mask[..., None], image, _MU)
+    """``image`` where ``mask``, the mean colour elsewhere (cv2.copyTo: ~4x numpy's where)."""
+    import cv2
+
+    out = np.empty_like(image)
+    out[:] = _MU
+    cv2.copyTo(np.ascontiguousarray(image), np.ascontiguousarray(mask).view(np.uint8), out)
+    return out
 
 
 def _hide(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    return np.where(mask[..., None], _MU, image)
+    """The mean colour where ``mask``, ``image`` elsewhere."""
+    return _keep(image, ~mask)
 
 
 def _bbox(image, sil, boxes, decoys):

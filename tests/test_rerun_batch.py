@@ -90,3 +90,18 @@ def test_logging_a_dataset_does_not_import_torch(table, tmp_path):
             "rec.flush(); print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_tensor_column_is_what_rerun_writes_for_each_bar_chart():
+    import numpy as np
+    import pyarrow as pa
+    import rerun as rr
+
+    from viz.rerun_batch import tensor_column
+
+    vectors = [np.arange(9, dtype=float), np.array([2.5]), np.linspace(1, 5, 4), np.zeros(0)]
+    want = pa.concat_arrays([b.as_arrow_array() for v in vectors for b in rr.BarChart(v).as_component_batches()
+                             if str(b.component_descriptor()).endswith(":values")])
+    got = tensor_column(vectors)
+    assert got.type == want.type
+    assert got.equals(want)

@@ -56,7 +56,6 @@ moves). Decoy pools default to the agent boxes of all logged images of a domain
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Mapping
 from contextlib import contextmanager
@@ -313,14 +312,13 @@ def log_score_scale(rec) -> None:
 def _log_bars(rec, entity: str, values, offset: float, width: float, color) -> None:
     """Bars of one series. Under a :class:`ColumnBatcher` the layout (abscissa, widths, colour: Rerun's
     slow conversions) is logged static once per entity and each image logs only its values."""
-    rr = _rr()
     static_once = getattr(rec, "static_once", None)
     n = len(values)
     layout = (n, round(offset, 6), round(width, 6), tuple(color))
     if static_once is not None and static_once(entity, layout, lambda: [  # (from_fields cannot convert abscissa)
             b for b in _bars(np.zeros(n), offset, width, color).as_component_batches()
             if not str(b.component_descriptor()).endswith(":values")]):
-        rec.log(entity, rr.BarChart(np.asarray(values, np.float64)))
+        rec.log_bar_values(entity, values)
     else:
         rec.log(entity, _bars(values, offset, width, color))
 
@@ -437,7 +435,7 @@ def _media_type(path: str) -> str:
 
 def _read_row(row: dict, settings: ViewSettings, pools, first_source) -> dict:
     """Everything one image logs that comes from files and numpy (no Rerun): run ahead on a helper thread."""
-    from edd_sim.dataset import instance_kinds, read_instance_map
+    from edd_sim.dataset import instance_kinds, read_instance_map, read_scene
     from edd_sim.frame import Detections
 
     encoded = Path(row["image_path"]).read_bytes()
@@ -445,11 +443,12 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source) -> dict:
            "instances": None, "gt_union": None, "views": None, "decoys": None}
     if row.get("mask_path") and row.get("scene_path"):
         instances = read_instance_map(row["mask_path"])
-        kinds = instance_kinds(row["scene_path"])
+        scene = read_scene(row["scene_path"])
+        kinds = instance_kinds(row["scene_path"], scene)
         det = Detections.from_instances(instances, kinds)  # = gt_detections(row), without reading again
-        present = set(np.unique(instances).tolist())
-        out.update(instances=instances, kinds=kinds, scene=json.loads(Path(row["scene_path"]).read_text()),
-                   gt_union=instances > 0, ids=[k for k in sorted(kinds) if k > 0 and k in present], boxes=det.boxes)
+        present = np.bincount(instances.ravel(), minlength=max(kinds, default=0) + 1)
+        out.update(instances=instances, kinds=kinds, scene=scene, gt_union=instances > 0,
+                   ids=[k for k in sorted(kinds) if k > 0 and present[k]], boxes=det.boxes)
     else:
         det = _view_detections(row, first_source)
     if det is not None:
