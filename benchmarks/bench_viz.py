@@ -9,13 +9,17 @@ apart. Logging: :func:`viz.rerun_log.log_dataset` into a new .rrd file (RGB, ins
 map + boxes, bbox views + decoys, scores, scene text per image), flushed to disk;
 the first image of a fresh process (imports, first decomposition) is timed apart too.
 The two sides alternate over ``--rounds`` rounds (``benchmarks/measure.py``); the
-headline is the median of the per-round ratios log time / render time.
+headline is the median of the per-round ratios log time / render time. The CPU time of
+each logging round (``getrusage``, every thread of the process) says how far the wall
+time could fall if the work were spread perfectly over the cores.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import sys
 import tempfile
@@ -82,13 +86,18 @@ def main() -> None:
             for config in configs:
                 renderer.render(config)
 
+        cpu = []  # CPU seconds of each logging round, all threads of this process (Rerun's encoder threads too)
+
         def log():
             path = Path(tmp) / f"bench{len(sizes)}.rrd"
+            before = resource.getrusage(resource.RUSAGE_SELF)
             rec = new_recording()
             rec.save(path, default_blueprint=dataset_blueprint(a.strategy))
             log_dataset(table, rec, a.strategy)
             rec.flush()
             rec.disconnect()
+            after = resource.getrusage(resource.RUSAGE_SELF)
+            cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             sizes.append(path.stat().st_size)
             path.unlink()
 
@@ -98,12 +107,19 @@ def main() -> None:
     ratios = [lg / r for lg, r in zip(timings.seconds["log"], timings.seconds["render"])]
     share = f"{statistics.median(ratios):.3f} (min {min(ratios):.3f}, max {max(ratios):.3f})"
     print(f"logging / rendering time per round: median {share} over {len(ratios)} rounds (aim <= 0.1)")
+    cpu = cpu[-a.rounds:]  # the timed rounds (the first call was the warm-up)
+    cpu_ms = 1e3 * statistics.median(cpu) / n
+    cores = os.cpu_count() or 1
+    print(f"logging CPU time: {cpu_ms:.1f} ms per image (all threads; median of {len(cpu)} rounds): spread over "
+          f"{cores} cores at best {cpu_ms / cores:.1f} ms, {cpu_ms / cores / (1e3 * timings.median('render') / n):.3f} "
+          "of rendering")
     print(f"first logged image (fresh imports): {log_first:.2f} s (aim < 2 s); first frame: {render_first:.2f} s")
     print(f"recording: {sizes[-1] / 1e6:.1f} MB ({sizes[-1] / n / 1e3:.0f} KB/image); "
           f"peak memory {peak_memory_mib():.0f} MiB")
     readme_row("bench_viz.py", f"logging {n} images ({w}×{h}) to an .rrd vs rendering them",
                f"logging / rendering {share} in steady state ({1e3 * timings.median('log') / n:.1f} vs "
-               f"{1e3 * timings.median('render') / n:.1f} ms per image; {sizes[-1] / n / 1e3:.0f} KB per image); "
+               f"{1e3 * timings.median('render') / n:.1f} ms per image; logging CPU {cpu_ms:.1f} ms per image, all threads; "
+               f"{sizes[-1] / n / 1e3:.0f} KB per image); "
                f"first logged image {log_first:.2f} s; {timings.load_text()}")
 
 
