@@ -377,10 +377,12 @@ def _nodec(b: ViewBatch, out) -> None:
 def single_threaded():
     """Run torch on one CPU thread inside the block (restored after).
 
-    The strategies are small element-wise tensor ops on uint8 batches: a second
-    thread costs more in hand-over than it saves and, on a shared machine, loses the
-    core to the other work (``benchmarks/bench_decompose_fullres.py`` measures it).
-    The views are the same with any number of threads (exact integer work).
+    The strategies are small element-wise tensor ops on uint8 batches. On an idle
+    2-core machine a second thread speeds a 256-image batch up (1.67x measured), but on
+    a loaded one every op waits for a core that other work holds, and 2 threads were
+    several times slower than 1 (issue 14). One thread is never the slow case
+    (``benchmarks/bench_decompose_fullres.py`` measures both). The views are the same
+    with any number of threads (exact integer work).
     """
     import torch
 
