@@ -76,7 +76,8 @@ class Detections:
     @classmethod
     def from_instances(cls, instances: np.ndarray, kinds: dict[int, str]) -> "Detections":
         """Ground truth: one detection per instance id present in the map."""
-        present = np.bincount(instances.ravel()) if instances.size else np.zeros(1, np.int64)  # ids are >= 0
+        flat = instances.ravel()
+        present = np.bincount(flat[flat > 0] if flat.min(initial=0) < 0 else flat, minlength=1)
         ids = [k for k in sorted(kinds) if 0 < k < len(present) and present[k]]
         if not ids:
             return cls.empty(*instances.shape)

@@ -31,12 +31,12 @@ def box_mask(boxes: np.ndarray, height: int, width: int) -> np.ndarray:
 
 
 def _keep(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``image`` where ``mask``, the mean colour elsewhere (cv2.copyTo: ~4x numpy's where)."""
+    """``image`` where ``mask``, the mean colour elsewhere (OpenCV's masked copy: faster than ``np.where``)."""
     import cv2
 
     out = np.empty_like(image)
     out[:] = _MU
-    cv2.copyTo(np.ascontiguousarray(image), np.ascontiguousarray(mask).view(np.uint8), out)
+    cv2.copyTo(np.ascontiguousarray(image), np.ascontiguousarray(mask, dtype=np.uint8), out)
     return out
 
 

@@ -447,3 +447,14 @@ def test_error_counts_per_kind():
     counts, _ = error_counts(gt, corrupt(gt, "erode:5"))
     assert sum(c["missed"] + c["spurious"] for c in counts.values()) == 0
     assert sum(c["mislocated"] for c in counts.values()) >= 1
+
+
+def test_ground_truth_detections_keep_the_known_ids_present_in_the_map():
+    from edd_sim.frame import Detections
+
+    instances = np.array([[0, 1, 1, 0], [4, 0, 2, 2], [-1, 0, 2, 7]])  # 3 unrendered, 4 and 7 not in the table
+    det = Detections.from_instances(instances, {1: "adult", 2: "robot", 3: "cat", 4: "dog"})
+    assert det.classes == ["human", "robot", "dog"]
+    np.testing.assert_array_equal(det.boxes, [[1, 0, 3, 1], [2, 1, 4, 3], [0, 1, 1, 2]])
+    np.testing.assert_array_equal(det.masks[1], instances == 2)
+    assert len(Detections.from_instances(np.zeros((2, 3), np.uint8), {1: "adult"})) == 0
