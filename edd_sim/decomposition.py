@@ -63,7 +63,7 @@ def resize_image(rgb: np.ndarray, size: tuple[int, int] = SIZE) -> np.ndarray:
     (:mod:`edd_sim.area`: 1080x1920 -> 144x256 among them) and by OpenCV otherwise.
     """
     if rgb.shape[:2] == tuple(size):
-        return np.ascontiguousarray(rgb).copy()
+        return rgb.copy(order="C")
     scale, nh, nw, top, left = fit(rgb.shape[:2], size)
     out = np.empty((*size, 3), np.uint8)
     out[:] = MU_RGB

@@ -76,9 +76,7 @@ class Detections:
     @classmethod
     def from_instances(cls, instances: np.ndarray, kinds: dict[int, str]) -> "Detections":
         """Ground truth: one detection per instance id present in the map."""
-        flat = instances.ravel()
-        present = np.bincount(flat[flat > 0] if flat.min(initial=0) < 0 else flat, minlength=1)
-        ids = [k for k in sorted(kinds) if 0 < k < len(present) and present[k]]
+        ids = present_ids(instances, kinds)
         if not ids:
             return cls.empty(*instances.shape)
         masks = instances[None] == np.asarray(ids, instances.dtype)[:, None, None]
@@ -95,6 +93,13 @@ class Detections:
         if len(self) > 1 and masks.flags.c_contiguous and masks.dtype == bool and masks.shape[2] % 8 == 0:
             return np.bitwise_or.reduce(masks.view(np.uint64), axis=0).view(bool)
         return masks.any(axis=0) if len(self) else np.zeros(self.shape, bool)
+
+
+def present_ids(instances: np.ndarray, kinds: dict[int, str]) -> list[int]:
+    """The ids of ``kinds`` (> 0) that an instance map holds, ascending: one :class:`Detections` row each."""
+    flat = instances.ravel()
+    present = np.bincount(flat[flat > 0] if flat.min(initial=0) < 0 else flat, minlength=1)
+    return [k for k in sorted(kinds) if 0 < k < len(present) and present[k]]
 
 
 def boxes_from_masks(masks: np.ndarray) -> np.ndarray:

@@ -58,11 +58,11 @@ import typer
 from .constants import ACTIONS
 
 from .probe_metrics import (  # noqa: F401  (re-exported: the probe's measures live in probe_metrics)
-    BASELINE, BRANCHES, METRIC_NAMES, PAIR_KINDS, PRED, TRUE, _mean_sd, attribution_table, consistency,
+    BASELINE, BRANCHES, METRIC_NAMES, PAIR_KINDS, PRED, TRUE, attribution_table, consistency,
     consistency_by_action, consistency_table, fold_domain_scores, pair_changes, shift_metrics, sim_to_real)
 from .probe_model import feature_means, predict_and_attribute
-from .probe_sets import (ProbeError, ProbeSet, _load_table, _render_key, find_sets, pair_sets, parse_shift_list,
-                         read_pairs, render_sets)
+from .probe_sets import (ProbeError, ProbeSet, find_sets, load_set_table, pair_sets, parse_shift_list, read_pairs,
+                         render_key, render_sets)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -276,8 +276,8 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
             found = find_sets(data_dir, requested)
             seed, (width, height), robot = found["seed"], found["size"], found["robot"]
             probe_domains = [d for d in found["domains"] if d in known]
-            folder = out / "render" / _render_key(seed, width, height, robot, probe_domains)
-            sets = [_load_table(ps, None, None) for ps in found["shifted"]]
+            folder = out / "render" / render_key(seed, width, height, robot, probe_domains)
+            sets = [load_set_table(ps, None, None) for ps in found["shifted"]]
             if found["baseline"] is not None:
                 sets = [ProbeSet(BASELINE, BASELINE, "none", 0, found["baseline"]), *sets]
             else:  # as many unshifted scenes per domain as the largest shifted set has
@@ -299,13 +299,13 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
             elif pr.train_seed is not None and seed == pr.train_seed and set(probe_domains) & set(pr.order):
                 pr.notes.append(f"probe seed {seed} is the training data's seed: the baseline scenes are the "
                                 "training scenes (in-sample)")
-            folder = out / "render" / _render_key(seed, width, height, robot, probe_domains)
+            folder = out / "render" / render_key(seed, width, height, robot, probe_domains)
             sets = render_sets(probe_domains, requested, per_shift, seed, folder, width, height, workers, robot,
                                progress, log)
             pairs_dir = None
         for ps in sets:
             if ps.table is None:  # rendered here: exactly per_shift scenes (a cached folder may hold more)
-                _load_table(ps, probe_domains if ps.shift == BASELINE else None,
+                load_set_table(ps, probe_domains if ps.shift == BASELINE else None,
                             per_shift if data_dir is None else None)
         if cfg.detections:
             pr.notes.append(f"the run was trained on the detections in {cfg.detections}; the rendered probe "

@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from learners.metrics import mean_sd
+
 from .constants import ACTIONS
 
 if TYPE_CHECKING:
@@ -57,12 +59,6 @@ def consistency_by_action(pred_change, true_change, actions: Sequence[str] = ACT
 
 
 # ---------------------------------------------------------------- metric tables
-def _mean_sd(values) -> tuple[float, float]:
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    return (float(v.mean()) if len(v) else float("nan"), float(v.std(ddof=1)) if len(v) > 1 else float("nan"))
-
-
 def fold_domain_scores(predictions: pd.DataFrame, mode: str = "image", keys=("set",)) -> pd.DataFrame:
     """Per (keys..., fold, domain) rmse/pcc/ccc/n, plus a domain ``overall`` row (mean over domains)."""
     import pandas as pd
@@ -98,10 +94,10 @@ def shift_metrics(predictions: pd.DataFrame, mode: str = "image") -> pd.DataFram
         row = {"set": name, **info.loc[name].to_dict(), "domain": domain, "n": int(part["n"].iloc[0]),
                "folds": len(part)}
         for m in METRIC_NAMES:
-            row[m], row[f"{m}_sd"] = _mean_sd(part[m])
+            row[m], row[f"{m}_sd"] = mean_sd(part[m])
             diffs = [r[m] - base.loc[(r["fold"], domain), m] if (r["fold"], domain) in base.index else np.nan
                      for _, r in part.iterrows()]
-            row[f"d_{m}"], row[f"d_{m}_sd"] = _mean_sd(diffs) if name != BASELINE else (0.0, 0.0)
+            row[f"d_{m}"], row[f"d_{m}_sd"] = mean_sd(diffs) if name != BASELINE else (0.0, 0.0)
         rows.append(row)
     table = pd.DataFrame(rows)
     table["_b"] = table["set"] != BASELINE
@@ -126,8 +122,8 @@ def attribution_table(predictions: pd.DataFrame) -> pd.DataFrame:
         per_fold = part.groupby("fold")[cols].mean()
         total = per_fold.sum(axis=1).replace(0, np.nan)
         for b, c in zip(BRANCHES, cols):
-            mean, sd = _mean_sd(per_fold[c])
-            share = _mean_sd(per_fold[c] / total)[0]
+            mean, sd = mean_sd(per_fold[c])
+            share = mean_sd(per_fold[c] / total)[0]
             rows.append({"set": name, "shift": part["shift"].iloc[0], "kind": part["kind"].iloc[0],
                          "severity": int(part["severity"].iloc[0]), "domain": domain, "branch": b, "delta": mean,
                          "delta_sd": sd, "share": share, "n": int(part["image_id"].nunique())})
@@ -175,7 +171,7 @@ def consistency_table(changes: pd.DataFrame) -> pd.DataFrame:
             wide_t = fold.pivot(index="index", columns="action", values="true_change").reindex(columns=list(ACTIONS))
             per_fold[k] = consistency_by_action(wide_p.to_numpy(), wide_t.to_numpy())
         for action in ("all", *ACTIONS):
-            mean, sd = _mean_sd([v[action] for v in per_fold.values()])
+            mean, sd = mean_sd([v[action] for v in per_fold.values()])
             rows.append({"kind": kind, "action": action, "consistency": mean, "consistency_sd": sd,
                          "pairs": int(part["index"].nunique()), "folds": len(per_fold)})
     return pd.DataFrame(rows, columns=["kind", "action", "consistency", "consistency_sd", "pairs", "folds"])
@@ -209,8 +205,8 @@ def sim_to_real(run_predictions: pd.DataFrame, baseline_predictions: pd.DataFram
                     t = test.loc[(k, domain), m] if (k, domain) in test.index else np.nan
                     r = rend.loc[(k, domain), m] if (k, domain) in rend.index else np.nan
                 tv.append(t), rv.append(r), gaps.append(r - t)
-            row[f"test_{m}"], row[f"rendered_{m}"] = _mean_sd(tv)[0], _mean_sd(rv)[0]
-            row[f"gap_{m}"], row[f"gap_{m}_sd"] = _mean_sd(gaps)
+            row[f"test_{m}"], row[f"rendered_{m}"] = mean_sd(tv)[0], mean_sd(rv)[0]
+            row[f"gap_{m}"], row[f"gap_{m}_sd"] = mean_sd(gaps)
         if domain == "overall":
             row["n_test"] = int(sum(test.loc[(folds[0], d), "n"] for d in shared if (folds[0], d) in test.index))
             row["n_rendered"] = int(sum(rend.loc[(folds[0], d), "n"] for d in shared if (folds[0], d) in rend.index))

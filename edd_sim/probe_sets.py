@@ -126,7 +126,8 @@ def norm_model_predictions(sets: Sequence[ProbeSet]) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------- rendering / finding sets
-def _render_key(seed: int, width: int, height: int, robot: str, domains: Sequence[str]) -> str:
+def render_key(seed: int, width: int, height: int, robot: str, domains: Sequence[str]) -> str:
+    """The folder name under ``OUT/render`` of the sets rendered with these settings."""
     joined = "+".join(domains)
     if len(joined) > 48:
         joined = f"{len(domains)}domains-{zlib.crc32(joined.encode()):08x}"
@@ -196,7 +197,9 @@ def find_sets(data_dir: str | Path, shifts: Sequence[tuple[str, int]] = ()) -> d
             "size": size, "robot": robot, "domains": domains}
 
 
-def _load_table(ps: ProbeSet, domains: Sequence[str] | None, per_domain: int | None) -> ProbeSet:
+def load_set_table(ps: ProbeSet, domains: Sequence[str] | None, per_domain: int | None) -> ProbeSet:
+    """``ps`` with its dataset table read: the baseline only in ``domains``, only refs below ``per_domain``
+    (where given)."""
     import pandas as pd
 
     from .dataset import load_dataset

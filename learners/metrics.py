@@ -118,12 +118,19 @@ def fold_metrics(fold_df: pd.DataFrame, order: list[str], mode: str = "image") -
     return out
 
 
-def _mean_sd(values: list[float]) -> dict:
+def mean_sd(values) -> tuple[float, float]:
+    """Mean and SD (ddof 1) of the finite values (None counts as missing); NaN where too few are left."""
     v = np.asarray(values, float)
-    ok = v[np.isfinite(v)]
-    return {"mean": float(ok.mean()) if len(ok) else None,
-            "sd": float(ok.std(ddof=1)) if len(ok) > 1 else None, "folds": [None if not np.isfinite(x) else float(x)
-                                                                            for x in v]}
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if len(v) else float("nan"), float(v.std(ddof=1)) if len(v) > 1 else float("nan")
+
+
+def _mean_sd(values: list[float]) -> dict:
+    """:func:`mean_sd` as JSON: None where NaN, with the per-fold values."""
+    v = np.asarray(values, float)
+    mean, sd = mean_sd(v)
+    return {"mean": None if np.isnan(mean) else mean, "sd": None if np.isnan(sd) else sd,
+            "folds": [None if not np.isfinite(x) else float(x) for x in v]}
 
 
 def summarise(predictions: pd.DataFrame, order: list[str], mode: str = "image") -> dict:

@@ -312,14 +312,11 @@ def gap_row(summary: dict, floor: dict, ceiling: dict | None, metrics=("rmse", "
     """Overall mean and SD over folds of each metric and, with a ceiling, of the fraction of the
     floor-to-ceiling gap it closes (per fold, with that fold's floor and ceiling): keys ``rmse``,
     ``rmse_sd``, ``gap_rmse``, ``gap_rmse_sd``, ... (``summary``s as :func:`learners.metrics.summarise`)."""
-    def mean_sd(v):
-        return float(np.nanmean(v)), float(np.nanstd(v, ddof=1)) if np.isfinite(v).sum() > 1 else float("nan")
-
     row = {}
     for m in metrics:
         v = _folds(summary, m)
-        row[m], row[f"{m}_sd"] = mean_sd(v)
+        row[m], row[f"{m}_sd"] = M.mean_sd(v)
         if ceiling is not None:
             gap = np.array([fraction_of_gap(x, f, c) for x, f, c in zip(v, _folds(floor, m), _folds(ceiling, m))])
-            row[f"gap_{m}"], row[f"gap_{m}_sd"] = mean_sd(gap)
+            row[f"gap_{m}"], row[f"gap_{m}_sd"] = M.mean_sd(gap)
     return row

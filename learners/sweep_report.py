@@ -176,9 +176,11 @@ def write_results(done, runs: dict, out: Path) -> dict:
 
     from . import metrics as M
     from .protocol import run_order, write_csv
-    from .references import gap_text, reference_summaries
+    from .references import gap_text
 
-    summaries = {t.name: json.loads((runs[t.name] / "metrics.json").read_text())["summary"] for t in done}
+    metrics = {t.name: json.loads((runs[t.name] / "metrics.json").read_text()) for t in done}
+    summaries = {name: m["summary"] for name, m in metrics.items()}
+    tables: dict = {}  # the datasets the references are computed on, each read once
     first_of_order = {}
     for t in done:  # the floor (mean of the domains seen so far) depends on the order; the splits do not
         if t.config.regime != "joint":
@@ -187,7 +189,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
         first_of_order[()] = runs[done[0].name]
     many = len(first_of_order) > 1
     for order, run in first_of_order.items():
-        for label, summary in reference_summaries(run, ("floor", "ceiling")).items():
+        for label, summary in _references(run, tables).items():
             summaries[f"{label} [{'>'.join(order)}]" if many else label] = summary["summary"]
     frame = M.paper_table(summaries)
     write_csv(out / "results.csv", frame)
@@ -195,7 +197,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
             "with the no-image floor and the noise-free ceiling on the same splits.\n\n"
             + markdown_table(frame.columns, frame.to_numpy()) + "\n")
     written = {"results": out / "results.md", "results.csv": out / "results.csv"}
-    gaps = gap_table(done, runs)
+    gaps = gap_table(done, runs, metrics, tables)
     if gaps is not None:
         write_csv(out / "gap.csv", gaps)
         shown = pd.DataFrame([[r["trial"], *(gap_text(r, m) for m in ("rmse", "pcc", "ccc"))]
@@ -209,17 +211,35 @@ def write_results(done, runs: dict, out: Path) -> dict:
     return written
 
 
-def gap_table(done, runs: dict) -> pd.DataFrame | None:
+def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None = None) -> pd.DataFrame | None:
     """Per finished trial, the fraction of the floor-to-ceiling gap closed (RMSE, PCC, CCC; mean and SD
-    over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data)."""
-    from .references import LABELS, gap_row, reference_summaries
+    over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data).
+    ``metrics``: the trials' metrics.json already read; ``tables``: datasets already read (see
+    :func:`_references`)."""
+    from .references import LABELS, gap_row
 
+    tables = {} if tables is None else tables
     rows = []
     for t in done:
-        refs = reference_summaries(runs[t.name], ("floor", "ceiling"))
+        refs = _references(runs[t.name], tables)
         ceiling = refs.get(LABELS["ceiling"])
         if ceiling is None:
             return None
-        summary = json.loads((runs[t.name] / "metrics.json").read_text())
+        summary = (metrics or {}).get(t.name) or json.loads((runs[t.name] / "metrics.json").read_text())
         rows.append({"trial": t.name, **gap_row(summary, refs[LABELS["floor"]], ceiling)})
     return pd.DataFrame(rows)
+
+
+def _references(run: Path, tables: dict) -> dict:
+    """The floor and ceiling of ``run`` (:func:`learners.references.reference_summaries`), its dataset read
+    once per (data, robot) into ``tables``."""
+    from edd_sim.dataset import load_dataset
+
+    from .protocol import load_config
+    from .references import reference_summaries
+
+    cfg = load_config(run)
+    key = (str(cfg.data), cfg.robot)
+    if key not in tables:
+        tables[key] = load_dataset(cfg.data, robot=cfg.robot)
+    return reference_summaries(run, ("floor", "ceiling"), tables[key])

@@ -436,7 +436,7 @@ def _media_type(path: str) -> str:
 def _read_row(row: dict, settings: ViewSettings, pools, first_source) -> dict:
     """Everything one image logs that comes from files and numpy (no Rerun): run ahead on a helper thread."""
     from edd_sim.dataset import instance_kinds, read_instance_map, read_scene
-    from edd_sim.frame import Detections
+    from edd_sim.frame import Detections, present_ids
 
     encoded = Path(row["image_path"]).read_bytes()
     out = {"encoded": encoded, "rgb": _decode_rgb(encoded, row["image_path"]), "scene": None, "kinds": {},
@@ -446,9 +446,8 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source) -> dict:
         scene = read_scene(row["scene_path"])
         kinds = instance_kinds(row["scene_path"], scene)
         det = Detections.from_instances(instances, kinds)  # = gt_detections(row), without reading again
-        present = np.bincount(instances.ravel(), minlength=max(kinds, default=0) + 1)
         out.update(instances=instances, kinds=kinds, scene=scene, gt_union=instances > 0,
-                   ids=[k for k in sorted(kinds) if k > 0 and present[k]], boxes=det.boxes)
+                   ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
     else:
         det = _view_detections(row, first_source)
     if det is not None:

@@ -66,6 +66,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from learners.metrics import mean_sd
+
 from ..frame import Detections
 from .base import Source, SourceContext
 
@@ -343,13 +345,6 @@ def fold_scores(pred: pd.DataFrame, mode: str) -> dict[int, dict]:
     return out
 
 
-def _mean_sd(values) -> tuple[float, float]:
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
-    if not len(v):
-        return float("nan"), float("nan")
-    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else float("nan")
-
-
 # ---------------------------------------------------------------- the command
 def stress(runs: list[str | Path], data: str | Path | None = None, sources: str | list | None = None,
            corruptions: str | list = "all", severities: str | list = "1-5", base: str = "gt", seed: int = 0,
@@ -432,9 +427,9 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
                    "regime": cfg.regime, "source": s.source, "corruption": s.corruption, "severity": s.severity,
                    "setting": s.label, "n_images": len(state.rows), "folds": len(fv), **stats[s]}
             for m in MODEL_METRICS:
-                rec[m], rec[f"{m}_sd"] = _mean_sd([fv[k][m] for k in fv])
+                rec[m], rec[f"{m}_sd"] = mean_sd([fv[k][m] for k in fv])
                 sign = 1 if m == "rmse" else -1
-                rec[f"d_{m}"], rec[f"d_{m}_sd"] = _mean_sd([sign * (fv[k][m] - ref[k][m]) for k in fv if k in ref])
+                rec[f"d_{m}"], rec[f"d_{m}_sd"] = mean_sd([sign * (fv[k][m] - ref[k][m]) for k in fv if k in ref])
             for m in MODEL_METRICS:
                 for k in sorted(fv):
                     rec[f"{m}_fold{k}"] = fv[k][m]

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .stress import MIN_DAMAGE, MODEL_METRICS, NONE, Setting, _mean_sd
+from learners.metrics import mean_sd
+
+from .stress import MIN_DAMAGE, MODEL_METRICS, NONE, Setting
 
 
 # ---------------------------------------------------------------- tables
@@ -45,7 +47,7 @@ def mce_table(table: pd.DataFrame, base: str, levels: list[int], kinds: list[str
             increase[run, kind] = per_fold["rmse_increase"]
             row = {"run": run, "source": base, "corruption": kind}
             for key, vals in per_fold.items():
-                row[key], row[f"{key}_sd"] = _mean_sd(vals)
+                row[key], row[f"{key}_sd"] = mean_sd(vals)
             rows.append(row)
     ref = runs[0]
     for row in rows:
