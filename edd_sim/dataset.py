@@ -330,6 +330,25 @@ def instance_kinds(scene_path: str | Path, scene: dict | None = None) -> dict[in
     return kinds
 
 
+def sidecar_boxes(scene: dict) -> tuple[np.ndarray, tuple[int, int]] | None:
+    """The visible agents' boxes as the generator records them, without reading the mask: float32 K x 4
+    xyxy image pixels in ascending instance id (the rows of the ground-truth Detections), and the
+    image size (H, W). None where the sidecar does not record them (datasets written before they were)."""
+    table, size = scene.get("instances"), scene.get("image_size")
+    if not isinstance(table, dict) or not isinstance(size, list) or len(size) != 2:
+        return None
+    boxes = []
+    for key in sorted(table, key=lambda k: int(k) if str(k).isdigit() else -1):
+        info = table[key]
+        if not isinstance(info, dict) or not isinstance(info.get("pixels"), int):
+            return None
+        if int(key) > 0 and info["pixels"] > 0:
+            if not isinstance(info.get("box"), list) or len(info["box"]) != 4:
+                return None
+            boxes.append(info["box"])
+    return np.asarray(boxes, np.float32).reshape(-1, 4), (int(size[0]), int(size[1]))
+
+
 def read_instance_map(mask_path: str | Path) -> np.ndarray:
     """A rendered ``Masks/*.png`` uint16 instance map as int32 HxW (0 = environment)."""
     import cv2

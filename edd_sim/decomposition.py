@@ -90,12 +90,18 @@ def resize_detections(det: Detections, size: tuple[int, int] = SIZE):
         if (nh, nw) != union.shape:
             union = any_area(union, (nh, nw)) if scale < 1 else _nearest(union, (nh, nw))
         sil[top : top + nh, left : left + nw] = union
-    boxes = det.boxes.astype(np.float32) * scale + np.array([left, top, left, top], np.float32)
+    boxes = resize_boxes(det.boxes, det.shape, size)
     robot = np.full(4, np.nan, np.float32)
     robots = [i for i, c in enumerate(det.classes) if c == "robot"]
     if robots:
         robot = boxes[max(robots, key=lambda i: det.scores[i])]
     return sil, boxes.reshape(-1, 4), robot
+
+
+def resize_boxes(boxes: np.ndarray, shape: tuple[int, int], size: tuple[int, int] = SIZE) -> np.ndarray:
+    """xyxy boxes K x 4 in an image of ``shape`` (H, W) -> float32 at ``size``, letterboxed as the image."""
+    scale, _, _, top, left = fit(shape, size)
+    return (np.asarray(boxes, np.float32) * scale + np.array([left, top, left, top], np.float32)).reshape(-1, 4)
 
 
 def _nearest(mask: np.ndarray, hw: tuple[int, int]) -> np.ndarray:

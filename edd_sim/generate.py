@@ -171,11 +171,24 @@ def scene_files(job: Job) -> dict[str, bytes]:
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,
         "config": config.to_dict(),
-        "instances": {str(k): {"kind": v.kind, "agent": v.agent, "pixels": v.pixels} for k, v in frame.table.items()},
+        "image_size": list(frame.instances.shape),
+        "instances": instance_table(frame),
         **annotate(config, spec, seed),
     }
     return {"image": encode_png(frame.rgb), "mask": encode_png(frame.instances.astype(np.uint16)),
             "scene": json_bytes(sidecar)}
+
+
+def instance_table(frame) -> dict[str, dict]:
+    """The sidecar's instance table: id -> kind, agent index, visible pixels and, where visible, the tight
+    box ``[x1, y1, x2, y2]`` (image pixels, x2 and y2 exclusive: the ground-truth Detections' boxes)."""
+    from .frame import boxes_from_masks
+
+    visible = [k for k, v in sorted(frame.table.items()) if v.pixels]
+    masks = frame.instances[None] == np.asarray(visible, frame.instances.dtype)[:, None, None]
+    boxes = dict(zip(visible, boxes_from_masks(masks).astype(int).tolist()))
+    return {str(k): {"kind": v.kind, "agent": v.agent, "pixels": v.pixels, **({"box": boxes[k]} if k in boxes else {})}
+            for k, v in frame.table.items()}
 
 
 # ---------------------------------------------------------------- the dataset

@@ -11,6 +11,7 @@ through torch.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 
 import numpy as np
 
@@ -34,9 +35,16 @@ def _keep(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``image`` where ``mask``, the mean colour elsewhere (OpenCV's masked copy: faster than ``np.where``)."""
     import cv2
 
-    out = np.empty_like(image)
-    out[:] = _MU
+    out = _mean_image(image.shape).copy()  # a copy of a ready image: filling by broadcast costs ~40x more
     cv2.copyTo(np.ascontiguousarray(image), np.ascontiguousarray(mask, dtype=np.uint8), out)
+    return out
+
+
+@lru_cache(maxsize=8)
+def _mean_image(shape: tuple[int, ...]) -> np.ndarray:
+    out = np.empty(shape, np.uint8)
+    out[:] = _MU
+    out.flags.writeable = False
     return out
 
 

@@ -65,6 +65,12 @@ def test_batched_recording_holds_what_per_image_logs_held(table, tmp_path, monke
         def log(self, entity, *archetypes, static=False):
             self.rec.log(entity, *archetypes, static=static)
 
+        def log_fields(self, entity, archetype, many=None, **fields):
+            self.rec.log(entity, archetype.from_fields(**fields))
+
+        def static_once(self, entity, key, make):  # no static layout: every image logs it all
+            return False
+
         def flush(self):
             pass
 
@@ -73,8 +79,9 @@ def test_batched_recording_holds_what_per_image_logs_held(table, tmp_path, monke
 
     got, want = _contents(batched), _contents(direct)
     assert {k[2] for k in want} >= set(range(len(table))), "every image is on the image timeline"
-    # the bar layout (abscissa, widths, colour) is static once in the batched file, per image in the direct one
-    layout = ("BarChart:abscissa", "BarChart:widths", "BarChart:color")
+    # the bar layout (abscissa, widths, colour) and the decoys' style are static once in the batched file,
+    # per image in the direct one
+    layout = ("BarChart:abscissa", "BarChart:widths", "BarChart:color", "Boxes2D:colors", "Boxes2D:show_labels")
     for (entity, comp, t), value in want.items():
         if comp in layout and t != "static":
             assert got[(entity, comp, "static")] == value, (entity, comp, t)
@@ -105,3 +112,35 @@ def test_tensor_column_is_what_rerun_writes_for_each_bar_chart():
     got = tensor_column(vectors)
     assert got.type == want.type
     assert got.equals(want)
+
+
+@pytest.mark.parametrize("shape,dtype", [((5, 7, 3), "uint8"), ((5, 7), "uint16"), ((4, 6), "uint8"),
+                                         ((3, 4, 4), "uint8"), ((3, 4), "float32")])
+def test_image_fields_are_what_rerun_s_image_holds(shape, dtype):
+    import numpy as np
+    import rerun as rr
+
+    from viz.rerun_batch import image_fields
+
+    image = (np.arange(np.prod(shape)) % 251).reshape(shape).astype(dtype)
+    for archetype in (rr.Image, rr.SegmentationImage) if len(shape) == 2 else (rr.Image,):
+        want = {str(b.component_descriptor()): b.as_arrow_array() for b in archetype(image).as_component_batches()}
+        fields = image_fields(image, segmentation=archetype is rr.SegmentationImage)
+        got = {str(b.component_descriptor()): b.as_arrow_array()
+               for b in archetype.from_fields(**fields).as_component_batches()}
+        assert got.keys() == want.keys()
+        for key in want:
+            assert got[key].equals(want[key]), key
+
+
+def test_box_fields_are_what_rerun_s_xyxy_boxes_hold():
+    import numpy as np
+    import rerun as rr
+
+    from viz.rerun_batch import box_fields
+
+    xyxy = np.array([[0.5, 1.25, 10.0, 7.75], [3, 4, 3, 9]], np.float32)
+    want = rr.Boxes2D(array=xyxy, array_format=rr.Box2DFormat.XYXY)
+    got = rr.Boxes2D.from_fields(**box_fields(xyxy))
+    for name in ("centers", "half_sizes"):
+        assert getattr(got, name).as_arrow_array().equals(getattr(want, name).as_arrow_array()), name

@@ -2,16 +2,18 @@
 
 ``rec.log`` costs a message per entity and image (archetype to Arrow, one chunk,
 one write); a dataset of N images logs ~15 entities each. :class:`ColumnBatcher`
-keeps the ``log`` / ``set_time`` calls the per-image code makes, converts each
-archetype to its component batches at once, and every ``chunk`` images sends one
-column per (entity, component) with the image timeline as its index: the same data
-in the recording, read back the same way, in far fewer and larger chunks. Static
-logs go straight through.
+keeps the ``log`` / ``set_time`` calls the per-image code makes, and every ``chunk``
+images sends one column per (entity, component) with the image timeline as its
+index: the same data in the recording, read back the same way, in far fewer and
+larger chunks. Static logs go straight through.
 
-Bar-chart values are the exception to "convert at once": Rerun converts a tensor in
-Python, ~0.25 ms each, more than all other components of an image together. They
-are kept as numpy (:meth:`ColumnBatcher.log_bar_values`) and built for a whole chunk
-in one Arrow array (:func:`tensor_column`).
+Converting an archetype in Python costs more than sending it, so the per-image code
+hands over plain fields instead (:meth:`ColumnBatcher.log_fields`: numpy arrays,
+bytes, strings) and the batcher converts a whole chunk's at once with the archetype's
+own ``columns`` (Rerun's columnar API). :func:`image_fields` and :func:`box_fields`
+give the fields ``rr.Image(array)`` and ``rr.Boxes2D(array=xyxy)`` would hold (tested).
+Bar-chart values, whose tensor conversion is slow even in bulk, are built for a chunk in
+one Arrow array (:func:`tensor_column`).
 """
 
 from __future__ import annotations
@@ -56,6 +58,28 @@ def tensor_column(vectors: list[np.ndarray]):
     return pa.StructArray.from_arrays([shape, pa.nulls(n, names_t), buffer], fields=list(kind))
 
 
+def image_fields(image: np.ndarray, *, segmentation: bool = False) -> dict:
+    """The fields of ``rr.Image(image)`` (H x W, H x W x 1, 3 or 4) or, with ``segmentation``, of
+    ``rr.SegmentationImage(image)`` (H x W), any integer or float dtype: the pixel buffer and its
+    format, without Rerun's per-image conversion."""
+    import rerun as rr
+
+    image = np.ascontiguousarray(image)
+    dtype = image.dtype
+    kind = {"u": "U", "i": "I", "f": "F"}[dtype.kind]
+    color = None if segmentation else {1: "L", 3: "RGB", 4: "RGBA"}[image.shape[-1] if image.ndim == 3 else 1]
+    fmt = rr.components.ImageFormat(width=image.shape[1], height=image.shape[0], color_model=color,
+                                    channel_datatype=f"{kind}{8 * dtype.itemsize}")
+    return {"buffer": image.view(np.uint8).reshape(-1), "format": fmt}
+
+
+def box_fields(xyxy: np.ndarray) -> dict:
+    """The centers and half sizes of ``rr.Boxes2D(array=xyxy, array_format=XYXY)``, for K x 4 boxes."""
+    xyxy = np.asarray(xyxy, np.float32).reshape(-1, 4)
+    centers = (xyxy[:, :2] + xyxy[:, 2:]) / 2
+    return {"centers": centers, "half_sizes": xyxy[:, 2:] - centers}
+
+
 class _Concatenated:
     """A component batch made of several rows' Arrow arrays (what ``ComponentColumn`` reads)."""
 
@@ -79,6 +103,7 @@ class ColumnBatcher:
         self.rec, self.timeline, self.chunk = rec, timeline, chunk
         self._time: int | None = None
         self._rows: dict[tuple[str, object], list] = defaultdict(list)  # (entity, descriptor) -> [(t, arrow)]
+        self._fields: dict[tuple, list] = defaultdict(list)  # (entity, archetype, many?, names) -> [(t, n, fields)]
         self._times: set[int] = set()
         self._static: dict[str, object] = {}  # entity -> key of the static layout logged for it
 
@@ -111,6 +136,14 @@ class ColumnBatcher:
             for batch in archetype.as_component_batches():
                 self._row(entity, batch.component_descriptor(), batch.as_arrow_array())
 
+    def log_fields(self, entity: str, archetype, *, many: int | None = None, **fields) -> None:
+        """``rec.log(entity, archetype.from_fields(**fields))`` for the current image, converted at flush with
+        the chunk's by ``archetype.columns``. ``many``: every field holds that many instances (e.g. K boxes:
+        arrays with K rows, lists of K); None: every field is one value (one image buffer, one text)."""
+        if self._time is None:
+            raise ValueError("ColumnBatcher.log_fields before set_time")
+        self._fields[(entity, archetype, many is not None, tuple(sorted(fields)))].append((self._time, many, fields))
+
     def log_bar_values(self, entity: str, values) -> None:
         """``rr.BarChart(values)`` (values only) for the current image, converted at flush with the chunk's."""
         self._row(entity, _bar_values()[0], np.asarray(values, np.float64))
@@ -119,20 +152,31 @@ class ColumnBatcher:
         """Send everything gathered so far, one ``send_columns`` per entity."""
         import rerun as rr
 
-        by_entity: dict[str, list] = defaultdict(list)
+        # entity -> times -> columns: one call per distinct set of times (components logged on the same images)
+        out: dict[str, dict[tuple[int, ...], list]] = defaultdict(lambda: defaultdict(list))
         for (entity, descriptor), rows in self._rows.items():
-            by_entity[entity].append((descriptor, rows))
-        for entity, components in by_entity.items():
-            # one call per distinct set of times (components logged on the same images share it)
-            groups: dict[tuple[int, ...], list] = defaultdict(list)
-            for descriptor, rows in components:
-                groups[tuple(t for t, _ in rows)].append((descriptor, rows))
-            for times, parts in groups.items():
-                columns = [_column(descriptor, [v for _, v in rows]) for descriptor, rows in parts]
+            out[entity][tuple(t for t, _ in rows)].append(_column(descriptor, [v for _, v in rows]))
+        for (entity, archetype, many, names), rows in self._fields.items():
+            if many:
+                columns = archetype.columns(**{k: _concat([f[k] for _, _, f in rows]) for k in names})
+                columns = columns.partition([n for _, n, _ in rows])
+            else:
+                columns = archetype.columns(**{k: [f[k] for _, _, f in rows] for k in names})
+            out[entity][tuple(t for t, _, _ in rows)].extend(columns)
+        for entity, groups in out.items():
+            for times, columns in groups.items():
                 rr.send_columns(entity, indexes=[rr.TimeColumn(self.timeline, sequence=list(times))],
                                 columns=columns, recording=self.rec)
         self._rows.clear()
+        self._fields.clear()
         self._times.clear()
+
+
+def _concat(values: list):
+    """Several images' instances of one field as one sequence: arrays stacked, lists joined."""
+    if all(isinstance(v, np.ndarray) for v in values):
+        return np.concatenate(values)
+    return [x for v in values for x in v]
 
 
 def _column(descriptor, values: list):

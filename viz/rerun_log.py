@@ -70,7 +70,7 @@ from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 
 from .charts import SCORE_TOP, actions_markdown
 from .contact_sheet import KIND_COLORS
-from .rerun_batch import ColumnBatcher
+from .rerun_batch import ColumnBatcher, box_fields, image_fields
 
 APP_ID = "edd-sim"
 
@@ -212,11 +212,20 @@ def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: 
 
 
 def domain_pools(rows: list[dict], detections: Mapping | None, size: tuple[int, int]) -> dict[str, np.ndarray]:
-    """Per domain, the agent boxes (training size) of the given rows: the default decoy pool."""
-    from edd_sim.decomposition import resize_detections
+    """Per domain, the agent boxes (training size) of the given rows: the default decoy pool.
+
+    Rendered rows whose scene sidecar records the boxes are read from it alone; the others
+    from their masks (or ``detections``), as :func:`_view_detections` gives them.
+    """
+    from edd_sim.dataset import read_scene, sidecar_boxes
+    from edd_sim.decomposition import resize_boxes, resize_detections
 
     pools: dict[str, list] = {}
     for row in rows:
+        recorded = sidecar_boxes(read_scene(row["scene_path"])) if row.get("mask_path") and row.get("scene_path") else None
+        if recorded is not None:
+            pools.setdefault(row["domain"], []).append(resize_boxes(*recorded, size))
+            continue
         det = _view_detections(row, detections)
         if det is not None:
             pools.setdefault(row["domain"], []).append(resize_detections(det, size)[1])
@@ -312,15 +321,24 @@ def log_score_scale(rec) -> None:
 def _log_bars(rec, entity: str, values, offset: float, width: float, color) -> None:
     """Bars of one series. Under a :class:`ColumnBatcher` the layout (abscissa, widths, colour: Rerun's
     slow conversions) is logged static once per entity and each image logs only its values."""
-    static_once = getattr(rec, "static_once", None)
     n = len(values)
     layout = (n, round(offset, 6), round(width, 6), tuple(color))
-    if static_once is not None and static_once(entity, layout, lambda: [  # (from_fields cannot convert abscissa)
+    if rec.static_once(entity, layout, lambda: [  # (from_fields cannot convert abscissa)
             b for b in _bars(np.zeros(n), offset, width, color).as_component_batches()
             if not str(b.component_descriptor()).endswith(":values")]):
         rec.log_bar_values(entity, values)
     else:
         rec.log(entity, _bars(values, offset, width, color))
+
+
+def _log_decoys(rec, decoys: np.ndarray) -> None:
+    """The hidden decoy boxes; their colour and hidden labels static once under a :class:`ColumnBatcher`."""
+    rr = _rr()
+    if rec.static_once("views/decoys", "style", lambda: rr.Boxes2D.from_fields(colors=DECOY_COLOR, show_labels=False)):
+        rec.log_fields("views/decoys", rr.Boxes2D, many=len(decoys), **box_fields(decoys), labels=["decoy"] * len(decoys))
+    else:
+        rec.log("views/decoys", rr.Boxes2D(array=decoys, array_format=rr.Box2DFormat.XYXY, colors=DECOY_COLOR,
+                                           labels=["decoy"] * len(decoys), show_labels=False))
 
 
 def _log_scores(rec, true, expected, pred) -> None:
@@ -332,8 +350,9 @@ def _log_scores(rec, true, expected, pred) -> None:
         _log_bars(rec, f"scores/{name}", values, -0.4 + width * (j + 0.5), width * 0.95, color)
     if pred is not None:
         _log_bars(rec, "scores/error", pred - true, 0.0, 0.8, ERROR_COLOR)
-        rec.log("scores/rmse", rr.Scalars(math.sqrt(float(np.mean((pred - true) ** 2)))))
-    rec.log("scores/table", rr.TextDocument(_markdown_scores(true, expected, pred), media_type=rr.MediaType.MARKDOWN))
+        rec.log_fields("scores/rmse", rr.Scalars, scalars=math.sqrt(float(np.mean((pred - true) ** 2))))
+    rec.log_fields("scores/table", rr.TextDocument, text=_markdown_scores(true, expected, pred),
+                   media_type=rr.MediaType.MARKDOWN)
 
 
 def _resize_mask(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -475,21 +494,19 @@ def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, co
     pred_cols = [f"pred:{a}" for a in ACTIONS]
     rec.set_time("image", sequence=index)
     rgb, scene, kinds, gt_union = data["rgb"], data["scene"], data["kinds"], data["gt_union"]
-    rec.log("images/rgb", rr.EncodedImage(contents=data["encoded"], media_type=_media_type(row["image_path"])))
+    rec.log_fields("images/rgb", rr.EncodedImage, blob=data["encoded"], media_type=_media_type(row["image_path"]))
     if data["instances"] is not None:
-        rec.log("images/instances", instance_context(kinds),
-                rr.SegmentationImage(data["instances"].astype(np.uint16)))
+        rec.log("images/instances", instance_context(kinds))
+        rec.log_fields("images/instances", rr.SegmentationImage, **image_fields(data["instances"].astype(np.uint16), segmentation=True))
         ids = data["ids"]
-        rec.log("images/boxes", rr.Boxes2D(array=data["boxes"], array_format=rr.Box2DFormat.XYXY,
-                                           class_ids=[KIND_IDS.get(kinds[k], 0) for k in ids],
-                                           labels=[f"{k}:{kinds[k]}" for k in ids]))
+        rec.log_fields("images/boxes", rr.Boxes2D, many=len(ids), **box_fields(data["boxes"]),
+                       class_ids=[KIND_IDS.get(kinds[k], 0) for k in ids], labels=[f"{k}:{kinds[k]}" for k in ids])
     if data["views"] is not None:
         for name, image in data["views"].items():
-            rec.log(f"views/{name}", rr.Image(image))
+            rec.log_fields(f"views/{name}", rr.Image, **image_fields(image))
         decoys = data["decoys"]
         if decoys is not None:
-            rec.log("views/decoys", rr.Boxes2D(array=decoys, array_format=rr.Box2DFormat.XYXY, colors=DECOY_COLOR,
-                                               labels=["decoy"] * len(decoys), show_labels=False))
+            _log_decoys(rec, decoys)
         counts["views"] += 1
     for source, mapping in detections.items():
         if row["image_id"] in mapping:
@@ -505,6 +522,6 @@ def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, co
         pred = np.asarray(pred.iloc[-1] if isinstance(pred, pd.DataFrame) else pred, float)
         counts["predicted"] += 1
     _log_scores(rec, true, expected, pred)
-    rec.log("scene/features", rr.TextDocument(_markdown_features(row, scene, kinds),
-                                              media_type=rr.MediaType.MARKDOWN))
+    rec.log_fields("scene/features", rr.TextDocument, text=_markdown_features(row, scene, kinds),
+                   media_type=rr.MediaType.MARKDOWN)
     counts["images"] += 1
