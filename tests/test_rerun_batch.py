@@ -144,3 +144,27 @@ def test_box_fields_are_what_rerun_s_xyxy_boxes_hold():
     got = rr.Boxes2D.from_fields(**box_fields(xyxy))
     for name in ("centers", "half_sizes"):
         assert getattr(got, name).as_arrow_array().equals(getattr(want, name).as_arrow_array()), name
+
+
+def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(table, monkeypatch):
+    import numpy as np
+
+    from edd_sim import dataset as D
+    from viz import rerun_log as RL
+
+    rows = table.to_dict("records")
+    for row in rows:
+        boxes, shape = D.sidecar_boxes(D.read_scene(row["scene_path"]))
+        det = D.gt_detections(row)
+        assert shape == det.shape
+        np.testing.assert_array_equal(boxes, det.boxes)
+    from_sidecars = RL.domain_pools(rows, None, (144, 256))
+    scene = D.read_scene(rows[0]["scene_path"])
+    older = {**scene, "instances": {k: {key: v for key, v in info.items() if key != "box"}
+                                    for k, info in scene["instances"].items()}}
+    assert D.sidecar_boxes(older) is None and D.sidecar_boxes({"instances": scene["instances"]}) is None
+    monkeypatch.setattr(D, "sidecar_boxes", lambda scene: None)  # a dataset written before the boxes: from the masks
+    from_masks = RL.domain_pools(rows, None, (144, 256))
+    assert from_sidecars.keys() == from_masks.keys()
+    for domain in from_masks:
+        np.testing.assert_array_equal(from_sidecars[domain], from_masks[domain])

@@ -62,15 +62,19 @@ def image_fields(image: np.ndarray, *, segmentation: bool = False) -> dict:
     """The fields of ``rr.Image(image)`` (H x W, H x W x 1, 3 or 4) or, with ``segmentation``, of
     ``rr.SegmentationImage(image)`` (H x W), any integer or float dtype: the pixel buffer and its
     format, without Rerun's per-image conversion."""
-    import rerun as rr
-
     image = np.ascontiguousarray(image)
     dtype = image.dtype
     kind = {"u": "U", "i": "I", "f": "F"}[dtype.kind]
     color = None if segmentation else {1: "L", 3: "RGB", 4: "RGBA"}[image.shape[-1] if image.ndim == 3 else 1]
-    fmt = rr.components.ImageFormat(width=image.shape[1], height=image.shape[0], color_model=color,
-                                    channel_datatype=f"{kind}{8 * dtype.itemsize}")
+    fmt = _image_format(image.shape[1], image.shape[0], color, f"{kind}{8 * dtype.itemsize}")
     return {"buffer": image.view(np.uint8).reshape(-1), "format": fmt}
+
+
+@lru_cache(maxsize=64)
+def _image_format(width: int, height: int, color: str | None, datatype: str):  # one per shape, not per image
+    import rerun as rr
+
+    return rr.components.ImageFormat(width=width, height=height, color_model=color, channel_datatype=datatype)
 
 
 def box_fields(xyxy: np.ndarray) -> dict:
