@@ -168,3 +168,18 @@ def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(
     assert from_sidecars.keys() == from_masks.keys()
     for domain in from_masks:
         np.testing.assert_array_equal(from_sidecars[domain], from_masks[domain])
+
+
+def test_blob_column_is_what_rerun_s_columns_make():
+    import numpy as np
+    import rerun as rr
+
+    from viz.rerun_batch import blob_column
+
+    blobs = [np.arange(7, dtype=np.uint8), np.zeros(0, np.uint8), np.full(300, 9, np.uint8)]
+    for archetype, field, values in ((rr.Image, "buffer", blobs), (rr.EncodedImage, "blob", [b.tobytes() for b in blobs])):
+        want = next(iter(archetype.columns(**{field: values})))
+        got = blob_column(archetype, field, values)
+        assert str(got.component_descriptor()) == str(want.component_descriptor())
+        assert got.as_arrow_array().type == want.as_arrow_array().type
+        assert got.as_arrow_array().equals(want.as_arrow_array())

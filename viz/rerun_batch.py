@@ -165,7 +165,10 @@ class ColumnBatcher:
                 columns = archetype.columns(**{k: _concat([f[k] for _, _, f in rows]) for k in names})
                 columns = columns.partition([n for _, n, _ in rows])
             else:
-                columns = archetype.columns(**{k: [f[k] for _, _, f in rows] for k in names})
+                values = {k: [f[k] for _, _, f in rows] for k in names}
+                blobs = [k for k, v in values.items() if all(_is_blob(x) for x in v)]
+                columns = [*archetype.columns(**{k: v for k, v in values.items() if k not in blobs}),
+                           *(blob_column(archetype, k, values[k]) for k in blobs)]
             out[entity][tuple(t for t, _, _ in rows)].extend(columns)
         for entity, groups in out.items():
             for times, columns in groups.items():
@@ -174,6 +177,31 @@ class ColumnBatcher:
         self._rows.clear()
         self._fields.clear()
         self._times.clear()
+
+
+def _is_blob(value) -> bool:
+    return isinstance(value, bytes) or (isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype == np.uint8)
+
+
+@lru_cache(maxsize=64)
+def _blob_type(archetype, field: str):
+    """(descriptor, Arrow type) of a blob field (an image's pixel buffer, an encoded file), from Rerun's own column."""
+    column = next(iter(archetype.columns(**{field: [np.zeros(1, np.uint8)]})))
+    return column.component_descriptor(), column.component_batch.as_arrow_array().type
+
+
+def blob_column(archetype, field: str, blobs: list):
+    """One row per blob (bytes or 1-D uint8), as ``archetype.columns(field=blobs)`` makes it (tested) with
+    one copy of the bytes instead of three."""
+    import pyarrow as pa
+    import rerun as rr
+
+    descriptor, kind = _blob_type(archetype, field)
+    arrays = [np.frombuffer(b, np.uint8) if isinstance(b, bytes) else b for b in blobs]
+    offsets = np.concatenate([[0], np.cumsum([len(a) for a in arrays])]).astype(np.int32)
+    flat = np.concatenate(arrays) if arrays else np.zeros(0, np.uint8)
+    array = pa.ListArray.from_arrays(pa.array(offsets), pa.array(flat), type=kind)
+    return rr.ComponentColumn(descriptor, _Concatenated(descriptor, [array]), lengths=[1] * len(arrays))
 
 
 def _concat(values: list):

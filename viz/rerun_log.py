@@ -211,25 +211,45 @@ def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: 
     return dict(zip(names, views)), decoys
 
 
-def domain_pools(rows: list[dict], detections: Mapping | None, size: tuple[int, int]) -> dict[str, np.ndarray]:
+def domain_pools(rows: list[dict], detections: Mapping | None, size: tuple[int, int],
+                 infos: list[dict | None] | None = None) -> dict[str, np.ndarray]:
     """Per domain, the agent boxes (training size) of the given rows: the default decoy pool.
 
-    Rendered rows whose scene sidecar records the boxes are read from it alone; the others
-    from their masks (or ``detections``), as :func:`_view_detections` gives them.
+    Rendered rows whose scene sidecar records the boxes are read from it alone (``infos``: the
+    rows' :func:`scene_info`, read here when not given); the others from their masks (or
+    ``detections``), as :func:`_view_detections` gives them.
     """
-    from edd_sim.dataset import read_scene, sidecar_boxes
     from edd_sim.decomposition import resize_boxes, resize_detections
 
     pools: dict[str, list] = {}
-    for row in rows:
-        recorded = sidecar_boxes(read_scene(row["scene_path"])) if row.get("mask_path") and row.get("scene_path") else None
-        if recorded is not None:
-            pools.setdefault(row["domain"], []).append(resize_boxes(*recorded, size))
+    for i, row in enumerate(rows):
+        info = infos[i] if infos is not None else scene_info(row)
+        if info is not None and info["boxes"] is not None:
+            pools.setdefault(row["domain"], []).append(resize_boxes(*info["boxes"], size))
             continue
         det = _view_detections(row, detections)
         if det is not None:
             pools.setdefault(row["domain"], []).append(resize_detections(det, size)[1])
     return {d: np.concatenate(v).astype(np.float32) for d, v in pools.items()}
+
+
+def scene_info(row: dict) -> dict | None:
+    """What a rendered row logs from its scene sidecar, parsed once: ``kinds`` (instance id -> kind),
+    ``expected`` (the norm model's 9 scores or None), ``features`` (the scene's markdown) and
+    ``boxes`` (:func:`edd_sim.dataset.sidecar_boxes`). None for a row without sidecars."""
+    from edd_sim.dataset import instance_kinds, read_scene, sidecar_boxes
+
+    if not (row.get("mask_path") and row.get("scene_path")):
+        return None
+    scene = read_scene(row["scene_path"])
+    kinds = instance_kinds(row["scene_path"], scene)
+    expected = scene.get("expected")
+    if isinstance(expected, dict) and all(a in expected for a in ACTIONS):
+        expected = np.array([expected[a] for a in ACTIONS], float)
+    else:
+        expected = None
+    return {"kinds": kinds, "expected": expected, "features": _markdown_features(row, scene, kinds),
+            "boxes": sidecar_boxes(scene)}
 
 
 def _view_detections(row, detections: Mapping | None):
@@ -415,11 +435,14 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
     detections = dict(detections or {})
     first_source = next(iter(detections.values()), None)
     rows = table.to_dict("records")
-    pools = settings.pools
+    pools, infos = settings.pools, None
     if pools is None:
         from edd_sim.decomposition import get_strategy
 
-        pools = domain_pools(rows, first_source, tuple(settings.size)) if get_strategy(settings.strategy).uses_pool else {}
+        pools = {}
+        if get_strategy(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
+            infos = [scene_info(row) for row in rows]
+            pools = domain_pools(rows, first_source, tuple(settings.size), infos)
     if predictions is not None and "image_id" in predictions.columns:
         predictions = predictions.set_index("image_id")
     rec.log("/", kind_context(), static=True)
@@ -428,8 +451,10 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
     rec.reset_time()  # no other timeline's cursor (e.g. a run's step) may stick to the images
     batcher = ColumnBatcher(rec, "image")  # per-image logs leave as columns (send_columns), 64 images at a time
     with torch_threads(1):  # files, decoding and views run ahead on a helper thread; Rerun's work stays here
-        read = lambda row: _read_row(row, settings, pools, first_source)  # noqa: E731
-        for i, (row, data) in enumerate(zip(rows, _prefetched(rows, read))):
+        def read(i: int) -> dict:
+            return _read_row(rows[i], settings, pools, first_source, infos[i] if infos is not None else None)
+
+        for i, (row, data) in enumerate(zip(rows, _prefetched(len(rows), read))):
             _log_row(batcher, start + i, row, data, detections, predictions, counts)
             if progress:
                 progress(1)
@@ -452,22 +477,24 @@ def _media_type(path: str) -> str:
     return {".jpg": "image/jpeg", ".jpeg": "image/jpeg"}.get(Path(path).suffix.lower(), "image/png")
 
 
-def _read_row(row: dict, settings: ViewSettings, pools, first_source) -> dict:
-    """Everything one image logs that comes from files and numpy (no Rerun): run ahead on a helper thread."""
-    from edd_sim.dataset import instance_kinds, read_instance_map, read_scene
+def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict | None = None) -> dict:
+    """Everything one image logs that comes from files and numpy (no Rerun): run ahead on a helper thread.
+    ``info``: the row's :func:`scene_info` where already read."""
+    from edd_sim.dataset import read_instance_map
     from edd_sim.frame import Detections, present_ids
 
     encoded = Path(row["image_path"]).read_bytes()
-    out = {"encoded": encoded, "rgb": _decode_rgb(encoded, row["image_path"]), "scene": None, "kinds": {},
-           "instances": None, "gt_union": None, "views": None, "decoys": None}
-    if row.get("mask_path") and row.get("scene_path"):
+    out = {"encoded": encoded, "rgb": _decode_rgb(encoded, row["image_path"]), "kinds": {}, "expected": None,
+           "features": None, "instances": None, "gt_union": None, "views": None, "decoys": None}
+    info = info or scene_info(row)
+    if info is not None:
         instances = read_instance_map(row["mask_path"])
-        scene = read_scene(row["scene_path"])
-        kinds = instance_kinds(row["scene_path"], scene)
+        kinds = info["kinds"]
         det = Detections.from_instances(instances, kinds)  # = gt_detections(row), without reading again
-        out.update(instances=instances, kinds=kinds, scene=scene, gt_union=instances > 0,
-                   ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
+        out.update(instances=instances, kinds=kinds, expected=info["expected"], features=info["features"],
+                   gt_union=instances > 0, ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
     else:
+        out["features"] = _markdown_features(row, None, {})
         det = _view_detections(row, first_source)
     if det is not None:
         pool = pools(row["image_id"], row["domain"]) if callable(pools) else (pools or {}).get(row["domain"])
@@ -475,17 +502,17 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source) -> dict:
     return out
 
 
-def _prefetched(rows: list[dict], read: Callable[[dict], dict], ahead: int = 4):
-    """``read(row)`` for each row, computed up to ``ahead`` rows in advance on one helper thread."""
+def _prefetched(n: int, read: Callable[[int], dict], ahead: int = 4):
+    """``read(i)`` for i in 0..n-1, computed up to ``ahead`` items in advance on one helper thread."""
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(1) as pool:
-        queue = deque(pool.submit(read, row) for row in rows[:ahead])
-        for i in range(len(rows)):
+        queue = deque(pool.submit(read, i) for i in range(min(ahead, n)))
+        for i in range(n):
             data = queue.popleft().result()
-            if i + ahead < len(rows):
-                queue.append(pool.submit(read, rows[i + ahead]))
+            if i + ahead < n:
+                queue.append(pool.submit(read, i + ahead))
             yield data
 
 
@@ -493,11 +520,12 @@ def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, co
     rr = _rr()
     pred_cols = [f"pred:{a}" for a in ACTIONS]
     rec.set_time("image", sequence=index)
-    rgb, scene, kinds, gt_union = data["rgb"], data["scene"], data["kinds"], data["gt_union"]
+    rgb, kinds, gt_union = data["rgb"], data["kinds"], data["gt_union"]
     rec.log_fields("images/rgb", rr.EncodedImage, blob=data["encoded"], media_type=_media_type(row["image_path"]))
     if data["instances"] is not None:
         rec.log("images/instances", instance_context(kinds))
-        rec.log_fields("images/instances", rr.SegmentationImage, **image_fields(data["instances"].astype(np.uint16), segmentation=True))
+        segmentation = image_fields(data["instances"].astype(np.uint16), segmentation=True)
+        rec.log_fields("images/instances", rr.SegmentationImage, **segmentation)
         ids = data["ids"]
         rec.log_fields("images/boxes", rr.Boxes2D, many=len(ids), **box_fields(data["boxes"]),
                        class_ids=[KIND_IDS.get(kinds[k], 0) for k in ids], labels=[f"{k}:{kinds[k]}" for k in ids])
@@ -513,15 +541,12 @@ def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, co
             _log_compare(rec, source, rgb, mapping[row["image_id"]], gt_union)
             counts["compared"] += 1
     true = np.array([row[a] for a in ACTIONS], float)
-    expected = None
-    if scene and isinstance(scene.get("expected"), dict) and all(a in scene["expected"] for a in ACTIONS):
-        expected = np.array([scene["expected"][a] for a in ACTIONS], float)
+    expected = data["expected"]
     pred = None
     if predictions is not None and row["image_id"] in predictions.index:
         pred = predictions.loc[row["image_id"], pred_cols]
         pred = np.asarray(pred.iloc[-1] if isinstance(pred, pd.DataFrame) else pred, float)
         counts["predicted"] += 1
     _log_scores(rec, true, expected, pred)
-    rec.log_fields("scene/features", rr.TextDocument, text=_markdown_features(row, scene, kinds),
-                   media_type=rr.MediaType.MARKDOWN)
+    rec.log_fields("scene/features", rr.TextDocument, text=data["features"], media_type=rr.MediaType.MARKDOWN)
     counts["images"] += 1
