@@ -403,17 +403,21 @@ def single_threaded():
 
 
 def decompose(prepared: Prepared, strategy: str, pools: Mapping[str, np.ndarray] | None = None,
-              m: int = DECOYS, seed: int = 42, indices=None, batch: int = 256):
-    """Views (uint8 torch tensor N x V x 3 x H x W) of the images at ``indices`` (default all), on one thread."""
+              m: int = DECOYS, seed: int = 42, indices=None, batch: int = 256, decoys: np.ndarray | None = None):
+    """Views (uint8 torch tensor N x V x 3 x H x W) of the images at ``indices`` (default all), on one thread.
+
+    ``decoys``: the decoy boxes of every image of ``prepared`` (N x m x 4), instead of drawing them
+    from ``pools`` (:func:`draw_decoys`).
+    """
     with single_threaded():
-        return _decompose(prepared, strategy, pools, m, seed, indices, batch)
+        return _decompose(prepared, strategy, pools, m, seed, indices, batch, decoys)
 
 
-def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indices, batch: int):
+def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indices, batch: int, given=None):
     import torch
 
     strat = get_strategy(strategy)
-    if strat.uses_pool and pools is None:
+    if strat.uses_pool and pools is None and given is None:
         raise DecompositionError(f"strategy {strategy!r} needs the domains' box pools (training split)")
     idx = np.arange(len(prepared)) if indices is None else np.asarray(indices, int)
     h, w = prepared.images.shape[2:4]
@@ -425,8 +429,11 @@ def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indi
         boxes = np.zeros((len(sel), k, 4), np.float32)
         for j, i in enumerate(sel):
             boxes[j, : counts[i]] = prepared.boxes[prepared.first[i] : prepared.first[i + 1]]
-        decoys = (draw_decoys(prepared.image_ids[sel], prepared.domains[sel], pools, m, seed) if strat.uses_pool
-                  else np.zeros((len(sel), 0, 4), np.float32))
+        if not strat.uses_pool:
+            decoys = np.zeros((len(sel), 0, 4), np.float32)
+        else:
+            decoys = given[sel] if given is not None else draw_decoys(prepared.image_ids[sel], prepared.domains[sel],
+                                                                      pools, m, seed)
         vb = ViewBatch(images=torch.from_numpy(prepared.images[sel]),
                        silhouettes=torch.from_numpy(prepared.silhouettes[sel]), boxes=torch.from_numpy(boxes),
                        robot=torch.from_numpy(prepared.robot[sel]), decoys=torch.from_numpy(decoys))
@@ -436,25 +443,28 @@ def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indi
 
 def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.ndarray | None = None,
                     domain: str = "", image_id: str = "", size: tuple[int, int] = SIZE, m: int = DECOYS,
-                    seed: int = 42):
+                    seed: int = 42, decoys: np.ndarray | None = None):
     """One image's views as uint8 V x H x W x 3 numpy arrays (for viewers and notebooks).
 
+    ``decoys``: the decoy boxes (m x 4 at ``size``) to use instead of drawing them from
+    ``pool`` (a viewer that also shows them draws them once, with :func:`draw_decoys`).
     The built-in strategies with a numpy form (:mod:`edd_sim.single_views`) run
     without torch; the others through :func:`decompose`.
     """
     from . import single_views
 
     sil, boxes, robot = resize_detections(det, size)
+    pools = {domain: pool if pool is not None else np.zeros((0, 4), np.float32)}
     if strategy in single_views.NUMPY_STRATEGIES:
-        strat = get_strategy(strategy)
-        pools = {domain: pool if pool is not None else np.zeros((0, 4), np.float32)}
-        decoys = draw_decoys([image_id], [domain], pools, m, seed)[0] if strat.uses_pool else np.zeros((0, 4))
+        if decoys is None:
+            decoys = draw_decoys([image_id], [domain], pools, m, seed)[0] if get_strategy(strategy).uses_pool \
+                else np.zeros((0, 4))
         return single_views.views(strategy, resize_image(rgb, size), sil, boxes, decoys)
     image = resize_image(rgb, size).transpose(2, 0, 1)[None]
     prepared = Prepared(np.array([image_id]), np.array([domain]), image, sil[None],
                         boxes, np.array([0, len(boxes)]), robot[None])
-    pools = {domain: pool if pool is not None else np.zeros((0, 4), np.float32)}
-    return decompose(prepared, strategy, pools, m, seed)[0].permute(0, 2, 3, 1).numpy()
+    given = None if decoys is None else np.asarray(decoys, np.float32).reshape(1, -1, 4)
+    return decompose(prepared, strategy, pools, m, seed, decoys=given)[0].permute(0, 2, 3, 1).numpy()
 
 
 # ---------------------------------------------------------------- view cache

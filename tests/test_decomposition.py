@@ -169,3 +169,16 @@ def test_empty_detections_leave_the_image(prepared):
     rgb = prepared.images[0].transpose(1, 2, 0)
     views = decompose_image(rgb, det, "bbox", pool=None, size=(72, 128))
     assert (views[0] == MU_RGB).all() and (views[1] == rgb).all()
+
+
+def test_given_decoys_give_the_views_of_the_drawn_ones(df, prepared):
+    pools = box_pools(prepared, range(len(prepared)))
+    drawn = draw_decoys(prepared.image_ids, prepared.domains, pools, 10, 42)
+    assert torch.equal(decompose(prepared, "bbox", pools, decoys=drawn), decompose(prepared, "bbox", pools))
+    assert not torch.equal(decompose(prepared, "bbox", decoys=np.zeros_like(drawn)), decompose(prepared, "bbox", pools))
+    row = df.iloc[0]
+    rgb, det = prepared.images[0].transpose(1, 2, 0), gt_detections(row)
+    pool, domain = pools[row["domain"]], row["domain"]
+    want = decompose_image(rgb, det, "bbox", pool, domain, row["image_id"], size=(72, 128))
+    got = decompose_image(rgb, det, "bbox", pool, domain, row["image_id"], size=(72, 128), decoys=drawn[0])
+    np.testing.assert_array_equal(got, want)

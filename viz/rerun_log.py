@@ -194,19 +194,20 @@ def torch_threads(n: int = 1):
 def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: str, image_id: str):
     """(views {name: uint8 HxWx3}, decoys float32 m x 4 or None) of one image.
 
-    The adapter over :mod:`edd_sim.decomposition`: ``decompose_image`` for the views,
-    ``draw_decoys`` (same seed, same pool) for the decoy boxes it hid.
+    The adapter over :mod:`edd_sim.decomposition`: ``draw_decoys`` once (as training draws
+    them: same seed, same pool) and ``decompose_image`` with those decoys.
     """
     from edd_sim import decomposition as D
 
     strat = D.get_strategy(settings.strategy)
     pool = pool if pool is not None else np.zeros((0, 4), np.float32)
+    drawn = D.draw_decoys([image_id], [domain], {domain: pool}, settings.decoys, settings.seed)[0] \
+        if strat.uses_pool else None
     views = D.decompose_image(rgb, det, settings.strategy, pool if strat.uses_pool else None, domain, image_id,
-                              tuple(settings.size), settings.decoys, settings.seed)
+                              tuple(settings.size), settings.decoys, settings.seed, decoys=drawn)
     decoys = None
-    if strat.uses_pool and settings.decoys:
-        decoys = D.draw_decoys([image_id], [domain], {domain: pool}, settings.decoys, settings.seed)[0]
-        decoys = decoys[(decoys[:, 2] > decoys[:, 0]) & (decoys[:, 3] > decoys[:, 1])]
+    if drawn is not None and settings.decoys:
+        decoys = drawn[(drawn[:, 2] > drawn[:, 0]) & (drawn[:, 3] > drawn[:, 1])]
     names = view_names(settings.strategy, len(views))
     return dict(zip(names, views)), decoys
 
@@ -450,7 +451,7 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
     counts = {"images": 0, "views": 0, "compared": 0, "predicted": 0}
     rec.reset_time()  # no other timeline's cursor (e.g. a run's step) may stick to the images
     batcher = ColumnBatcher(rec, "image")  # per-image logs leave as columns (send_columns), 64 images at a time
-    with torch_threads(1):  # files, decoding and views run ahead on a helper thread; Rerun's work stays here
+    with torch_threads(1):  # files, decoding and views run ahead on helper threads; Rerun's work stays here
         def read(i: int) -> dict:
             return _read_row(rows[i], settings, pools, first_source, infos[i] if infos is not None else None)
 
@@ -478,7 +479,7 @@ def _media_type(path: str) -> str:
 
 
 def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict | None = None) -> dict:
-    """Everything one image logs that comes from files and numpy (no Rerun): run ahead on a helper thread.
+    """Everything one image logs that comes from files and numpy (no Rerun): run ahead on helper threads.
     ``info``: the row's :func:`scene_info` where already read."""
     from edd_sim.dataset import read_instance_map
     from edd_sim.frame import Detections, present_ids
@@ -502,12 +503,13 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict
     return out
 
 
-def _prefetched(n: int, read: Callable[[int], dict], ahead: int = 4):
-    """``read(i)`` for i in 0..n-1, computed up to ``ahead`` items in advance on one helper thread."""
+def _prefetched(n: int, read: Callable[[int], dict], ahead: int = 8, threads: int = 2):
+    """``read(i)`` for i in 0..n-1, in order, computed up to ``ahead`` items in advance on ``threads``
+    helper threads (file reads and decoding release the GIL: two readers keep up better than one)."""
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(1) as pool:
+    with ThreadPoolExecutor(threads) as pool:
         queue = deque(pool.submit(read, i) for i in range(min(ahead, n)))
         for i in range(n):
             data = queue.popleft().result()
