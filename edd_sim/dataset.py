@@ -349,14 +349,15 @@ def sidecar_boxes(scene: dict) -> tuple[np.ndarray, tuple[int, int]] | None:
     return np.asarray(boxes, np.float32).reshape(-1, 4), (int(size[0]), int(size[1]))
 
 
-def read_instance_map(mask_path: str | Path) -> np.ndarray:
-    """A rendered ``Masks/*.png`` uint16 instance map as int32 HxW (0 = environment)."""
+def read_instance_map(mask_path: str | Path, dtype=np.int32) -> np.ndarray:
+    """A rendered ``Masks/*.png`` uint16 instance map as ``dtype`` HxW (0 = environment; ``np.uint16``
+    keeps the file's values without a conversion)."""
     import cv2
 
     image = cv2.imread(str(mask_path), cv2.IMREAD_UNCHANGED)
     if image is None or image.ndim != 2:
         raise DatasetError(f"{mask_path}: not a single-channel instance map PNG")
-    return image.astype(np.int32)
+    return image if image.dtype == dtype else image.astype(dtype)
 
 
 def gt_detections(row) -> "Detections":  # noqa: F821

@@ -486,14 +486,14 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict
 
     encoded = Path(row["image_path"]).read_bytes()
     out = {"encoded": encoded, "rgb": _decode_rgb(encoded, row["image_path"]), "kinds": {}, "expected": None,
-           "features": None, "instances": None, "gt_union": None, "views": None, "decoys": None}
+           "features": None, "instances": None, "views": None, "decoys": None}
     info = info or scene_info(row)
     if info is not None:
-        instances = read_instance_map(row["mask_path"])
+        instances = read_instance_map(row["mask_path"], np.uint16)  # as stored, and as logged
         kinds = info["kinds"]
         det = Detections.from_instances(instances, kinds)  # = gt_detections(row), without reading again
         out.update(instances=instances, kinds=kinds, expected=info["expected"], features=info["features"],
-                   gt_union=instances > 0, ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
+                   ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
     else:
         out["features"] = _markdown_features(row, None, {})
         det = _view_detections(row, first_source)
@@ -522,12 +522,11 @@ def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, co
     rr = _rr()
     pred_cols = [f"pred:{a}" for a in ACTIONS]
     rec.set_time("image", sequence=index)
-    rgb, kinds, gt_union = data["rgb"], data["kinds"], data["gt_union"]
+    rgb, kinds = data["rgb"], data["kinds"]
     rec.log_fields("images/rgb", rr.EncodedImage, blob=data["encoded"], media_type=_media_type(row["image_path"]))
     if data["instances"] is not None:
         rec.log("images/instances", instance_context(kinds))
-        segmentation = image_fields(data["instances"].astype(np.uint16), segmentation=True)
-        rec.log_fields("images/instances", rr.SegmentationImage, **segmentation)
+        rec.log_fields("images/instances", rr.SegmentationImage, **image_fields(data["instances"], segmentation=True))
         ids = data["ids"]
         rec.log_fields("images/boxes", rr.Boxes2D, many=len(ids), **box_fields(data["boxes"]),
                        class_ids=[KIND_IDS.get(kinds[k], 0) for k in ids], labels=[f"{k}:{kinds[k]}" for k in ids])
@@ -538,6 +537,7 @@ def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, co
         if decoys is not None:
             _log_decoys(rec, decoys)
         counts["views"] += 1
+    gt_union = data["instances"] > 0 if detections and data["instances"] is not None else None
     for source, mapping in detections.items():
         if row["image_id"] in mapping:
             _log_compare(rec, source, rgb, mapping[row["image_id"]], gt_union)
