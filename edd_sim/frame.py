@@ -74,15 +74,20 @@ class Detections:
         return cls([], np.zeros((0, 4), np.float32), np.zeros((0, height, width), bool), np.zeros(0, np.float32))
 
     @classmethod
-    def from_instances(cls, instances: np.ndarray, kinds: dict[int, str]) -> "Detections":
-        """Ground truth: one detection per instance id present in the map."""
+    def from_instances(cls, instances: np.ndarray, kinds: dict[int, str], boxes: np.ndarray | None = None) -> "Detections":
+        """Ground truth: one detection per instance id present in the map.
+
+        ``boxes``: their tight boxes where already known (K x 4, ascending id: the scene sidecar's,
+        :func:`edd_sim.dataset.sidecar_boxes`); computed from the masks when None or of another length.
+        """
         ids = present_ids(instances, kinds)
         if not ids:
             return cls.empty(*instances.shape)
         masks = instances[None] == np.asarray(ids, instances.dtype)[:, None, None]
+        known = boxes is not None and len(boxes) == len(ids)
         return cls(
             classes=[KIND_TO_CLASS[kinds[k]] for k in ids],
-            boxes=boxes_from_masks(masks),
+            boxes=np.asarray(boxes, np.float32).reshape(-1, 4) if known else boxes_from_masks(masks),
             masks=masks,
             scores=np.ones(len(ids), np.float32),
         )

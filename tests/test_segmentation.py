@@ -458,3 +458,15 @@ def test_ground_truth_detections_keep_the_known_ids_present_in_the_map():
     np.testing.assert_array_equal(det.boxes, [[1, 0, 3, 1], [2, 1, 4, 3], [0, 1, 1, 2]])
     np.testing.assert_array_equal(det.masks[1], instances == 2)
     assert len(Detections.from_instances(np.zeros((2, 3), np.uint8), {1: "adult"})) == 0
+
+
+def test_ground_truth_detections_take_known_boxes_of_the_right_length_only():
+    from edd_sim.frame import Detections
+
+    instances = np.array([[0, 1, 1, 0], [0, 0, 2, 2], [0, 0, 2, 0]])
+    kinds = {1: "adult", 2: "dog"}
+    computed = Detections.from_instances(instances, kinds).boxes
+    known = np.array([[9, 9, 10, 10], [8, 8, 9, 9]], np.float32)
+    np.testing.assert_array_equal(Detections.from_instances(instances, kinds, known).boxes, known)
+    np.testing.assert_array_equal(Detections.from_instances(instances, kinds, known[:1]).boxes, computed)
+    np.testing.assert_array_equal(computed, [[1, 0, 3, 1], [2, 1, 4, 3]])

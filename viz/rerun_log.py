@@ -491,7 +491,8 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict
     if info is not None:
         instances = read_instance_map(row["mask_path"], np.uint16)  # as stored, and as logged
         kinds = info["kinds"]
-        det = Detections.from_instances(instances, kinds)  # = gt_detections(row), without reading again
+        recorded = info["boxes"][0] if info["boxes"] is not None and info["boxes"][1] == instances.shape else None
+        det = Detections.from_instances(instances, kinds, recorded)  # = gt_detections(row), without reading again
         out.update(instances=instances, kinds=kinds, expected=info["expected"], features=info["features"],
                    ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
     else:
