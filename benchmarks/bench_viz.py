@@ -102,6 +102,26 @@ def main() -> None:
             path.unlink()
 
         timings = alternate({"render": render, "log": log}, rounds=a.rounds)
+
+        # where one logging round goes (one extra round, after the timed ones)
+        from viz.rerun_log import scene_info
+
+        t0 = time.perf_counter()
+        rec = new_recording()
+        rec.save(Path(tmp) / "split.rrd", default_blueprint=dataset_blueprint(a.strategy))
+        t1 = time.perf_counter()
+        log_dataset(table, rec, a.strategy)
+        t2 = time.perf_counter()
+        rec.flush()
+        t3 = time.perf_counter()
+        rec.disconnect()
+        t4 = time.perf_counter()
+        for row in table.to_dict("records"):  # what log_dataset reads before its first image (the decoy pools)
+            scene_info(row)
+        t5 = time.perf_counter()
+        split = (f"set-up {1e3 * (t1 - t0):.0f} ms, log_dataset {1e3 * (t2 - t1):.0f} ms (of which about "
+                 f"{1e3 * (t5 - t4):.0f} ms reading the sidecars for the pools), final flush {1e3 * (t3 - t2):.0f} ms, "
+                 f"disconnect {1e3 * (t4 - t3):.0f} ms")
     print(f"\n{n} images at {w}x{h} (strategy {a.strategy})")
     print(timings.summary("img/s", n))
     ratios = [lg / r for lg, r in zip(timings.seconds["log"], timings.seconds["render"])]
@@ -113,6 +133,7 @@ def main() -> None:
     print(f"logging CPU time: {cpu_ms:.1f} ms per image (all threads; median of {len(cpu)} rounds): spread over "
           f"{cores} cores at best {cpu_ms / cores:.1f} ms, {cpu_ms / cores / (1e3 * timings.median('render') / n):.3f} "
           "of rendering")
+    print(f"one logging round: {split}")
     print(f"first logged image (fresh imports): {log_first:.2f} s (aim < 2 s); first frame: {render_first:.2f} s")
     print(f"recording: {sizes[-1] / 1e6:.1f} MB ({sizes[-1] / n / 1e3:.0f} KB/image); "
           f"peak memory {peak_memory_mib():.0f} MiB")
