@@ -102,7 +102,7 @@ class Detections:
 
 def present_ids(instances: np.ndarray, kinds: dict[int, str]) -> list[int]:
     """The ids of ``kinds`` (> 0) that an instance map holds, ascending: one :class:`Detections` row each."""
-    # one comparison per known id: a scene has a handful, and this beats a histogram of the map 2-4x
+    # one comparison per known id (a scene has a handful): cheaper here than counting every value with bincount
     return [k for k in sorted(kinds) if k > 0 and (instances == k).any()]
 
 

@@ -35,7 +35,7 @@ def _keep(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``image`` where ``mask``, the mean colour elsewhere (OpenCV's masked copy: faster than ``np.where``)."""
     import cv2
 
-    out = _mean_image(image.shape).copy()  # a copy of a ready image: filling by broadcast costs ~40x more
+    out = _mean_image(image.shape).copy()  # copying a ready image is much cheaper than filling by broadcast
     cv2.copyTo(np.ascontiguousarray(image), np.ascontiguousarray(mask, dtype=np.uint8), out)
     return out
 
