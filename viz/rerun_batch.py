@@ -166,7 +166,7 @@ class ColumnBatcher:
                 columns = columns.partition([n for _, n, _ in rows])
             else:
                 values = {k: [f[k] for _, _, f in rows] for k in names}
-                blobs = [k for k, v in values.items() if all(_is_blob(x) for x in v)]
+                blobs = [k for k, v in values.items() if k in BLOB_FIELDS and all(_is_blob(x) for x in v)]
                 columns = [*archetype.columns(**{k: v for k, v in values.items() if k not in blobs}),
                            *(blob_column(archetype, k, values[k]) for k in blobs)]
             out[entity][tuple(t for t, _, _ in rows)].extend(columns)
@@ -177,6 +177,9 @@ class ColumnBatcher:
         self._rows.clear()
         self._fields.clear()
         self._times.clear()
+
+
+BLOB_FIELDS = ("buffer", "blob")  # the archetype fields Rerun stores as bytes: pixel buffers, encoded files
 
 
 def _is_blob(value) -> bool:
