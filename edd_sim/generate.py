@@ -182,11 +182,11 @@ def scene_files(job: Job) -> dict[str, bytes]:
 def instance_table(frame) -> dict[str, dict]:
     """The sidecar's instance table: id -> kind, agent index, visible pixels and, where visible, the tight
     box ``[x1, y1, x2, y2]`` (image pixels, x2 and y2 exclusive: the ground-truth Detections' boxes)."""
-    from .frame import boxes_from_masks
+    from .frame import Detections, present_ids
 
-    visible = [k for k, v in sorted(frame.table.items()) if v.pixels]
-    masks = frame.instances[None] == np.asarray(visible, frame.instances.dtype)[:, None, None]
-    boxes = dict(zip(visible, boxes_from_masks(masks).astype(int).tolist()))
+    kinds = {k: v.kind for k, v in frame.table.items()}
+    boxes = dict(zip(present_ids(frame.instances, kinds),
+                     Detections.from_instances(frame.instances, kinds).boxes.astype(int).tolist()))
     return {str(k): {"kind": v.kind, "agent": v.agent, "pixels": v.pixels, **({"box": boxes[k]} if k in boxes else {})}
             for k, v in frame.table.items()}
 

@@ -431,7 +431,7 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
     import rerun.blueprint as rrb
 
     from learners.protocol import seed_of
-    from viz.rerun_blueprint import panels, dataset_layout, new_recording
+    from viz.rerun_blueprint import dataset_layout, new_recording, panels
     from viz.rerun_log import ViewSettings, log_dataset
     from viz.rerun_run import log_robustness
 

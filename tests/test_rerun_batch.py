@@ -69,7 +69,13 @@ def test_batched_recording_holds_what_per_image_logs_held(table, tmp_path, monke
             self.rec.log(entity, archetype.from_fields(**fields))
 
         def static_once(self, entity, key, make):  # no static layout: every image logs it all
-            return False
+            self.rec.log(entity, make())
+            return True
+
+        def log_bar_values(self, entity, values):
+            import rerun as rr
+
+            self.rec.log(entity, rr.BarChart.from_fields(values=values))
 
         def flush(self):
             pass
@@ -158,13 +164,13 @@ def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(
         det = D.gt_detections(row)
         assert shape == det.shape
         np.testing.assert_array_equal(boxes, det.boxes)
-    from_sidecars = RL.domain_pools(rows, None, (144, 256))
+    from_sidecars = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], None, (144, 256))
     scene = D.read_scene(rows[0]["scene_path"])
     older = {**scene, "instances": {k: {key: v for key, v in info.items() if key != "box"}
                                     for k, info in scene["instances"].items()}}
     assert D.sidecar_boxes(older) is None and D.sidecar_boxes({"instances": scene["instances"]}) is None
     monkeypatch.setattr(D, "sidecar_boxes", lambda scene: None)  # a dataset written before the boxes: from the masks
-    from_masks = RL.domain_pools(rows, None, (144, 256))
+    from_masks = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], None, (144, 256))
     assert from_sidecars.keys() == from_masks.keys()
     for domain in from_masks:
         np.testing.assert_array_equal(from_sidecars[domain], from_masks[domain])

@@ -212,19 +212,18 @@ def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: 
     return dict(zip(names, views)), decoys
 
 
-def domain_pools(rows: list[dict], detections: Mapping | None, size: tuple[int, int],
-                 infos: list[dict | None] | None = None) -> dict[str, np.ndarray]:
+def domain_pools(rows: list[dict], infos: list[dict | None], detections: Mapping | None,
+                 size: tuple[int, int]) -> dict[str, np.ndarray]:
     """Per domain, the agent boxes (training size) of the given rows: the default decoy pool.
 
-    Rendered rows whose scene sidecar records the boxes are read from it alone (``infos``: the
-    rows' :func:`scene_info`, read here when not given); the others from their masks (or
-    ``detections``), as :func:`_view_detections` gives them.
+    Rendered rows whose scene sidecar records the boxes (``infos``: the rows' :func:`scene_info`)
+    take them from it; the others from their masks (or ``detections``), as
+    :func:`_view_detections` gives them.
     """
     from edd_sim.decomposition import resize_boxes, resize_detections
 
     pools: dict[str, list] = {}
-    for i, row in enumerate(rows):
-        info = infos[i] if infos is not None else scene_info(row)
+    for row, info in zip(rows, infos):
         if info is not None and info["boxes"] is not None:
             pools.setdefault(row["domain"], []).append(resize_boxes(*info["boxes"], size))
             continue
@@ -355,11 +354,8 @@ def _log_bars(rec, entity: str, values, offset: float, width: float, color) -> N
 def _log_decoys(rec, decoys: np.ndarray) -> None:
     """The hidden decoy boxes; their colour and hidden labels static once under a :class:`ColumnBatcher`."""
     rr = _rr()
-    if rec.static_once("views/decoys", "style", lambda: rr.Boxes2D.from_fields(colors=DECOY_COLOR, show_labels=False)):
-        rec.log_fields("views/decoys", rr.Boxes2D, many=len(decoys), **box_fields(decoys), labels=["decoy"] * len(decoys))
-    else:
-        rec.log("views/decoys", rr.Boxes2D(array=decoys, array_format=rr.Box2DFormat.XYXY, colors=DECOY_COLOR,
-                                           labels=["decoy"] * len(decoys), show_labels=False))
+    rec.static_once("views/decoys", "style", lambda: rr.Boxes2D.from_fields(colors=DECOY_COLOR, show_labels=False))
+    rec.log_fields("views/decoys", rr.Boxes2D, many=len(decoys), **box_fields(decoys), labels=["decoy"] * len(decoys))
 
 
 def _log_scores(rec, true, expected, pred) -> None:
@@ -443,7 +439,7 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
         pools = {}
         if get_strategy(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
             infos = [scene_info(row) for row in rows]
-            pools = domain_pools(rows, first_source, tuple(settings.size), infos)
+            pools = domain_pools(rows, infos, first_source, tuple(settings.size))
     if predictions is not None and "image_id" in predictions.columns:
         predictions = predictions.set_index("image_id")
     rec.log("/", kind_context(), static=True)
