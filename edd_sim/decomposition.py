@@ -456,10 +456,10 @@ def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.nd
     sil, boxes, robot = resize_detections(det, size)
     pools = {domain: pool if pool is not None else np.zeros((0, 4), np.float32)}
     if strategy in single_views.NUMPY_STRATEGIES:
+        strat = get_strategy(strategy)
         if decoys is None:
-            decoys = draw_decoys([image_id], [domain], pools, m, seed)[0] if get_strategy(strategy).uses_pool \
-                else np.zeros((0, 4))
-        return single_views.views(strategy, resize_image(rgb, size), sil, boxes, decoys)
+            decoys = draw_decoys([image_id], [domain], pools, m, seed)[0] if strat.uses_pool else np.zeros((0, 4))
+        return single_views.views(strategy, resize_image(rgb, size), sil, boxes, decoys, strat.n_views)
     image = resize_image(rgb, size).transpose(2, 0, 1)[None]
     prepared = Prepared(np.array([image_id]), np.array([domain]), image, sil[None],
                         boxes, np.array([0, len(boxes)]), robot[None])

@@ -74,13 +74,15 @@ class Detections:
         return cls([], np.zeros((0, 4), np.float32), np.zeros((0, height, width), bool), np.zeros(0, np.float32))
 
     @classmethod
-    def from_instances(cls, instances: np.ndarray, kinds: dict[int, str], boxes: np.ndarray | None = None) -> "Detections":
+    def from_instances(cls, instances: np.ndarray, kinds: dict[int, str], boxes: np.ndarray | None = None,
+                       ids: list[int] | None = None) -> "Detections":
         """Ground truth: one detection per instance id present in the map.
 
         ``boxes``: their tight boxes where already known (K x 4, ascending id: the scene sidecar's,
         :func:`edd_sim.dataset.sidecar_boxes`); computed from the masks when None or of another length.
+        ``ids``: :func:`present_ids` of the map where the caller already has them.
         """
-        ids = present_ids(instances, kinds)
+        ids = present_ids(instances, kinds) if ids is None else ids
         if not ids:
             return cls.empty(*instances.shape)
         masks = instances[None] == np.asarray(ids, instances.dtype)[:, None, None]

@@ -23,21 +23,21 @@ _MU = np.asarray(MU_RGB, np.uint8)
 def box_mask(boxes: np.ndarray, height: int, width: int) -> np.ndarray:
     """Union of xyxy boxes K x 4 as bool H x W (pixels floor(x1) <= x < ceil(x2)), as the torch ``box_mask``."""
     out = np.zeros((height, width), bool)
-    for x1, y1, x2, y2 in np.asarray(boxes, np.float32).reshape(-1, 4):
-        c0, r0 = max(0, int(np.floor(x1))), max(0, int(np.floor(y1)))
-        c1, r1 = min(width, int(np.ceil(x2))), min(height, int(np.ceil(y2)))
+    boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
+    lo = np.maximum(np.floor(boxes[:, :2]), 0).astype(np.int64)  # the bounds of all boxes in two numpy calls
+    hi = np.minimum(np.ceil(boxes[:, 2:]), (width, height)).astype(np.int64)
+    for c0, r0, c1, r1 in np.concatenate([lo, hi], axis=1).tolist():
         if c1 > c0 and r1 > r0:
             out[r0:r1, c0:c1] = True
     return out
 
 
-def _keep(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``image`` where ``mask``, the mean colour elsewhere (OpenCV's masked copy: faster than ``np.where``)."""
+def _keep(image: np.ndarray, mask: np.ndarray, out: np.ndarray) -> None:
+    """``out`` = ``image`` where ``mask``, the mean colour elsewhere (OpenCV's masked copy: faster than ``np.where``)."""
     import cv2
 
-    out = _mean_image(image.shape).copy()  # copying a ready image is much cheaper than filling by broadcast
+    out[:] = _mean_image(image.shape)  # copying a ready image is much cheaper than filling by broadcast
     cv2.copyTo(np.ascontiguousarray(image), np.ascontiguousarray(mask, dtype=np.uint8), out)
-    return out
 
 
 @lru_cache(maxsize=8)
@@ -48,28 +48,34 @@ def _mean_image(shape: tuple[int, ...]) -> np.ndarray:
     return out
 
 
-def _hide(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """The mean colour where ``mask``, ``image`` elsewhere."""
-    return _keep(image, ~mask)
+def _hide(image: np.ndarray, mask: np.ndarray, out: np.ndarray) -> None:
+    """``out`` = the mean colour where ``mask``, ``image`` elsewhere."""
+    _keep(image, ~mask, out)
 
 
-def _bbox(image, sil, boxes, decoys):
+def _bbox(image, sil, boxes, decoys, out):
     env = box_mask(np.concatenate([boxes, decoys]), *sil.shape) | sil
-    return [_keep(image, sil), _hide(image, env)]
+    _keep(image, sil, out[0])
+    _hide(image, env, out[1])
 
 
-def _silhouette(image, sil, boxes, decoys):
-    return [_keep(image, sil), _hide(image, sil)]
+def _silhouette(image, sil, boxes, decoys, out):
+    _keep(image, sil, out[0])
+    _hide(image, sil, out[1])
 
 
-def _nodec(image, sil, boxes, decoys):
-    return [image.copy()]
+def _nodec(image, sil, boxes, decoys, out):
+    out[0] = image
 
 
 NUMPY_STRATEGIES: dict[str, Callable] = {"bbox": _bbox, "silhouette": _silhouette, "nodec": _nodec}
 
 
-def views(strategy: str, image: np.ndarray, sil: np.ndarray, boxes: np.ndarray, decoys: np.ndarray) -> np.ndarray:
-    """uint8 V x H x W x 3 views of one image (H x W x 3) from its silhouette union, boxes and decoys."""
-    return np.stack(NUMPY_STRATEGIES[strategy](image, sil, np.asarray(boxes, np.float32).reshape(-1, 4),
-                                               np.asarray(decoys, np.float32).reshape(-1, 4)))
+def views(strategy: str, image: np.ndarray, sil: np.ndarray, boxes: np.ndarray, decoys: np.ndarray,
+          n_views: int) -> np.ndarray:
+    """uint8 V x H x W x 3 views (V = the strategy's ``n_views``) of one image (H x W x 3) from its
+    silhouette union, boxes and decoys."""
+    out = np.empty((n_views, *image.shape), np.uint8)  # each view written in place: nothing to stack
+    NUMPY_STRATEGIES[strategy](image, sil, np.asarray(boxes, np.float32).reshape(-1, 4),
+                               np.asarray(decoys, np.float32).reshape(-1, 4), out)
+    return out

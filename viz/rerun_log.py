@@ -488,9 +488,10 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict
         instances = read_instance_map(row["mask_path"], np.uint16)  # as stored, and as logged
         kinds = info["kinds"]
         recorded = info["boxes"][0] if info["boxes"] is not None and info["boxes"][1] == instances.shape else None
-        det = Detections.from_instances(instances, kinds, recorded)  # = gt_detections(row), without reading again
+        ids = present_ids(instances, kinds)  # the rows of det
+        det = Detections.from_instances(instances, kinds, recorded, ids)  # = gt_detections(row), without reading again
         out.update(instances=instances, kinds=kinds, expected=info["expected"], features=info["features"],
-                   ids=present_ids(instances, kinds), boxes=det.boxes)  # ids: the rows of det
+                   ids=ids, boxes=det.boxes)
     else:
         out["features"] = _markdown_features(row, None, {})
         det = _view_detections(row, first_source)
