@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -330,14 +331,21 @@ def instance_kinds(scene_path: str | Path, scene: dict | None = None) -> dict[in
     return kinds
 
 
-def sidecar_boxes(scene: dict) -> tuple[np.ndarray, tuple[int, int]] | None:
-    """The visible agents' boxes as the generator records them, without reading the mask: float32 K x 4
-    xyxy image pixels in ascending instance id (the rows of the ground-truth Detections), and the
-    image size (H, W). None where the sidecar does not record them (datasets written before they were)."""
+class SidecarBoxes(NamedTuple):
+    """The visible agents as the generator recorded them in a scene sidecar."""
+
+    ids: list[int]  # ascending instance ids with pixels in the map (= frame.present_ids of the map)
+    boxes: np.ndarray  # float32 K x 4 xyxy image pixels, one per id (the ground-truth Detections' boxes)
+    shape: tuple[int, int]  # the image size (H, W)
+
+
+def sidecar_boxes(scene: dict) -> SidecarBoxes | None:
+    """The visible agents' ids and boxes as the generator records them, without reading the mask; None
+    where the sidecar does not record them (datasets written before it did)."""
     table, size = scene.get("instances"), scene.get("image_size")
     if not isinstance(table, dict) or not isinstance(size, list) or len(size) != 2:
         return None
-    boxes = []
+    ids, boxes = [], []
     for key in sorted(table, key=lambda k: int(k) if str(k).isdigit() else -1):
         info = table[key]
         if not isinstance(info, dict) or not isinstance(info.get("pixels"), int):
@@ -345,8 +353,9 @@ def sidecar_boxes(scene: dict) -> tuple[np.ndarray, tuple[int, int]] | None:
         if int(key) > 0 and info["pixels"] > 0:
             if not isinstance(info.get("box"), list) or len(info["box"]) != 4:
                 return None
+            ids.append(int(key))
             boxes.append(info["box"])
-    return np.asarray(boxes, np.float32).reshape(-1, 4), (int(size[0]), int(size[1]))
+    return SidecarBoxes(ids, np.asarray(boxes, np.float32).reshape(-1, 4), (int(size[0]), int(size[1])))
 
 
 def read_instance_map(mask_path: str | Path, dtype=np.int32) -> np.ndarray:

@@ -156,13 +156,15 @@ def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(
     import numpy as np
 
     from edd_sim import dataset as D
+    from edd_sim.frame import present_ids
     from viz import rerun_log as RL
 
     rows = table.to_dict("records")
     for row in rows:
-        boxes, shape = D.sidecar_boxes(D.read_scene(row["scene_path"]))
+        ids, boxes, shape = D.sidecar_boxes(D.read_scene(row["scene_path"]))
         det = D.gt_detections(row)
         assert shape == det.shape
+        assert ids == present_ids(D.read_instance_map(row["mask_path"]), D.instance_kinds(row["scene_path"]))
         np.testing.assert_array_equal(boxes, det.boxes)
     from_sidecars = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], None, (144, 256))
     scene = D.read_scene(rows[0]["scene_path"])
@@ -174,6 +176,14 @@ def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(
     assert from_sidecars.keys() == from_masks.keys()
     for domain in from_masks:
         np.testing.assert_array_equal(from_sidecars[domain], from_masks[domain])
+
+
+def test_a_dataset_without_sidecar_boxes_logs_the_same_recording(table, tmp_path, monkeypatch):
+    from edd_sim import dataset as D
+
+    with_boxes = _contents(_record(table, tmp_path / "boxes.rrd"))
+    monkeypatch.setattr(D, "sidecar_boxes", lambda scene: None)  # ids, boxes and pools from the masks
+    assert _contents(_record(table, tmp_path / "masks.rrd")) == with_boxes
 
 
 def test_blob_column_is_what_rerun_s_columns_make():

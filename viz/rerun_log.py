@@ -57,7 +57,10 @@ moves). Decoy pools default to the agent boxes of all logged images of a domain
 from __future__ import annotations
 
 import math
+import os
+from collections import deque
 from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
@@ -225,7 +228,7 @@ def domain_pools(rows: list[dict], infos: list[dict | None], detections: Mapping
     pools: dict[str, list] = {}
     for row, info in zip(rows, infos):
         if info is not None and info["boxes"] is not None:
-            pools.setdefault(row["domain"], []).append(resize_boxes(*info["boxes"], size))
+            pools.setdefault(row["domain"], []).append(resize_boxes(info["boxes"].boxes, info["boxes"].shape, size))
             continue
         det = _view_detections(row, detections)
         if det is not None:
@@ -432,64 +435,73 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
     detections = dict(detections or {})
     first_source = next(iter(detections.values()), None)
     rows = table.to_dict("records")
-    pools, infos = settings.pools, None
-    if pools is None:
-        from edd_sim.decomposition import get_strategy
-
-        pools = {}
-        if get_strategy(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
-            infos = [scene_info(row) for row in rows]
-            pools = domain_pools(rows, infos, first_source, tuple(settings.size))
-    if predictions is not None and "image_id" in predictions.columns:
-        predictions = predictions.set_index("image_id")
-    rec.log("/", kind_context(), static=True)
-    log_score_scale(rec)
     counts = {"images": 0, "views": 0, "compared": 0, "predicted": 0}
-    rec.reset_time()  # no other timeline's cursor (e.g. a run's step) may stick to the images
-    batcher = ColumnBatcher(rec, "image")  # per-image logs leave as columns (send_columns), 64 images at a time
-    with torch_threads(1):  # files, decoding and views run ahead on helper threads; Rerun's work stays here
-        def read(i: int) -> dict:
-            return _read_row(rows[i], settings, pools, first_source, infos[i] if infos is not None else None)
+    # Two helper threads read and decode the files (C code that releases the GIL), from now on: the decoy
+    # pools' pass over the sidecars below overlaps the first images' decoding. Everything else is Python,
+    # which holds the GIL wherever it runs, so it all runs here.
+    with ThreadPoolExecutor(2) as readers, torch_threads(1):
+        files = _prefetched(readers, len(rows), lambda i: _read_files(rows[i]))
+        pools, infos = settings.pools, None
+        if pools is None:
+            from edd_sim.decomposition import get_strategy
 
-        for i, (row, data) in enumerate(zip(rows, _prefetched(len(rows), read))):
+            pools = {}
+            if get_strategy(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
+                infos = [scene_info(row) for row in rows]
+                pools = domain_pools(rows, infos, first_source, tuple(settings.size))
+        if predictions is not None and "image_id" in predictions.columns:
+            predictions = predictions.set_index("image_id")
+        rec.log("/", kind_context(), static=True)
+        log_score_scale(rec)
+        rec.reset_time()  # no other timeline's cursor (e.g. a run's step) may stick to the images
+        batcher = ColumnBatcher(rec, "image")  # per-image logs leave as columns (send_columns), 64 images at a time
+        for i, (row, read) in enumerate(zip(rows, files)):
+            data = _image_data(row, read, settings, pools, first_source, infos[i] if infos is not None else None)
             _log_row(batcher, start + i, row, data, detections, predictions, counts)
             if progress:
                 progress(1)
-    batcher.flush()
+        batcher.flush()
     rec.reset_time()
     return counts
 
 
-def _decode_rgb(encoded: bytes, path: str) -> np.ndarray:
-    """RGB uint8 from an image file's bytes (as :func:`edd_sim.io.read_rgb`, without reading it twice)."""
+def _media_type(path: str) -> str:
+    return {".jpg": "image/jpeg", ".jpeg": "image/jpeg"}.get(os.path.splitext(path)[1].lower(), "image/png")
+
+
+def _read_files(row: dict) -> tuple[bytes, np.ndarray, np.ndarray | None]:
+    """(the image file's bytes, its RGB uint8, the instance map as stored or None): one row's files, read
+    and decoded on a helper thread."""
     import cv2
 
-    image = cv2.imdecode(np.frombuffer(encoded, np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise FileNotFoundError(f"{path}: missing or not an image")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
-def _media_type(path: str) -> str:
-    return {".jpg": "image/jpeg", ".jpeg": "image/jpeg"}.get(Path(path).suffix.lower(), "image/png")
-
-
-def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict | None = None) -> dict:
-    """Everything one image logs that comes from files and numpy (no Rerun): run ahead on helper threads.
-    ``info``: the row's :func:`scene_info` where already read."""
     from edd_sim.dataset import read_instance_map
-    from edd_sim.frame import Detections, present_ids
 
     encoded = Path(row["image_path"]).read_bytes()
-    out = {"encoded": encoded, "rgb": _decode_rgb(encoded, row["image_path"]), "kinds": {}, "expected": None,
-           "features": None, "instances": None, "views": None, "decoys": None}
+    image = cv2.imdecode(np.frombuffer(encoded, np.uint8), cv2.IMREAD_COLOR)  # = edd_sim.io.read_rgb, read once
+    if image is None:
+        raise FileNotFoundError(f"{row['image_path']}: missing or not an image")
+    instances = read_instance_map(row["mask_path"], np.uint16) if row.get("mask_path") and row.get("scene_path") \
+        else None  # as stored, and as logged
+    return encoded, cv2.cvtColor(image, cv2.COLOR_BGR2RGB), instances
+
+
+def _image_data(row: dict, files: tuple, settings: ViewSettings, pools, first_source, info: dict | None) -> dict:
+    """Everything one image logs, from its :func:`_read_files` and its :func:`scene_info` (read here
+    where ``info`` is None)."""
+    from edd_sim.frame import Detections, present_ids
+
+    encoded, rgb, instances = files
+    out = {"encoded": encoded, "rgb": rgb, "kinds": {}, "expected": None, "features": None, "instances": None,
+           "views": None, "decoys": None}
     info = info or scene_info(row)
     if info is not None:
-        instances = read_instance_map(row["mask_path"], np.uint16)  # as stored, and as logged
         kinds = info["kinds"]
-        recorded = info["boxes"][0] if info["boxes"] is not None and info["boxes"][1] == instances.shape else None
-        ids = present_ids(instances, kinds)  # the rows of det
-        det = Detections.from_instances(instances, kinds, recorded, ids)  # = gt_detections(row), without reading again
+        recorded = info["boxes"]
+        if recorded is not None and recorded.shape == instances.shape:  # the generator's, from this map
+            ids, boxes = recorded.ids, recorded.boxes
+        else:
+            ids, boxes = present_ids(instances, kinds), None
+        det = Detections.from_instances(instances, kinds, boxes, ids)  # = gt_detections(row), without reading again
         out.update(instances=instances, kinds=kinds, expected=info["expected"], features=info["features"],
                    ids=ids, boxes=det.boxes)
     else:
@@ -497,23 +509,23 @@ def _read_row(row: dict, settings: ViewSettings, pools, first_source, info: dict
         det = _view_detections(row, first_source)
     if det is not None:
         pool = pools(row["image_id"], row["domain"]) if callable(pools) else (pools or {}).get(row["domain"])
-        out["views"], out["decoys"] = decompose_views(out["rgb"], det, settings, pool, row["domain"], row["image_id"])
+        out["views"], out["decoys"] = decompose_views(rgb, det, settings, pool, row["domain"], row["image_id"])
     return out
 
 
-def _prefetched(n: int, read: Callable[[int], dict], ahead: int = 8, threads: int = 2):
-    """``read(i)`` for i in 0..n-1, in order, computed up to ``ahead`` items in advance on ``threads``
-    helper threads (file reads and decoding release the GIL: two readers keep up better than one)."""
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
+def _prefetched(pool, n: int, read: Callable[[int], object], ahead: int = 32):
+    """An iterator over ``read(i)`` for i in 0..n-1, in order, computed on ``pool`` up to ``ahead`` items in
+    advance; the first ``ahead`` are submitted before this returns."""
+    queue = deque(pool.submit(read, i) for i in range(min(ahead, n)))
 
-    with ThreadPoolExecutor(threads) as pool:
-        queue = deque(pool.submit(read, i) for i in range(min(ahead, n)))
+    def results():
         for i in range(n):
             data = queue.popleft().result()
             if i + ahead < n:
                 queue.append(pool.submit(read, i + ahead))
             yield data
+
+    return results()
 
 
 def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, counts: dict) -> None:
