@@ -51,9 +51,15 @@ def _record(table, path):
 
 
 def test_batched_recording_holds_what_per_image_logs_held(table, tmp_path, monkeypatch):
+    import functools
+
     from viz import rerun_log as RL
+    from viz.rerun_batch import ColumnBatcher
 
     batched = _record(table, tmp_path / "batched.rrd")
+    # chunks of 3 images, pixel buffers and files every 2: what a long dataset does, on 4 images
+    monkeypatch.setattr(RL, "ColumnBatcher", functools.partial(ColumnBatcher, chunk=3, blob_chunk=2))
+    assert _contents(_record(table, tmp_path / "small-chunks.rrd")) == _contents(batched)
 
     class Direct:  # what log_dataset did before: every call straight to the recording
         def __init__(self, rec, timeline="image", chunk=64):

@@ -5,7 +5,9 @@ one write); a dataset of N images logs ~15 entities each. :class:`ColumnBatcher`
 keeps the ``log`` / ``set_time`` calls the per-image code makes, and every ``chunk``
 images sends one column per (entity, component) with the image timeline as its
 index: the same data in the recording, read back the same way, in far fewer and
-larger chunks. Static logs go straight through.
+larger chunks. Static logs go straight through. Pixel buffers and encoded files, the bulk
+of the bytes, leave every ``blob_chunk`` images, so that Rerun's writer compresses them
+while logging goes on rather than after the last image.
 
 Converting an archetype in Python costs more than sending it, so the per-image code
 hands over plain fields instead (:meth:`ColumnBatcher.log_fields`: numpy arrays,
@@ -103,8 +105,8 @@ class _Concatenated:
 class ColumnBatcher:
     """Stands in for a ``RecordingStream`` in per-image logging on one sequence timeline."""
 
-    def __init__(self, rec, timeline: str = "image", chunk: int = 64):
-        self.rec, self.timeline, self.chunk = rec, timeline, chunk
+    def __init__(self, rec, timeline: str = "image", chunk: int = 64, blob_chunk: int = 16):
+        self.rec, self.timeline, self.chunk, self.blob_chunk = rec, timeline, chunk, blob_chunk
         self._time: int | None = None
         self._rows: dict[tuple[str, object], list] = defaultdict(list)  # (entity, descriptor) -> [(t, arrow)]
         self._fields: dict[tuple, list] = defaultdict(list)  # (entity, archetype, many?, names) -> [(t, n, fields)]
@@ -122,8 +124,11 @@ class ColumnBatcher:
     def set_time(self, timeline: str, *, sequence: int) -> None:
         if timeline != self.timeline:
             raise ValueError(f"ColumnBatcher batches the {self.timeline!r} timeline only, not {timeline!r}")
-        if self._time is not None and sequence != self._time and len(self._times) >= self.chunk:
-            self.flush()
+        if self._time is not None and sequence != self._time:
+            if len(self._times) >= self.chunk:
+                self.flush()
+            elif max((len(rows) for key, rows in self._fields.items() if _blob_key(key)), default=0) >= self.blob_chunk:
+                self.flush(blobs_only=True)
         self._time = sequence
         self._times.add(sequence)
 
@@ -152,15 +157,18 @@ class ColumnBatcher:
         """``rr.BarChart(values)`` (values only) for the current image, converted at flush with the chunk's."""
         self._row(entity, _bar_values()[0], np.asarray(values, np.float64))
 
-    def flush(self) -> None:
-        """Send everything gathered so far, one ``send_columns`` per entity."""
+    def flush(self, blobs_only: bool = False) -> None:
+        """Send everything gathered so far, one ``send_columns`` per entity. ``blobs_only``: only the pixel
+        buffers and encoded files (the bulk of the bytes), so that Rerun's writer thread compresses them
+        while the per-image logging goes on and little is left for it when the last image is logged."""
         import rerun as rr
 
         # entity -> times -> columns: one call per distinct set of times (components logged on the same images)
         out: dict[str, dict[tuple[int, ...], list]] = defaultdict(lambda: defaultdict(list))
-        for (entity, descriptor), rows in self._rows.items():
+        for (entity, descriptor), rows in ({} if blobs_only else self._rows).items():
             out[entity][tuple(t for t, _ in rows)].append(_column(descriptor, [v for _, v in rows]))
-        for (entity, archetype, many, names), rows in self._fields.items():
+        fields = {key: rows for key, rows in self._fields.items() if not blobs_only or _blob_key(key)}
+        for (entity, archetype, many, names), rows in fields.items():
             if many:
                 columns = archetype.columns(**{k: _concat([f[k] for _, _, f in rows]) for k in names})
                 columns = columns.partition([n for _, n, _ in rows])
@@ -174,12 +182,19 @@ class ColumnBatcher:
             for times, columns in groups.items():
                 rr.send_columns(entity, indexes=[rr.TimeColumn(self.timeline, sequence=list(times))],
                                 columns=columns, recording=self.rec)
-        self._rows.clear()
-        self._fields.clear()
-        self._times.clear()
+        for key in fields:
+            del self._fields[key]
+        if not blobs_only:
+            self._rows.clear()
+            self._times.clear()
 
 
 BLOB_FIELDS = ("buffer", "blob")  # the archetype fields Rerun stores as bytes: pixel buffers, encoded files
+
+
+def _blob_key(key: tuple) -> bool:
+    """Whether a ``_fields`` key (entity, archetype, many?, names) is one value per image with a blob field."""
+    return not key[2] and any(name in BLOB_FIELDS for name in key[3])
 
 
 def _is_blob(value) -> bool:
@@ -195,15 +210,19 @@ def _blob_type(archetype, field: str):
 
 def blob_column(archetype, field: str, blobs: list):
     """One row per blob (bytes or 1-D uint8), as ``archetype.columns(field=blobs)`` makes it (tested) with
-    one copy of the bytes instead of three."""
+    one copy of the bytes instead of three. The copy goes to a buffer of Arrow's own memory pool, which
+    reuses its pages and is freed without the GIL when Rerun's writer is done with it."""
     import pyarrow as pa
     import rerun as rr
 
     descriptor, kind = _blob_type(archetype, field)
     arrays = [np.frombuffer(b, np.uint8) if isinstance(b, bytes) else b for b in blobs]
     offsets = np.concatenate([[0], np.cumsum([len(a) for a in arrays])]).astype(np.int32)
-    flat = np.concatenate(arrays) if arrays else np.zeros(0, np.uint8)
-    array = pa.ListArray.from_arrays(pa.array(offsets), pa.array(flat), type=kind)
+    values = pa.allocate_buffer(int(offsets[-1]))
+    if arrays:
+        np.concatenate(arrays, out=np.frombuffer(values, np.uint8))
+    flat = pa.Array.from_buffers(pa.uint8(), int(offsets[-1]), [None, values])
+    array = pa.ListArray.from_arrays(pa.array(offsets), flat, type=kind)
     return rr.ComponentColumn(descriptor, _Concatenated(descriptor, [array]), lengths=[1] * len(arrays))
 
 
