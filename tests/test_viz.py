@@ -8,6 +8,7 @@ writers (prediction_frame, r_matrix, write_metrics) with made-up predictions.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -285,6 +286,22 @@ def test_bad_inputs_fail_clearly(tmp_path, data):
     assert result.exit_code == 2 and "nothing" in result.output
     result = runner.invoke(app, ["view", str(data), "--strategy", "blur", "--save", str(tmp_path / "x.rrd")])
     assert result.exit_code == 2 and "blur" in result.output and "bbox" in result.output
+
+
+@pytest.mark.parametrize("broken", ["image_path", "mask_path"])
+def test_an_unreadable_image_or_mask_fails_in_one_line_and_writes_no_recording(tmp_path, data, table, broken):
+    import shutil
+
+    copy = tmp_path / "data"
+    shutil.copytree(data, copy)
+    path = copy / Path(table[broken].iloc[-1]).relative_to(data)
+    path.write_bytes(b"not a png")
+    out = tmp_path / "out" / "x.rrd"
+    result = runner.invoke(app, ["view", str(copy), "--save", str(out)])
+    assert result.exit_code == 2, result.output + repr(result.exception)
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and str(path) in errors[0] and "Traceback" not in result.output
+    assert list((tmp_path / "out").iterdir()) == []  # no recording, no temporary
 
 
 def test_entity_paths_are_documented():

@@ -131,14 +131,11 @@ def view(
         _fail("no display here (DISPLAY / WAYLAND_DISPLAY unset), so the native viewer cannot open.\n"
               f"  write a recording:  edd-sim view {target} --save out.rrd   (open it elsewhere: rerun out.rrd)\n"
               f"  or serve the web viewer:  edd-sim view {target} --web   (then open the printed address)")
-    from tqdm import tqdm
-
     from edd_sim.dataset import DatasetError, load_dataset
     from edd_sim.detections_io import load_detections
 
     from .rerun_blueprint import dataset_blueprint, new_recording, run_blueprint
-    from .rerun_log import log_dataset
-    from .rerun_run import is_run, log_run, read_run
+    from .rerun_run import is_run, read_run
 
     if not target.exists():
         _fail(f"{target}: no such dataset or run folder")
@@ -149,7 +146,7 @@ def view(
         except (OSError, ValueError) as exc:
             _fail(f"--detections {path}: {exc}")
         dets[str(mapping.meta.get("source") or path.stem)] = mapping
-    run = None
+    run = table = None
     if is_run(target):
         try:
             run = read_run(target)
@@ -181,11 +178,18 @@ def view(
         what = f"dataset {target} ({len(table)} images, strategy {strategy})"
 
     rec = new_recording()
-    server = None
     if save is not None:
+        from edd_sim.io import atomic_path
+
         save.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(save, default_blueprint=blueprint)
-    elif web:
+        with atomic_path(save) as partial:  # a failed or interrupted run leaves no half-written recording
+            rec.save(partial, default_blueprint=blueprint)
+            _log_target(rec, what, run, table, strategy, dets, limit)
+            rec.disconnect()
+        typer.echo(f"wrote {save} (open it with: rerun {save})")
+        return
+    server = None
+    if web:
         exe = server_executable()
         if exe is None:
             _fail("the rerun binary was not found (rerun_cli, beside this Python or on PATH); use --save")
@@ -208,26 +212,13 @@ def view(
         if exe is None:
             _fail("the rerun viewer binary was not found (beside this Python or on PATH); use --save or --web")
         rec.spawn(executable_path=exe, default_blueprint=blueprint)
-
-    start = time.perf_counter()
-    if run is not None:
-        n = len(run.predictions["image_id"].unique()) if run.predictions is not None else 0
-        bar = tqdm(total=min(n, limit or n), desc="logging run images", unit="img", leave=False)
-        counts = log_run(run, rec, limit=limit, progress=bar.update, log=typer.echo)
-        bar.close()
-        counts.pop("run", None)
-    else:
-        bar = tqdm(total=len(table), desc="logging images", unit="img", leave=False)
-        counts = log_dataset(table, rec, strategy, detections=dets, progress=bar.update)
-        bar.close()
-    rec.flush()
-    elapsed = time.perf_counter() - start
-    summary = ", ".join(f"{v} {k}" for k, v in counts.items())
-    typer.echo(f"logged {what}: {summary} in {elapsed:.1f} s")
-    if save is not None:
-        rec.disconnect()
-        typer.echo(f"wrote {save} (open it with: rerun {save})")
-    elif web:
+    try:
+        _log_target(rec, what, run, table, strategy, dets, limit)
+    except BaseException:
+        if server is not None:
+            server.terminate()
+        raise
+    if web:
         typer.echo("serving; press Ctrl-C to stop")
         try:
             deadline = time.monotonic() + serve_seconds if serve_seconds > 0 else None
@@ -239,3 +230,35 @@ def view(
             rec.disconnect()
             server.terminate()
             server.wait(10)
+
+
+def _log_target(rec, what: str, run, table, strategy: str, dets: dict, limit: int | None) -> None:
+    """Log the run (when given) or the dataset table into ``rec`` and flush it; an unreadable file met on
+    the way ends the command with one line."""
+    from tqdm import tqdm
+
+    from edd_sim.dataset import DatasetError
+
+    from .rerun_log import log_dataset
+    from .rerun_run import log_run
+
+    start = time.perf_counter()
+    if run is not None:
+        n = len(run.predictions["image_id"].unique()) if run.predictions is not None else 0
+        bar = tqdm(total=min(n, limit or n), desc="logging run images", unit="img", leave=False)
+    else:
+        bar = tqdm(total=len(table), desc="logging images", unit="img", leave=False)
+    try:
+        if run is not None:
+            counts = log_run(run, rec, limit=limit, progress=bar.update, log=typer.echo)
+            counts.pop("run", None)
+        else:
+            counts = log_dataset(table, rec, strategy, detections=dets, progress=bar.update)
+    except (DatasetError, OSError) as exc:  # a corrupt or vanished image, mask or sidecar
+        bar.close()
+        rec.disconnect()
+        _fail(str(exc))
+    bar.close()
+    rec.flush()
+    summary = ", ".join(f"{v} {k}" for k, v in counts.items())
+    typer.echo(f"logged {what}: {summary} in {time.perf_counter() - start:.1f} s")
