@@ -516,7 +516,7 @@ def _image_data(row: dict, files: tuple, settings: ViewSettings, pools, first_so
 def _prefetched(pool, n: int, read: Callable[[int], object], ahead: int = 32):
     """An iterator over ``read(i)`` for i in 0..n-1, in order, computed on ``pool`` up to ``ahead`` items in
     advance; the first ``ahead`` are submitted before this returns. (32 ahead covers the pools' pass;
-    at 1920x1080 they hold about 0.3 GB of decoded frames.)"""
+    at 1920x1080 they hold 0.2-0.3 GB of frames and file bytes.)"""
     queue = deque(pool.submit(read, i) for i in range(min(ahead, n)))
 
     def results():
