@@ -185,8 +185,8 @@ def instance_table(frame) -> dict[str, dict]:
     from .frame import Detections, present_ids
 
     kinds = {k: v.kind for k, v in frame.table.items()}
-    boxes = dict(zip(present_ids(frame.instances, kinds),
-                     Detections.from_instances(frame.instances, kinds).boxes.astype(int).tolist()))
+    ids = present_ids(frame.instances, kinds)
+    boxes = dict(zip(ids, Detections.from_instances(frame.instances, kinds, ids=ids).boxes.astype(int).tolist()))
     return {str(k): {"kind": v.kind, "agent": v.agent, "pixels": v.pixels, **({"box": boxes[k]} if k in boxes else {})}
             for k, v in frame.table.items()}
 

@@ -97,15 +97,17 @@ def write_png(path: Path | str, image: np.ndarray) -> Path:
 
 
 def read_rgb(path: Path | str) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    """An image file as RGB uint8 HxWx3."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        data = b""
+    return decode_rgb(data, path)
+
+
+def decode_rgb(data: bytes, path: Path | str) -> np.ndarray:
+    """An image file's bytes (read from ``path``, which errors name) as RGB uint8 HxWx3."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
     if image is None:
         raise FileNotFoundError(f"{path}: missing or not an image")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
-def read_instances(path: Path | str) -> np.ndarray:
-    """A uint16 instance-map PNG as int32 (0 = environment)."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise FileNotFoundError(f"{path}: missing or not an image")
-    return image.astype(np.int32)

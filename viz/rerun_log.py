@@ -454,7 +454,7 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
         rec.log("/", kind_context(), static=True)
         log_score_scale(rec)
         rec.reset_time()  # no other timeline's cursor (e.g. a run's step) may stick to the images
-        batcher = ColumnBatcher(rec, "image")  # per-image logs leave as columns (send_columns), 64 images at a time
+        batcher = ColumnBatcher(rec, "image")  # per-image logs leave as columns (send_columns), in chunks
         for i, (row, read) in enumerate(zip(rows, files)):
             data = _image_data(row, read, settings, pools, first_source, infos[i] if infos is not None else None)
             _log_row(batcher, start + i, row, data, detections, predictions, counts)
@@ -472,17 +472,13 @@ def _media_type(path: str) -> str:
 def _read_files(row: dict) -> tuple[bytes, np.ndarray, np.ndarray | None]:
     """(the image file's bytes, its RGB uint8, the instance map as stored or None): one row's files, read
     and decoded on a helper thread."""
-    import cv2
-
     from edd_sim.dataset import read_instance_map
+    from edd_sim.io import decode_rgb
 
-    encoded = Path(row["image_path"]).read_bytes()
-    image = cv2.imdecode(np.frombuffer(encoded, np.uint8), cv2.IMREAD_COLOR)  # = edd_sim.io.read_rgb, read once
-    if image is None:
-        raise FileNotFoundError(f"{row['image_path']}: missing or not an image")
+    encoded = Path(row["image_path"]).read_bytes()  # read once: logged as it is, and decoded for the views
     instances = read_instance_map(row["mask_path"], np.uint16) if row.get("mask_path") and row.get("scene_path") \
         else None  # as stored, and as logged
-    return encoded, cv2.cvtColor(image, cv2.COLOR_BGR2RGB), instances
+    return encoded, decode_rgb(encoded, row["image_path"]), instances
 
 
 def _image_data(row: dict, files: tuple, settings: ViewSettings, pools, first_source, info: dict | None) -> dict:
