@@ -25,6 +25,18 @@ def _fail(message: str) -> None:
     raise typer.Exit(2)
 
 
+@app.callback()
+def _options(specs: list[Path] = typer.Option([], "--specs", metavar="DIR",
+                                             help="A folder of your own domain specs, searched before the shipped "
+                                             "ones (repeatable; EDD_SIM_SCENES does the same).")) -> None:
+    from .spec import SpecError, add_spec_dirs
+
+    try:
+        add_spec_dirs(specs)
+    except SpecError as exc:
+        _fail(str(exc))
+
+
 @app.command()
 def doctor() -> None:
     """Report what works here and what is missing (renderer, torch, weights, viewer, segmenters)."""
@@ -40,20 +52,22 @@ def doctor() -> None:
 
 @app.command()
 def domains() -> None:
-    """List the domains and their spec files."""
+    """List the domains and the spec file each comes from (shipped, --specs / EDD_SIM_SCENES)."""
+    from .resources import scenes_dir
     from .spec import SpecError, get_spec, spec_files
 
     try:
         for domain, path in spec_files().items():
             spec = get_spec(domain)
-            typer.echo(f"{domain:14} {spec.style:7} {path}\n{'':14} {spec.description}")
+            origin = "shipped" if path.parent.resolve() == scenes_dir().resolve() else "user"
+            typer.echo(f"{domain:14} {spec.style:7} {origin:7} {path}\n{'':14} {spec.description}")
     except SpecError as exc:
         _fail(str(exc))
 
 
 @app.command()
 def render(
-    domain: str = typer.Option(..., help="Domain id (see `edd-sim domains`)."),
+    domain: str = typer.Option(..., help="Domain id (see `edd-sim domains`) or a spec file."),
     n: int = typer.Option(4, min=1, help="Number of scenes."),
     seed: int = typer.Option(0, help="Base seed: scene i uses scene_seed(seed, domain, i)."),
     out: Path = typer.Option(Path("out/render"), help="Output folder."),
@@ -62,10 +76,10 @@ def render(
     """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
     from .quicklook import render_scenes
     from .render import parse_size
-    from .spec import SpecError, get_spec
+    from .spec import SpecError, get_spec, resolve_domain
 
     try:
-        spec = get_spec(domain)
+        spec = get_spec(resolve_domain(domain, "--domain"))
         width, height = parse_size(size)
         written = render_scenes(spec, n, seed, out, width, height)
     except (SpecError, ValueError) as exc:
@@ -76,7 +90,8 @@ def render(
 @app.command()
 def generate(
     out: Path = typer.Option(..., help="Dataset root; written as OUT/Rendered/<Robot>/..."),
-    domains: str = typer.Option("Home,BigOffice-2,BigOffice-3,Hallway,MeetingRoom,SmallOffice", help="Comma-separated domain ids."),
+    domains: str = typer.Option("Home,BigOffice-2,BigOffice-3,Hallway,MeetingRoom,SmallOffice",
+                                help="Comma-separated domain ids or spec files (my/crowded.yaml)."),
     per_domain: int = typer.Option(20, min=1, help="Images per domain."),
     seed: int = typer.Option(0, help="Dataset seed."),
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT."),
@@ -91,12 +106,13 @@ def generate(
     from .generate import generate as run
     from .guard import interruptible
     from .render import parse_size
-    from .spec import SpecError
+    from .spec import SpecError, resolve_domains
 
     try:
         width, height = parse_size(size)
+        chosen = resolve_domains(domains)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
-            collection = run([d.strip() for d in domains.split(",") if d.strip()], per_domain, seed, out, width,
+            collection = run(chosen, per_domain, seed, out, width,
                              height, workers, robot, backend=backend, address=address)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))

@@ -285,6 +285,22 @@ def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: li
                                         "use another --out")
 
 
+def _check_specs(manifest_path: Path, previous: dict, domains: list[str]) -> dict:
+    """The specs ``domains`` are made from (file, content hash, fields). Refuses a domain whose spec fields changed
+    since the folder's scenes of it were made (two specs mixed in one domain would go unnoticed otherwise)."""
+    from .spec import changed_fields, spec_digest
+
+    digests = {d: spec_digest(d) for d in domains}
+    for domain, digest in digests.items():
+        old = previous.get("specs", {}).get(domain)
+        changed = changed_fields(old.get("fields"), digest["fields"]) if old else []
+        if changed:  # a comment or the file's layout may change: the fields decide
+            raise GenerateError(f"{manifest_path}: the spec of {domain} changed since this dataset was made "
+                                f"({digest['file']}: {', '.join(changed)}); undo the edit to resume, or use "
+                                "another --out")
+    return digests
+
+
 def _run_jobs(todo: list[Job], workers: int, bar, backend: str = "local", address: str | None = None) -> None:
     if backend == "ray":
         from .distributed.generate import run_jobs
@@ -333,9 +349,10 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         previous = _read_manifest(manifest_path)
         settings = _settings(seed, width, height, robot)
         _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
+        specs = {**previous.get("specs", {}), **_check_specs(manifest_path, previous, domains)}
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
         manifest = {"generator": f"edd-sim {__version__}", **settings, "domains": previous.get("domains", {}),
-                    "created": previous.get("created", now), "updated": now}
+                    "specs": specs, "created": previous.get("created", now), "updated": now}
         write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
         names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
         todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn)

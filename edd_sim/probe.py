@@ -399,7 +399,7 @@ def probe_command(
     from .dataset import DatasetError
     from .decomposition import DecompositionError
     from .render import parse_size
-    from .spec import SpecError
+    from .spec import SpecError, resolve_domains
 
     from .guard import interruptible
 
@@ -408,7 +408,7 @@ def probe_command(
         with interruptible("rendered sets are kept under the report folder's render/: run the same command again "
                            "to resume"):
             written = probe_run(run, shifts, per_shift, seed, out, pairs,
-                                domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
+                                domains=resolve_domains(domains) if domains else None,
                                 data_dir=data_dir, size=(width, height), workers=workers, threads=threads,
                                 folds=folds, device=device, rrd_images=rrd_images, progress=not quiet,
                                 log=typer.echo)

@@ -16,8 +16,8 @@ def _find(name: str) -> Path:
 
 
 def scenes_dir() -> Path:
-    """Domain specs. ``EDD_SIM_SCENES`` points at another folder of specs."""
-    return Path(os.environ["EDD_SIM_SCENES"]) if os.environ.get("EDD_SIM_SCENES") else _find("scenes")
+    """The shipped domain specs, orders, shifts and sweeps (a user's own specs: :func:`edd_sim.spec.spec_dirs`)."""
+    return _find("scenes")
 
 
 def assets_dir() -> Path:

@@ -110,11 +110,11 @@ def sequence_command(
     """Generate a whole new domain sequence (given or sampled domains) and print the train command."""
     from .guard import interruptible
     from .render import parse_size
-    from .spec import SpecError
+    from .spec import SpecError, resolve_domains
 
     try:
         width, height = parse_size(size)
-        chosen = choose_domains(domains.split(",") if domains is not None else None, sample, seed)
+        chosen = choose_domains(resolve_domains(domains) if domains is not None else None, sample, seed)
         typer.echo(f"sequence: {' -> '.join(chosen)}")
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection, path = make_sequence(chosen, per_domain, seed, out, width, height, workers, robot)

@@ -7,6 +7,8 @@ names the file, the field and what is allowed.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -336,28 +338,105 @@ def load_spec(path: str | Path) -> DomainSpec:
 
 
 # ---------------------------------------------------------------- registry
+SPEC_FILES_ENV = "EDD_SIM_SPEC_FILES"  # spec files named on a command line (os.pathsep-separated)
+
+
+def spec_dirs() -> list[Path]:
+    """Folders searched for domain specs: ``EDD_SIM_SCENES`` (os.pathsep-separated; ``--specs`` adds to
+    it) first, then the shipped ``scenes/``."""
+    extra = [Path(p) for p in os.environ.get("EDD_SIM_SCENES", "").split(os.pathsep) if p]
+    shipped = scenes_dir()
+    return [*dict.fromkeys(p for p in extra if p.resolve() != shipped.resolve()), shipped]
+
+
+def _declared_domain(path: Path) -> str:
+    data = read_yaml(path) or {}
+    domain = data.get("domain") if isinstance(data, dict) else None
+    if domain is None:
+        raise SpecError(f"{path}: field 'domain': is required")
+    return domain
+
+
 def spec_files(directory: Path | None = None) -> dict[str, Path]:
-    """Domain id -> spec file, for every ``*.yaml`` in ``scenes/`` that declares a domain."""
-    directory = directory or scenes_dir()
+    """Domain id -> spec file: every ``*.yaml`` that declares a domain in :func:`spec_dirs` (or in
+    ``directory`` alone), plus the spec files given on the command line. An id declared twice is an error."""
+    paths = [p for d in ([directory] if directory else spec_dirs()) if d.is_dir() for p in sorted(d.glob("*.yaml"))
+             if p.name not in ("sequences.yaml", "shifts.yaml")]
+    if directory is None:
+        paths += [Path(p) for p in os.environ.get(SPEC_FILES_ENV, "").split(os.pathsep) if p]
     found: dict[str, Path] = {}
-    for path in sorted(directory.glob("*.yaml")):
-        if path.name in ("sequences.yaml", "shifts.yaml"):
-            continue
-        data = read_yaml(path) or {}
-        domain = data.get("domain") if isinstance(data, dict) else None
-        if domain is None:
-            raise SpecError(f"{path}: field 'domain': is required")
-        if domain in found:
-            raise SpecError(f"{path}: field 'domain': {domain!r} is already declared by {found[domain]}")
-        found[domain] = path
+    for path in dict.fromkeys(paths):
+        domain = _declared_domain(path)
+        if domain in found and found[domain].resolve() != path.resolve():
+            raise SpecError(f"{path}: field 'domain': {domain!r} is already declared by {found[domain]}; "
+                            "give this spec another domain id")
+        found.setdefault(domain, path)
     return found
+
+
+def add_spec_dirs(dirs) -> None:
+    """``--specs DIR``: search these folders for specs too (this process and the workers it starts)."""
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise SpecError(f"--specs {d}: not a folder of domain specs")
+    current = [p for p in os.environ.get("EDD_SIM_SCENES", "").split(os.pathsep) if p]
+    os.environ["EDD_SIM_SCENES"] = os.pathsep.join(dict.fromkeys([*map(str, dirs), *current]))
+    get_spec.cache_clear()
+
+
+def is_spec_path(token: str) -> bool:
+    return token.endswith((".yaml", ".yml")) or "/" in token or os.sep in token
+
+
+def resolve_domain(token: str, option: str = "--domains") -> str:
+    """A domain id, or the path of a spec file: the file is validated like a shipped spec, registered for this
+    process and the workers it starts, and its domain id returned."""
+    token = token.strip()
+    if not is_spec_path(token):
+        get_spec(token)
+        return token
+    path = Path(token).expanduser().resolve()
+    if not path.is_file():
+        raise SpecError(f"{option} {token}: no such spec file")
+    spec = load_spec(path)
+    files = spec_files()
+    if spec.domain in files and files[spec.domain].resolve() != path:
+        raise SpecError(f"{path}: field 'domain': {spec.domain!r} is already declared by {files[spec.domain]}; "
+                        "give this spec another domain id")
+    current = [p for p in os.environ.get(SPEC_FILES_ENV, "").split(os.pathsep) if p]
+    os.environ[SPEC_FILES_ENV] = os.pathsep.join(dict.fromkeys([*current, str(path)]))
+    get_spec.cache_clear()
+    return spec.domain
+
+
+def resolve_domains(text, option: str = "--domains") -> list[str]:
+    """``A,B,path/to/c.yaml`` (or a list of such tokens) -> domain ids, in order."""
+    tokens = [t.strip() for t in (text.split(",") if isinstance(text, str) else text) if str(t).strip()]
+    return [resolve_domain(t, option) for t in tokens]
+
+
+def spec_digest(domain: str) -> dict:
+    """What a dataset records of the spec it was made from: its file, content hash and parsed fields."""
+    path = spec_files()[domain]
+    raw = Path(path).read_bytes()
+    return {"file": str(path), "sha256": hashlib.sha256(raw).hexdigest(), "fields": yaml.safe_load(raw)}
+
+
+def changed_fields(old, new, prefix: str = "") -> list[str]:
+    """Dotted names of the fields that differ between two parsed specs."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return [c for k in sorted(set(old) | set(new), key=str)
+                for c in changed_fields(old.get(k), new.get(k), f"{prefix}{k}.")]
+    return [] if old == new else [prefix.rstrip(".")]
 
 
 @lru_cache(maxsize=None)
 def get_spec(domain: str) -> DomainSpec:
     files = spec_files()
     if domain not in files:
-        raise SpecError(f"unknown domain {domain!r}; known: {', '.join(files)} (one YAML per domain in {scenes_dir()})")
+        where = ", ".join(str(d) for d in spec_dirs())
+        raise SpecError(f"unknown domain {domain!r}; known: {', '.join(files)} (one YAML per domain in {where}; "
+                        "or give the path of a spec file)")
     return load_spec(files[domain])
 
 

@@ -256,7 +256,13 @@ def pretrain(
     from learners.pretrain import PretrainConfig, PretrainError
     from learners.pretrain import pretrain as run
 
-    cfg = PretrainConfig(domains=tuple(d.strip() for d in domains.split(",") if d.strip()), per_domain=per_domain,
+    from edd_sim.spec import SpecError, resolve_domains
+
+    try:
+        chosen = tuple(resolve_domains(domains))
+    except SpecError as exc:
+        _fail(exc)
+    cfg = PretrainConfig(domains=chosen, per_domain=per_domain,
                          seed=seed, size=_size(size), epochs=epochs, batch_size=batch_size, lr=lr,
                          layout_weight=layout_weight, workers=workers,
                          threads=threads)

@@ -145,6 +145,15 @@ def _data(path: Path, data) -> tuple[str | None, dict | None]:
         _unknown(path, "data.generate.", gen, GENERATE_KEYS)
         if isinstance(gen.get("domains"), str):
             gen["domains"] = [d.strip() for d in gen["domains"].split(",") if d.strip()]
+        if isinstance(gen.get("domains"), list):  # spec files named relative to the sweep file
+            from edd_sim.spec import SpecError, is_spec_path, resolve_domains
+
+            tokens = [str(path.parent / d) if is_spec_path(str(d)) and not Path(str(d)).is_absolute() else str(d)
+                      for d in gen["domains"]]
+            try:
+                gen["domains"] = resolve_domains(tokens, "data.generate.domains")
+            except SpecError as exc:
+                raise SweepError(f"{path}: {exc}") from None
         if "size" in gen:
             gen["size"] = _size(path, "data.generate.size", gen["size"])[::-1]  # (W, H) for generate
         return None, gen

@@ -288,8 +288,6 @@ def test_odd_images_are_counted_and_duplicated_rows_refused(tmp_path):
 def test_a_valid_spec_that_cannot_be_sampled_fails_before_rendering(tmp_path, monkeypatch):
     from edd_sim.spec import get_spec, spec_files
 
-    for path in spec_files().values():
-        (tmp_path / path.name).write_text(path.read_text())
     spec = yaml.safe_load(Path(get_spec("SmallOffice").path).read_text())
     spec.update(domain="Cupboard", furniture=[{"kind": "cabinet", "count": [4, 4], "place": "wall"},
                                               {"kind": "desk", "count": [3, 3], "place": "center"}])

@@ -200,8 +200,6 @@ def test_a_new_domain_is_one_yaml_file(tmp_path: Path, monkeypatch):
     data = yaml.safe_load(Path(get_spec("SmallOffice").path).read_text())
     data["domain"] = "TinyOffice"
     data["room"]["width"] = [3.0, 3.2]
-    for path in spec_files().values():
-        (tmp_path / path.name).write_text(path.read_text())
     (tmp_path / "tiny-office.yaml").write_text(yaml.safe_dump(data))
     monkeypatch.setenv("EDD_SIM_SCENES", str(tmp_path))
     get_spec.cache_clear()

@@ -1,0 +1,108 @@
+"""A user's own domain specs: a spec file given to ``--domains`` (or a folder via ``--specs``/``EDD_SIM_SCENES``)
+works like a shipped one in generate, render, sequence, pretrain and sweeps; the dataset records the spec it was
+made from and refuses to resume after the spec's fields changed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import yaml
+from typer.testing import CliRunner
+
+from edd_sim.cli import app
+from edd_sim.spec import get_spec
+
+runner = CliRunner()
+
+
+def _crowded(folder: Path, domain: str = "Crowded") -> Path:
+    """The README's recipe: a copy of a shipped spec with another id and more people."""
+    data = yaml.safe_load(Path(get_spec("SmallOffice").path).read_text())
+    data["domain"] = domain
+    data["description"] = "a small office with a crowd"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "crowded.yaml"
+    path.write_text("# my domain\n" + yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _ok(args) -> str:
+    res = runner.invoke(app, [str(a) for a in args])
+    assert res.exit_code == 0, res.output + repr(res.exception)
+    return res.output
+
+
+def _error(args) -> str:
+    res = runner.invoke(app, [str(a) for a in args])
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output + repr(res.exception)
+    lines = [line for line in res.output.splitlines() if line.startswith("error: ")]
+    assert len(lines) == 1, res.output
+    return lines[0]
+
+
+def test_generate_takes_a_spec_file_and_records_it(tmp_path):
+    spec = _crowded(tmp_path / "my")
+    out = tmp_path / "data"
+    _ok(["generate", "--out", out, "--domains", f"Home,{spec}", "--per-domain", "1", "--size", "64x36"])
+    folder = out / "Rendered" / "Pepper"
+    assert (folder / "Images" / "Crowded_0.png").exists() and (folder / "Annotations" / "Crowded.csv").exists()
+    manifest = json.loads((out / "Rendered" / "manifest.json").read_text())
+    assert manifest["specs"]["Crowded"]["file"] == str(spec.resolve())
+    assert manifest["specs"]["Crowded"]["fields"]["description"] == "a small office with a crowd"
+    assert manifest["specs"]["Home"]["sha256"] and manifest["domains"] == {"Home": 1, "Crowded": 1}
+
+    # a comment changes the file but not the scenes: the same command resumes (adds one image)
+    spec.write_text(spec.read_text().replace("# my domain", "# my domain, commented"))
+    _ok(["generate", "--out", out, "--domains", f"Home,{spec}", "--per-domain", "2", "--size", "64x36"])
+    assert (folder / "Images" / "Crowded_1.png").exists()
+    # an edited field is refused, naming the field, before anything is written
+    data = yaml.safe_load(spec.read_text())
+    data["population"]["adults"] = [9, 9]
+    spec.write_text(yaml.safe_dump(data, sort_keys=False))
+    line = _error(["generate", "--out", out, "--domains", str(spec), "--per-domain", "3", "--size", "64x36"])
+    assert "the spec of Crowded changed" in line and "population.adults" in line
+    assert not (folder / "Images" / "Crowded_2.png").exists()
+
+
+def test_specs_folder_lists_user_domains_and_render_takes_them(tmp_path):
+    _crowded(tmp_path / "my")
+    listing = _ok(["--specs", tmp_path / "my", "domains"])
+    assert any(line.startswith("Crowded") and " user " in line for line in listing.splitlines())
+    assert any(line.startswith("Home") and " shipped " in line for line in listing.splitlines())
+    _ok(["--specs", tmp_path / "my", "render", "--domain", "Crowded", "--n", "1", "--out", tmp_path / "r",
+         "--size", "64x36"])
+    assert (tmp_path / "r" / "rgb" / "Crowded_0.png").exists()
+
+
+def test_environment_variable_adds_a_folder(tmp_path, monkeypatch):
+    _crowded(tmp_path / "my")
+    monkeypatch.setenv("EDD_SIM_SCENES", str(tmp_path / "my"))
+    get_spec.cache_clear()
+    assert get_spec("Crowded").domain == "Crowded" and get_spec("Home").domain == "Home"
+
+
+def test_bad_spec_paths_get_one_line(tmp_path):
+    assert "--domains my/absent.yaml: no such spec file" in _error(
+        ["generate", "--out", tmp_path / "d", "--domains", "my/absent.yaml"])
+    assert "--specs" in _error(["--specs", tmp_path / "nowhere", "domains"])
+    spec = _crowded(tmp_path / "my", domain="Home")  # a copy that keeps the shipped id
+    line = _error(["generate", "--out", tmp_path / "d", "--domains", str(spec)])
+    assert "'Home' is already declared by" in line and "another domain id" in line
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("domain: Bad\nroom: {width: [2, 3]}\n")
+    assert str(bad) in _error(["render", "--domain", bad, "--out", tmp_path / "r"])
+    assert not (tmp_path / "d").exists() and not (tmp_path / "r").exists()
+
+
+def test_sequence_and_sweep_take_spec_files(tmp_path):
+    from learners.sweep_spec import load_sweep
+
+    spec = _crowded(tmp_path / "my")
+    out = _ok(["sequence", "--out", tmp_path / "seq", "--domains", f"{spec},Home", "--per-domain", "1",
+               "--size", "64x36"])
+    assert "Crowded -> Home" in out and (tmp_path / "seq" / "Rendered" / "Pepper" / "Images" / "Crowded_0.png").exists()
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(yaml.safe_dump({"data": {"generate": {"domains": "my/crowded.yaml,Home", "per_domain": 6}},
+                                     "fixed": {"epochs": 1}, "grid": {"arch": ["single"]}}))
+    assert load_sweep(sweep).generate["domains"] == ["Crowded", "Home"]
