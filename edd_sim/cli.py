@@ -6,6 +6,7 @@ Heavy imports (torch, sapien, rerun) happen inside the commands so that
 
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
@@ -192,6 +193,32 @@ for _name, _command in {
     "sequence": _sequence, "shifts": _shifts, "probe": _probe, "view": _view, "sweep": _sweep,
 }.items():
     app.command(_name)(_command)
+
+
+def _one_line_os_errors(command):
+    """A full disk, a quota, a read-only filesystem or a refused permission ends any command in one line
+    (exit 2), the output folder named when the OS does not name the file."""
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        from .guard import os_error_message
+
+        try:
+            return command(*args, **kwargs)
+        except OSError as exc:
+            message = os_error_message(exc, kwargs.get("out"))
+            if message is None:
+                raise
+            from tqdm import tqdm
+
+            for bar in list(getattr(tqdm, "_instances", ())):  # a progress bar ends its line first
+                bar.close()
+            _fail(message)
+
+    return run
+
+
+for _info in app.registered_commands:
+    _info.callback = _one_line_os_errors(_info.callback)
 
 
 def main() -> None:

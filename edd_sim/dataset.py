@@ -83,8 +83,13 @@ def _robot_dirs(root: Path) -> list[Path]:
 def _read_csv(path: Path) -> pd.DataFrame:
     try:
         table = pd.read_csv(path, dtype={"IMAGE_ID": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise DatasetError(_not_utf8(path)) from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise DatasetError(f"{path}: not a readable CSV: {exc}") from None
+    if table.empty:
+        raise DatasetError(f"{path}: no data rows, only the header; an annotation file holds one row per image "
+                           "and rater (remove the file if its domain has no images)")
     table.columns = [str(c).strip() for c in table.columns]
     if "IMAGE_ID" in table.columns:
         table["IMAGE_ID"] = table["IMAGE_ID"].str.strip()
@@ -93,6 +98,19 @@ def _read_csv(path: Path) -> pd.DataFrame:
         raise DatasetError(f"{path}: missing columns {missing}; expected IMAGE_ID, the nine actions "
                            f"({', '.join(ACTIONS)}) and Reason")
     return table
+
+
+def _not_utf8(path: Path) -> str:
+    """Where a CSV stops being UTF-8: its line and column, and the byte found there."""
+    raw = Path(path).read_bytes()
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        return (f"{path}: line {line}, column {column}: byte 0x{raw[exc.start]:02x} is not UTF-8; save the file as "
+                "UTF-8 (for example: iconv -f latin1 -t utf-8)")
+    return f"{path}: not a readable CSV (not UTF-8)"
 
 
 def _check_rows(path: Path, table: pd.DataFrame, known: set[str]) -> pd.DataFrame:

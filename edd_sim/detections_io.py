@@ -224,7 +224,14 @@ class DetectionsFile(Mapping):
         self.path = Path(path)
         if not self.path.is_file():
             raise ValueError(f"{self.path}: no such file")
-        try:  # a truncated or empty file fails in zipfile, numpy or json: all of them mean the same here
+        with open(self.path, "rb") as f:
+            magic = f.read(4)
+        if magic != b"PK\x03\x04":  # an .npz is a zip archive; anything else is another kind of file
+            kind = "an empty file" if not magic else ("a .npy array" if magic == b"\x93NUM" else
+                                                      "a text or other file")
+            raise ValueError(f"{self.path}: not a Detections file: expected the .npz archive that `edd-sim segment` "
+                             f"or `edd-sim segment --from-coco` writes, found {kind}")
+        try:  # a truncated file fails in zipfile, numpy or json: all of them mean the same here
             with np.load(self.path, allow_pickle=False) as data:
                 header = json.loads(bytes(data["format"]).decode())
                 arrays = {k: data[k] for k in data.files if k != "format"}

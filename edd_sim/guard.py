@@ -17,11 +17,14 @@
 - :func:`die_with_parent`: worker processes exit when their parent dies.
 - :func:`interruptible`: Ctrl-C ends a command with one line saying how to resume
   (exit code 130).
+- :func:`os_error_message`: a full disk, a quota, a read-only filesystem or a refused permission
+  as one line naming the path, what happened and how to go on (the CLI prints it, exit 2).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import os
 import re
@@ -115,7 +118,8 @@ def output_lock(target: str | Path, command: str, file: bool = False):
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as exc:
         _remove_dirs(created)
-        raise GuardError(f"{target}: cannot write there ({exc.strerror})") from None
+        raise GuardError(os_error_message(OSError(exc.errno, exc.strerror), target)
+                         or f"{target}: cannot write there ({exc.strerror})") from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -278,3 +282,26 @@ def interruptible(resume: str):
     except KeyboardInterrupt:
         print(f"\ninterrupted; {resume}", file=sys.stderr, flush=True)
         raise SystemExit(130) from None
+
+
+_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+_NOT_ALLOWED = (errno.EROFS, errno.EACCES, errno.EPERM)
+
+
+def os_error_message(exc: OSError, out: str | os.PathLike | None = None) -> str | None:
+    """One line for an operating-system error a user can act on (None for any other OSError).
+
+    Every write goes through a temporary that is removed on failure (:func:`edd_sim.io.atomic_path`), so
+    what is on disk is whole: after a full disk, the same command resumes where it stopped."""
+    where = exc.filename or out or "the output folder"
+    if exc.errno in _FULL:
+        what = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
+                errno.EFBIG: "file too large for this filesystem"}[exc.errno]
+        return (f"{where}: {what}; nothing half-written is left: free space (or raise the quota), then run the "
+                "same command again to resume")
+    if exc.errno == errno.EROFS:
+        return f"{where}: the filesystem is read-only; write to another folder (--out), or remount it read-write"
+    if exc.errno in (errno.EACCES, errno.EPERM):
+        return (f"{where}: permission denied; write to a folder you own (--out), or give yourself write "
+                "permission on it")
+    return None

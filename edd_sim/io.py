@@ -41,6 +41,10 @@ def atomic_path(path: Path | str, suffix: str = ""):
         except (FileNotFoundError, FileExistsError):
             if attempt == TEMP_ATTEMPTS - 1:
                 raise
+        except OSError:  # a full disk, a quota, a read-only filesystem: leave no empty .tmp/ behind
+            with suppress(OSError):
+                os.rmdir(tmp_dir)
+            raise
     os.close(fd)
     try:
         yield Path(tmp)

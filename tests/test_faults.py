@@ -162,9 +162,12 @@ def test_broken_detections_files_are_named_with_what_is_wrong(data, detections_f
     with np.load(detections_file) as f:
         rle, classes = f["rle"], f["classes"]
     (tmp_path / "empty.npz").write_bytes(b"")
+    (tmp_path / "dets.txt").write_text("Home_0 human 0 0 10 10\n")
     (tmp_path / "truncated.npz").write_bytes(detections_file.read_bytes()[:400])
     cases = {
-        tmp_path / "empty.npz": "not a Detections file (empty, truncated or corrupt",
+        tmp_path / "empty.npz": "not a Detections file: expected the .npz archive that `edd-sim segment`",
+        tmp_path / "dets.txt": "expected the .npz archive that `edd-sim segment` or `edd-sim segment --from-coco` "
+                               "writes, found a text or other file",
         tmp_path / "truncated.npz": "not a Detections file (empty, truncated or corrupt",
         _variant(detections_file, tmp_path / "noformat.npz", format=None): "not a Detections file",
         _variant(detections_file, tmp_path / "norle.npz", rle=None): "missing arrays ['rle']",
@@ -179,6 +182,8 @@ def test_broken_detections_files_are_named_with_what_is_wrong(data, detections_f
     fails(["train", data, *TRAIN, "--detections", tmp_path / "truncated.npz", "--out", tmp_path / "run"],
           f"--detections {tmp_path / 'truncated.npz'}: not a Detections file")
     fails(["train", data, *TRAIN, "--detections", tmp_path / "absent.npz", "--out", tmp_path / "run"], "no such file")
+    fails(["train", data, *TRAIN, "--detections", tmp_path / "dets.txt", "--out", tmp_path / "run"],
+          "found a text or other file")
     assert not (tmp_path / "run").exists()
     assert len(load_detections(detections_file)) == 12  # the intact file still loads
 
@@ -325,3 +330,25 @@ def test_generate_records_its_settings_before_the_first_scene(tmp_path, monkeypa
     fails([*base, "--per-domain", "2", "--seed", "3", "--size", "65x36"], "made with size=[64, 36], not [65, 36]")
     fails([*base, "--per-domain", "5", "--seed", "3"], "an unfinished run of --domains Home --per-domain 2")
     assert files(tmp_path) == before
+
+
+# ---------------------------------------------------------------- annotation CSVs: no rows, not UTF-8
+def _latin1_reason_on_line_4(csv: Path) -> None:
+    lines = csv.read_text().splitlines()
+    lines[3] = lines[3].rsplit(",", 1)[0] + ",caf\u00e9"  # a spreadsheet's Latin-1 export
+    csv.write_bytes(("\n".join(lines) + "\n").encode("latin-1"))
+
+
+def test_a_header_only_or_latin1_annotation_csv_is_one_line(data, tmp_path):
+    import shutil
+
+    for name, write, words in [
+        ("header", lambda csv: csv.write_text(csv.read_text().splitlines()[0] + "\n"),
+         ("no data rows, only the header",)),
+        ("latin1", _latin1_reason_on_line_4, ("line 4, column", "byte 0xe9 is not UTF-8", "save the file as UTF-8")),
+    ]:
+        copy = tmp_path / name
+        shutil.copytree(data, copy)
+        csv = next(copy.rglob("Annotations/*.csv"))
+        write(csv)
+        fails(["info", copy], str(csv), *words)
