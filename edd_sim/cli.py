@@ -153,6 +153,8 @@ def demo(
     epochs: int = typer.Option(_DEMO.epochs, min=1, help="Maximum epochs per domain."),
     weights: str = typer.Option(_DEMO.weights, help="Encoder init: auto (imagenet if its file is here, else the "
                                 "shipped sim-pretrained encoder) | imagenet | sim | none | PATH."),
+    train_workers: int = typer.Option(_DEMO.train_workers, min=1, help="Runs trained at once, one process and one "
+                                      "torch thread each (1: one after another with torch's threads)."),
 ) -> None:
     """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
     from .demo import run_demo
@@ -165,7 +167,8 @@ def demo(
     try:
         with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
             written = run_demo(_DemoConfig(out=out, per_domain=per_domain, seed=seed, workers=workers, data=data,
-                                           folds=folds, epochs=epochs, weights=weights), log=typer.echo)
+                                           folds=folds, epochs=epochs, weights=weights,
+                                           train_workers=train_workers), log=typer.echo)
     except (*_errors(), GenerateError) as exc:
         _fail(str(exc))
     typer.echo("\nwritten:")

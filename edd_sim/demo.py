@@ -77,7 +77,8 @@ class DemoConfig:
     stress_per_domain: int = 50  # test images per domain and fold in the stress test
     freeze_blocks: int = 19  # MobileNetV2 blocks kept frozen with the sim-pretrained encoder (learners.frozen)
     train_size: tuple[int, int] = (72, 128)  # H, W
-    threads: int = 0  # torch threads; 0 = torch's default
+    threads: int = 0  # torch threads per run; 0 = torch's default (one run at a time) or 1 (runs in parallel)
+    train_workers: int = 2  # runs trained at once, each in its own process
     weights: str = "auto"  # auto: imagenet if present, else the shipped sim-pretrained encoder, else none
     corruptions: tuple[str, ...] = ("missed", "dilate")
     severities: tuple[int, ...] = (1, 3, 5)
@@ -92,10 +93,11 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
     timings: dict[str, float] = {}
 
     def step(name: str, fn):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_seconds()
         result = fn()
-        timings[name] = time.perf_counter() - t0
-        log(f"    ({timings[name]:.0f} s)")
+        wall, (user, system) = time.perf_counter() - t0, (b - a for a, b in zip(c0, _cpu_seconds()))
+        timings[name] = {"wall": wall, "user": user, "sys": system}
+        log(f"    ({wall:.0f} s; {(user + system) / max(wall, 1e-9):.2f} cores busy, {system:.0f} s of it in the kernel)")
         return result
 
     if cfg.weights != "auto":  # a bad --weights fails before any rendering
@@ -118,6 +120,14 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
     written["recording"] = step("recording", lambda: _recording(runs["edd-cl"], out / "edd-cl.rrd", log))
     written["report"] = _report(cfg, out, written, timings)
     return written
+
+
+def _cpu_seconds() -> tuple[float, float]:
+    """User and system CPU seconds of this process and of its finished children (worker pools)."""
+    import resource
+
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + children.ru_utime, own.ru_stime + children.ru_stime
 
 
 # ---------------------------------------------------------------- steps
@@ -164,23 +174,66 @@ def _weights(cfg: DemoConfig) -> str:
 INIT_NAMES = {"imagenet": "ImageNet", "sim": "sim-pretrained (edd-sim pretrain)", "none": "random"}
 
 
-def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
-    from learners.protocol import RunConfig, run_experiment
+def _run_configs(cfg: DemoConfig, data: Path, detections: Path | None) -> dict:
+    from learners.protocol import RunConfig
 
-    detections = _real_detections(data, out, log) if cfg.data is not None else None
-    runs = {}
     weights = _weights(cfg)
-    for name, (arch, regime, strategy, order) in RUNS.items():
-        run_cfg = RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order=order,
+    # Parallel runs take one torch thread each (two threads per run would fight over the cores); the thread
+    # count is part of a run's fingerprint, so --train-workers 1 --threads 1 reproduces them byte for byte.
+    threads = cfg.threads or (1 if cfg.train_workers > 1 else 0)
+    return {name: RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order=order,
                             folds=cfg.folds, epochs=cfg.epochs, patience=cfg.patience, lr=cfg.lr,
                             min_delta=cfg.min_delta, buffer=cfg.buffer, weights=weights,
-                            cache=str(out / "cache" / f"{strategy}-{order}"),  # shared views and trunk outputs
+                            cache=str(cfg.out / "cache" / f"{strategy}-{order}"),  # shared views and trunk outputs
                             freeze_blocks=cfg.freeze_blocks if weights == "sim" else 0, size=cfg.train_size,
-                            threads=cfg.threads, detections=str(detections) if detections else None,
+                            threads=threads, detections=str(detections) if detections else None,
                             robot="Pepper" if cfg.data is not None else None)
+            for name, (arch, regime, strategy, order) in RUNS.items()}
+
+
+def _train_one(run_cfg, folder: str) -> tuple[str, float]:
+    """One run in a worker process (no progress bars: several runs share the terminal)."""
+    from learners.protocol import run_experiment
+
+    t0 = time.perf_counter()
+    return str(run_experiment(run_cfg, Path(folder), progress=False, log=lambda *_: None)), time.perf_counter() - t0
+
+
+def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
+    """The six runs, one after another or ``train_workers`` at a time. Runs that share a cache (views and
+    trunk outputs) wait for the first of them, which builds it, so nothing is computed twice."""
+    from learners.protocol import run_experiment
+
+    detections = _real_detections(data, out, log) if cfg.data is not None else None
+    configs = _run_configs(cfg, data, detections)
+    for name, (arch, regime, strategy, order) in RUNS.items():
         log(f"    {name}: {arch}-branch, {regime}, {strategy}, order {order}")
-        runs[name] = run_experiment(run_cfg, out / "runs" / name, progress=True, log=log)
-    return runs
+    if cfg.train_workers <= 1:
+        return {name: run_experiment(c, out / "runs" / name, progress=True, log=log) for name, c in configs.items()}
+
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from .generate import worker_pool
+
+    builders: dict[str, str] = {}  # cache -> the first run using it
+    waiting: dict[str, list[str]] = {}  # builder -> runs that wait for its cache
+    for name, c in configs.items():
+        builders.setdefault(c.cache, name)
+        if builders[c.cache] != name:
+            waiting.setdefault(builders[c.cache], []).append(name)
+    runs: dict[str, Path] = {}
+    with worker_pool(cfg.train_workers) as pool:
+        pending = {pool.submit(_train_one, configs[n], str(out / "runs" / n)): n for n in configs if n in builders.values()}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                name = pending.pop(future)
+                path, seconds = future.result()
+                runs[name] = Path(path)
+                log(f"    {name}: done ({seconds:.0f} s) -> {path}")
+                for follower in waiting.get(name, []):
+                    pending[pool.submit(_train_one, configs[follower], str(out / "runs" / follower))] = follower
+    return {name: runs[name] for name in RUNS}
 
 
 def _segmenter() -> str:
@@ -309,6 +362,11 @@ def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[
         f"- probe: [{rel(written['probe'])}]({rel(written['probe'])})",
         f"- Rerun recording: `rerun {written['recording']}` (or `edd-sim view {written['run edd-cl']} --web`)",
         "", "## Time per step (this invocation: data and runs already complete in OUT are reused)", "",
-        *[f"- {name}: {seconds:.0f} s" for name, seconds in timings.items()],
+        "| step | wall (s) | user (s) | sys (s) | cores busy |", "|---|---|---|---|---|",
+        *[f"| {name} | {t['wall']:.0f} | {t['user']:.0f} | {t['sys']:.0f} | {(t['user'] + t['sys']) / max(t['wall'], 1e-9):.2f} |"
+          for name, t in timings.items()],
+        f"| all | {sum(t['wall'] for t in timings.values()):.0f} | {sum(t['user'] for t in timings.values()):.0f} | "
+        f"{sum(t['sys'] for t in timings.values()):.0f} | "
+        f"{sum(t['user'] + t['sys'] for t in timings.values()) / max(sum(t['wall'] for t in timings.values()), 1e-9):.2f} |",
     ]
     return atomic_write(out / "report.md", "\n".join(lines).encode())
