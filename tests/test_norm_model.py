@@ -13,7 +13,8 @@ from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.features import scene_features, scene_terms
 from edd_sim.norm_model import (MANNERSDB_ACTIONS, NormModelError, apply_modifiers, default_model, encode,
                                 expected_scores, label_table, norms_dir, predict_raw)
-from edd_sim.raters import BIAS_SD, label, noise_sd, rate
+from edd_sim.raters import default_model as rater_model
+from edd_sim.raters import label, rate
 from edd_sim.scene_config import Group
 from edd_sim.spec import Norms, NormTerm
 from scene_builders import agent, ring, scene
@@ -186,11 +187,14 @@ def test_rater_spread_matches_mannersdb():
     rng = np.random.default_rng(1)
     r = rate(np.full(9, 3.0), rng, n_raters=4000)
     sd = r.std(axis=0)
-    target = default_model().rater_sd  # within-scene SD, in ACTIONS order
-    assert np.abs(r.mean(axis=0) - 3.0).max() < 0.08
-    # Clipping at 1 and 5 trims the tails a little, so the realised SD is a bit below the target.
-    assert ((sd > target - 0.12) & (sd < target + 0.03)).all()
-    # The shared bias correlates a rater's answers across actions: var(bias) / var(answer).
+    target = default_model().rater_sd  # MannersDB's within-scene SD, in ACTIONS order
+    assert np.abs(r.mean(axis=0) - rater_model().expected(np.full(9, 3.0))).max() < 0.08
+    # Mid-scale is where ordinal raters disagree most: above MannersDB's average scene, not far above
+    # (the pooled figures on sampled Home scenes are tests/test_raters.py's).
+    assert ((sd > target - 0.05) & (sd < target + 0.25)).all()
+    # The shared leniency correlates a rater's answers across actions: about var(leniency) / var(latent)
+    # (a little less once cut into five answers).
     corr = np.corrcoef(r.T)[np.triu_indices(9, 1)].mean()
-    assert corr == pytest.approx(BIAS_SD**2 / np.mean(target**2), abs=0.06)
-    assert (noise_sd() < target).all() and math.isclose(BIAS_SD, 0.5)
+    model = rater_model()
+    assert corr == pytest.approx(model.leniency_sd**2 / np.mean(model.sigma**2), abs=0.06)
+    assert math.isclose(model.leniency_sd, 0.5)
