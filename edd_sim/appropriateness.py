@@ -1,7 +1,8 @@
 """How appropriate each of the nine actions is where the robot stands: the norm model or a trained run.
 
-* :func:`norm_scores` is what ``generate`` writes as a scene's ``expected`` scores: the
-  home norm model on the scene's 29 MannersDB features, shifted by the domain's modifiers.
+* :func:`norm_scores` is what ``generate`` writes as a scene's ``expected`` scores: the exact
+  expectation of the simulated raters' label (:func:`edd_sim.raters.expected_label`) given the
+  home norm model's scores on the scene's 29 MannersDB features, shifted by the domain's modifiers.
 * :class:`RunScorer` asks a trained EDD run instead: one fold's final model sees the
   rendered frame decomposed as the run decomposes its images (ground-truth instances as
   detections, the fold's decoy pool), and predicts the nine scores on the 1-5 scale.
@@ -22,10 +23,12 @@ class ScorerError(ValueError):
 
 
 def norm_scores(config: SceneConfig, spec: DomainSpec | Norms) -> np.ndarray:
-    """The norm model's expected 1-5 scores of the nine actions (:data:`ACTIONS` order), with ``spec``'s modifiers."""
+    """The expected 1-5 label of the nine actions (:data:`ACTIONS` order): the rater model's exact expectation
+    given the norm model's scores with ``spec``'s modifiers (a sidecar's ``expected``)."""
     from .norm_model import expected_scores
+    from .raters import expected_label
 
-    return np.asarray(expected_scores(config, spec), np.float64)
+    return np.asarray(expected_label(expected_scores(config, spec)), np.float64)
 
 
 def action_index(action: str | int) -> int:

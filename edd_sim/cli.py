@@ -97,6 +97,7 @@ def generate(
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT."),
     workers: int = typer.Option(1, min=1, help="Worker processes, each with its own SAPIEN scene."),
     robot: str = typer.Option("Pepper", help="Robot name used in IMAGE_ID and folder names."),
+    raters: int = typer.Option(3, min=1, help="Simulated raters per image (the real datasets average about 3)."),
     backend: str = typer.Option("local", help="local (worker processes) | ray (scenes as Ray tasks; the [ray] "
                                 "extra): the same dataset byte for byte."),
     address: str = typer.Option(None, help="Ray cluster to use with --backend ray: HOST:PORT of its head, "
@@ -113,7 +114,7 @@ def generate(
         chosen = resolve_domains(domains)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection = run(chosen, per_domain, seed, out, width,
-                             height, workers, robot, backend=backend, address=address)
+                             height, workers, robot, backend=backend, address=address, n_raters=raters)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")

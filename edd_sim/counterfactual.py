@@ -19,8 +19,9 @@
   another seed (the sampler's people, robot and work-radius stages, on the source room's
   furniture layout).
 
-The norm model gives each pair's true change of every action's expected score:
-``expected_scores(b, spec_b) - expected_scores(a, spec_a)`` (:func:`true_change`).
+The norm model and the raters' response model give each pair's true change of every action's
+expected label: ``norm_scores(b, spec_b) - norm_scores(a, spec_a)`` (:func:`true_change`; the
+exact expectation of the label, as generate writes it, :func:`edd_sim.appropriateness.norm_scores`).
 """
 
 from __future__ import annotations
@@ -221,12 +222,12 @@ def social_swap(config_a: SceneConfig, seed: int, spec: DomainSpec | None = None
 # ---------------------------------------------------------------- pairs
 def true_change(config_a: SceneConfig, config_b: SceneConfig, spec_a: DomainSpec | None = None,
                 spec_b: DomainSpec | None = None) -> np.ndarray:
-    """(9,) norm-model change of each action's expected score from ``a`` to ``b`` (ACTIONS order)."""
-    from .norm_model import expected_scores
+    """(9,) change of each action's expected label from ``a`` to ``b`` (ACTIONS order)."""
+    from .appropriateness import norm_scores
 
     spec_a = spec_a or get_spec(config_a.domain)
     spec_b = spec_b or get_spec(config_b.domain)
-    return np.asarray(expected_scores(config_b, spec_b), float) - np.asarray(expected_scores(config_a, spec_a), float)
+    return norm_scores(config_b, spec_b) - norm_scores(config_a, spec_a)
 
 
 @dataclass(frozen=True)
@@ -235,7 +236,7 @@ class Pair:
     index: int  # position among the pairs of its kind
     a: SceneConfig
     b: SceneConfig
-    true_change: dict[str, float]  # action -> expected score of b minus that of a (norm model)
+    true_change: dict[str, float]  # action -> expected label of b minus that of a
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "index": self.index, "domain_a": self.a.domain, "domain_b": self.b.domain,

@@ -11,10 +11,11 @@ ends byte for byte like an uninterrupted one (the manifest's timestamps aside).
 Before the first scene: every input is checked (domains, their specs sampled once,
 the robot name, ``OUT`` writable), ``OUT`` is locked against a second writer
 (:func:`edd_sim.guard.output_lock`) and ``Rendered/manifest.json`` records the
-settings with the run still ``unfinished``. A folder made with another seed, size or
-robot is refused, and so is resuming an unfinished run with other domains or images
-per domain; a finished dataset may be extended (more domains, more per domain: the
-same files as one run making all of them).
+settings with the run still ``unfinished``. A folder made with another seed, size, robot,
+number of raters or rater model (:mod:`edd_sim.raters`; a manifest that names none is
+of the rounded Gaussian raters before it) is refused, and so is resuming an unfinished
+run with other domains or images per domain; a finished dataset may be extended (more
+domains, more per domain: the same files as one run making all of them).
 
 Workers are processes, each with its own SAPIEN renderer; they die with the parent
 (also on ``kill -9``) and ignore Ctrl-C, which the parent handles.
@@ -60,6 +61,7 @@ class Job:
     # (domain, index, scene seed) -> (SceneConfig, DomainSpec that labels it); None samples the domain's spec.
     # Module-level functions (or partials of them) so that worker processes can unpickle it.
     scene_fn: Callable[[str, int, int], tuple] | None = None
+    n_raters: int = N_RATERS
 
 
 def image_name(domain: str, index: int) -> str:
@@ -79,18 +81,25 @@ def is_complete(folder: Path, name: str) -> bool:
 
 
 # ---------------------------------------------------------------- one scene
-def annotate(config, spec, seed: int) -> dict:
-    """Features, expected scores and simulated raters of one scene."""
+def annotate(config, spec, seed: int, n_raters: int = N_RATERS) -> dict:
+    """Features, norm scores, the label's exact expectation and simulated raters of one scene.
+
+    ``norm_scores`` are the norm model's (the raters' latent scores, the domain's modifiers
+    included); ``expected`` is the exact expectation of the label given the scene under the
+    rater model (:func:`edd_sim.raters.expected_label`): the noise-free ceiling."""
     from .features import scene_features, scene_terms
     from .norm_model import expected_scores
-    from .raters import rate
+    from .raters import default_model
 
-    expected = expected_scores(config, spec)
-    ratings = rate(expected, stage_rng(seed, "raters"), n_raters=N_RATERS)
+    raters = default_model()
+    scores = expected_scores(config, spec)
+    ratings = raters.rate(scores, stage_rng(seed, "raters"), n_raters=n_raters)
     return {
         "features": scene_features(config),
         "scene_terms": scene_terms(config),
-        "expected": dict(zip(ACTIONS, np.round(expected, 6).tolist())),
+        "norm_scores": dict(zip(ACTIONS, np.round(scores, 6).tolist())),
+        "expected": dict(zip(ACTIONS, np.round(raters.expected(scores), 6).tolist())),
+        "raters": raters.version,
         "ratings": [dict(zip(ACTIONS, r.tolist())) for r in ratings],
     }
 
@@ -173,7 +182,7 @@ def scene_files(job: Job) -> dict[str, bytes]:
         "config": config.to_dict(),
         "image_size": list(frame.instances.shape),
         "instances": instance_table(frame),
-        **annotate(config, spec, seed),
+        **annotate(config, spec, seed, job.n_raters),
     }
     return {"image": encode_png(frame.rgb), "mask": encode_png(frame.instances.astype(np.uint16)),
             "scene": json_bytes(sidecar)}
@@ -242,8 +251,10 @@ def check_request(domains: list[str], per_domain: int, seed: int, width: int, he
                                     f"({exc}); loosen it (room size, counts, placement)") from None
 
 
-def _settings(seed: int, width: int, height: int, robot: str) -> dict:
-    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": N_RATERS}
+def _settings(seed: int, width: int, height: int, robot: str, n_raters: int = N_RATERS) -> dict:
+    from .raters import version
+
+    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": n_raters, "raters": version()}
 
 
 def _read_manifest(path: Path) -> dict:
@@ -262,6 +273,13 @@ def _read_manifest(path: Path) -> dict:
 def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: list[str], per_domain: int,
                   settings: dict) -> None:
     """Refuse to add scenes of other settings to what ``folder`` holds."""
+    from .raters import LEGACY_VERSION
+
+    made_with = previous.get("raters", LEGACY_VERSION) if previous else None
+    if made_with is not None and made_with != settings["raters"]:
+        raise GenerateError(f"{manifest_path}: this dataset's labels come from rater model {made_with}, this edd-sim's "
+                            f"from {settings['raters']}; finish or extend it with the edd-sim that made it, or use "
+                            "another --out")
     for key, value in settings.items():
         if previous and key in previous and previous[key] != value:
             raise GenerateError(f"{manifest_path}: this dataset was made with {key}={previous[key]!r}, not "
@@ -277,12 +295,16 @@ def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: li
                 index = sidecar.stem[len(domain) + 1:]
                 expected = scene_seed(settings["seed"], domain, int(index)) if index.isdigit() else None
                 try:
-                    found = json.loads(sidecar.read_text()).get("seed")
-                except (OSError, json.JSONDecodeError):
-                    found = None
+                    scene = json.loads(sidecar.read_text())
+                    found, raters = scene.get("seed"), scene.get("raters", LEGACY_VERSION)
+                except (OSError, json.JSONDecodeError, AttributeError):
+                    found = raters = None
                 if found != expected:
                     raise GenerateError(f"{sidecar}: this scene was not made with --seed {settings['seed']}; "
                                         "use another --out")
+                if raters != settings["raters"]:
+                    raise GenerateError(f"{sidecar}: this scene's labels come from rater model {raters}, this "
+                                        f"edd-sim's from {settings['raters']}; use another --out")
 
 
 def _check_specs(manifest_path: Path, previous: dict, domains: list[str]) -> dict:
@@ -330,24 +352,27 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
 
 def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
              workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn=None, backend: str = "local",
-             address: str | None = None) -> Path:
+             address: str | None = None, n_raters: int = N_RATERS) -> Path:
     """Write (or complete) a rendered dataset; returns the collection folder.
 
     ``backend="ray"`` runs the scenes as Ray tasks (:mod:`edd_sim.distributed.generate`) on the cluster at
     ``address`` or, without one, on a local Ray of ``workers`` CPUs; the dataset is the same byte for byte.
 
     ``scene_fn(domain, index, scene_seed) -> (SceneConfig, DomainSpec)`` replaces sampling
-    (shifted sets, counterfactual pairs); see :class:`Job`. Bad input, a folder of
+    (shifted sets, counterfactual pairs); see :class:`Job`. ``n_raters`` simulated raters answer for
+    each image (:mod:`edd_sim.raters`). Bad input, a folder of
     another dataset and a folder another process is writing raise GenerateError /
     SpecError / GuardError before anything is written."""
     domains = list(domains)
     check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address)
+    if isinstance(n_raters, bool) or not isinstance(n_raters, int) or n_raters < 1:
+        raise GenerateError(f"--raters must be an integer of at least 1, got {n_raters!r}")
     with output_lock(out, "edd-sim generate"):
         collection = Path(out) / COLLECTION
         folder = collection / robot
         manifest_path = collection / "manifest.json"
         previous = _read_manifest(manifest_path)
-        settings = _settings(seed, width, height, robot)
+        settings = _settings(seed, width, height, robot, n_raters)
         _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
         specs = {**previous.get("specs", {}), **_check_specs(manifest_path, previous, domains)}
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -355,7 +380,7 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
                     "specs": specs, "created": previous.get("created", now), "updated": now}
         write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
         names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn)
+        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters)
                 for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
         bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
         _run_jobs(todo, workers, bar, backend, address)

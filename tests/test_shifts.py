@@ -12,6 +12,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from edd_sim.appropriateness import norm_scores
 from edd_sim.cli import app
 from edd_sim.constants import ACTIONS
 from edd_sim.counterfactual import (Pair, environment_swap, layout_of, pairs, relative_poses, render_pairs,
@@ -275,7 +276,7 @@ def test_pairs_and_true_change():
     assert [(p.kind, p.index) for p in found] == [(k, i) for i in range(3) for k in ("environment", "social")]
     assert found == pairs(["Home", "MeetingRoom"], 3, seed=4)
     for p in found:
-        want = expected_scores(p.b, get_spec(p.b.domain)) - expected_scores(p.a, get_spec(p.a.domain))
+        want = norm_scores(p.b, get_spec(p.b.domain)) - norm_scores(p.a, get_spec(p.a.domain))
         assert np.allclose([p.true_change[a] for a in ACTIONS], want, atol=1e-5)
         assert np.allclose(true_change(p.a, p.b), want)
         assert Pair.from_dict(json.loads(json.dumps(p.to_dict()))) == p
@@ -302,7 +303,8 @@ def test_render_shifted_writes_the_dataset_layout(tmp_path: Path):
     seed = scene_seed(3, "Home", 0)
     config, spec = shifted_scene("Home", seed, "crowd", 4)
     assert SceneConfig.from_dict(sidecar["config"]) == config
-    assert sidecar["expected"] == dict(zip(ACTIONS, np.round(expected_scores(config, spec), 6).tolist()))
+    assert sidecar["norm_scores"] == dict(zip(ACTIONS, np.round(expected_scores(config, spec), 6).tolist()))
+    assert np.allclose([sidecar["expected"][a] for a in ACTIONS], norm_scores(config, spec), atol=1e-6)
     assert json.loads((collection / "shift.json").read_text())["severity"] == 4
     plain = json.loads((base / "Pepper" / "Scenes" / "Home_0.json").read_text())
     assert plain["config"]["room"] == sidecar["config"]["room"]  # the same scene, shifted
