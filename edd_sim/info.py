@@ -26,7 +26,54 @@ def summarise(table: pd.DataFrame) -> dict[str, pd.DataFrame]:
         shift = norm_shift(table)
         if shift is not None:
             out["norms_vs_home"] = _with_rms(shift)
+    answers = rater_answers(table)
+    if answers is not None:
+        out["answers"], out["answers_tv"] = answers
     return out
+
+
+def rater_answers(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame] | None:
+    """Per domain, how its raters answered (from the sidecars' per-rater ``ratings``), beside MannersDB's
+    people (:mod:`edd_sim.rater_stats`): the share of answers 1-5 pooled over the nine actions, its
+    total-variation distance (TV) to MannersDB's, the worst action's TV, the mean and the median
+    within-image SD (ddof=1), and the raters per image. Row ``MannersDB`` holds people's figures
+    (the mean SD at 3 raters per scene, the median at all of a scene's raters, ~15). None when no
+    image has a sidecar with ratings (real data)."""
+    import json
+
+    import numpy as np
+
+    from .rater_stats import answer_shares, human, tv
+
+    if "scene_path" not in table or not table["scene_path"].notna().any():
+        return None
+    people = human()
+    rows, tvs = {}, {}
+    for domain, group in table.groupby("domain", sort=False):
+        by_count: dict[int, list] = {}
+        for path in group["scene_path"].dropna():
+            scene = json.loads(Path(path).read_text())
+            ratings = scene.get("ratings") if isinstance(scene, dict) else None
+            if ratings:
+                by_count.setdefault(len(ratings), []).append([[r[a] for a in ACTIONS] for r in ratings])
+        if not by_count:
+            continue
+        answers = np.concatenate([np.asarray(v, float).reshape(-1, len(ACTIONS)) for v in by_count.values()])
+        sds = np.concatenate([np.asarray(v, float).std(axis=1, ddof=1).ravel() for n, v in by_count.items() if n > 1]
+                             or [np.array([np.nan])])
+        shares = answer_shares(answers)
+        per_action = tv(shares, people.shares)
+        counts = sorted(by_count)
+        rows[domain] = {**{str(k + 1): shares.mean(0)[k] for k in range(5)},
+                        "TV": float(tv(shares.mean(0), people.pooled)), "worst TV": float(per_action.max()),
+                        "SD mean": float(np.nanmean(sds)), "SD median": float(np.nanmedian(sds)),
+                        "raters": str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"}
+        tvs[domain] = pd.Series(per_action, index=list(ACTIONS))
+    if not rows:
+        return None
+    rows["MannersDB"] = {**{str(k + 1): people.pooled[k] for k in range(5)}, "TV": 0.0, "worst TV": 0.0,
+                         "SD mean": people.sd_mean_3, "SD median": people.sd_median_all, "raters": "3 / ~15"}
+    return pd.DataFrame(rows).T, pd.DataFrame(tvs).T
 
 
 def _with_rms(diff: pd.DataFrame) -> pd.DataFrame:
@@ -77,4 +124,13 @@ def render_text(summary: dict[str, pd.DataFrame]) -> str:
     if "norms_vs_home" in summary:
         parts += ["", "Norm shift from Home on the same scenes (own norms - Home norms, norm model)",
                   fmt(summary["norms_vs_home"])]
+    if "answers" in summary:
+        answers = summary["answers"].copy()
+        for column in answers.columns.drop("raters"):
+            answers[column] = answers[column].astype(float).round(3 if "TV" in column else 2)
+        parts += ["", "Rater answers: share of answers 1-5 (nine actions pooled), total-variation distance to "
+                  "MannersDB's people (pooled; worst action), within-image SD (mean; median). People: mean SD at 3 "
+                  "raters per scene, median at all of a scene's raters (~15); office domains' norms differ by design",
+                  answers.to_string(), "",
+                  "Answer shares' total-variation distance to MannersDB's, per action", fmt(summary["answers_tv"], 3)]
     return "\n".join(parts)
