@@ -36,9 +36,9 @@ def rater_answers(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame] | No
     """Per domain, how its raters answered (from the sidecars' per-rater ``ratings``), beside MannersDB's
     people (:mod:`edd_sim.rater_stats`): the share of answers 1-5 pooled over the nine actions, its
     total-variation distance (TV) to MannersDB's, the worst action's TV, the mean and the median
-    within-image SD (ddof=1), and the raters per image. Row ``MannersDB`` holds people's figures
-    (the mean SD at 3 raters per scene, the median at all of a scene's raters, ~15). None when no
-    image has a sidecar with ratings (real data)."""
+    within-image SD (ddof=1), and the raters per image. Rows ``MannersDB, ...`` hold people's figures
+    with 3 raters drawn per scene (compare a 3-rater dataset with this one) and with all of a scene's
+    raters (7-34, mean 14.7). None when no image has a sidecar with ratings (real data)."""
     import json
 
     import numpy as np
@@ -71,8 +71,11 @@ def rater_answers(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame] | No
         tvs[domain] = pd.Series(per_action, index=list(ACTIONS))
     if not rows:
         return None
-    rows["MannersDB"] = {**{str(k + 1): people.pooled[k] for k in range(5)}, "TV": 0.0, "worst TV": 0.0,
-                         "SD mean": people.sd_mean_3, "SD median": people.sd_median_all, "raters": "3 / ~15"}
+    shares = {str(k + 1): people.pooled[k] for k in range(5)}
+    rows["MannersDB, 3 raters"] = {**shares, "TV": 0.0, "worst TV": 0.0, "SD mean": people.sd_mean_3,
+                                   "SD median": people.sd_median_3, "raters": "3"}
+    rows["MannersDB, all raters"] = {**shares, "TV": 0.0, "worst TV": 0.0, "SD mean": people.sd_mean_all,
+                                     "SD median": people.sd_median_all, "raters": "7-34"}
     return pd.DataFrame(rows).T, pd.DataFrame(tvs).T
 
 
@@ -129,8 +132,8 @@ def render_text(summary: dict[str, pd.DataFrame]) -> str:
         for column in answers.columns.drop("raters"):
             answers[column] = answers[column].astype(float).round(3 if "TV" in column else 2)
         parts += ["", "Rater answers: share of answers 1-5 (nine actions pooled), total-variation distance to "
-                  "MannersDB's people (pooled; worst action), within-image SD (mean; median). People: mean SD at 3 "
-                  "raters per scene, median at all of a scene's raters (~15); office domains' norms differ by design",
+                  "MannersDB's people (pooled; worst action), within-image SD (mean; median), raters per image. "
+                  "Office domains' norms differ from Home's by design",
                   answers.to_string(), "",
                   "Answer shares' total-variation distance to MannersDB's, per action", fmt(summary["answers_tv"], 3)]
     return "\n".join(parts)

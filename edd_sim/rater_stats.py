@@ -36,6 +36,8 @@ class HumanFigures:
     sd_mean_3: float  # mean within-scene SD, 3 raters drawn per scene
     sd_median_all: float  # median within-scene SD, all of a scene's raters (~15)
     sd_median_by_action: np.ndarray  # (9,) median within-scene SD per action, scene type as scored
+    sd_median_3: float  # median within-scene SD, 3 raters drawn per scene (coarse: 3 integers)
+    sd_mean_all: float  # mean within-scene SD, all of a scene's raters
 
     @property
     def pooled(self) -> np.ndarray:
@@ -50,7 +52,8 @@ def human() -> HumanFigures:
     data = json.loads(path.read_text())["mannersdb"]
     return HumanFigures(np.array([data["shares"][a] for a in ACTIONS], float), np.array(data["pooled_all"], float),
                         float(data["sd_mean_3_raters"]), float(data["sd_median_all_raters"]),
-                        np.array([data["sd_median_by_action"][a] for a in ACTIONS], float))
+                        np.array([data["sd_median_by_action"][a] for a in ACTIONS], float),
+                        float(data["sd_median_3_raters"]), float(data["sd_mean_all_raters"]))
 
 
 def tv(p: np.ndarray, q: np.ndarray) -> np.ndarray:

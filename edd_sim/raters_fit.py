@@ -68,6 +68,8 @@ def read_figures(path: Path) -> dict:
         return {"source": str(data.get("source", path)), "shares": shares, "sd_median_by_action": sds,
                 "pooled_all": data["answers_1_to_5"]["all"]["pooled"],
                 "sd_mean_3_raters": float(every["pooled_mean_3_raters"]),
+                "sd_median_3_raters": float(every["pooled_median_3_raters"]),
+                "sd_mean_all_raters": float(every["pooled_mean"]),
                 "sd_median_all_raters": float(every["pooled_median"])}
     except (KeyError, TypeError) as exc:
         raise FitError(f"{path}: missing entry {exc}") from None

@@ -169,8 +169,10 @@ def test_info_shows_each_domains_answers_beside_mannersdb(tmp_path: Path):
     from edd_sim.info import summarise
 
     answers = summarise(load_dataset(tmp_path))["answers"]
-    assert list(answers.index) == ["Home", "MeetingRoom", "MannersDB"]
-    assert np.allclose(answers.loc["MannersDB", ["1", "2", "3", "4", "5"]].astype(float), RS.human().pooled)
+    assert list(answers.index) == ["Home", "MeetingRoom", "MannersDB, 3 raters", "MannersDB, all raters"]
+    people = answers.loc["MannersDB, 3 raters"]
+    assert np.allclose(people[["1", "2", "3", "4", "5"]].astype(float), RS.human().pooled)
+    assert np.isclose(float(people["SD mean"]), RS.human().sd_mean_3)
     assert np.isclose(float(answers.loc["Home", [str(k) for k in range(1, 6)]].astype(float).sum()), 1.0)
     assert 0 <= float(answers.loc["Home", "TV"]) < 0.2 and 0.5 < float(answers.loc["Home", "SD mean"]) < 1.5
     assert answers.loc["Home", "raters"] == "3"
