@@ -6,8 +6,10 @@ them unchanged:
 
 - ``floor`` -- *train mean (no image)*: at each step the mean training scores of the
   domains trained through so far. A model that does not beat it has not used the image.
-- ``ceiling`` -- *norm model (noise-free)*: the expected scores the simulated raters'
-  answers were drawn from (rendered data only). The rest is rater noise.
+- ``ceiling`` -- *norm model (noise-free)*: the sidecar's ``expected`` scores, the exact expectation of
+  the label given the scene under the simulated raters' response model (:mod:`edd_sim.raters`;
+  in datasets made before it, the norm model's scores the raters' answers were drawn around);
+  rendered data only. The rest is rater noise.
 - ``oracle`` -- *perception oracle*: EDD's regression head trained, with the run's
   regime, replay buffer, splits and optimiser, on the 29 MannersDB features of each
   SceneConfig plus the domain: what perfect perception would give at this data size.
