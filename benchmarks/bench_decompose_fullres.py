@@ -3,10 +3,10 @@
     nice -n 10 .venv/bin/python benchmarks/bench_decompose_fullres.py            # 6 rendered 1080p scenes
     .venv/bin/python benchmarks/bench_decompose_fullres.py --data ROOT --n 12    # a dataset of your own
 
-The paper's routine, written here as a plain reference: at full resolution in float32,
-fill the agent boxes and the m = 10 decoy boxes into the environmental mask ``M^E``,
-take the union of silhouettes ``M^A``, blend both views with mu, then resize each
-view with PIL's bilinear filter. This project: :func:`edd_sim.decomposition.resize_image`
+The paper's routine, as its released code does it (described in :func:`paper_views`; our
+own code): per detection a full-resolution uint8 mask (``cv2.rectangle`` for boxes), unions
+by ``np.maximum``, the decoys pasted into the environmental mask, mu filled into a float copy
+of the image, each view resized with PIL's bilinear filter. This project: :func:`edd_sim.decomposition.resize_image`
 and :func:`~edd_sim.decomposition.resize_detections` (exact integer area downscaling,
 the union at the target resolution) and the ``bbox`` strategy, on the same images,
 Detections and decoy boxes. Both are timed end to end per image, with the PNG decode
@@ -41,26 +41,39 @@ DOMAINS = ("Home", "MeetingRoom", "BigOffice-2")
 
 
 # ---------------------------------------------------------------- the paper's routine (reference)
-def paper_views(rgb: np.ndarray, det, decoys: np.ndarray, size=SIZE) -> tuple[np.ndarray, np.ndarray]:
-    """(x^S, x^E) uint8 at ``size``: full-resolution float32 masks and blends, then PIL bilinear resizes.
+def _box_mask(shape: tuple[int, int], box) -> np.ndarray:
+    """One uint8 mask with a filled rectangle, as the paper's code draws each box (cv2.rectangle)."""
+    mask = np.zeros(shape, np.uint8)
+    x1, y1, x2, y2 = (int(round(float(v))) for v in box)
+    cv2.rectangle(mask, (x1, y1), (x2 - 1, y2 - 1), 1, thickness=-1)
+    return mask
 
-    ``decoys`` are xyxy boxes at ``size`` (the pool's resolution), scaled up to the image.
+
+def paper_views(rgb: np.ndarray, det, decoys: np.ndarray, size=SIZE) -> tuple[np.ndarray, np.ndarray]:
+    """(x^S, x^E) uint8 at ``size``, the way the paper's released code makes them (described, not copied):
+
+    per detection a full-resolution uint8 mask drawn with ``cv2.rectangle`` (boxes) or taken from the
+    segmenter (silhouettes), unions by ``np.maximum``; the decoy masks pasted into the environmental mask;
+    mu filled into a float copy of the image; each view resized with PIL's bilinear filter. The paper's
+    code pastes 15 decoys; here the same ``decoys`` boxes (xyxy at ``size``, the pool's resolution, m = 10
+    as the paper's text and edd-sim) are pasted, so both sides make the same views.
     """
     h, w = rgb.shape[:2]
-    x = rgb.astype(np.float32)
     mu = np.asarray(MU_RGB, np.float32)
-    env = np.zeros((h, w), np.float32)
     scale = np.array([w / size[1], h / size[0]] * 2, np.float32)
-    for x1, y1, x2, y2 in np.concatenate([det.boxes, decoys * scale]):
-        env[int(np.floor(y1)) : int(np.ceil(y2)), int(np.floor(x1)) : int(np.ceil(x2))] = 1.0
-    social = np.zeros((h, w), np.float32)
+    env = np.zeros((h, w), np.uint8)
+    for box in np.concatenate([det.boxes, decoys * scale]):
+        env = np.maximum(env, _box_mask((h, w), box))
+    social = np.zeros((h, w), np.uint8)
     for mask in det.masks:
-        social = np.maximum(social, mask.astype(np.float32))
-    x_env = (1 - env)[..., None] * x + env[..., None] * mu
-    x_soc = social[..., None] * x + (1 - social)[..., None] * mu
+        social = np.maximum(social, mask.astype(np.uint8))
+    x_env = rgb.astype(np.float32)
+    x_env[env > 0] = mu
+    x_soc = rgb.astype(np.float32)
+    x_soc[social == 0] = mu
     views = []
     for view in (x_soc, x_env):
-        pil = Image.fromarray(np.clip(np.rint(view), 0, 255).astype(np.uint8))
+        pil = Image.fromarray(view.astype(np.uint8))
         views.append(np.asarray(pil.resize((size[1], size[0]), Image.BILINEAR)))
     return views[0], views[1]
 
@@ -79,7 +92,8 @@ def project_views(rgb: np.ndarray, det, decoys: np.ndarray, size=SIZE) -> np.nda
 
 
 def read_rgb(path: str) -> np.ndarray:
-    return cv2.imread(path, cv2.IMREAD_COLOR)[..., ::-1]
+    """A contiguous RGB array, as a loader hands both sides (a BGR view [..., ::-1] would slow numpy's copies)."""
+    return cv2.cvtColor(cv2.imread(path, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def dataset(root: Path, n: int):
@@ -176,7 +190,8 @@ def main() -> None:
     print(f"\npeak memory of this process (VmHWM): {peak:.0f} MiB")
 
     readme_row("bench_decompose_fullres.py", f"{w}×{h} image + Detections → both bbox views at 256×144, "
-               "this project vs the paper's routine (full-resolution float32 fill, PIL bilinear) on the same inputs",
+               "this project vs the paper's routine (as its code: uint8 masks by cv2.rectangle, np.maximum unions, "
+               "float fill, PIL bilinear) on the same inputs",
                f"decode excluded: {excl}; PNG decode included: {incl}; {excl_load}; peak {peak:.0f} MiB")
     readme_row("bench_decompose_fullres.py (threads)", f"`decompose` of a ready 256×144 batch ({len(one)} images), "
                "torch 1 vs 2 threads", f"{threads}; {t3.load_text()}")
