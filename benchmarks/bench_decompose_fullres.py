@@ -6,8 +6,8 @@
 The paper's routine, as its released code does it (described in :func:`paper_views`; our
 own code): per detection a full-resolution uint8 mask (``cv2.rectangle`` for boxes), unions
 by ``np.maximum``, the decoys pasted into the environmental mask, mu filled into a float copy
-of the image, each view resized with PIL's bilinear filter. This project: :func:`edd_sim.decomposition.resize_image`
-and :func:`~edd_sim.decomposition.resize_detections` (exact integer area downscaling,
+of the image, each view resized with PIL's bilinear filter. This project: :func:`edd_sim.views.decomposition.resize_image`
+and :func:`~edd_sim.views.decomposition.resize_detections` (exact integer area downscaling,
 the union at the target resolution) and the ``bbox`` strategy, on the same images,
 Detections and decoy boxes. Both are timed end to end per image, with the PNG decode
 excluded and included. Then the thread discipline: decomposition of a ready 144x256
@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
 
 from edd_sim.constants import MU_RGB  # noqa: E402
-from edd_sim.dataset import gt_detections, load_dataset  # noqa: E402
+from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
 from edd_sim import decomposition as D  # noqa: E402
 
 SIZE = (144, 256)
@@ -98,7 +98,7 @@ def read_rgb(path: str) -> np.ndarray:
 
 def dataset(root: Path, n: int):
     if not root.exists():
-        from edd_sim.generate import generate
+        from edd_sim.data.generate import generate
 
         per = -(-n // len(DOMAINS))
         print(f"rendering {per * len(DOMAINS)} scenes at 1920x1080 into {root} (once; reused afterwards) ...",

@@ -26,8 +26,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from measure import alternate, readme_row  # noqa: E402
 
-from edd_sim.render import parse_size  # noqa: E402
-from edd_sim.social_env import BATCHED_ID, ENV_ID  # noqa: E402
+from edd_sim.scene.render import parse_size  # noqa: E402
+from edd_sim.sim.social_env import BATCHED_ID, ENV_ID  # noqa: E402
 
 
 def runner(env, steps: int, seed: int, n: int | None = None):
@@ -52,7 +52,7 @@ def runner(env, steps: int, seed: int, n: int | None = None):
 
 def make_env(**kwargs):
     """``gym.make`` of the walking env (module level: AsyncVectorEnv's spawned workers unpickle it)."""
-    import edd_sim.social_env  # noqa: F401 - registers the env id in the worker
+    import edd_sim.sim.social_env  # noqa: F401 - registers the env id in the worker
 
     return gym.make(ENV_ID, **kwargs)
 

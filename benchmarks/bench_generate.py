@@ -3,7 +3,7 @@
     nice -n 10 .venv/bin/python benchmarks/bench_generate.py [--per-domain 6] [--rounds 5]
 
 Pipeline = sample + build + render + features + norm model + raters + PNG/JSON
-writes, per scene (``edd_sim.generate.run_job``). Render-only = build + render of the
+writes, per scene (``edd_sim.data.scene_jobs.run_job``). Render-only = build + render of the
 same SceneConfigs in a warm renderer of this process. The three sides (render-only,
 pipeline in this process, pipeline on 2 spawned workers) run once per round in an
 order that alternates (``benchmarks/measure.py``); the workers are started and warmed
@@ -34,10 +34,10 @@ from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from multiprocessing import get_context  # noqa: E402
 
-from edd_sim.generate import Job, init_worker, run_job, worker_pool  # noqa: E402
-from edd_sim.render import Renderer  # noqa: E402
-from edd_sim.sampling import sample_scene, scene_seed  # noqa: E402
-from edd_sim.spec import get_spec, spec_files  # noqa: E402
+from edd_sim.data.generate import Job, init_worker, run_job, worker_pool  # noqa: E402
+from edd_sim.scene.render import Renderer  # noqa: E402
+from edd_sim.scene.sampling import sample_scene, scene_seed  # noqa: E402
+from edd_sim.scene.spec import get_spec, spec_files  # noqa: E402
 
 
 def _job_with_peak(job: Job) -> tuple[int, float]:

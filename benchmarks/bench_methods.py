@@ -29,8 +29,8 @@ from fixtures import write_fixture_dataset  # noqa: E402
 from measure import alternate, readme_row  # noqa: E402
 
 from edd_sim.constants import ACTIONS  # noqa: E402
-from edd_sim.dataset import load_dataset  # noqa: E402
-from edd_sim.decomposition import box_pools, decompose, prepare  # noqa: E402
+from edd_sim.data.dataset import load_dataset  # noqa: E402
+from edd_sim.views.decomposition import box_pools, decompose, prepare  # noqa: E402
 from learners.frozen import Tail, trunk_outputs  # noqa: E402
 from learners.methods import FoldContext, build_method  # noqa: E402
 from learners.networks import build_model  # noqa: E402

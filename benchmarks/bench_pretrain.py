@@ -23,7 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
 
-from edd_sim.render import semantic_classes  # noqa: E402
+from edd_sim.scene.render import semantic_classes  # noqa: E402
 from learners.pretrain import PretrainConfig, build_corpus, class_weights, dense_loss, dense_net, load_corpus  # noqa: E402
 
 

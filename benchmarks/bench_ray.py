@@ -63,7 +63,7 @@ class PeakMemory:
 
 
 def bench_generate(per_domain: int, rounds: int) -> str:
-    from edd_sim.generate import generate
+    from edd_sim.data.generate import generate
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-ray-"))
     counter = iter(range(10**6))

@@ -20,9 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from measure import Timings, load, peak_memory_mib, readme_row  # noqa: E402
 
-from edd_sim.render import Renderer  # noqa: E402
-from edd_sim.sampling import sample_scene, scene_seed  # noqa: E402
-from edd_sim.spec import get_spec, spec_files  # noqa: E402
+from edd_sim.scene.render import Renderer  # noqa: E402
+from edd_sim.scene.sampling import sample_scene, scene_seed  # noqa: E402
+from edd_sim.scene.spec import get_spec, spec_files  # noqa: E402
 
 
 def bench(width: int, height: int, per_domain: int, rounds: int) -> dict:

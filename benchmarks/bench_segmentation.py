@@ -27,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from measure import alternate, readme_row  # noqa: E402
 
-from edd_sim.frame import Detections
+from edd_sim.scene.frame import Detections
 from edd_sim.segmentation import CORRUPTIONS, SourceContext, corrupt, make_source
 from edd_sim.segmentation import grounded_sam as gs
 

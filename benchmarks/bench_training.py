@@ -35,8 +35,8 @@ from fixtures import write_fixture_dataset  # noqa: E402
 from measure import Timings, alternate, peak_memory_mib, readme_row  # noqa: E402
 
 from edd_sim.constants import ACTIONS  # noqa: E402
-from edd_sim.dataset import load_dataset  # noqa: E402
-from edd_sim.decomposition import STRATEGIES, box_pools, decompose, prepare  # noqa: E402
+from edd_sim.data.dataset import load_dataset  # noqa: E402
+from edd_sim.views.decomposition import STRATEGIES, box_pools, decompose, prepare  # noqa: E402
 from learners.networks import build_model  # noqa: E402
 from learners.replay import ReplayBuffer  # noqa: E402
 from learners.train import TrainSettings, train_step  # noqa: E402

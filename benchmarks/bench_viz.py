@@ -3,7 +3,7 @@
     python benchmarks/bench_viz.py                    # 100 images, generated once into out/bench/viz-data
     python benchmarks/bench_viz.py --data ROOT --n 100
 
-Rendering: :class:`edd_sim.render.Renderer` over the same SceneConfigs (from the
+Rendering: :class:`edd_sim.scene.render.Renderer` over the same SceneConfigs (from the
 sidecars), at the dataset's resolution; the first frame (shader compile) is timed
 apart. Logging: :func:`viz.rerun_log.log_dataset` into a new .rrd file (RGB, instance
 map + boxes, bbox views + decoys, scores, scene text per image), flushed to disk;
@@ -41,11 +41,11 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=5)
     a = p.parse_args()
 
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
 
     data = a.data
     if not data.exists():
-        from edd_sim.generate import generate
+        from edd_sim.data.generate import generate
 
         per = -(-a.n // len(DOMAINS))
         print(f"generating {per * len(DOMAINS)} images into {data} (once; reused afterwards) ...", flush=True)
@@ -58,8 +58,8 @@ def main() -> None:
 
     # ---- render the same scenes, and log them, in alternating rounds
     from edd_sim.io import read_rgb
-    from edd_sim.render import Renderer
-    from edd_sim.scene_config import SceneConfig
+    from edd_sim.scene.render import Renderer
+    from edd_sim.scene.scene_config import SceneConfig
 
     configs = [SceneConfig.from_dict(json.loads(Path(s).read_text())["config"]) for s in table["scene_path"]]
     h, w = read_rgb(table["image_path"].iloc[0]).shape[:2]

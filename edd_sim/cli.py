@@ -30,7 +30,7 @@ def _fail(message: str) -> None:
 def _options(specs: list[Path] = typer.Option([], "--specs", metavar="DIR",
                                              help="A folder of your own domain specs, searched before the shipped "
                                              "ones (repeatable; EDD_SIM_SCENES does the same).")) -> None:
-    from .spec import SpecError, add_spec_dirs
+    from edd_sim.scene.spec import SpecError, add_spec_dirs
 
     try:
         add_spec_dirs(specs)
@@ -41,7 +41,7 @@ def _options(specs: list[Path] = typer.Option([], "--specs", metavar="DIR",
 @app.command()
 def doctor() -> None:
     """Report what works here and what is missing (renderer, torch, weights, viewer, segmenters)."""
-    from .doctor import run_checks
+    from edd_sim.doctor import run_checks
 
     failed = False
     for check in run_checks():
@@ -54,8 +54,8 @@ def doctor() -> None:
 @app.command()
 def domains() -> None:
     """List the domains and the spec file each comes from (shipped, --specs / EDD_SIM_SCENES)."""
-    from .resources import scenes_dir
-    from .spec import SpecError, get_spec, spec_files
+    from edd_sim.resources import scenes_dir
+    from edd_sim.scene.spec import SpecError, get_spec, spec_files
 
     try:
         for domain, path in spec_files().items():
@@ -75,9 +75,9 @@ def render(
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT, up to 1920x1080."),
 ) -> None:
     """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
-    from .quicklook import render_scenes
-    from .render import parse_size
-    from .spec import SpecError, get_spec, resolve_domain
+    from edd_sim.quicklook import render_scenes
+    from edd_sim.scene.render import parse_size
+    from edd_sim.scene.spec import SpecError, get_spec, resolve_domain
 
     try:
         spec = get_spec(resolve_domain(domain, "--domain"))
@@ -105,10 +105,10 @@ def generate(
                                 "ray://HOST:PORT or auto (default: a local Ray of --workers CPUs)."),
 ) -> None:
     """Render and label a dataset in the real datasets' layout (resumable)."""
-    from .generate import generate as run
-    from .guard import interruptible
-    from .render import parse_size
-    from .spec import SpecError, resolve_domains
+    from edd_sim.data.generate import generate as run
+    from edd_sim.guard import interruptible
+    from edd_sim.scene.render import parse_size
+    from edd_sim.scene.spec import SpecError, resolve_domains
 
     try:
         width, height = parse_size(size)
@@ -125,8 +125,8 @@ def generate(
 def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered)."),
          robot: str = typer.Option(None, help="Only this robot's images (e.g. Pepper).")) -> None:
     """Summarise a dataset: images per domain, score means and SDs, rater counts, norms vs Home."""
-    from .dataset import DatasetError, image_warnings, load_dataset
-    from .info import render_text, summarise
+    from edd_sim.data.dataset import DatasetError, image_warnings, load_dataset
+    from edd_sim.data.info import render_text, summarise
 
     try:
         table = load_dataset(data, robot=robot)
@@ -138,7 +138,7 @@ def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered).
     typer.echo(render_text(summarise(table)))
 
 
-from .demo import DemoConfig as _DemoConfig  # noqa: E402  (plain dataclass; no heavy imports)
+from edd_sim.demo import DemoConfig as _DemoConfig  # noqa: E402  (plain dataclass; no heavy imports)
 
 _DEMO = _DemoConfig()
 
@@ -158,12 +158,12 @@ def demo(
                                       "torch thread each (1: one after another with torch's threads)."),
 ) -> None:
     """The main job on a built-in default: generate, train, evaluate, stress, probe, report."""
-    from .demo import run_demo
-    from .guard import interruptible
+    from edd_sim.demo import run_demo
+    from edd_sim.guard import interruptible
 
     from learners.cli import _errors
 
-    from .generate import GenerateError
+    from edd_sim.data.generate import GenerateError
 
     try:
         with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
@@ -184,17 +184,17 @@ def demo(
 from learners import cli as _learners_cli  # noqa: E402
 from viz.cli import view as _view  # noqa: E402
 
-from .probe import probe_command as _probe  # noqa: E402
-from .segmentation import cli as _segmentation_cli  # noqa: E402
-from .sequence import sequence_command as _sequence  # noqa: E402
-from .shifts import shifts_command as _shifts  # noqa: E402
-from learners.sweep import sweep_command as _sweep  # noqa: E402  (Ray is imported inside the command)
+from edd_sim.probe.run import probe_command as _probe  # noqa: E402
+from edd_sim.segmentation import cli as _segmentation_cli  # noqa: E402
+from edd_sim.data.sequence import sequence_command as _sequence  # noqa: E402
+from edd_sim.probe.shifts import shifts_command as _shifts  # noqa: E402
+
 
 for _name, _command in {
     "train": _learners_cli.train, "evaluate": _learners_cli.evaluate, "table": _learners_cli.table,
     "pretrain": _learners_cli.pretrain, "curve": _learners_cli.curve,
     "segment": _segmentation_cli.segment, "stress": _segmentation_cli.stress,
-    "sequence": _sequence, "shifts": _shifts, "probe": _probe, "view": _view, "sweep": _sweep,
+    "sequence": _sequence, "shifts": _shifts, "probe": _probe, "view": _view, "sweep": _learners_cli.sweep_command,
 }.items():
     app.command(_name)(_command)
 
@@ -204,7 +204,7 @@ def _one_line_os_errors(command):
     (exit 2), the output folder named when the OS does not name the file."""
     @functools.wraps(command)
     def run(*args, **kwargs):
-        from .guard import os_error_message
+        from edd_sim.guard import os_error_message
 
         try:
             return command(*args, **kwargs)

@@ -66,3 +66,7 @@ MANNERSDB_FEATURES: tuple[str, ...] = (
     "Music playing?",
     "Number of agents in scene",
 )
+
+# Column headers of text tables (edd-sim info, rater statistics): the actions' names, shortened.
+SHORT_ACTIONS = {a: a.replace("Carry ", "").replace("Starting a conversation", "Conversation")
+                 .replace("Vaccum Cleaning", "Vacuum").replace("Mopping the Floor", "Mopping") for a in ACTIONS}

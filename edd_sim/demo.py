@@ -38,7 +38,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .constants import PAPER_DOMAINS
+from edd_sim.constants import PAPER_DOMAINS
 
 RUNS = {  # name: (arch, regime, strategy, order)
     "edd-cl": ("dual", "cl", "bbox", "default"),
@@ -132,10 +132,10 @@ def _cpu_seconds() -> tuple[float, float]:
 
 # ---------------------------------------------------------------- steps
 def _data(cfg: DemoConfig, out: Path, written: dict, log) -> Path:
-    from .dataset import load_dataset
-    from .generate import generate
-    from .info import render_text, summarise
-    from .io import atomic_write
+    from edd_sim.data.dataset import load_dataset
+    from edd_sim.data.generate import generate
+    from edd_sim.data.info import render_text, summarise
+    from edd_sim.io import atomic_write
 
     if cfg.data is not None:
         table = load_dataset(cfg.data, robot="Pepper")
@@ -213,7 +213,7 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
 
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    from .generate import worker_pool
+    from edd_sim.data.scene_jobs import worker_pool
 
     builders: dict[str, str] = {}  # cache -> the first run using it
     waiting: dict[str, list[str]] = {}  # builder -> runs that wait for its cache
@@ -238,13 +238,13 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
 
 def _segmenter() -> str:
     """The best segmentation source that runs here, for real images (they have no ground-truth masks)."""
-    from .segmentation.grounded_sam import missing_packages, missing_weights
+    from edd_sim.segmentation.grounded_sam import missing_packages, missing_weights
 
     return "grounded-sam" if not missing_packages() and not missing_weights() else "mediapipe"
 
 
 def _real_detections(data: Path, out: Path, log) -> Path:
-    from .segmentation.segment import segment_dataset
+    from edd_sim.segmentation.segment import segment_dataset
 
     source = _segmenter()
     log(f"    segmenting the real images with {source}")
@@ -261,8 +261,8 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
     from learners.protocol import write_csv
     from learners.references import LABELS, gap_row, gap_text, reference_summaries
 
-    from .io import atomic_write
-    from .probe_report import markdown_table
+    from edd_sim.io import atomic_write
+    from edd_sim.io import markdown_table
 
     summaries = {name: json.loads((run / "metrics.json").read_text()) for name, run in runs.items()}
     first = next(iter(runs.values()))  # every run shares the data, seed and folds, hence the splits
@@ -311,7 +311,7 @@ def claims_table(summaries: dict[str, dict]):
 
 def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
     """Both runs side by side under the same corruptions; each run also gets its own RUN/stress."""
-    from .segmentation.stress import stress
+    from edd_sim.segmentation.stress import stress
 
     base = "gt" if cfg.data is None else _segmenter()  # real images: corrupt the segmenter's masks
     written = stress(runs, data, sources=[base], corruptions=list(cfg.corruptions), severities=list(cfg.severities),
@@ -321,7 +321,7 @@ def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
 
 
 def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:
-    from .probe import probe_run
+    from edd_sim.probe.run import probe_run
 
     return probe_run(run, list(cfg.shifts), per_shift=cfg.per_shift, seed=cfg.seed + 1, out=out / "probe",
                      pairs=cfg.pairs, workers=cfg.workers, threads=cfg.threads)["summary"]
@@ -342,7 +342,7 @@ def _recording(run: Path, path: Path, log) -> Path:
 
 
 def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[str, float]) -> Path:
-    from .io import atomic_write
+    from edd_sim.io import atomic_write
 
     weights = _weights(cfg)
 

@@ -34,7 +34,7 @@ import sys
 import threading
 from pathlib import Path
 
-from .io import TEMP_DIR
+from edd_sim.io import TEMP_DIR
 
 LOCK_NAME = ".edd-sim.lock"
 ROBOT_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9-]{0,63}$")  # no "_": IMAGE_ID is <Robot>_<Domain>_<ref>

@@ -7,7 +7,7 @@ import os
 import tempfile
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import cv2
 import numpy as np
@@ -115,3 +115,9 @@ def decode_rgb(data: bytes, path: Path | str) -> np.ndarray:
     if image is None:
         raise FileNotFoundError(f"{path}: missing or not an image")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)

@@ -6,11 +6,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from .guard import output_lock
-from .io import write_json, write_png
-from .render import Renderer
-from .sampling import sample_scene, scene_seed
-from .spec import DomainSpec
+from edd_sim.guard import output_lock
+from edd_sim.io import write_json, write_png
+from edd_sim.scene.render import Renderer
+from edd_sim.scene.sampling import sample_scene, scene_seed
+from edd_sim.scene.spec import DomainSpec
 
 
 def render_scenes(spec: DomainSpec, n: int, seed: int, out: Path, width: int = 256, height: int = 144,

@@ -16,7 +16,7 @@ def _find(name: str) -> Path:
 
 
 def scenes_dir() -> Path:
-    """The shipped domain specs, orders, shifts and sweeps (a user's own specs: :func:`edd_sim.spec.spec_dirs`)."""
+    """The shipped domain specs, orders, shifts and sweeps (a user's own specs: :func:`edd_sim.scene.spec.spec_dirs`)."""
     return _find("scenes")
 
 

@@ -20,7 +20,7 @@ def _fail(exc: Exception) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
-    from edd_sim.render import parse_size
+    from edd_sim.scene.render import parse_size
 
     try:
         w, h = parse_size(text)
@@ -30,15 +30,10 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _errors() -> tuple:
-    """The user errors that train and evaluate report in one line."""
-    from learners.protocol import ProtocolError
+    """The user errors that train and evaluate report in one line (:func:`learners.protocol.user_errors`)."""
+    from learners.protocol import user_errors
 
-    from edd_sim.dataset import DatasetError
-    from edd_sim.decomposition import DecompositionError
-    from edd_sim.guard import GuardError
-    from learners.weights import WeightsError
-
-    return ProtocolError, DatasetError, DecompositionError, GuardError, WeightsError, FileNotFoundError
+    return user_errors()
 
 
 def train(
@@ -256,7 +251,7 @@ def pretrain(
     from learners.pretrain import PretrainConfig, PretrainError
     from learners.pretrain import pretrain as run
 
-    from edd_sim.spec import SpecError, resolve_domains
+    from edd_sim.scene.spec import SpecError, resolve_domains
 
     try:
         chosen = tuple(resolve_domains(domains))
@@ -311,3 +306,41 @@ def curve(
     except _errors() as exc:
         _fail(exc)
     typer.echo(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+
+
+def sweep_command(
+    spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper "
+                               "(scenes/sweeps/)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder: runs/<trial>/, trials.csv, results.md "
+                                       "(default: out/sweeps/<spec name>)."),
+    address: Optional[str] = typer.Option(None, help="Ray cluster: HOST:PORT of its head, ray://HOST:PORT or auto "
+                                          "(default: a local Ray on this machine's CPUs)."),
+    data: Optional[Path] = typer.Option(None, help="Dataset root replacing the spec's data section."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="List the trials and their settings, run nothing."),
+    quiet: bool = typer.Option(False, help="No progress output."),
+) -> None:
+    """Run a grid of train runs (orders, regimes, architectures, strategies, seeds, ...) as Ray Tune trials."""
+    from edd_sim.data.cluster import ClusterError
+    from edd_sim.data.generate import GenerateError
+    from edd_sim.guard import interruptible
+
+    from .sweep import run_sweep
+    from .sweep_spec import SweepError, load_sweep
+
+    try:
+        sweep = load_sweep(spec, data=str(data) if data else None)
+    except SweepError as exc:
+        _fail(exc)
+    out = out or Path("out") / "sweeps" / sweep.name
+    if dry_run:
+        for trial in sweep.trials:
+            typer.echo(f"{trial.name:40} {' '.join(f'{k}={v}' for k, v in trial.axes.items())}")
+        typer.echo(f"{len(sweep.trials)} trial(s) into {out}/runs/ ({sweep.cpu:g} CPU, {sweep.gpu:g} GPU each)")
+        return
+    try:
+        with interruptible(f"finished trials are kept in {out}: run the same command again to go on"):
+            summary = run_sweep(sweep, out, address, log=typer.echo, progress=not quiet)
+    except (*_errors(), SweepError, GenerateError, ClusterError) as exc:
+        _fail(exc)
+    if summary["failed"]:
+        raise typer.Exit(1)

@@ -106,7 +106,7 @@ def _resolved(run: Path) -> dict:
 
 def curve_markdown(table: pd.DataFrame) -> str:
     """The curve as a markdown table: each figure as mean (SD) over folds, and its fraction of the gap."""
-    from edd_sim.probe_report import markdown_table
+    from edd_sim.io import markdown_table
 
     def cell(row, key):
         mean, sd = row.get(key), row.get(f"{key}_sd")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from edd_sim.dataset import load_dataset
+from edd_sim.data.dataset import load_dataset
 from edd_sim.guard import output_lock
 
 from .protocol import (MODES, ProtocolError, RunConfig, _device, load_config, load_pools, prediction_frame,
@@ -53,7 +53,7 @@ def predict_with_run(run: str | Path, df: pd.DataFrame, detections=None, detecti
     pools: the run's pools for its domains, the evaluated images' own boxes for
     other domains. Usable with any Detections (e.g. corrupted masks).
     """
-    from edd_sim.decomposition import box_pools, check_detections, decompose, get_strategy, prepare_cached
+    from edd_sim.views.decomposition import box_pools, check_detections, decompose, get_strategy, prepare_cached
 
     from .train import predict
 
@@ -90,7 +90,7 @@ def evaluate_run(run: str | Path, data: str | None = None, detections: str | Non
     another PCC/CCC mode). With ``data`` writes ``eval/<name>/predictions.csv`` and
     its metrics.
     """
-    from edd_sim.detections_io import load_detections
+    from edd_sim.data.detections_io import load_detections
 
     run = Path(run)
     cfg = load_config(run)

@@ -51,7 +51,7 @@ def _stats(paths) -> list:
 
 
 def data_fingerprint(df: pd.DataFrame, detections: str | None) -> dict:
-    """The images, their files and scores (rows of :func:`edd_sim.dataset.load_dataset`) and the Detections file."""
+    """The images, their files and scores (rows of :func:`edd_sim.data.dataset.load_dataset`) and the Detections file."""
     ids = [str(i) for i in df["image_id"]]
     files = [_stats(df[c]) for c in ("image_path", "mask_path", "scene_path")]
     return {

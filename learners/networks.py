@@ -5,7 +5,7 @@ LayerNorm(1280). Dual: concatenate (social, environmental) = 2560 -> 512 -> 256 
 each linear followed by LayerNorm, ReLU, Dropout(0.3) -> Linear(128, 9). Single:
 one encoder, the same head on 1280.
 
-Inputs are the uint8 views of :mod:`edd_sim.decomposition` (B x V x 3 x H x W);
+Inputs are the uint8 views of :mod:`edd_sim.views.decomposition` (B x V x 3 x H x W);
 the network scales them to [0, 1] and normalises with the ImageNet mean and std.
 """
 

@@ -77,7 +77,7 @@ class PretrainConfig:
 
 
 def check_config(cfg: PretrainConfig) -> None:
-    from edd_sim.dataset import known_domains
+    from edd_sim.data.dataset import known_domains
 
     known = known_domains()
     for d in cfg.domains:
@@ -102,11 +102,11 @@ def _render_chunk(domain: str, seed: int, indices: list[int], render_size, size)
     """Render scenes ``indices`` of ``domain`` (in a worker) and reduce them to the training size."""
     import cv2
 
-    from edd_sim.decomposition import resize_detections, resize_image
-    from edd_sim.frame import Detections
-    from edd_sim.generate import _renderer
-    from edd_sim.sampling import sample_scene, scene_seed
-    from edd_sim.spec import get_spec
+    from edd_sim.views.decomposition import resize_detections, resize_image
+    from edd_sim.scene.frame import Detections
+    from edd_sim.data.scene_jobs import _renderer
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
 
     spec = get_spec(domain)
     renderer = _renderer(render_size[1], render_size[0])
@@ -142,7 +142,7 @@ def build_corpus(cfg: PretrainConfig, out: Path, progress: bool = True) -> list[
 
     from tqdm import tqdm
 
-    from edd_sim.generate import worker_pool
+    from edd_sim.data.scene_jobs import worker_pool
     from edd_sim.io import atomic_path
 
     folder = out / "corpus"
@@ -182,8 +182,8 @@ class Corpus:
 
 def load_corpus(paths: list[Path], cfg: PretrainConfig) -> Corpus:
     """The corpus files as training samples: three views per scene with their targets."""
-    from edd_sim.decomposition import Prepared, box_pools, decompose
-    from edd_sim.render import semantic_classes
+    from edd_sim.views.decomposition import Prepared, box_pools, decompose
+    from edd_sim.scene.render import semantic_classes
 
     from .layout import layout_matrix
 
@@ -295,7 +295,7 @@ def _pretrain(cfg: PretrainConfig, out: Path, progress: bool, log) -> Path:
     from tqdm import tqdm
 
     from edd_sim.io import atomic_write, write_json
-    from edd_sim.render import semantic_classes
+    from edd_sim.scene.render import semantic_classes
 
     from .protocol import torch_threads
 
@@ -412,7 +412,7 @@ def card(cfg: PretrainConfig, corpus: Corpus, classes, history, render_s: float,
         "card_version": CARD_VERSION,
         "architecture": "torchvision mobilenet_v2().features",
         "corpus": {"domains": list(cfg.domains), "per_domain": cfg.per_domain, "seed": cfg.seed,
-                   "scene_seeds": "scene_seed(seed, domain, i) for i < per_domain (edd_sim.sampling)",
+                   "scene_seeds": "scene_seed(seed, domain, i) for i < per_domain (edd_sim.scene.sampling)",
                    "n_scenes": int(len(corpus.seeds)), "views": ["full", "social", "environmental"],
                    "render_size": list(cfg.render_size), "size": list(cfg.size)},
         "targets": {"semantic_classes": list(classes), "depth": "log depth (L1)",

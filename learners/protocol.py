@@ -44,7 +44,7 @@ import pandas as pd
 import yaml
 
 from edd_sim.constants import ACTIONS
-from edd_sim.dataset import DOMAIN_ID, known_domains, load_dataset
+from edd_sim.data.dataset import DOMAIN_ID, known_domains, load_dataset
 from edd_sim.guard import check_robot
 from edd_sim.io import atomic_path
 
@@ -185,7 +185,7 @@ def resolve_order(cfg: RunConfig) -> list[str]:
     if cfg.domains:
         order, where = list(cfg.domains), "--domains"
     else:
-        from edd_sim.spec import load_sequences
+        from edd_sim.scene.spec import load_sequences
 
         try:
             orders = load_sequences()
@@ -262,7 +262,7 @@ def check_method(cfg: RunConfig) -> None:
 
 def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
     """Every bad input the issue lists, before any training."""
-    from edd_sim.decomposition import get_strategy
+    from edd_sim.views.decomposition import get_strategy
     from .networks import ARCHS
 
     if cfg.regime not in REGIMES:
@@ -299,8 +299,8 @@ def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
 
 def load_inputs(cfg: RunConfig):
     """(dataset rows of the order's domains, order, detections mapping or None), all checked."""
-    from edd_sim.decomposition import DecompositionError, check_detections
-    from edd_sim.detections_io import load_detections
+    from edd_sim.views.decomposition import DecompositionError, check_detections
+    from edd_sim.data.detections_io import load_detections
 
     from .weights import WeightsError, check_weights
 
@@ -447,3 +447,13 @@ def __getattr__(name: str):
 
         return getattr(importlib.import_module(f"{__package__}.{_MOVED[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def user_errors() -> tuple:
+    """The errors that mean bad user input (reported in one line by the commands), not a bug."""
+    from edd_sim.data.dataset import DatasetError
+    from edd_sim.guard import GuardError
+    from edd_sim.views.decomposition import DecompositionError
+    from learners.weights import WeightsError
+
+    return ProtocolError, DatasetError, DecompositionError, GuardError, WeightsError, FileNotFoundError

@@ -7,7 +7,7 @@ them unchanged:
 - ``floor`` -- *train mean (no image)*: at each step the mean training scores of the
   domains trained through so far. A model that does not beat it has not used the image.
 - ``ceiling`` -- *norm model (noise-free)*: the sidecar's ``expected`` scores, the exact expectation of
-  the label given the scene under the simulated raters' response model (:mod:`edd_sim.raters`;
+  the label given the scene under the simulated raters' response model (:mod:`edd_sim.labels.raters`;
   in datasets made before it, the norm model's scores the raters' answers were drawn around);
   rendered data only. The rest is rater noise.
 - ``oracle`` -- *perception oracle*: EDD's regression head trained, with the run's
@@ -116,7 +116,7 @@ def geometry_row(classes: list[str], boxes: np.ndarray, height: int, width: int)
 
 def geometry_features(table: pd.DataFrame) -> np.ndarray:
     """N x F mask-geometry features from each rendered image's ground-truth instance map."""
-    from edd_sim.dataset import gt_detections
+    from edd_sim.data.dataset import gt_detections
 
     rows = []
     for row in table.to_dict("records"):
@@ -256,7 +256,7 @@ REFERENCES: dict[str, Callable[[Path, pd.DataFrame], pd.DataFrame | None]] = {
 def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None = None) -> pd.DataFrame | None:
     """predictions.csv rows of reference ``name`` on ``run``'s splits; None where it does not apply
     (the ceiling and learned references need rendered data's sidecars)."""
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
 
     from .protocol import load_config
 
@@ -272,7 +272,7 @@ def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None
 def reference_summaries(run: str | Path, names=("floor", "ceiling"), table: pd.DataFrame | None = None) -> dict:
     """label -> :func:`learners.metrics.summarise` result of each applicable reference, cached in
     ``RUN/references/<name>.csv`` (the learned ones take a while)."""
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
 
     from .protocol import load_config, run_order, write_csv
 

@@ -20,7 +20,7 @@ import pandas as pd
 import yaml
 
 from edd_sim.constants import ACTIONS
-from edd_sim.dataset import image_warnings
+from edd_sim.data.dataset import image_warnings
 from edd_sim.guard import clear_output, output_lock
 
 from . import metrics as M
@@ -34,7 +34,7 @@ from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, _atomic_wr
 
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
     """The fold's views (the bbox pool from the fold's training images), the pools and the views' cache key."""
-    from edd_sim.decomposition import box_pools, cached_views, get_strategy
+    from edd_sim.views.decomposition import box_pools, cached_views, get_strategy
 
     pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
     views, views_key = cached_views(prepared, cfg.strategy, cache / f"views-fold{k}.npy", pools, cfg.decoys,
@@ -93,7 +93,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
     import torch
     from tqdm import tqdm
 
-    from edd_sim.decomposition import dataset_key, prepare_cached
+    from edd_sim.views.decomposition import dataset_key, prepare_cached
 
     from .networks import build_model
 

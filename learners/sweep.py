@@ -22,17 +22,15 @@ filesystem on a cluster). Tune's own experiment state lives in ``OUT/.tune``.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import sys
 from pathlib import Path
-from typing import Optional
 
-import typer
 import yaml
 
 from edd_sim.constants import PAPER_DOMAINS
 
+from .sweep_report import headline
 from .sweep_spec import Sweep, SweepError, Trial
 
 
@@ -53,12 +51,6 @@ def _trainable(config: dict, trials: dict) -> None:
     tune.report({"log": "finished", **headline(out)})
 
 
-def headline(run: Path) -> dict:
-    """Overall RMSE, PCC, CCC and BWT (means over folds) of a finished run."""
-    summary = json.loads((run / "metrics.json").read_text())["summary"]["overall"]
-    return {m: summary[m]["mean"] for m in ("rmse", "pcc", "ccc", "bwt")}
-
-
 def finished(run: Path, cfg) -> bool:
     """``run`` holds the finished run of ``cfg`` (same settings; ``train`` itself checks the data on resume)."""
     if not (run / "metrics.json").exists() or not (run / "config.yaml").exists():
@@ -73,10 +65,9 @@ def finished(run: Path, cfg) -> bool:
 def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> list[Trial]:
     """The data (rendered when the spec says so) and every trial checked; returns the trials with their
     absolute data path. SweepError on the first bad trial."""
-    from edd_sim.generate import generate
+    from edd_sim.data.generate import generate
 
-    from .cli import _errors
-    from .protocol import load_inputs
+    from .protocol import load_inputs, user_errors
 
     data = sweep.data
     if sweep.generate is not None:
@@ -93,7 +84,7 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
     for trial in trials:
         try:
             load_inputs(trial.config)
-        except _errors() as exc:
+        except user_errors() as exc:
             raise SweepError(f"{sweep.path}: trial {trial.name}: {exc}") from None
     return trials
 
@@ -111,7 +102,7 @@ def check_resources(sweep: Sweep, ray) -> None:
 def run_sweep(sweep: Sweep, out: str | Path, address: str | None = None, log=print, progress: bool = True) -> dict:
     """Run every trial of ``sweep`` not yet finished under ``out``; returns the summary of
     :func:`learners.sweep_report.summarise` (trials, failures, written files)."""
-    from edd_sim.distributed.cluster import describe, session
+    from edd_sim.data.cluster import describe, session
     from edd_sim.guard import output_lock
 
     from . import sweep_report
@@ -158,41 +149,3 @@ def _tune(sweep: Sweep, out: Path, todo: list[Trial], runs: dict, progress: bool
         results[name] = (headline(runs[name]) if done else None,
                          None if done else one_line(result.error) if result.error else "did not finish")
     return results
-
-
-def sweep_command(
-    spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper "
-                               "(scenes/sweeps/)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output folder: runs/<trial>/, trials.csv, results.md "
-                                       "(default: out/sweeps/<spec name>)."),
-    address: Optional[str] = typer.Option(None, help="Ray cluster: HOST:PORT of its head, ray://HOST:PORT or auto "
-                                          "(default: a local Ray on this machine's CPUs)."),
-    data: Optional[Path] = typer.Option(None, help="Dataset root replacing the spec's data section."),
-    dry_run: bool = typer.Option(False, "--dry-run", help="List the trials and their settings, run nothing."),
-    quiet: bool = typer.Option(False, help="No progress output."),
-) -> None:
-    """Run a grid of train runs (orders, regimes, architectures, strategies, seeds, ...) as Ray Tune trials."""
-    from edd_sim.distributed.cluster import ClusterError
-    from edd_sim.generate import GenerateError
-    from edd_sim.guard import interruptible
-
-    from .cli import _errors, _fail
-    from .sweep_spec import load_sweep
-
-    try:
-        sweep = load_sweep(spec, data=str(data) if data else None)
-    except SweepError as exc:
-        _fail(exc)
-    out = out or Path("out") / "sweeps" / sweep.name
-    if dry_run:
-        for trial in sweep.trials:
-            typer.echo(f"{trial.name:40} {' '.join(f'{k}={v}' for k, v in trial.axes.items())}")
-        typer.echo(f"{len(sweep.trials)} trial(s) into {out}/runs/ ({sweep.cpu:g} CPU, {sweep.gpu:g} GPU each)")
-        return
-    try:
-        with interruptible(f"finished trials are kept in {out}: run the same command again to go on"):
-            summary = run_sweep(sweep, out, address, log=typer.echo, progress=not quiet)
-    except (*_errors(), SweepError, GenerateError, ClusterError) as exc:
-        _fail(exc)
-    if summary["failed"]:
-        raise typer.Exit(1)

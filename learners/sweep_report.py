@@ -163,7 +163,6 @@ def summarise(sweep, out: Path, trials, runs: dict, skipped: list[str], results:
 
 
 def _headline(run: Path) -> dict:
-    from .sweep import headline
 
     return headline(run)
 
@@ -172,7 +171,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
     """The paper's table (Overall / Home / Office x RMSE, PCC, CCC, BWT, mean (SD) over folds) for every
     finished trial, then the floor and ceiling on the splits of each domain order the trials use."""
     from edd_sim.io import atomic_write
-    from edd_sim.probe_report import markdown_table
+    from edd_sim.io import markdown_table
 
     from . import metrics as M
     from .protocol import run_order, write_csv
@@ -233,7 +232,7 @@ def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None
 def _references(run: Path, tables: dict) -> dict:
     """The floor and ceiling of ``run`` (:func:`learners.references.reference_summaries`), its dataset read
     once per (data, robot) into ``tables``."""
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
 
     from .protocol import load_config
     from .references import reference_summaries
@@ -243,3 +242,9 @@ def _references(run: Path, tables: dict) -> dict:
     if key not in tables:
         tables[key] = load_dataset(cfg.data, robot=cfg.robot)
     return reference_summaries(run, ("floor", "ceiling"), tables[key])
+
+
+def headline(run: Path) -> dict:
+    """Overall RMSE, PCC, CCC and BWT (means over folds) of a finished run."""
+    summary = json.loads((run / "metrics.json").read_text())["summary"]["overall"]
+    return {m: summary[m]["mean"] for m in ("rmse", "pcc", "ccc", "bwt")}

@@ -146,7 +146,7 @@ def _data(path: Path, data) -> tuple[str | None, dict | None]:
         if isinstance(gen.get("domains"), str):
             gen["domains"] = [d.strip() for d in gen["domains"].split(",") if d.strip()]
         if isinstance(gen.get("domains"), list):  # spec files named relative to the sweep file
-            from edd_sim.spec import SpecError, is_spec_path, resolve_domains
+            from edd_sim.scene.spec import SpecError, is_spec_path, resolve_domains
 
             tokens = [str(path.parent / d) if is_spec_path(str(d)) and not Path(str(d)).is_absolute() else str(d)
                       for d in gen["domains"]]
@@ -225,7 +225,7 @@ def _trial(config_cls, data: str, fixed: dict, axes: dict, values: dict, cpu: fl
 # ---------------------------------------------------------------- values
 def _size(path, where, value) -> tuple[int, int]:
     """WIDTHxHEIGHT -> (H, W), RunConfig's order."""
-    from edd_sim.render import parse_size
+    from edd_sim.scene.render import parse_size
 
     try:
         w, h = parse_size(str(value))

@@ -107,14 +107,68 @@ def update_bn(model: nn.Module, views: torch.Tensor, idx, device, batch: int) ->
         _update_bn(batches, model)
 
 
-def default_hooks(replay: ReplayBuffer | None):
-    """The batch hooks of plain training: ER's replay with a buffer, fine-tuning without."""
-    from .methods.base import Method
-    from .methods.er import ER
+class LoopHooks:
+    """What :func:`train_step` asks of a continual-learning method at each epoch and batch; these defaults are
+    plain fine-tuning. :class:`learners.methods.base.Method` extends it; a method overrides what it changes."""
 
+    loss_fn: nn.Module = nn.MSELoss()
+    rng: np.random.Generator | None = None
+
+    def epoch_indices(self, train_idx: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return rng.permutation(np.asarray(train_idx, np.int64))
+
+    def epoch_size(self, n: int) -> int:
+        return n
+
+    def start_epoch(self, rng: np.random.Generator) -> None:
+        """Before an epoch's first batch: ``self.rng`` is the epoch's generator (a method's own replay draws)."""
+        self.rng = rng
+
+    def loss(self, model: nn.Module, x: torch.Tensor, y: torch.Tensor, sel: torch.Tensor,
+             out: torch.Tensor) -> torch.Tensor:
+        """The training loss of a batch (``out`` = ``model(x)``, float32): MSE on the [0, 1] targets."""
+        return self.loss_fn(out, y)
+
+    def after_update(self, model: nn.Module, x, y, sel, out) -> None:
+        """After each optimiser step (e.g. reservoir insertion, EMA update)."""
+
+    def parameters(self, model: nn.Module):
+        """What the optimiser updates (default: all of the learner's parameters); a list of param groups or params."""
+        return model.parameters()
+
+    def evaluator(self, model: nn.Module) -> nn.Module:
+        """The network whose validation loss drives early stopping (default: the one that trains)."""
+        return model
+
+    def snapshot(self):
+        """The method's own part of the best epoch's state (restored with the model's best weights)."""
+        return None
+
+    def restore(self, snap) -> None:
+        """Restore :meth:`snapshot` (None: nothing)."""
+
+    def extra_modules(self) -> list[nn.Module]:
+        """Other trained networks (their train/eval mode follows the learner's)."""
+        return []
+
+
+class ReplayHooks(LoopHooks):
+    """Experience replay's batch hooks: every epoch mixes the current samples 1:1 with ``self.replay``'s."""
+
+    replay: ReplayBuffer
+
+    def epoch_indices(self, train_idx, rng):
+        return epoch_indices(train_idx, self.replay, rng)
+
+    def epoch_size(self, n: int) -> int:
+        return n * (2 if len(self.replay) else 1)
+
+
+def default_hooks(replay: ReplayBuffer | None) -> LoopHooks:
+    """The batch hooks of plain training: ER's replay with a buffer, fine-tuning without."""
     if replay is None:
-        return Method()
-    hooks = ER()
+        return LoopHooks()
+    hooks = ReplayHooks()
     hooks.replay = replay
     return hooks
 
@@ -126,8 +180,8 @@ def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, tra
 
     ``views`` is uint8 N x V x 3 x H x W (on the CPU or already on ``device``),
     ``targets`` float32 N x 9 on [0, 1]. ``hooks`` is a continual-learning method
-    (:class:`learners.methods.base.Method`: each epoch's samples, the loss, what follows each
-    update, the network validated); without one, ``replay`` gives ER or plain fine-tuning.
+    (:class:`LoopHooks`, e.g. a :class:`learners.methods.base.Method`: each epoch's samples, the loss, what
+    follows each update, the network validated); without one, ``replay`` gives ER or plain fine-tuning.
     Returns the per-epoch history.
     """
     hooks = hooks if hooks is not None else default_hooks(replay)

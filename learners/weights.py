@@ -121,7 +121,7 @@ def read_card(weights: Path) -> dict | None:
 
 
 def corpus_seeds(card: dict) -> set[int]:
-    from edd_sim.sampling import scene_seed
+    from edd_sim.scene.sampling import scene_seed
 
     corpus = card["corpus"]
     return {scene_seed(corpus["seed"], d, i) for d in corpus["domains"] for i in range(corpus["per_domain"])}

@@ -1,4 +1,4 @@
-# Rendered shifts (edd_sim/shifts.py; issue 6). One entry per shift: a name (lower-case words
+# Rendered shifts (edd_sim/probe/shifts.py; issue 6). One entry per shift: a name (lower-case words
 # joined by '-'), a kind, and the kind's parameters. A parameter's value is the change at
 # severity 5; severity s applies s/5 of it (factors: factor ** (s/5)), severity 0 is the
 # unshifted scene. Kinds without a severity (embodiment, domain) take severity 0 or 1.

@@ -12,9 +12,9 @@ import cv2
 
 from edd_sim.constants import PAPER_DOMAINS
 from edd_sim.io import atomic_write
-from edd_sim.render import Renderer
-from edd_sim.sampling import sample_scene, scene_seed
-from edd_sim.spec import get_spec
+from edd_sim.scene.render import Renderer
+from edd_sim.scene.sampling import sample_scene, scene_seed
+from edd_sim.scene.spec import get_spec
 from viz.contact_sheet import contact_sheet
 
 
@@ -24,8 +24,8 @@ def robots_sheet(out: str) -> None:
 
     import numpy as np
 
-    from edd_sim.sampling import ROBOT_HEIGHT
-    from edd_sim.scene_config import Camera
+    from edd_sim.scene.sampling import ROBOT_HEIGHT
+    from edd_sim.scene.scene_config import Camera
 
     renderer = Renderer(512, 288)
     config = sample_scene(get_spec("Home"), 2)

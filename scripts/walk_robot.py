@@ -20,12 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from edd_sim.appropriateness import action_index, norm_scores
-from edd_sim.base_motion import Footprints, ego_target, with_robot_pose
+from edd_sim.labels.norm_model import norm_scores
+from edd_sim.sim.appropriateness import action_index
+from edd_sim.sim.base_motion import Footprints, ego_target, with_robot_pose
 from edd_sim.constants import ACTIONS
 from edd_sim.io import write_png
-from edd_sim.render import parse_size
-from edd_sim.social_env import ENV_ID, pick_scene
+from edd_sim.scene.render import parse_size
+from edd_sim.sim.social_env import ENV_ID, pick_scene
 
 MAP_PX_PER_M = 40
 

@@ -14,7 +14,7 @@ import pytest  # noqa: E402
 def _own_spec_search_path(monkeypatch):
     """``--specs`` and spec files named on a command line extend the process's search path (so that
     worker processes see them): each test starts from, and leaves, the shipped specs alone."""
-    from edd_sim.spec import SPEC_FILES_ENV, get_spec
+    from edd_sim.scene.spec import SPEC_FILES_ENV, get_spec
 
     for name in ("EDD_SIM_SCENES", SPEC_FILES_ENV):
         monkeypatch.delenv(name, raising=False)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from edd_sim.scene_config import Agent, Camera, Furniture, Group, Lighting, Room, SceneConfig
+from edd_sim.scene.scene_config import Agent, Camera, Furniture, Group, Lighting, Room, SceneConfig
 
 HEIGHTS = {"adult": 1.75, "child": 1.1, "dog": 0.5, "cat": 0.3, "robot": 1.2}
 

@@ -16,10 +16,10 @@ pytest.importorskip("cv2")
 # pycocotools 2.0.11's decode passes copy=False to its own __array__ under numpy 2 (harmless)
 pytestmark = pytest.mark.filterwarnings("ignore:__array__ implementation doesn't accept:DeprecationWarning")
 
-from edd_sim.dataset import gt_detections, load_dataset  # noqa: E402
-from edd_sim.detections_io import (FORMAT, load_detections, rle_encode, rle_string_sums,  # noqa: E402
+from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
+from edd_sim.data.detections_io import (FORMAT, load_detections, rle_encode, rle_string_sums,  # noqa: E402
                                    save_detections)
-from edd_sim.frame import Detections, boxes_from_masks  # noqa: E402
+from edd_sim.scene.frame import Detections, boxes_from_masks  # noqa: E402
 from edd_sim.segmentation import make_source  # noqa: E402
 from edd_sim.segmentation.base import SourceContext  # noqa: E402
 from edd_sim.segmentation.coco import CocoError, coco_evaluate, parse_categories  # noqa: E402

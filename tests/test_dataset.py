@@ -11,9 +11,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fixtures import write_fixture_dataset  # noqa: E402
 
 from edd_sim.constants import ACTIONS  # noqa: E402
-from edd_sim.dataset import COLUMNS, DatasetError, gt_detections, instance_kinds, load_dataset  # noqa: E402
-from edd_sim.detections_io import load_detections, rle_decode, rle_encode, save_detections  # noqa: E402
-from edd_sim.frame import Detections  # noqa: E402
+from edd_sim.data.dataset import COLUMNS, DatasetError, gt_detections, instance_kinds, load_dataset  # noqa: E402
+from edd_sim.data.detections_io import load_detections, rle_decode, rle_encode, save_detections  # noqa: E402
+from edd_sim.scene.frame import Detections  # noqa: E402
 
 CSV = Path("FixtureDB/Pepper/Annotations/annotations.csv")
 

@@ -11,12 +11,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fixtures import write_fixture_dataset  # noqa: E402
 
 from edd_sim.constants import MU_RGB  # noqa: E402
-from edd_sim.dataset import gt_detections, load_dataset  # noqa: E402
-from edd_sim.decomposition import (STRATEGIES, DecompositionError, box_mask, box_pools, cached_views,  # noqa: E402
+from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
+from edd_sim.views.decomposition import (STRATEGIES, DecompositionError, box_mask, box_pools, cached_views,  # noqa: E402
                                    closeup_windows, decompose, decompose_image, draw_decoys, fit, prepare,
                                    resize_image)
-from edd_sim.detections_io import load_detections, save_detections  # noqa: E402
-from edd_sim.frame import Detections  # noqa: E402
+from edd_sim.data.detections_io import load_detections, save_detections  # noqa: E402
+from edd_sim.scene.frame import Detections  # noqa: E402
 
 MU = torch.tensor(MU_RGB, dtype=torch.uint8).view(1, 3, 1, 1)
 

@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fixtures import write_fixture_dataset  # noqa: E402
 
 from edd_sim.constants import PAPER_DOMAINS  # noqa: E402
-from edd_sim.dataset import load_dataset  # noqa: E402
+from edd_sim.data.dataset import load_dataset  # noqa: E402
 from edd_sim.demo import RUNS, DemoConfig, run_demo  # noqa: E402
 
 TINY = dict(per_domain=6, folds=2, epochs=1, train_size=(36, 64), workers=1, threads=1, severities=(2,),

@@ -16,12 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from edd_sim.appropriateness import ScorerError, action_index, norm_scores
-from edd_sim.base_motion import Footprints, ego_target, with_robot_pose
+from edd_sim.labels.norm_model import norm_scores
+from edd_sim.sim.appropriateness import ScorerError, action_index
+from edd_sim.sim.base_motion import Footprints, ego_target, with_robot_pose
 from edd_sim.constants import ACTIONS
-from edd_sim.generate import annotate
-from edd_sim.sampling import sample_scene
-from edd_sim.spec import get_spec
+from edd_sim.data.scene_jobs import annotate
+from edd_sim.scene.sampling import sample_scene
+from edd_sim.scene.spec import get_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,7 +65,7 @@ def test_bad_actions_and_runs_are_named():
     for bad in ("Dancing", 9, -1, True):
         with pytest.raises(ScorerError, match="expected one of"):
             action_index(bad)
-    from edd_sim.appropriateness import RunScorer
+    from edd_sim.sim.appropriateness import RunScorer
 
     with pytest.raises(ScorerError, match="no config.yaml"):
         RunScorer(str(ROOT / "no-such-run"))
@@ -74,12 +75,12 @@ def test_bad_actions_and_runs_are_named():
 ENV_CHECK = """
 import numpy as np, gymnasium as gym, warnings
 from gymnasium.utils.env_checker import check_env
-from edd_sim.social_env import ENV_ID, BATCHED_ID, SocialEnvError, pick_scene
-from edd_sim.base_motion import Footprints, ego_target, with_robot_pose
+from edd_sim.sim.social_env import ENV_ID, BATCHED_ID, SocialEnvError, pick_scene
+from edd_sim.sim.base_motion import Footprints, ego_target, with_robot_pose
 from edd_sim.constants import ACTIONS
-from edd_sim.features import scene_features
-from edd_sim.generate import annotate
-from edd_sim.render import Renderer
+from edd_sim.labels.features import scene_features
+from edd_sim.data.scene_jobs import annotate
+from edd_sim.scene.render import Renderer
 
 warnings.simplefilter("ignore")
 env = gym.make(ENV_ID, width=64, height=36)
@@ -170,8 +171,8 @@ import sys, numpy as np, gymnasium as gym, torch, yaml, warnings
 from pathlib import Path
 from learners.networks import build_model
 from learners.protocol import RunConfig
-from edd_sim.appropriateness import RunScorer
-from edd_sim.social_env import ENV_ID
+from edd_sim.sim.appropriateness import RunScorer
+from edd_sim.sim.social_env import ENV_ID
 
 warnings.simplefilter("ignore")
 run = Path(sys.argv[1])

@@ -20,8 +20,8 @@ import yaml
 from typer.testing import CliRunner
 
 from edd_sim.cli import app
-from edd_sim.dataset import DatasetError, gt_detections, image_warnings, load_dataset
-from edd_sim.detections_io import load_detections, save_detections
+from edd_sim.data.dataset import DatasetError, gt_detections, image_warnings, load_dataset
+from edd_sim.data.detections_io import load_detections, save_detections
 from edd_sim.guard import GuardError, check_name, output_lock, sweep_temporaries
 from edd_sim.io import atomic_path
 
@@ -291,7 +291,7 @@ def test_odd_images_are_counted_and_duplicated_rows_refused(tmp_path):
 
 # ---------------------------------------------------------------- a spec that validates but cannot be sampled
 def test_a_valid_spec_that_cannot_be_sampled_fails_before_rendering(tmp_path, monkeypatch):
-    from edd_sim.spec import get_spec, spec_files
+    from edd_sim.scene.spec import get_spec
 
     spec = yaml.safe_load(Path(get_spec("SmallOffice").path).read_text())
     spec.update(domain="Cupboard", furniture=[{"kind": "cabinet", "count": [4, 4], "place": "wall"},
@@ -311,7 +311,7 @@ def test_a_valid_spec_that_cannot_be_sampled_fails_before_rendering(tmp_path, mo
 
 # ---------------------------------------------------------------- generate: settings recorded first
 def test_generate_records_its_settings_before_the_first_scene(tmp_path, monkeypatch):
-    import edd_sim.generate as G
+    import edd_sim.data.generate as G
 
     def killed(job):
         manifest = json.loads((tmp_path / "Rendered" / "manifest.json").read_text())

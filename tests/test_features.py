@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from edd_sim.constants import MANNERSDB_FEATURES
-from edd_sim.features import facing, scene_features, scene_terms
-from edd_sim.scene_config import Group
+from edd_sim.labels.features import facing, scene_features, scene_terms
+from edd_sim.scene.scene_config import Group
 from scene_builders import agent, facing_point, ring, scene, table
 
 approx = pytest.approx
@@ -176,7 +176,7 @@ def test_scene_terms():
 def test_features_survive_json_round_trip():
     config = scene(others=ring(7.0, 4.0, 0.8, 3) + (agent("dog", 4.0, 4.0),), groups=(Group(7.0, 4.0, 0.8),),
                    music=True)
-    from edd_sim.scene_config import SceneConfig
+    from edd_sim.scene.scene_config import SceneConfig
 
     assert scene_features(SceneConfig.from_json(config.to_json())) == scene_features(config)
     assert facing_point(0, 0, 1, 1) == approx(45.0)

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from edd_sim.area import any_area, axis_plan, exact, resize_area
+from edd_sim.views.area import any_area, axis_plan, exact, resize_area
 from edd_sim.constants import MU_RGB
-from edd_sim.decomposition import (STRATEGIES, Prepared, decompose, fit, resize_detections, resize_image,
+from edd_sim.views.decomposition import (STRATEGIES, Prepared, decompose, fit, resize_detections, resize_image,
                                    single_threaded)
-from edd_sim.frame import Detections
+from edd_sim.scene.frame import Detections
 
 
 def _cv2_image(rgb, size):
@@ -33,9 +33,9 @@ def _cv2_silhouette(det, size):
 @pytest.fixture(scope="module")
 def frames():
     """Two scenes rendered at 1920x1080 (a crowded meeting room and a home with a pet)."""
-    from edd_sim.render import Renderer
-    from edd_sim.sampling import sample_scene, scene_seed
-    from edd_sim.spec import get_spec
+    from edd_sim.scene.render import Renderer
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
 
     renderer = Renderer(1920, 1080)
     out = []
@@ -117,8 +117,7 @@ def test_single_threaded_restores_the_thread_count():
 
 
 def test_numpy_views_of_one_image_equal_the_torch_strategies(frames):
-    from edd_sim import decomposition as D
-
+    from edd_sim.views import decomposition as D
     rng = np.random.default_rng(2)
     for rgb, det in frames:
         pool = np.concatenate([D.resize_detections(det, (144, 256))[1],

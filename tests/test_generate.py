@@ -16,8 +16,8 @@ from typer.testing import CliRunner
 
 from edd_sim.cli import app
 from edd_sim.constants import ACTIONS
-from edd_sim.dataset import gt_detections, load_dataset
-from edd_sim.generate import generate
+from edd_sim.data.dataset import gt_detections, load_dataset
+from edd_sim.data.generate import generate
 
 DOMAINS = ["Home", "MeetingRoom"]
 
@@ -66,7 +66,7 @@ def test_same_seed_same_dataset_byte_for_byte(dataset: Path, tmp_path: Path):
 
 def test_domains_differ_only_where_their_norms_say(dataset: Path):
     """The same scene judged with MeetingRoom's norms instead of Home's."""
-    from edd_sim.info import norm_shift
+    from edd_sim.data.info import norm_shift
 
     shift = norm_shift(load_dataset(dataset)).loc["MeetingRoom"]
     assert shift["Carry Warm Food"] == 0 and shift["Cleaning"] == 0

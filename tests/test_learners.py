@@ -321,8 +321,8 @@ def test_bad_run_input_fails_before_training(tiny_data, kw, message):
 
 
 def test_missing_detections_entry(tmp_path, tiny_data):
-    from edd_sim.dataset import gt_detections, load_dataset
-    from edd_sim.detections_io import save_detections
+    from edd_sim.data.dataset import gt_detections, load_dataset
+    from edd_sim.data.detections_io import save_detections
 
     df = load_dataset(tiny_data)
     dets = {r["image_id"]: gt_detections(r) for _, r in df.iloc[1:].iterrows()}
@@ -401,7 +401,7 @@ def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
 
     # the no-image floor: each fold and step predicts the mean training scores of the domains seen so far
     from edd_sim.constants import ACTIONS
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
     from learners.references import reference_predictions
 
     floor = reference_predictions(full, "floor")
@@ -478,8 +478,8 @@ def test_named_orders_resolve():
 @pytest.mark.slow
 def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
     """Real data has no sidecars: the decomposition reads a segmentation source's Detections file."""
-    from edd_sim.dataset import gt_detections, load_dataset
-    from edd_sim.detections_io import save_detections
+    from edd_sim.data.dataset import gt_detections, load_dataset
+    from edd_sim.data.detections_io import save_detections
     from learners.protocol import run_experiment
 
     rendered = write_fixture_dataset(tmp_path / "rendered", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)

@@ -13,8 +13,8 @@ import pytest
 
 CHECK = """
 import numpy as np, gymnasium as gym
-import edd_sim.maniskill_env  # registers EDDSocialScene-v1
-from edd_sim.render import Renderer
+import edd_sim.sim.maniskill_env  # registers EDDSocialScene-v1
+from edd_sim.scene.render import Renderer
 
 env = gym.make("EDDSocialScene-v1", obs_mode="rgb+segmentation", sim_backend="physx_cpu", render_backend="cpu",
                domain="Home", seed=3)

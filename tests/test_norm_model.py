@@ -10,13 +10,13 @@ import pandas as pd
 import pytest
 
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
-from edd_sim.features import scene_features, scene_terms
-from edd_sim.norm_model import (MANNERSDB_ACTIONS, NormModelError, apply_modifiers, default_model, encode,
+from edd_sim.labels.features import scene_features, scene_terms
+from edd_sim.labels.norm_model import (MANNERSDB_ACTIONS, NormModelError, apply_modifiers, default_model, encode,
                                 expected_scores, label_table, norms_dir, predict_raw)
-from edd_sim.raters import default_model as rater_model
-from edd_sim.raters import label, rate
-from edd_sim.scene_config import Group
-from edd_sim.spec import Norms, NormTerm
+from edd_sim.labels.raters import default_model as rater_model
+from edd_sim.labels.raters import label, rate
+from edd_sim.scene.scene_config import Group
+from edd_sim.scene.spec import Norms, NormTerm
 from scene_builders import agent, ring, scene
 
 MODEL = json.loads((norms_dir() / "home-ridge-reencoded.json").read_text())

@@ -21,7 +21,7 @@ def test_wheel_ships_specs_recipes_and_norms(tmp_path: Path):
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
                    check=True, capture_output=True)
     code = (
-        "import edd_sim.resources as r, edd_sim.spec as s, edd_sim.norm_model as n, edd_sim.assets as a\n"
+        "import edd_sim.resources as r, edd_sim.scene.spec as s, edd_sim.labels.norm_model as n, edd_sim.scene.assets as a\n"
         "assert str(r.scenes_dir()).startswith(%r), r.scenes_dir()\n"
         "assert 'Home' in s.spec_files() and len(s.load_sequences()) == 5\n"
         "s.get_spec('MeetingRoom'); n.default_model(); assert 'sofa' in a.furniture_recipes()\n"

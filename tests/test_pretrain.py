@@ -116,7 +116,7 @@ def test_card_overlap_and_mismatch_are_refused(pretrained, tmp_path):
     W.check_card(card, weights, ["Home", "BigOffice-2"], [1, 2, 3])  # disjoint: fine
     with pytest.raises(W.WeightsError, match="pretrained on Kitchen"):
         W.check_card(card, weights, ["Home", "Kitchen"], [])
-    from edd_sim.sampling import scene_seed
+    from edd_sim.scene.sampling import scene_seed
 
     with pytest.raises(W.WeightsError, match="scene seed"):
         W.check_card(card, weights, ["Home"], [scene_seed(7, "Lobby", 2)])

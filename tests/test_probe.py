@@ -12,10 +12,10 @@ import pytest
 import torch
 
 from edd_sim.constants import ACTIONS
-from edd_sim.probe import (BRANCHES, attribution_table, consistency, consistency_by_action, consistency_table,
+from edd_sim.probe.run import (BRANCHES, attribution_table, consistency, consistency_by_action, consistency_table,
                            pair_changes, shift_metrics, sim_to_real)
-from edd_sim.probe_model import branch_features, feature_means, head_output, predict_and_attribute
-from edd_sim.probe_sets import ProbeError, parse_shift_list
+from edd_sim.probe.model import branch_features, feature_means, head_output, predict_and_attribute
+from edd_sim.probe.sets import ProbeError, parse_shift_list
 
 torch.set_num_threads(1)
 PRED = [f"pred:{a}" for a in ACTIONS]
@@ -172,7 +172,7 @@ def test_probe_end_to_end_through_the_cli(tmp_path: Path):
     from typer.testing import CliRunner
 
     from edd_sim.cli import app
-    from edd_sim.probe_sets import norm_model_predictions, pair_sets, read_pairs
+    from edd_sim.probe.sets import norm_model_predictions, pair_sets, read_pairs
 
     runner = CliRunner()
     data, run, out = tmp_path / "data", tmp_path / "run", tmp_path / "probe"

@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from edd_sim import rater_stats as RS
+from edd_sim.labels import rater_stats as RS
 from edd_sim.cli import app
 from edd_sim.constants import ACTIONS
-from edd_sim.generate import GenerateError, _annotation_csv, annotate, generate
+from edd_sim.data.generate import GenerateError, _annotation_csv, annotate, generate
 from edd_sim.io import encode_png, write_json
-from edd_sim.norm_model import expected_scores
-from edd_sim.raters import (LEGACY_VERSION, RaterModel, default_model, expected_label, label, rate, raters_file,
+from edd_sim.labels.norm_model import expected_scores
+from edd_sim.labels.raters import (LEGACY_VERSION, RaterModel, default_model, expected_label, label, rate, raters_file,
                             version)
-from edd_sim.raters_fit import cut_points, fit
-from edd_sim.sampling import sample_scene, scene_seed
-from edd_sim.spec import get_spec
+from edd_sim.labels.raters_fit import cut_points, fit
+from edd_sim.scene.sampling import sample_scene, scene_seed
+from edd_sim.scene.spec import get_spec
 
 N_HOME = 200  # sampled Home scenes (dataset seed 0, the demo's): ~10 s on one core
 
@@ -82,7 +82,7 @@ def test_sampled_home_meets_mannersdb_answer_shares_and_disagreement(home):
 
 
 def test_fit_meets_the_shares_exactly_and_finds_the_shipped_spread(home):
-    """Refitting on other scenes (the same procedure as ``python -m edd_sim.raters_fit``) gives the shipped
+    """Refitting on other scenes (the same procedure as ``python -m edd_sim.labels.raters_fit``) gives the shipped
     latent SD within a small margin, and its cut points give the target shares exactly."""
     scores, _ = home
     data = json.loads(raters_file().read_text())
@@ -165,8 +165,8 @@ def test_info_shows_each_domains_answers_beside_mannersdb(tmp_path: Path):
     text = result.output
     assert "Rater answers" in text and "per action" in text
     assert any(line.startswith("MannersDB") for line in text.splitlines())
-    from edd_sim.dataset import load_dataset
-    from edd_sim.info import summarise
+    from edd_sim.data.dataset import load_dataset
+    from edd_sim.data.info import summarise
 
     answers = summarise(load_dataset(tmp_path))["answers"]
     assert list(answers.index) == ["Home", "MeetingRoom", "MannersDB, 3 raters", "MannersDB, all raters"]

@@ -61,7 +61,7 @@ def local_dataset(tmp_path_factory) -> Path:
     code = textwrap.dedent(f"""
         import sys
         import edd_sim.cli, learners.sweep_spec  # the CLI, with the sweep command registered
-        from edd_sim.generate import generate
+        from edd_sim.data.generate import generate
         generate({DOMAINS!r}, 3, seed=4, out={str(root)!r}, width={SIZE[0]}, height={SIZE[1]}, workers=2,
                  progress=False)
         assert "ray" not in sys.modules, "the local path imported ray"
@@ -73,8 +73,8 @@ def local_dataset(tmp_path_factory) -> Path:
 # ---------------------------------------------------------------- generate on Ray
 def _kill_once(marker: str, domain: str, index: int, seed: int):
     """Sample as generate does, but the first time scene Home_1 is rendered its worker process dies."""
-    from edd_sim.sampling import sample_scene
-    from edd_sim.spec import get_spec
+    from edd_sim.scene.sampling import sample_scene
+    from edd_sim.scene.spec import get_spec
 
     if (domain, index) == ("Home", 1) and not os.path.exists(marker):
         Path(marker).write_text(str(os.getpid()))
@@ -96,8 +96,8 @@ def test_ray_generate_is_the_local_dataset_and_retries_a_lost_worker(local_datas
     import cloudpickle
     import psutil
 
-    from edd_sim.distributed.cluster import session
-    from edd_sim.generate import generate
+    from edd_sim.data.cluster import session
+    from edd_sim.data.generate import generate
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not import tests/
     with session(num_cpus=2) as ray:

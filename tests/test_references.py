@@ -20,7 +20,7 @@ from learners import references as R  # noqa: E402
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):
     """A real rendered dataset: two domains x 8 scenes at 64x36 (features, expected scores, masks)."""
-    from edd_sim.generate import generate
+    from edd_sim.data.generate import generate
 
     root = tmp_path_factory.mktemp("rendered")
     generate(["Home", "BigOffice-2"], 8, seed=5, out=root, width=64, height=36, progress=False)
@@ -44,7 +44,7 @@ def test_fraction_of_gap():
 
 
 def test_oracle_features_transform_sentinels(rendered):
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
 
     table = load_dataset(rendered)
     x = R.oracle_features(table)

@@ -7,12 +7,12 @@ import sys
 
 import pytest
 
-from edd_sim.dataset import load_dataset
+from edd_sim.data.dataset import load_dataset
 
 
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
-    from edd_sim.generate import generate
+    from edd_sim.data.generate import generate
 
     root = tmp_path_factory.mktemp("batch-data")
     generate(["Home", "Hallway"], 2, 0, root, progress=False)
@@ -104,7 +104,7 @@ def test_batched_recording_holds_what_per_image_logs_held(table, tmp_path, monke
 
 def test_logging_a_dataset_does_not_import_torch(table, tmp_path):
     code = ("import sys; from viz.rerun_log import log_dataset; from viz.rerun_blueprint import new_recording; "
-            f"from edd_sim.dataset import load_dataset; rec = new_recording(); rec.save({str(tmp_path / 'x.rrd')!r}); "
+            f"from edd_sim.data.dataset import load_dataset; rec = new_recording(); rec.save({str(tmp_path / 'x.rrd')!r}); "
             f"log_dataset(load_dataset({str(table['image_path'][0]).split('/Rendered/')[0]!r}), rec); "
             "rec.flush(); print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -161,8 +161,8 @@ def test_box_fields_are_what_rerun_s_xyxy_boxes_hold():
 def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(table, monkeypatch):
     import numpy as np
 
-    from edd_sim import dataset as D
-    from edd_sim.frame import present_ids
+    from edd_sim.data import dataset as D
+    from edd_sim.scene.frame import present_ids
     from viz import rerun_log as RL
 
     rows = table.to_dict("records")
@@ -185,8 +185,7 @@ def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(
 
 
 def test_a_dataset_without_sidecar_boxes_logs_the_same_recording(table, tmp_path, monkeypatch):
-    from edd_sim import dataset as D
-
+    from edd_sim.data import dataset as D
     with_boxes = _contents(_record(table, tmp_path / "boxes.rrd"))
     monkeypatch.setattr(D, "sidecar_boxes", lambda scene: None)  # ids, boxes and pools from the masks
     assert _contents(_record(table, tmp_path / "masks.rrd")) == with_boxes

@@ -11,12 +11,12 @@ import pytest
 import yaml
 from shapely.geometry import Point
 
-from edd_sim.assets import furniture_recipes
-from edd_sim.features import scene_features
-from edd_sim.render import Renderer, project
-from edd_sim.sampling import AGENT_RADIUS, footprint, sample_scene, scene_seed
-from edd_sim.scene_config import SceneConfig
-from edd_sim.spec import SpecError, get_spec, load_sequences, load_spec, spec_files
+from edd_sim.scene.assets import furniture_recipes
+from edd_sim.labels.features import scene_features
+from edd_sim.scene.render import Renderer, project
+from edd_sim.scene.sampling import AGENT_RADIUS, footprint, sample_scene, scene_seed
+from edd_sim.scene.scene_config import SceneConfig
+from edd_sim.scene.spec import SpecError, get_spec, load_sequences, load_spec, spec_files
 from tests.scene_builders import agent, scene
 
 DOMAINS = list(spec_files())
@@ -143,7 +143,7 @@ def test_same_config_renders_the_same_frame(renderer):
 
 def test_each_agent_owns_its_pixels_and_a_hidden_agent_is_reported(renderer):
     # A person in the open in front of the robot, and a child behind a tall shelf seen from the camera.
-    from edd_sim.scene_config import Furniture
+    from edd_sim.scene.scene_config import Furniture
 
     shelf = Furniture("shelf", 4.0, 4.0, 0.0, (2.0, 0.4, 2.0), (0.6, 0.4, 0.2))
     config = scene(robot=agent("robot", 3.0, 2.0, 90.0),
@@ -229,8 +229,8 @@ def test_render_cli_writes_images_masks_and_configs(tmp_path: Path):
 def test_a_crowd_that_leaves_the_robot_no_room_is_drawn_again():
     """SmallOffice scene 125 of dataset seed 0: its first draw of people leaves no free place for the robot
     in view (make demo at 200 images per domain stopped there); the sampler draws the people again."""
-    from edd_sim.sampling import retry_seed, sample_scene, scene_seed
-    from edd_sim.spec import get_spec
+    from edd_sim.scene.sampling import retry_seed, sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
 
     spec = get_spec("SmallOffice")
     seed = scene_seed(0, "SmallOffice", 125)

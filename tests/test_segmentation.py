@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from edd_sim.frame import Detections
+from edd_sim.scene.frame import Detections
 from edd_sim.segmentation import (CORRUPTIONS, CorruptedSource, SourceContext, apply_corruptions, build_source,
                                   corrupt, make_source, mask_iou_matrix, mask_quality, parse_corruption,
                                   severity_table, severity_table_markdown)
@@ -450,7 +450,7 @@ def test_error_counts_per_kind():
 
 
 def test_ground_truth_detections_keep_the_known_ids_present_in_the_map():
-    from edd_sim.frame import Detections
+    from edd_sim.scene.frame import Detections
 
     instances = np.array([[0, 1, 1, 0], [4, 0, 2, 2], [-1, 0, 2, 7]])  # 3 unrendered, 4 and 7 not in the table
     det = Detections.from_instances(instances, {1: "adult", 2: "robot", 3: "cat", 4: "dog"})
@@ -461,7 +461,7 @@ def test_ground_truth_detections_keep_the_known_ids_present_in_the_map():
 
 
 def test_ground_truth_detections_take_known_boxes_of_the_right_length_only():
-    from edd_sim.frame import Detections
+    from edd_sim.scene.frame import Detections
 
     instances = np.array([[0, 1, 1, 0], [0, 0, 2, 2], [0, 0, 2, 0]])
     kinds = {1: "adult", 2: "dog"}

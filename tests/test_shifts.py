@@ -12,17 +12,17 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from edd_sim.appropriateness import norm_scores
+from edd_sim.labels.norm_model import norm_scores
 from edd_sim.cli import app
 from edd_sim.constants import ACTIONS
-from edd_sim.counterfactual import (Pair, environment_swap, layout_of, pairs, relative_poses, render_pairs,
+from edd_sim.probe.counterfactual import (Pair, environment_swap, layout_of, pairs, relative_poses, render_pairs,
                                     social_swap, standing_arrangement, true_change)
-from edd_sim.norm_model import expected_scores
-from edd_sim.scene_config import SceneConfig
-from edd_sim.sampling import AGENT_RADIUS, ROBOT_HEIGHT, ROBOT_RADII, _in_view, sample_scene, scene_seed
-from edd_sim.shifts import (CONFIG_KINDS, KINDS, Shift, ShiftError, apply_shift, get_shift, list_shifts,
+from edd_sim.labels.norm_model import expected_scores
+from edd_sim.scene.scene_config import SceneConfig
+from edd_sim.scene.sampling import AGENT_RADIUS, ROBOT_HEIGHT, ROBOT_RADII, _in_view, sample_scene, scene_seed
+from edd_sim.probe.shifts import (CONFIG_KINDS, KINDS, Shift, ShiftError, apply_shift, get_shift, list_shifts,
                             load_shifts, render_shifted, shift_config, shift_spec, shifted_scene)
-from edd_sim.spec import get_spec
+from edd_sim.scene.spec import get_spec
 
 SIZE = (128, 72)
 DOMAINS = ("Home", "BigOffice-2", "Hallway", "MeetingRoom")
@@ -292,8 +292,8 @@ def test_pairs_and_true_change():
 
 # ---------------------------------------------------------------- rendering (one renderer per process)
 def test_render_shifted_writes_the_dataset_layout(tmp_path: Path):
-    from edd_sim.dataset import load_dataset
-    from edd_sim.generate import generate
+    from edd_sim.data.dataset import load_dataset
+    from edd_sim.data.generate import generate
 
     base = generate(["Home"], 1, 3, tmp_path / "base", *SIZE, progress=False)
     collection = render_shifted(["Home"], "crowd", 4, 1, 3, tmp_path / "crowd", *SIZE, progress=False)
@@ -317,7 +317,7 @@ def test_render_shifted_writes_the_dataset_layout(tmp_path: Path):
 
 
 def test_render_pairs(tmp_path: Path):
-    from edd_sim.dataset import load_dataset
+    from edd_sim.data.dataset import load_dataset
 
     found = pairs(["Home", "Hallway"], 1, seed=2)
     out = render_pairs(found, tmp_path / "pairs", *SIZE, progress=False)
@@ -332,8 +332,8 @@ def test_render_pairs(tmp_path: Path):
 
 
 def test_sequence_command_end_to_end(tmp_path: Path):
-    from edd_sim.dataset import load_dataset
-    from edd_sim.sequence import choose_domains, read_sequence
+    from edd_sim.data.dataset import load_dataset
+    from edd_sim.data.sequence import choose_domains, read_sequence
 
     out = tmp_path / "seq"
     runner = CliRunner()

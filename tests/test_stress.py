@@ -13,8 +13,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from fixtures import write_fixture_dataset  # noqa: E402
 
-from edd_sim.dataset import gt_detections, load_dataset  # noqa: E402
-from edd_sim.detections_io import load_detections  # noqa: E402
+from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
+from edd_sim.data.detections_io import load_detections  # noqa: E402
 from edd_sim.segmentation import stress as S  # noqa: E402
 from edd_sim.segmentation import stress_report as SR  # noqa: E402
 from edd_sim.segmentation.segment import SegmentError, partial_dir, segment_dataset  # noqa: E402
@@ -219,7 +219,7 @@ def test_mce_summary_and_plot_table(tmp_path):
 # ---------------------------------------------------------------- end to end
 @pytest.mark.slow
 def test_stress_end_to_end_on_a_rendered_dataset(tmp_path):
-    from edd_sim.generate import generate
+    from edd_sim.data.generate import generate
     from learners import metrics as M
 
     data = tmp_path / "data"

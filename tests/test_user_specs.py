@@ -11,7 +11,7 @@ import yaml
 from typer.testing import CliRunner
 
 from edd_sim.cli import app
-from edd_sim.spec import get_spec
+from edd_sim.scene.spec import get_spec
 
 runner = CliRunner()
 

@@ -17,7 +17,7 @@ import yaml
 from typer.testing import CliRunner
 
 from edd_sim.cli import app
-from edd_sim.dataset import gt_detections, load_dataset
+from edd_sim.data.dataset import gt_detections, load_dataset
 
 runner = CliRunner()
 DOMAINS = ["Home", "Hallway"]
@@ -25,7 +25,7 @@ DOMAINS = ["Home", "Hallway"]
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    from edd_sim.generate import generate
+    from edd_sim.data.generate import generate
 
     root = tmp_path_factory.mktemp("viz-data")
     generate(DOMAINS, 2, 0, root, progress=False)
@@ -94,8 +94,8 @@ def _numpy_corr(kind, pred, true):
 @pytest.fixture(scope="module")
 def detections_file(tmp_path_factory, table):
     """GT detections with the first instance of every image dropped: a source that misses agents."""
-    from edd_sim.detections_io import save_detections
-    from edd_sim.frame import Detections
+    from edd_sim.data.detections_io import save_detections
+    from edd_sim.scene.frame import Detections
 
     dets = {}
     for row in table.to_dict("records"):
@@ -239,7 +239,8 @@ def test_metrics_markdown_has_the_groups_and_r(run_dir):
 def test_plots_write_pngs(run_dir, tmp_path):
     import cv2
 
-    from viz.plots import r_matrix_heatmap, robustness_curves, run_report, training_curves
+    from viz.plots import r_matrix_heatmap, robustness_curves, training_curves
+    from viz.run_plots import run_report
     from viz.rerun_run import mean_r, read_run
 
     run = read_run(run_dir)
@@ -359,7 +360,7 @@ def _probe_metrics():
 def test_probe_plots_draw_unordered_shifts_as_points_with_the_fold_sd_band(tmp_path):
     import matplotlib.pyplot as plt
 
-    from edd_sim.probe_report import MIN_SPAN, plot_shift_change, robustness_frame, shift_metrics_figure
+    from edd_sim.probe.report import MIN_SPAN, plot_shift_change, robustness_frame, shift_metrics_figure
 
     metrics = _probe_metrics()
     frame = robustness_frame(metrics)

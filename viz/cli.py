@@ -131,8 +131,8 @@ def view(
         _fail("no display here (DISPLAY / WAYLAND_DISPLAY unset), so the native viewer cannot open.\n"
               f"  write a recording:  edd-sim view {target} --save out.rrd   (open it elsewhere: rerun out.rrd)\n"
               f"  or serve the web viewer:  edd-sim view {target} --web   (then open the printed address)")
-    from edd_sim.dataset import DatasetError, load_dataset
-    from edd_sim.detections_io import load_detections
+    from edd_sim.data.dataset import DatasetError, load_dataset
+    from edd_sim.data.detections_io import load_detections
 
     from .rerun_blueprint import dataset_blueprint, new_recording, run_blueprint
     from .rerun_run import is_run, read_run
@@ -170,7 +170,7 @@ def view(
         if limit is not None:
             table = table.head(limit)
         strategy = strategy or "bbox"
-        from edd_sim.decomposition import STRATEGIES
+        from edd_sim.views.decomposition import STRATEGIES
 
         if strategy not in STRATEGIES:
             _fail(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
@@ -237,7 +237,7 @@ def _log_target(rec, what: str, run, table, strategy: str, dets: dict, limit: in
     the way ends the command with one line."""
     from tqdm import tqdm
 
-    from edd_sim.dataset import DatasetError
+    from edd_sim.data.dataset import DatasetError
 
     from .rerun_log import log_dataset
     from .rerun_run import log_run

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from edd_sim.frame import Frame, boxes_from_masks
+from edd_sim.scene.frame import Frame, boxes_from_masks
 
 # One colour per agent kind (RGB), shared with the Rerun annotation context.
 KIND_COLORS = {

@@ -11,7 +11,6 @@ a PNG (atomically). Inputs are plain tables, the same ones the Rerun logging rea
   one column per metric (optionally ``<metric>_sd`` for error bars);
 - :func:`scene_sheet`: a contact sheet of dataset rows with their masks
   (:func:`viz.contact_sheet.contact_sheet`);
-- :func:`run_report`: all of a run folder's pictures into a folder.
 """
 
 from __future__ import annotations
@@ -164,8 +163,8 @@ def dataset_frames(table: pd.DataFrame):
     """Frames (rgb, instance map, instance table) of rendered dataset rows (rows without sidecars skipped)."""
     import json
 
-    from edd_sim.dataset import instance_kinds, read_instance_map
-    from edd_sim.frame import Frame, InstanceInfo
+    from edd_sim.data.dataset import instance_kinds, read_instance_map
+    from edd_sim.scene.frame import Frame, InstanceInfo
     from edd_sim.io import read_rgb
 
     frames, labels = [], []
@@ -198,31 +197,6 @@ def scene_sheet(table: pd.DataFrame, path: str | Path | None = None, n: int = 8,
     if path is not None:
         write_png(path, sheet)
     return sheet
-
-
-# ---------------------------------------------------------------- a run's pictures
-def run_report(run_dir: str | Path, out: str | Path | None = None) -> list[Path]:
-    """training-curves.png, R-matrix.png (mean over folds) and robustness.png (if RUN/stress/*.csv) of a run."""
-    from .rerun_run import mean_r, read_run
-
-    run = read_run(run_dir)
-    out = Path(out) if out is not None else run.path / "plots"
-    plt = _plt()
-    written = []
-    if run.history is not None and not run.history.empty:
-        fig = training_curves(run.history, out / "training-curves.png")
-        plt.close(fig)
-        written.append(out / "training-curves.png")
-    if run.R:
-        fig = r_matrix_heatmap(mean_r(run.R, run.order), out / "R-matrix.png",
-                               title=f"R (mean over {len(run.R)} folds): RMSE after training row on column")
-        plt.close(fig)
-        written.append(out / "R-matrix.png")
-    if run.stress is not None:
-        fig = robustness_curves(run.stress, path=out / "robustness.png")
-        plt.close(fig)
-        written.append(out / "robustness.png")
-    return written
 
 
 # ---------------------------------------------------------------- learning curves

@@ -48,7 +48,7 @@ Entity paths (also in :data:`ENTITY_PATHS`)::
                                         per-domain scores, mean R
     stress/<source>/<corruption>/<metric>  metric vs severity (severity timeline)
 
-The views use :func:`edd_sim.decomposition.decompose_image` through the small
+The views use :func:`edd_sim.views.decomposition.decompose_image` through the small
 adapter :func:`decompose_views` (one place to change if the decomposition's API
 moves). Decoy pools default to the agent boxes of all logged images of a domain
 (a training split's pool in a run: see :func:`viz.rerun_run.log_run`).
@@ -197,11 +197,10 @@ def torch_threads(n: int = 1):
 def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: str, image_id: str):
     """(views {name: uint8 HxWx3}, decoys float32 m x 4 or None) of one image.
 
-    The adapter over :mod:`edd_sim.decomposition`: ``draw_decoys`` once (as training draws
+    The adapter over :mod:`edd_sim.views.decomposition`: ``draw_decoys`` once (as training draws
     them: same seed, same pool) and ``decompose_image`` with those decoys.
     """
-    from edd_sim import decomposition as D
-
+    from edd_sim.views import decomposition as D
     strat = D.get_strategy(settings.strategy)
     pool = pool if pool is not None else np.zeros((0, 4), np.float32)
     drawn = D.draw_decoys([image_id], [domain], {domain: pool}, settings.decoys, settings.seed)[0] \
@@ -223,7 +222,7 @@ def domain_pools(rows: list[dict], infos: list[dict | None], detections: Mapping
     take them from it; the others from their masks (or ``detections``), as
     :func:`_view_detections` gives them.
     """
-    from edd_sim.decomposition import resize_boxes, resize_detections
+    from edd_sim.views.decomposition import resize_boxes, resize_detections
 
     pools: dict[str, list] = {}
     for row, info in zip(rows, infos):
@@ -239,8 +238,8 @@ def domain_pools(rows: list[dict], infos: list[dict | None], detections: Mapping
 def scene_info(row: dict) -> dict | None:
     """What a rendered row logs from its scene sidecar, parsed once: ``kinds`` (instance id -> kind),
     ``expected`` (the norm model's 9 scores or None), ``features`` (the scene's markdown) and
-    ``boxes`` (:func:`edd_sim.dataset.sidecar_boxes`). None for a row without sidecars."""
-    from edd_sim.dataset import instance_kinds, read_scene, sidecar_boxes
+    ``boxes`` (:func:`edd_sim.data.dataset.sidecar_boxes`). None for a row without sidecars."""
+    from edd_sim.data.dataset import instance_kinds, read_scene, sidecar_boxes
 
     if not (row.get("mask_path") and row.get("scene_path")):
         return None
@@ -257,7 +256,7 @@ def scene_info(row: dict) -> dict | None:
 
 def _view_detections(row, detections: Mapping | None):
     """GT detections where the row has sidecars, else the given source's, else None."""
-    from edd_sim.dataset import gt_detections
+    from edd_sim.data.dataset import gt_detections
 
     if row.get("mask_path") and row.get("scene_path"):
         return gt_detections(row)
@@ -421,12 +420,12 @@ def _log_compare(rec, source: str, rgb: np.ndarray, det, gt_union: np.ndarray | 
 def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions: pd.DataFrame | None = None,
                 detections: Mapping[str, Mapping] | None = None, views: ViewSettings | None = None,
                 progress: Callable[[int], None] | None = None, start: int = 0) -> dict:
-    """Log every row of ``table`` (from :func:`edd_sim.dataset.load_dataset`) on the ``image`` timeline.
+    """Log every row of ``table`` (from :func:`edd_sim.data.dataset.load_dataset`) on the ``image`` timeline.
 
     ``predictions``: a table indexed by image_id with ``pred:<action>`` columns
     (1-5); adds ``scores/pred``, ``scores/error`` and ``scores/rmse``.
     ``detections``: ``{source name: mapping image_id -> Detections}`` (e.g.
-    :func:`edd_sim.detections_io.load_detections`); each is logged under
+    :func:`edd_sim.data.detections_io.load_detections`); each is logged under
     ``compare/<source>/`` beside the GT, and drives the views of images that have
     no GT sidecars. ``views`` overrides the strategy and decoy settings.
     Returns counts: images, views, compared, predicted.
@@ -443,7 +442,7 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
         files = _prefetched(readers, len(rows), lambda i: _read_files(rows[i]))
         pools, infos = settings.pools, None
         if pools is None:
-            from edd_sim.decomposition import get_strategy
+            from edd_sim.views.decomposition import get_strategy
 
             pools = {}
             if get_strategy(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
@@ -472,7 +471,7 @@ def _media_type(path: str) -> str:
 def _read_files(row: dict) -> tuple[bytes, np.ndarray, np.ndarray | None]:
     """(the image file's bytes, its RGB uint8, the instance map as stored or None): one row's files, read
     and decoded on a helper thread."""
-    from edd_sim.dataset import read_instance_map
+    from edd_sim.data.dataset import read_instance_map
     from edd_sim.io import decode_rgb
 
     encoded = Path(row["image_path"]).read_bytes()  # read once: logged as it is, and decoded for the views
@@ -484,7 +483,7 @@ def _read_files(row: dict) -> tuple[bytes, np.ndarray, np.ndarray | None]:
 def _image_data(row: dict, files: tuple, settings: ViewSettings, pools, first_source, info: dict | None) -> dict:
     """Everything one image logs, from its :func:`_read_files` and its :func:`scene_info` (read here
     where ``info`` is None)."""
-    from edd_sim.frame import Detections, present_ids
+    from edd_sim.scene.frame import Detections, present_ids
 
     encoded, rgb, instances = files
     out = {"encoded": encoded, "rgb": rgb, "kinds": {}, "expected": None, "features": None, "instances": None,

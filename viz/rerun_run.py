@@ -277,7 +277,7 @@ def log_run(run_dir: str | Path | RunFiles, rec, *, images: bool = True, limit: 
     data = run.config.get("data")
     preds = run_predictions(run)
     if images and data and preds is not None:
-        from edd_sim.dataset import DatasetError, load_dataset
+        from edd_sim.data.dataset import DatasetError, load_dataset
 
         try:
             table = load_dataset(data, robot=run.config.get("robot"))
@@ -289,7 +289,7 @@ def log_run(run_dir: str | Path | RunFiles, rec, *, images: bool = True, limit: 
             table = table.head(limit)
         detections = {}
         if run.config.get("detections"):
-            from edd_sim.detections_io import load_detections
+            from edd_sim.data.detections_io import load_detections
 
             try:
                 detections["run"] = load_detections(run.config["detections"])

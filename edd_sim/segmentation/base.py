@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..frame import Detections, Frame, boxes_from_masks
+from edd_sim.scene.frame import Detections, Frame, boxes_from_masks
 
 
 @dataclass(frozen=True)

@@ -59,9 +59,9 @@ def segment(
     stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N images (tests of resuming)."),
 ) -> None:
     """Run a segmentation source (optionally corrupted) over a dataset and cache its Detections in one file."""
-    from ..dataset import DatasetError
-    from ..guard import interruptible
-    from .segment import SegmentError, segment_dataset
+    from edd_sim.data.dataset import DatasetError
+    from edd_sim.guard import interruptible
+    from edd_sim.segmentation.segment import SegmentError, segment_dataset
 
     settings = _settings(setting)
     if source == "coco":
@@ -103,12 +103,12 @@ def stress(
     """Evaluate trained runs with their test images decomposed from each source and corruption level."""
     from learners.protocol import ProtocolError
 
-    from ..dataset import DatasetError
-    from ..decomposition import DecompositionError
-    from .stress import StressError
-    from .stress import stress as run
+    from edd_sim.data.dataset import DatasetError
+    from edd_sim.views.decomposition import DecompositionError
+    from edd_sim.segmentation.stress import StressError
+    from edd_sim.segmentation.stress import stress as run
 
-    from ..guard import interruptible
+    from edd_sim.guard import interruptible
 
     try:
         with interruptible("stress writes its results at the end, so nothing was written: run it again"):

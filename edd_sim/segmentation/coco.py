@@ -40,9 +40,9 @@ from pathlib import Path
 import numpy as np
 from pycocotools import mask as coco_mask
 
-from ..constants import DETECTION_CLASSES
-from ..frame import Detections, boxes_from_masks
-from .base import Source, SourceContext, box_masks, check_rgb, make_detections, register_source
+from edd_sim.constants import DETECTION_CLASSES
+from edd_sim.scene.frame import Detections, boxes_from_masks
+from edd_sim.segmentation.base import Source, SourceContext, box_masks, check_rgb, make_detections, register_source
 
 CATEGORY_IDS = {"human": 1, "robot": 2, "dog": 3, "cat": 4}  # what --export-coco writes
 PRESETS = {"coco": {1: "human", 17: "cat", 18: "dog"}}  # COCO 2017: person, cat, dog (it has no robot)
@@ -186,7 +186,7 @@ def _image_key(image_id, listing: CocoImages, where: str) -> str:
 # ---------------------------------------------------------------- masks
 def _check_rle(rle: dict, where: str) -> tuple[dict, tuple[int, int]]:
     """A compressed COCO RLE dict whose runs cover its size (pycocotools does not check that)."""
-    from ..detections_io import rle_string_sums
+    from edd_sim.data.detections_io import rle_string_sums
 
     try:
         h, w = (int(v) for v in rle["size"])
@@ -242,7 +242,7 @@ def check_instance(result: dict, where: str) -> None:
 
 def instance_mask(result: dict, frame: tuple[int, int], where: str) -> tuple[np.ndarray, np.ndarray]:
     """(boolean mask, xyxy box) of one COCO instance in the pixel frame it gives (RLE size, else ``frame``)."""
-    from ..detections_io import decode_masks
+    from edd_sim.data.detections_io import decode_masks
 
     seg = result.get("segmentation")
     mask = None
@@ -365,14 +365,14 @@ def coco_image_ids(image_ids) -> dict[str, int]:
 
 
 def _image_size(path: str) -> tuple[int, int]:
-    from ..dataset import _image_format
+    from edd_sim.data.dataset import _image_format
 
     _, w, h = _image_format(path)
     return h, w
 
 
 def _rle_strings(detections: Mapping, image_id: str, det: Detections) -> list[bytes]:
-    from ..detections_io import encode_masks
+    from edd_sim.data.detections_io import encode_masks
 
     if hasattr(detections, "rle_strings"):  # a DetectionsFile: its strings as stored
         return detections.rle_strings(image_id)
@@ -392,9 +392,9 @@ def export_coco(detections: Mapping[str, Detections], rows, out: str | Path, ids
     COCO image id of each IMAGE_ID (default :func:`coco_image_ids` of ``rows``). Returns
     the two paths, the number of results and of ground-truth annotations (0 for real data).
     """
-    from ..dataset import gt_detections
-    from ..detections_io import encode_masks
-    from ..io import atomic_write
+    from edd_sim.data.dataset import gt_detections
+    from edd_sim.data.detections_io import encode_masks
+    from edd_sim.io import atomic_write
 
     out = Path(out)
     gt_path = out.with_name(out.name.removesuffix(".json") + ".gt.json")

@@ -41,8 +41,8 @@ from typing import Callable, Iterable
 import cv2
 import numpy as np
 
-from ..frame import Detections, boxes_from_masks
-from .base import Source, SourceContext, make_detections, make_source
+from edd_sim.scene.frame import Detections, boxes_from_masks
+from edd_sim.segmentation.base import Source, SourceContext, make_detections, make_source
 
 REF_HEIGHT = 144
 MAX_SEVERITY = 5

@@ -14,8 +14,8 @@ from importlib import metadata
 
 import numpy as np
 
-from ..frame import Detections
-from .base import (Source, SourceContext, box_masks, check_rgb, make_detections, mask_iou_matrix, nms,
+from edd_sim.scene.frame import Detections
+from edd_sim.segmentation.base import (Source, SourceContext, box_masks, check_rgb, make_detections, mask_iou_matrix, nms,
                    register_source)
 
 # The paper's prompts, in order: autodistill's class_id is the index of the prompt here.

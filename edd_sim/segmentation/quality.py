@@ -30,9 +30,9 @@ from typing import Iterable
 
 import numpy as np
 
-from ..constants import DETECTION_CLASSES
-from ..frame import Detections
-from .base import mask_overlaps
+from edd_sim.constants import DETECTION_CLASSES
+from edd_sim.scene.frame import Detections
+from edd_sim.segmentation.base import mask_overlaps
 
 ENVIRONMENT = 0
 CLASS_IDS = {c: i + 1 for i, c in enumerate(DETECTION_CLASSES)}  # things; 0 = environment (stuff)

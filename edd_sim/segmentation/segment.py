@@ -3,7 +3,7 @@
     from edd_sim.segmentation.segment import segment_dataset
     segment_dataset("data/", "gt", ["missed:3"], seed=0, out="dets/gt-missed3.npz")
 
-The file is :mod:`edd_sim.detections_io`'s format; its ``meta`` records what made it::
+The file is :mod:`edd_sim.data.detections_io`'s format; its ``meta`` records what made it::
 
     {"source": "gt+missed:3", "version": "1", "settings": {...},      # source.describe()
      "base": {"source": "gt", "version": "1", "settings": {}},        # the uncorrupted source
@@ -27,8 +27,8 @@ import shutil
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
-from ..frame import Detections
-from .base import Source, SourceContext
+from edd_sim.scene.frame import Detections
+from edd_sim.segmentation.base import Source, SourceContext
 
 
 class SegmentError(ValueError):
@@ -37,7 +37,7 @@ class SegmentError(ValueError):
 
 def source_context(row) -> SourceContext:
     """The :class:`SourceContext` of a dataset row (ground-truth map and kinds where sidecars exist)."""
-    from ..dataset import instance_kinds, read_instance_map
+    from edd_sim.data.dataset import instance_kinds, read_instance_map
 
     instances = kinds = None
     if row.get("mask_path") and row.get("scene_path"):
@@ -47,8 +47,8 @@ def source_context(row) -> SourceContext:
 
 
 def run_source(source: Source, rows: Iterable[dict]) -> Iterator[tuple[str, Detections]]:
-    """(image_id, Detections) of each dataset row (dicts of :func:`edd_sim.dataset.load_dataset`)."""
-    from ..io import read_rgb
+    """(image_id, Detections) of each dataset row (dicts of :func:`edd_sim.data.dataset.load_dataset`)."""
+    from edd_sim.io import read_rgb
 
     for row in rows:
         rgb = read_rgb(row["image_path"])
@@ -57,7 +57,7 @@ def run_source(source: Source, rows: Iterable[dict]) -> Iterator[tuple[str, Dete
 
 def source_meta(source: Source) -> dict:
     """What a Detections file records about the source that made it."""
-    from .corruptions import CorruptedSource
+    from edd_sim.segmentation.corruptions import CorruptedSource
 
     meta = dict(source.describe())
     if isinstance(source, CorruptedSource):
@@ -119,10 +119,10 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
     None when ``stop_after`` images were done (as an interruption would leave it; tests
     of resuming).
     """
-    from ..dataset import image_warnings, load_dataset
-    from ..guard import output_lock
-    from .coco import CocoSource
-    from .corruptions import CorruptedSource, build_source, parse_corruption
+    from edd_sim.data.dataset import image_warnings, load_dataset
+    from edd_sim.guard import output_lock
+    from edd_sim.segmentation.coco import CocoSource
+    from edd_sim.segmentation.corruptions import CorruptedSource, build_source, parse_corruption
 
     out = Path(out)
     if out.is_dir():
@@ -153,9 +153,9 @@ def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterabl
 
 def _export(dets_path: Path, df, data, path: Path, log) -> None:
     """``--export-coco``: results + ground-truth file, and pycocotools' COCOeval where there is ground truth."""
-    from ..dataset import load_dataset
-    from ..detections_io import load_detections
-    from .coco import coco_evaluate, coco_image_ids, export_coco
+    from edd_sim.data.dataset import load_dataset
+    from edd_sim.data.detections_io import load_detections
+    from edd_sim.segmentation.coco import coco_evaluate, coco_image_ids, export_coco
 
     ids = coco_image_ids(load_dataset(data)["image_id"])  # ids of the whole dataset: the same for every subset
     results, gt, n_results, n_gt = export_coco(load_detections(dets_path), df, path, ids)
@@ -170,8 +170,8 @@ def _export(dets_path: Path, df, data, path: Path, log) -> None:
 def _segment(df, src, out: Path, data, robot, domains, chunk, overwrite, progress, stop_after, log) -> Path | None:
     from tqdm import tqdm
 
-    from ..detections_io import load_detections, save_detections
-    from ..io import write_json
+    from edd_sim.data.detections_io import load_detections, save_detections
+    from edd_sim.io import write_json
 
     ids = [str(i) for i in df["image_id"]]
     meta = {**source_meta(src), "dataset": str(Path(data).resolve()), "robot": robot,

@@ -9,8 +9,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..frame import Detections
-from .base import Source, SourceContext, box_iou_matrix, box_masks, check_rgb, make_detections, nms, register_source
+from edd_sim.scene.frame import Detections
+from edd_sim.segmentation.base import Source, SourceContext, box_iou_matrix, box_masks, check_rgb, make_detections, nms, register_source
 
 MEDIAPIPE_INSTALL = (
     "pip install --no-deps mediapipe==0.10.21 'protobuf>=4.25.3,<5' 'flatbuffers>=2.0' absl-py attrs "
@@ -22,7 +22,7 @@ DETECTIONS_SUFFIX = ".npz"
 
 def source_from_spec(spec: str) -> Source:
     """A registered source by name, or a Detections file (``PATH.npz``) as the ``detections`` source."""
-    from .base import make_source
+    from edd_sim.segmentation.base import make_source
 
     if spec.endswith(DETECTIONS_SUFFIX):
         return make_source("detections", path=spec)
@@ -57,7 +57,7 @@ class DetectionsFileSource(Source):
     """
 
     def __init__(self, path: str | None = None):
-        from ..detections_io import load_detections
+        from edd_sim.data.detections_io import load_detections
 
         if not path:
             raise ValueError("the 'detections' source needs a Detections file: path=DETS.npz")

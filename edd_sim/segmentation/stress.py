@@ -68,30 +68,17 @@ import pandas as pd
 
 from learners.metrics import mean_sd
 
-from ..frame import Detections
-from .base import Source, SourceContext
+from edd_sim.scene.frame import Detections
+from edd_sim.segmentation.base import Source, SourceContext
+from edd_sim.segmentation.stress_settings import MODEL_METRICS, NONE, Setting
 
 DEFAULT_SOURCES = ("gt", "hog", "mediapipe")
-NONE = "none"
-MIN_DAMAGE = 1e-3  # RMSE points: a smaller denominator makes ce_nomask / ce_vs_ref undefined (NaN)
-MODEL_METRICS = ("rmse", "pcc", "ccc")
 QUALITY_COLUMNS = ("pq", "sq", "rq", "pq_env", "miou", "n_gt", "n_pred", "matched", "misclassified", "merged",
                    "split", "mislocated", "missed", "spurious")
 
 
 class StressError(ValueError):
     """Bad input to ``stress``; the message names the run or file and what is wrong."""
-
-
-@dataclass(frozen=True)
-class Setting:
-    source: str
-    corruption: str = NONE
-    severity: int = 0
-
-    @property
-    def label(self) -> str:
-        return self.source if self.corruption == NONE else f"{self.source}+{self.corruption}:{self.severity}"
 
 
 class NoMasks(Source):
@@ -111,7 +98,7 @@ def parse_list(text: str | Iterable[str]) -> list[str]:
 
 def parse_severities(text: str | Iterable[int]) -> list[int]:
     """``"1-5"``, ``"1,3,5"`` or ``"1-3,5"`` -> sorted unique ints in 1..5."""
-    from .corruptions import MAX_SEVERITY
+    from edd_sim.segmentation.corruptions import MAX_SEVERITY
 
     if not isinstance(text, str):
         values = [int(v) for v in text]
@@ -132,7 +119,7 @@ def parse_severities(text: str | Iterable[int]) -> list[int]:
 
 def parse_corruptions(text: str | Iterable[str]) -> list[str]:
     """``"all"``, ``"none"`` or kinds ``"missed,dilate"``."""
-    from .corruptions import CORRUPTIONS
+    from edd_sim.segmentation.corruptions import CORRUPTIONS
 
     names = parse_list(text)
     if names == ["all"]:
@@ -172,7 +159,7 @@ class RunState:
 def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> RunState:
     from learners.protocol import ProtocolError, _device, load_config, load_fold_model, load_pools
 
-    from ..decomposition import get_strategy
+    from edd_sim.views.decomposition import get_strategy
 
     try:
         cfg = load_config(run)
@@ -222,7 +209,7 @@ def _labels(states: list[RunState]) -> None:
 
 # ---------------------------------------------------------------- detections of every setting
 def _sources(names: list[str], explicit: bool, log) -> dict[str, Source]:
-    from .sources import source_from_spec
+    from edd_sim.segmentation.sources import source_from_spec
 
     built = {}
     for name in names:
@@ -251,11 +238,11 @@ def detect_all(rows: pd.DataFrame, settings: list[Setting], sources: dict[str, S
     """
     from tqdm import tqdm
 
-    from ..decomposition import resize_detections
-    from ..io import read_rgb
-    from .corruptions import corrupt
-    from .quality import QualityAccumulator
-    from .segment import source_context
+    from edd_sim.views.decomposition import resize_detections
+    from edd_sim.io import read_rgb
+    from edd_sim.segmentation.corruptions import corrupt
+    from edd_sim.segmentation.quality import QualityAccumulator
+    from edd_sim.segmentation.segment import source_context
 
     reduced = {s: {size: [] for size in sizes} for s in settings}
     quality = {s: QualityAccumulator(backend="numpy") for s in settings}
@@ -296,7 +283,7 @@ def detect_all(rows: pd.DataFrame, settings: list[Setting], sources: dict[str, S
 
 # ---------------------------------------------------------------- predictions
 def _prepared(images: np.ndarray, rows: pd.DataFrame, reduced: list):
-    from ..decomposition import Prepared
+    from edd_sim.views.decomposition import Prepared
 
     counts = [len(r[1]) for r in reduced]
     return Prepared(
@@ -311,7 +298,7 @@ def predict_setting(state: RunState, images: np.ndarray, reduced: list) -> pd.Da
     from learners.protocol import prediction_frame, seed_of
     from learners.train import predict
 
-    from ..decomposition import box_pools, decompose
+    from edd_sim.views.decomposition import box_pools, decompose
 
     cfg = state.cfg
     prepared = _prepared(images, state.rows, reduced)
@@ -356,11 +343,11 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
     run's splits.csv, i.e. of the dataset): a quicker run on a subset every run shares."""
     from learners.protocol import load_config, torch_threads
 
-    from ..dataset import load_dataset
-    from ..decomposition import resize_image
-    from ..guard import check_output
-    from ..io import read_rgb
-    from .stress_report import mce_table, quality_table, write_outputs
+    from edd_sim.data.dataset import load_dataset
+    from edd_sim.views.decomposition import resize_image
+    from edd_sim.guard import check_output
+    from edd_sim.io import read_rgb
+    from edd_sim.segmentation.stress_report import mce_table, quality_table, write_outputs
 
     runs = [Path(r) for r in runs]
     if not runs:

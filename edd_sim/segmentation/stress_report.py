@@ -16,7 +16,7 @@ import pandas as pd
 
 from learners.metrics import mean_sd
 
-from .stress import MIN_DAMAGE, MODEL_METRICS, NONE, Setting
+from edd_sim.segmentation.stress_settings import MIN_DAMAGE, MODEL_METRICS, NONE, Setting
 
 
 # ---------------------------------------------------------------- tables
@@ -221,7 +221,7 @@ def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: p
 
     from viz.plots import _plt
 
-    from ..guard import output_lock
+    from edd_sim.guard import output_lock
 
     dest = Path(dest)
     several = table["run"].nunique() > 1

@@ -24,6 +24,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..train import LoopHooks
+
 
 class MethodError(ValueError):
     """A bad method name or option (the protocol reports it as a ProtocolError)."""
@@ -89,8 +91,9 @@ class FoldContext:
     to_inputs: Callable[[torch.Tensor, nn.Module], torch.Tensor]
 
 
-class Method:
-    """The default method: plain fine-tuning of the current step's samples (no replay)."""
+class Method(LoopHooks):
+    """The default method: plain fine-tuning of the current step's samples (no replay). Its batch hooks are
+    :class:`learners.train.LoopHooks`' (a method overrides what it changes)."""
 
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
@@ -141,44 +144,6 @@ class Method:
 
     def load_state_dict(self, state: dict) -> None:
         """Restore what :meth:`state_dict` returned (after :meth:`start_fold`)."""
-
-    # ---------------------------------------------------------------- batch hooks (learners.train)
-    def epoch_indices(self, train_idx: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return rng.permutation(np.asarray(train_idx, np.int64))
-
-    def epoch_size(self, n: int) -> int:
-        return n
-
-    def start_epoch(self, rng: np.random.Generator) -> None:
-        """Before an epoch's first batch: ``self.rng`` is the epoch's generator (a method's own replay draws)."""
-        self.rng = rng
-
-    def loss(self, model: nn.Module, x: torch.Tensor, y: torch.Tensor, sel: torch.Tensor,
-             out: torch.Tensor) -> torch.Tensor:
-        """The training loss of a batch (``out`` = ``model(x)``, float32): MSE on the [0, 1] targets."""
-        return self.loss_fn(out, y)
-
-    def after_update(self, model: nn.Module, x, y, sel, out) -> None:
-        """After each optimiser step (e.g. reservoir insertion, EMA update)."""
-
-    def parameters(self, model: nn.Module):
-        """What the optimiser updates (default: all of the learner's parameters); a list of param groups or params."""
-        return model.parameters()
-
-    def evaluator(self, model: nn.Module) -> nn.Module:
-        """The network whose validation loss drives early stopping (default: the one that trains)."""
-        return model
-
-    def snapshot(self):
-        """The method's own part of the best epoch's state (restored with the model's best weights)."""
-        return None
-
-    def restore(self, snap) -> None:
-        """Restore :meth:`snapshot` (None: nothing)."""
-
-    def extra_modules(self) -> list[nn.Module]:
-        """Other trained networks (their train/eval mode follows the learner's)."""
-        return []
 
     # ---------------------------------------------------------------- helpers
     def batch(self, idx: np.ndarray):

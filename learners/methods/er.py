@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..replay import ReplayBuffer
+from ..train import ReplayHooks
 from . import register
 from .base import Method
 
 
 @register
-class ER(Method):
+class ER(ReplayHooks, Method):
     name = "er"
     summary = "experience replay (EDD's rehearsal: per-domain quotas, 1:1 mixing)"
     regime = "cl"
@@ -25,14 +26,6 @@ class ER(Method):
     def start_fold(self, ctx) -> None:
         super().start_fold(ctx)
         self.replay = ReplayBuffer(ctx.buffer_size)
-
-    def epoch_indices(self, train_idx, rng):
-        from ..train import epoch_indices
-
-        return epoch_indices(train_idx, self.replay, rng)
-
-    def epoch_size(self, n: int) -> int:
-        return n * (2 if len(self.replay) else 1)
 
     def end_step(self, domain, train_idx, rng: np.random.Generator) -> None:
         self.replay.add_domain(domain, train_idx, rng)

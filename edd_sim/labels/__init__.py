@@ -1,0 +1,1 @@
+"""Labels: MannersDB scene features, the norm model, simulated raters."""

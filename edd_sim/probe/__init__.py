@@ -1,0 +1,1 @@
+"""Probing: shifts, counterfactual pairs, the probe run, its sets, metrics and report."""

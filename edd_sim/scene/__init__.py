@@ -1,0 +1,1 @@
+"""Scenes: domain specs, sampling, SceneConfig, procedural assets, SAPIEN rendering."""

@@ -1,0 +1,365 @@
+"""Procedural assets built with trimesh from the recipes in ``assets/``.
+
+Every object becomes a few :class:`Part` s: one triangle mesh per colour, in the
+object's local frame (front facing +x, z up, origin on the floor under its centre).
+Meshes are cached by recipe key, in memory and as GLB files under the cache folder,
+so SAPIEN loads each distinct mesh once and later scenes only place it.
+
+Registries: ``furniture_recipes()`` (one YAML entry per kind) and ``ROBOT_MODELS``
+(one builder function per robot embodiment, added with ``@robot_model("name")``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import trimesh
+import yaml
+
+from edd_sim.io import atomic_write
+from edd_sim.resources import assets_dir, cache_dir
+from edd_sim.scene.scene_config import RGB, Agent, Furniture
+
+Pieces = dict[str, list[trimesh.Trimesh]]  # colour role -> meshes
+
+
+@dataclass(frozen=True)
+class Part:
+    """One render shape: a cached mesh file and its material."""
+
+    mesh: str  # path of a GLB file in the mesh cache
+    color: RGB
+    roughness: float = 0.7
+    metallic: float = 0.0
+
+
+# ---------------------------------------------------------------- recipes
+@dataclass(frozen=True)
+class Recipe:
+    kind: str
+    size: tuple[tuple[float, float], ...]  # (length, depth, height) ranges
+    palette: str
+    accent: str
+    parts: tuple[dict, ...]
+    seats: int = 0
+    seat_height: float = 0.0
+    solid: bool = True
+    wall: bool = False
+
+
+@lru_cache(maxsize=None)
+def furniture_recipes() -> dict[str, Recipe]:
+    path = assets_dir() / "recipes.yaml"
+    recipes = {}
+    for kind, entry in yaml.safe_load(path.read_text()).items():
+        try:
+            size = tuple(tuple(float(v) for v in entry["size"][k]) for k in ("length", "depth", "height"))
+            recipes[kind] = Recipe(
+                kind=kind, size=size, palette=entry["palette"], accent=entry.get("accent", entry["palette"]),
+                parts=tuple(entry["parts"]), seats=int(entry.get("seats", 0)),
+                seat_height=float(entry.get("seat_height", 0.0)), solid=bool(entry.get("solid", True)),
+                wall=bool(entry.get("wall", False)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: recipe {kind!r}: malformed ({exc!r})") from None
+    return recipes
+
+
+def _hex(color: str) -> RGB:
+    text = color.lstrip("#")
+    return tuple(int(text[i : i + 2], 16) / 255 for i in (0, 2, 4))
+
+
+def _recipe_piece(part: dict, sx: float, sy: float, sz: float) -> trimesh.Trimesh:
+    if "box" in part:
+        x0, x1, y0, y1, z0, z1 = part["box"]
+        extents = [(x1 - x0) * sx, (y1 - y0) * sy, (z1 - z0) * sz]
+        centre = [(x0 + x1) / 2 * sx, (y0 + y1) / 2 * sy, (z0 + z1) / 2 * sz]
+        return trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(centre))
+    if "cyl" in part:
+        cx, cy, z0, z1, r = part["cyl"]
+        radius = r * min(sx, sy) / 2
+        mesh = trimesh.creation.cylinder(radius=radius, height=(z1 - z0) * sz, sections=16)
+        mesh.apply_translation([cx * sx, cy * sy, (z0 + z1) / 2 * sz])
+        return mesh
+    if "sphere" in part:
+        cx, cy, cz, r = part["sphere"]
+        mesh = trimesh.creation.icosphere(subdivisions=2, radius=r * min(sx, sy))
+        mesh.apply_translation([cx * sx, cy * sy, cz * sz])
+        return mesh
+    raise ValueError(f"recipe part {part!r}: expected one of box, cyl, sphere")
+
+
+def furniture_parts(item: Furniture) -> list[Part]:
+    """The parts of one furniture item at its size and colours."""
+    recipe = furniture_recipes()[item.kind]
+    length, depth, height = item.size
+
+    def build() -> Pieces:
+        pieces: Pieces = {}
+        for part in recipe.parts:
+            pieces.setdefault(part.get("color", "main"), []).append(_recipe_piece(part, depth, length, height))
+        return pieces
+
+    meshes = _cached_parts(("furniture", item.kind, item.size), build)
+    roughness = 0.35 if item.kind in ("whiteboard", "screen", "window") else 0.75
+    colors = {"main": item.color, "accent": item.accent}
+    return [Part(path, colors.get(role) or _hex(role), roughness) for role, path in meshes.items()]
+
+
+# ---------------------------------------------------------------- mesh cache
+# Geometry is cached by a key that leaves colours out: colours are materials.
+# In memory: key -> {colour role: GLB path}; on disk: the GLBs and a small index
+# per key, so that a new process reuses them without rebuilding.
+_MEMORY: dict[str, dict[str, str]] = {}
+
+
+def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
+    digest = hashlib.sha1(repr(key).encode()).hexdigest()[:20]
+    if digest in _MEMORY:
+        return _MEMORY[digest]
+    folder = cache_dir() / "meshes"
+    index = folder / f"{digest}.json"
+    if index.exists():
+        paths = json.loads(index.read_text())
+    else:
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for n, (role, meshes) in enumerate(build().items()):
+            mesh = trimesh.util.concatenate(meshes)
+            path = folder / f"{digest}-{n}.glb"
+            atomic_write(path, mesh.export(file_type="glb"))
+            paths[role] = str(path)
+        atomic_write(index, json.dumps(paths).encode())
+    _MEMORY[digest] = paths
+    return paths
+
+
+# ---------------------------------------------------------------- primitives
+def _cyl(a: np.ndarray, b: np.ndarray, radius: float) -> trimesh.Trimesh:
+    """A cylinder between two points."""
+    mesh = trimesh.creation.cylinder(radius=radius, segment=np.array([a, b], float), sections=12)
+    return mesh
+
+
+def _ball(c, radius: float, subdivisions: int = 2) -> trimesh.Trimesh:
+    mesh = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    mesh.apply_translation(c)
+    return mesh
+
+
+def _box(c, extents) -> trimesh.Trimesh:
+    return trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(c))
+
+
+def _lathe(profile: list[tuple[float, float]], sections: int = 24) -> trimesh.Trimesh:
+    """A surface of revolution about z from (radius, z) points."""
+    return trimesh.creation.revolve(np.array(profile, float), sections=sections)
+
+
+# ---------------------------------------------------------------- people
+def _person(height: float, posture: str, seat_height: float, child: bool) -> Pieces:
+    h = height
+    head_r = (0.085 if child else 0.066) * h
+    leg_len = (0.42 if child else 0.47) * h
+    hip_w, limb = 0.055 * h, (0.034 if child else 0.03) * h
+    skin, top, bottom, hair = "skin", "top", "bottom", "hair"
+    p: Pieces = {skin: [], top: [], bottom: [], hair: []}
+    if posture == "standing":
+        hip_z = leg_len
+        for side in (-1, 1):
+            p[bottom].append(_cyl([0, side * hip_w, 0.0], [0, side * hip_w, hip_z], limb * 1.2))
+            p[bottom].append(_box([0.03 * h, side * hip_w, 0.015 * h], [0.12 * h, 0.05 * h, 0.03 * h]))
+    else:  # sitting (on a seat) or lying (along the seat): thighs forward, shins down
+        hip_z = seat_height + limb
+        knee_x = 0.24 * h
+        for side in (-1, 1):
+            p[bottom].append(_cyl([0, side * hip_w, hip_z], [knee_x, side * hip_w, hip_z], limb * 1.2))
+            p[bottom].append(_cyl([knee_x, side * hip_w, hip_z], [knee_x + 0.02 * h, side * hip_w, 0.03 * h], limb))
+            p[bottom].append(_box([knee_x + 0.06 * h, side * hip_w, 0.015 * h], [0.12 * h, 0.05 * h, 0.03 * h]))
+    torso_h = (0.3 if child else 0.35) * h
+    shoulder_z = hip_z + torso_h
+    p[bottom].append(_box([0, 0, hip_z + 0.03 * h], [0.13 * h, 0.2 * h, 0.08 * h]))
+    p[top].append(_box([0, 0, hip_z + torso_h / 2 + 0.02 * h], [0.13 * h, 0.22 * h, torso_h - 0.02 * h]))
+    arm_len = 0.33 * h
+    for side in (-1, 1):
+        shoulder = np.array([0, side * 0.125 * h, shoulder_z - 0.02 * h])
+        hand = shoulder + ([0.12 * h, side * 0.01 * h, -arm_len * 0.8] if posture != "standing" else [0.02 * h, side * 0.02 * h, -arm_len])
+        p[top].append(_cyl(shoulder, hand, limb * 0.95))
+        p[skin].append(_ball(hand, limb * 1.2, 1))
+    neck_top = shoulder_z + 0.05 * h
+    p[skin].append(_cyl([0, 0, shoulder_z - 0.01 * h], [0, 0, neck_top], limb * 1.3))
+    head_c = np.array([0.01 * h, 0, neck_top + head_r * 0.9])
+    p[skin].append(_ball(head_c, head_r))
+    p[hair].append(_ball(head_c + [-0.018 * h, 0, 0.016 * h], head_r * 0.98))
+    p[hair].append(_box(head_c + [0.058 * h, -0.02 * h, 0.015 * h], [0.01 * h, 0.022 * h, 0.012 * h]))  # eye
+    p[hair].append(_box(head_c + [0.058 * h, 0.02 * h, 0.015 * h], [0.01 * h, 0.022 * h, 0.012 * h]))  # eye
+    if posture == "lying":  # lie back along -x on the seat: rotate the sitting body
+        rot = trimesh.transformations.rotation_matrix(np.pi / 2.6, [0, 1, 0], point=[0, 0, hip_z])
+        for meshes in p.values():
+            for mesh in meshes:
+                mesh.apply_transform(rot)
+    return p
+
+
+# ---------------------------------------------------------------- pets
+def _pet(shoulder: float, cat: bool) -> Pieces:
+    fur, marks = "fur", "marks"
+    s = shoulder
+    body_len = (1.35 if cat else 1.25) * s
+    body_r = (0.2 if cat else 0.24) * s
+    leg_r = (0.05 if cat else 0.07) * s
+    p: Pieces = {fur: [], marks: []}
+    body_z = 0.78 * s
+    p[fur].append(trimesh.creation.capsule(height=body_len, radius=body_r, count=[10, 10]).apply_transform(
+        trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])).apply_translation([0, 0, body_z]))
+    for fx in (-0.38, 0.38):
+        for side in (-1, 1):
+            p[fur].append(_cyl([fx * body_len, side * 0.11 * s, body_z], [fx * body_len, side * 0.11 * s, 0.0], leg_r))
+    head_c = np.array([0.62 * body_len, 0, body_z + 0.3 * s])
+    p[fur].append(_cyl([0.45 * body_len, 0, body_z], head_c, body_r * 0.6))
+    p[fur].append(_ball(head_c, (0.2 if cat else 0.19) * s))
+    if cat:
+        for side in (-1, 1):
+            ear = trimesh.creation.cone(radius=0.07 * s, height=0.14 * s, sections=8)
+            p[marks].append(ear.apply_translation(head_c + [0, side * 0.1 * s, 0.13 * s]))
+        tail_end = [-0.75 * body_len, 0, body_z + 0.7 * s]
+        p[marks].append(_cyl([-0.5 * body_len, 0, body_z], tail_end, 0.035 * s))
+    else:
+        p[marks].append(_box(head_c + [0.2 * s, 0, -0.05 * s], [0.2 * s, 0.13 * s, 0.12 * s]))  # snout
+        p[marks].append(_ball(head_c + [0.3 * s, 0, -0.02 * s], 0.035 * s, 1))  # nose
+        for side in (-1, 1):
+            p[marks].append(_box(head_c + [-0.03 * s, side * 0.15 * s, 0.0], [0.08 * s, 0.04 * s, 0.2 * s]))  # ears
+        p[fur].append(_cyl([-0.5 * body_len, 0, body_z + 0.05 * s], [-0.72 * body_len, 0, body_z + 0.4 * s], 0.045 * s))
+    return p
+
+
+# ---------------------------------------------------------------- robots
+ROBOT_MODELS: dict[str, Callable[[float], Pieces]] = {}
+
+
+def robot_model(name: str):
+    """Register a robot embodiment: a function of the robot's height returning pieces."""
+
+    def register(fn: Callable[[float], Pieces]) -> Callable[[float], Pieces]:
+        ROBOT_MODELS[name] = fn
+        return fn
+
+    return register
+
+
+WHITE, DARK, BLACK, GREY = "white", "dark", "black", "grey"
+ROBOT_COLORS: dict[str, RGB] = {
+    WHITE: (0.93, 0.93, 0.92), DARK: (0.08, 0.1, 0.14), BLACK: (0.03, 0.03, 0.03), GREY: (0.55, 0.56, 0.58),
+}
+
+
+@robot_model("pepper")
+def _pepper(height: float) -> Pieces:
+    """A Pepper-like humanoid: white, tapered base, chest tablet, round head, two arms."""
+    k = height / 1.2
+    p: Pieces = {WHITE: [], DARK: [], BLACK: [], GREY: []}
+    body = [(0.0, 0.0), (0.24, 0.0), (0.25, 0.04), (0.2, 0.2), (0.13, 0.5), (0.11, 0.58), (0.15, 0.72),
+            (0.17, 0.86), (0.12, 0.93), (0.05, 0.95), (0.0, 0.95)]
+    p[WHITE].append(_lathe([(r * k, z * k) for r, z in body]))
+    p[GREY].append(_lathe([(0.0, 0.0), (0.245 * k, 0.0), (0.248 * k, 0.035 * k), (0.0, 0.035 * k)]))
+    head_c = np.array([0, 0, 1.07 * k])
+    p[WHITE].append(_ball(head_c, 0.125 * k, 3))
+    for side in (-1, 1):
+        p[BLACK].append(_ball(head_c + [0.105 * k, side * 0.045 * k, 0.01 * k], 0.026 * k, 1))  # eyes
+        shoulder = np.array([0, side * 0.2 * k, 0.86 * k])
+        elbow = shoulder + [0.04 * k, side * 0.03 * k, -0.2 * k]
+        hand = elbow + [0.16 * k, 0, -0.08 * k]
+        p[WHITE].append(_ball(shoulder, 0.055 * k, 1))
+        p[WHITE].append(_cyl(shoulder, elbow, 0.042 * k))
+        p[WHITE].append(_cyl(elbow, hand, 0.036 * k))
+        p[GREY].append(_ball(hand, 0.04 * k, 1))
+    p[DARK].append(_box([0.158 * k, 0, 0.76 * k], [0.02 * k, 0.2 * k, 0.14 * k]))  # tablet
+    p[GREY].append(_box([0.15 * k, 0, 0.76 * k], [0.02 * k, 0.23 * k, 0.17 * k]))
+    return p
+
+
+@robot_model("nao")
+def _nao(height: float) -> Pieces:
+    """A NAO-like small humanoid (about 0.58 m): white and grey shell, two legs, big round head."""
+    k = height / 0.58
+    p: Pieces = {WHITE: [], GREY: [], BLACK: [], DARK: []}
+    for side in (-1, 1):
+        p[GREY].append(_box([0.02 * k, side * 0.05 * k, 0.015 * k], [0.1 * k, 0.055 * k, 0.03 * k]))  # feet
+        p[WHITE].append(_cyl([0, side * 0.05 * k, 0.03 * k], [0, side * 0.05 * k, 0.26 * k], 0.033 * k))
+        shoulder = np.array([0, side * 0.1 * k, 0.42 * k])
+        hand = shoulder + [0.05 * k, side * 0.03 * k, -0.2 * k]
+        p[WHITE].append(_cyl(shoulder, hand, 0.026 * k))
+        p[GREY].append(_ball(hand, 0.025 * k, 1))
+    p[WHITE].append(_box([0, 0, 0.36 * k], [0.1 * k, 0.16 * k, 0.2 * k]))  # torso
+    p[GREY].append(_box([0.051 * k, 0, 0.37 * k], [0.005 * k, 0.08 * k, 0.07 * k]))  # chest plate
+    head_c = np.array([0, 0, 0.51 * k])
+    p[WHITE].append(_ball(head_c, 0.068 * k, 3))
+    p[GREY].append(_cyl(head_c + [0, -0.072 * k, 0], head_c + [0, 0.072 * k, 0], 0.035 * k))  # "ears"
+    for side in (-1, 1):
+        p[BLACK].append(_ball(head_c + [0.058 * k, side * 0.025 * k, 0.008 * k], 0.014 * k, 1))
+    return p
+
+
+@robot_model("pr2")
+def _pr2(height: float) -> Pieces:
+    """A PR2-like mobile manipulator (about 1.35 m): square base, grey column, two arms, sensor head."""
+    k = height / 1.35
+    p: Pieces = {WHITE: [], GREY: [], BLACK: [], DARK: []}
+    p[GREY].append(_box([0, 0, 0.14 * k], [0.66 * k, 0.66 * k, 0.28 * k]))  # base
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            p[BLACK].append(_cyl([sx * 0.27 * k, sy * 0.27 * k, 0.0], [sx * 0.27 * k, sy * 0.27 * k, 0.06 * k], 0.05 * k))
+    p[GREY].append(_box([-0.12 * k, 0, 0.7 * k], [0.24 * k, 0.4 * k, 0.84 * k]))  # spine
+    p[WHITE].append(_box([-0.05 * k, 0, 1.02 * k], [0.34 * k, 0.44 * k, 0.2 * k]))  # shoulders
+    for side in (-1, 1):
+        shoulder = np.array([0.05 * k, side * 0.19 * k, 1.0 * k])
+        elbow = shoulder + [0.3 * k, 0, -0.1 * k]
+        wrist = elbow + [0.22 * k, 0, -0.12 * k]
+        p[WHITE].append(_cyl(shoulder, elbow, 0.06 * k))
+        p[GREY].append(_cyl(elbow, wrist, 0.045 * k))
+        p[DARK].append(_box(wrist + [0.05 * k, 0, 0], [0.08 * k, 0.06 * k, 0.03 * k]))  # gripper
+    p[DARK].append(_box([0.0, 0, 1.24 * k], [0.16 * k, 0.3 * k, 0.12 * k]))  # head sensors
+    p[BLACK].append(_cyl([0.08 * k, -0.07 * k, 1.24 * k], [0.1 * k, -0.07 * k, 1.24 * k], 0.03 * k))
+    p[BLACK].append(_cyl([0.08 * k, 0.07 * k, 1.24 * k], [0.1 * k, 0.07 * k, 1.24 * k], 0.03 * k))
+    return p
+
+
+# ---------------------------------------------------------------- agents
+def agent_parts(agent: Agent) -> list[Part]:
+    """The parts of one social agent in its local frame (facing +x)."""
+    height = round(agent.height, 2)
+    if agent.kind == "robot":
+        meshes = _cached_parts(("robot", agent.model, height), lambda: ROBOT_MODELS[agent.model](height))
+        return [Part(path, ROBOT_COLORS[role], 0.35) for role, path in meshes.items()]
+    if agent.kind in ("dog", "cat"):
+        meshes = _cached_parts(("pet", agent.kind, height), lambda: _pet(height, agent.kind == "cat"))
+        colors = {"fur": agent.top, "marks": agent.bottom}
+    else:
+        seat = round(agent.seat_height, 2)
+        meshes = _cached_parts(("person", agent.kind, height, agent.posture, seat),
+                               lambda: _person(height, agent.posture, seat, agent.kind == "child"))
+        colors = {"skin": agent.skin, "top": agent.top, "bottom": agent.bottom, "hair": agent.hair}
+    return [Part(path, colors[role], 0.85) for role, path in meshes.items()]
+
+
+WORK_CIRCLE_COLOR: RGB = (0.98, 0.78, 0.1)
+
+
+def work_circle_part(radius: float) -> Part:
+    """A thin ring on the floor marking the robot's work area (radius to 5 cm)."""
+    radius = max(round(radius * 20) / 20, 0.1)
+
+    def build() -> Pieces:
+        from shapely.geometry import Point
+
+        ring = Point(0, 0).buffer(radius, quad_segs=24).difference(Point(0, 0).buffer(radius - 0.03, quad_segs=24))
+        return {"ring": [trimesh.creation.extrude_polygon(ring, height=0.004)]}
+
+    return Part(_cached_parts(("work-circle", radius), build)["ring"], WORK_CIRCLE_COLOR, 0.6)

@@ -1,0 +1,1 @@
+"""The simulation loop: ManiSkill envs, base motion, appropriateness scoring."""

@@ -1,0 +1,161 @@
+"""A ManiSkill env that builds a SceneConfig: ``gymnasium.make("EDDSocialScene-v1", ...)``.
+
+The env puts the generator inside a gymnasium loop: each ``reset`` can take a new
+scene (``options={"config": SceneConfig, "reconfigure": True}``) or sample one from a
+domain spec (``options={"domain": "Home", "seed": 3, "reconfigure": True}``), and the
+observation is the elevated camera's RGB and segmentation. The scene is built from the
+same :func:`edd_sim.scene.render.scene_items` as the stand-alone renderer, so both show the
+same room; on a GPU, ManiSkill's batched rendering applies.
+
+On the CPU use ``sim_backend="physx_cpu", render_backend="cpu"`` (one env at a time).
+There is no robot to control (``robot_uids="none"``): the Pepper-like robot is a
+static social agent like the others, and actions are ignored. For a robot that moves
+and a reward, see ``EDDSocialWalk-v1`` (:mod:`edd_sim.sim.social_env`), which builds its
+scenes with this module's :func:`build_actors`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs.pose import Pose
+
+from edd_sim.scene.render import Item, camera_pose_matrix, scene_items, yaw_quaternion
+from edd_sim.scene.sampling import sample_scene
+from edd_sim.scene.scene_config import SceneConfig
+from edd_sim.scene.spec import get_spec
+
+ENV_ID = "EDDSocialScene-v1"
+
+
+def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[int] | None = None,
+                 kinematic: Callable[[Item], bool] = lambda item: False) -> list[tuple[Item, object]]:
+    """Every :func:`scene_items` item of ``config`` as a ManiSkill actor: ``[(item, actor)]``.
+
+    Static unless ``kinematic(item)``; ``scene_idxs`` puts them in some parallel scenes only."""
+    materials: dict[tuple, sapien.render.RenderMaterial] = {}
+
+    def material(color, roughness):
+        key = (tuple(color), roughness)
+        if key not in materials:
+            materials[key] = sapien.render.RenderMaterial(base_color=[*color, 1.0], roughness=roughness)
+        return materials[key]
+
+    built = []
+    for item in scene_items(config):
+        builder = scene.create_actor_builder()
+        if item.box is not None:
+            half, color, roughness = item.box
+            builder.add_box_visual(half_size=half, material=material(color, roughness))
+        for part in item.parts:
+            builder.add_visual_from_file(part.mesh, material=material(part.color, part.roughness))
+        x, y, z, yaw = item.pose
+        builder.initial_pose = sapien.Pose([x, y, z], yaw_quaternion(yaw))
+        if scene_idxs is not None:
+            builder.set_scene_idxs(scene_idxs)
+        name = item.name + suffix
+        built.append((item, builder.build_kinematic(name=name) if kinematic(item) else builder.build_static(name=name)))
+    return built
+
+
+def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None) -> None:
+    """``config``'s lights (not the ambient light, which ManiSkill shares between parallel scenes)."""
+    room = config.room
+    for light in config.lighting.lights:
+        if light.kind == "directional":
+            scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+                                        shadow_scale=max(room.width, room.depth), shadow_map_size=1024,
+                                        scene_idxs=scene_idxs)
+        else:
+            scene.add_point_light(list(light.position), list(light.color), scene_idxs=scene_idxs)
+
+
+def instance_lookup(instance_of: dict[int, int]) -> np.ndarray:
+    """Actor id -> instance id table (0 = environment)."""
+    table = np.zeros(max(instance_of, default=0) + 1, np.int32)
+    for actor_id, k in instance_of.items():
+        table[actor_id] = k
+    return table
+
+
+def to_instances(lookup: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """ManiSkill's per-actor segmentation ids -> edd-sim instance ids (ids past the table are environment)."""
+    ids = np.asarray(ids).astype(np.int64)
+    inside = (ids >= 0) & (ids < len(lookup))
+    return np.where(inside, lookup[np.clip(ids, 0, len(lookup) - 1)], 0).astype(np.int32)
+
+
+def camera_config(configs: list[SceneConfig], width: int, height: int) -> CameraConfig:
+    """The elevated camera of each parallel scene (one field of view for all: the first scene's)."""
+    poses = [sapien.Pose(camera_pose_matrix(c.camera)) for c in configs]
+    pose = poses[0] if len(poses) == 1 else Pose.create_from_pq([p.p for p in poses], [p.q for p in poses])
+    return CameraConfig("camera", pose, width, height, fov=math.radians(configs[0].camera.fovy), near=0.05, far=60.0,
+                        shader_pack="default")
+
+
+@register_env(ENV_ID, max_episode_steps=1)
+class EDDSocialSceneEnv(BaseEnv):
+    SUPPORTED_ROBOTS = ["none"]
+
+    def __init__(self, *args, config: SceneConfig | None = None, domain: str = "Home", seed: int = 0,
+                 width: int = 256, height: int = 144, **kwargs):
+        self.config = config or sample_scene(get_spec(domain), seed)
+        self.width, self.height = width, height
+        self.instance_of: dict[int, int] = {}
+        kwargs.setdefault("robot_uids", "none")
+        super().__init__(*args, **kwargs)
+
+    # -- scene ------------------------------------------------------------
+    def _reconfigure(self, options=dict()):  # noqa: B006 - ManiSkill's signature
+        if "config" in options:
+            self.config = options["config"]
+        elif "domain" in options:
+            self.config = sample_scene(get_spec(options["domain"]), int(options.get("seed", 0)))
+        super()._reconfigure(options)
+
+    def _load_scene(self, options: dict) -> None:
+        self.instance_of = {int(actor.per_scene_id[0]): item.agent + 1
+                            for item, actor in build_actors(self.scene, self.config) if item.agent >= 0}
+
+    def _load_lighting(self, options: dict) -> None:
+        self.scene.set_ambient_light(list(self.config.lighting.ambient))
+        add_lights(self.scene, self.config)
+
+    @property
+    def _default_sensor_configs(self):
+        return [camera_config([self.config], self.width, self.height)]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        return self._default_sensor_configs
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict) -> None:
+        pass  # the scene is static: everything is placed when it is built
+
+    # -- observations without a controllable robot -------------------------
+    def _get_obs_agent(self):
+        return dict()
+
+    def get_state_dict(self):
+        return self.scene.get_sim_state()
+
+    def evaluate(self):
+        return dict()
+
+    def compute_dense_reward(self, obs, action, info):
+        return torch.zeros(self.num_envs, device=self.device)
+
+    def compute_normalized_dense_reward(self, obs, action, info):
+        return self.compute_dense_reward(obs, action, info)
+
+    # -- frames -------------------------------------------------------------
+    def instance_map(self, segmentation: np.ndarray) -> np.ndarray:
+        """ManiSkill's per-actor segmentation ids -> edd-sim instance ids (0 = environment)."""
+        return to_instances(instance_lookup(self.instance_of), segmentation)

@@ -1,0 +1,1 @@
+"""Views: the decomposition strategies and exact area resizing."""
