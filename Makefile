@@ -4,7 +4,7 @@ VENV ?= .venv
 OUT ?= out/demo
 DATA ?=
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test docs bench clean
 
 setup:
 	@bash scripts/setup.sh
@@ -14,6 +14,10 @@ demo: setup
 
 test: setup
 	$(VENV)/bin/python -m pytest -q
+
+# The documentation site on this machine only (127.0.0.1), rebuilt on every edit.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs serve -a 127.0.0.1:8000
 
 bench: setup
 	PY=$(VENV)/bin/python benchmarks/run_all.sh

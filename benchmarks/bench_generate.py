@@ -34,7 +34,7 @@ from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from multiprocessing import get_context  # noqa: E402
 
-from edd_sim.data.generate import Job, init_worker, run_job, worker_pool  # noqa: E402
+from edd_sim.data.scene_jobs import Job, init_worker, run_job, worker_pool  # noqa: E402
 from edd_sim.scene.render import Renderer  # noqa: E402
 from edd_sim.scene.sampling import sample_scene, scene_seed  # noqa: E402
 from edd_sim.scene.spec import get_spec, spec_files  # noqa: E402

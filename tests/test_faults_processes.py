@@ -205,7 +205,7 @@ def test_the_web_viewer_listens_on_localhost_unless_told(tmp_path, bind, expecte
 def test_a_worker_leaves_ctrl_c_to_its_parent_and_dies_with_it(tmp_path):
     """What generate's pool initializer does to each worker, on a stand-in worker process."""
     report = tmp_path / "sigint.txt"
-    code = ("import os, signal, sys, time\nfrom edd_sim.data.generate import init_worker\n"
+    code = ("import os, signal, sys, time\nfrom edd_sim.data.scene_jobs import init_worker\n"
             "init_worker(1, os.getppid())\n"
             "open(sys.argv[1], 'w').write(str(signal.getsignal(signal.SIGINT) == signal.SIG_IGN))\ntime.sleep(60)")
     parent = subprocess.Popen([sys.executable, "-c", "import subprocess, sys, time\n"

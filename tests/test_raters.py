@@ -15,7 +15,8 @@ from typer.testing import CliRunner
 from edd_sim.labels import rater_stats as RS
 from edd_sim.cli import app
 from edd_sim.constants import ACTIONS
-from edd_sim.data.generate import GenerateError, _annotation_csv, annotate, generate
+from edd_sim.data.generate import GenerateError, _annotation_csv, generate
+from edd_sim.data.scene_jobs import annotate
 from edd_sim.io import encode_png, write_json
 from edd_sim.labels.norm_model import expected_scores
 from edd_sim.labels.raters import (LEGACY_VERSION, RaterModel, default_model, expected_label, label, rate, raters_file,

@@ -1,0 +1,41 @@
+site_name: edd-sim
+site_description: Simulation-in-the-loop scenes and evaluation for EDD, the dual-branch continual learner of social appropriateness.
+docs_dir: docs
+site_dir: out/site
+strict: true
+theme:
+  name: material
+  features: [navigation.sections, content.code.copy]
+markdown_extensions:
+  - tables
+  - admonition
+  - toc:
+      permalink: true
+validation:
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+nav:
+  - Home: index.md
+  - The two commands and the demo: demo.md
+  - Architecture: architecture.md
+  - Scenes:
+      - Writing your own domain: scenes.md
+      - Scenes and datasets: scenes-and-datasets.md
+      - Simulated raters: raters.md
+  - Learning:
+      - Training and the paper's protocol: training.md
+      - Sim pretraining and learning curves: learning.md
+      - Continual-learning methods: methods.md
+  - Evaluating:
+      - Segmentation and stress testing: segmentation.md
+      - Probing on rendered shifts: probing.md
+      - Simulation in the loop: simulation.md
+      - Browsing in Rerun: viewer.md
+  - Operating:
+      - Ray: ray.md
+      - Reliability: reliability.md
+      - Benchmarks: benchmarks.md
+      - Known limits: limits.md
