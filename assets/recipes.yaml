@@ -7,6 +7,8 @@
 # solid: false items (rugs) lie on the floor and do not block placement.
 # wall: true items hang on a wall (their footprint is their depth off the wall).
 # seats / seat_height: how many people can sit on it and at what height (m).
+# materials: colour role -> surface material of the textured look (edd_sim/textures.py MATERIALS);
+# roles not named are drawn in their plain colour.
 
 sofa:
   size: {length: [1.8, 2.4], depth: [0.85, 1.0], height: [0.8, 0.9]}
@@ -14,6 +16,7 @@ sofa:
   accent: wood_dark
   seats: 3
   seat_height: 0.45
+  materials: {main: fabric, accent: wood}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.1, 0.5], color: main}
     - {box: [-0.5, -0.22, -0.5, 0.5, 0.5, 1.0], color: main}
@@ -27,6 +30,7 @@ armchair:
   accent: wood_dark
   seats: 1
   seat_height: 0.45
+  materials: {main: fabric, accent: wood}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.12, 0.5], color: main}
     - {box: [-0.5, -0.25, -0.5, 0.5, 0.5, 1.0], color: main}
@@ -38,6 +42,7 @@ coffee_table:
   size: {length: [1.0, 1.4], depth: [0.5, 0.7], height: [0.4, 0.48]}
   palette: wood_light
   accent: wood_dark
+  materials: {main: wood, accent: wood}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.88, 1.0], color: main}
     - {box: [-0.45, 0.45, -0.45, 0.45, 0.2, 0.28], color: accent}
@@ -50,6 +55,7 @@ tv_stand:
   size: {length: [1.4, 1.9], depth: [0.4, 0.5], height: [1.25, 1.4]}
   palette: wood_dark
   accent: office_grey
+  materials: {main: wood, "#202020": metal, "#111111": plastic, "#1c2a3a": screen}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 0.38], color: main}
     - {box: [-0.1, 0.1, -0.08, 0.08, 0.38, 0.45], color: "#202020"}
@@ -61,6 +67,7 @@ rug:
   palette: rug
   accent: board
   solid: false
+  materials: {main: carpet, accent: fabric}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [-0.4, 0.4, -0.42, 0.42, 0.0, 1.2], color: accent}
@@ -69,6 +76,7 @@ shelf:
   size: {length: [0.8, 1.6], depth: [0.3, 0.4], height: [1.6, 2.0]}
   palette: wood_light
   accent: fabric
+  materials: {main: wood, accent: books, "#c0392b": books}
   parts:
     - {box: [-0.5, -0.42, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [-0.5, 0.5, -0.5, -0.46, 0.0, 1.0], color: main}
@@ -85,6 +93,7 @@ plant:
   size: {length: [0.4, 0.6], depth: [0.4, 0.6], height: [0.8, 1.5]}
   palette: plant_green
   accent: wood_dark
+  materials: {main: foliage, accent: plastic}
   parts:
     - {cyl: [0.0, 0.0, 0.0, 0.3, 0.35], color: accent}
     - {sphere: [0.0, 0.0, 0.62, 0.5], color: main}
@@ -94,6 +103,7 @@ dining_table:
   size: {length: [1.2, 1.8], depth: [0.8, 1.0], height: [0.74, 0.76]}
   palette: wood_light
   accent: wood_dark
+  materials: {main: wood, accent: wood}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.93, 1.0], color: main}
     - {cyl: [-0.42, -0.45, 0.0, 0.93, 0.05], color: accent}
@@ -107,6 +117,7 @@ chair:
   accent: fabric
   seats: 1
   seat_height: 0.46
+  materials: {main: wood, accent: fabric}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.46, 0.52], color: accent}
     - {box: [-0.5, -0.38, -0.5, 0.5, 0.52, 1.0], color: main}
@@ -119,6 +130,7 @@ desk:
   size: {length: [1.2, 1.6], depth: [0.7, 0.8], height: [1.2, 1.25]}
   palette: office_white
   accent: office_grey
+  materials: {main: plastic, accent: metal, "#222222": plastic, "#1a1a1a": plastic, "#2d4a6b": screen, "#303030": plastic}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.58, 0.62], color: main}
     - {box: [-0.48, 0.48, -0.5, -0.46, 0.0, 0.58], color: accent}
@@ -135,6 +147,7 @@ office_chair:
   accent: office_grey
   seats: 1
   seat_height: 0.48
+  materials: {main: fabric, accent: metal}
   parts:
     - {box: [-0.42, 0.42, -0.42, 0.42, 0.42, 0.5], color: main}
     - {box: [-0.45, -0.33, -0.38, 0.38, 0.55, 1.0], color: main}
@@ -146,6 +159,7 @@ cabinet:
   size: {length: [0.8, 1.2], depth: [0.4, 0.5], height: [0.9, 1.3]}
   palette: office_grey
   accent: office_white
+  materials: {main: metal, accent: plastic}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [0.5, 0.52, -0.47, -0.02, 0.05, 0.95], color: accent}
@@ -157,6 +171,7 @@ bench:
   accent: office_grey
   seats: 3
   seat_height: 0.45
+  materials: {main: wood, accent: metal}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.88, 1.0], color: main}
     - {box: [-0.4, 0.4, -0.46, -0.4, 0.0, 0.88], color: accent}
@@ -167,6 +182,7 @@ notice_board:
   palette: board
   accent: wood_dark
   wall: true
+  materials: {main: paper, accent: wood, "#f4f4f4": paper, "#f6e27a": paper}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.55, 1.0], color: accent}
     - {box: [-0.5, 0.7, -0.46, 0.46, 0.58, 0.97], color: main}
@@ -178,6 +194,7 @@ whiteboard:
   palette: office_white
   accent: office_grey
   wall: true
+  materials: {accent: metal, "#fbfbfb": plastic}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.45, 1.0], color: accent}
     - {box: [-0.5, 0.7, -0.48, 0.48, 0.47, 0.98], color: "#fbfbfb"}
@@ -187,6 +204,7 @@ screen:
   palette: office_grey
   accent: office_grey
   wall: true
+  materials: {"#111111": plastic, "#22466e": screen}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.45, 1.0], color: "#111111"}
     - {box: [0.5, 0.6, -0.47, 0.47, 0.47, 0.98], color: "#22466e"}
@@ -195,6 +213,7 @@ conference_table:
   size: {length: [2.6, 4.0], depth: [1.1, 1.4], height: [0.74, 0.76]}
   palette: wood_dark
   accent: office_grey
+  materials: {main: wood, accent: metal}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.93, 1.0], color: main}
     - {box: [-0.2, 0.2, -0.4, -0.3, 0.0, 0.93], color: accent}
@@ -204,6 +223,7 @@ speaker:
   size: {length: [0.3, 0.4], depth: [0.3, 0.35], height: [0.9, 1.1]}
   palette: office_grey
   accent: office_grey
+  materials: {"#1b1b1b": fabric, "#444444": plastic}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 1.0], color: "#1b1b1b"}
     - {cyl: [0.5, 0.0, 0.18, 0.5, 0.38], color: "#444444"}
@@ -213,6 +233,7 @@ floor_lamp:
   size: {length: [0.35, 0.45], depth: [0.35, 0.45], height: [1.5, 1.7]}
   palette: board
   accent: office_grey
+  materials: {main: fabric, accent: metal}
   parts:
     - {cyl: [0.0, 0.0, 0.0, 0.03, 0.5], color: accent}
     - {cyl: [0.0, 0.0, 0.03, 0.8, 0.06], color: accent}
@@ -223,6 +244,7 @@ door:
   palette: wood_dark
   accent: office_grey
   wall: true
+  materials: {main: wood, accent: metal}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [0.5, 1.5, 0.3, 0.4, 0.47, 0.5], color: accent}
@@ -232,6 +254,7 @@ window:
   palette: office_white
   accent: office_white
   wall: true
+  materials: {main: plastic, "#a9cfe8": glass}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.38, 1.0], color: main}
     - {box: [-0.5, 0.9, -0.45, 0.45, 0.41, 0.97], color: "#a9cfe8"}
@@ -240,6 +263,7 @@ kitchen_counter:
   size: {length: [1.8, 3.0], depth: [0.6, 0.65], height: [0.9, 0.92]}
   palette: office_white
   accent: wood_dark
+  materials: {main: plastic, accent: wood, "#d8d8d8": plastic, "#2a2a2a": metal}
   parts:
     - {box: [-0.5, 0.45, -0.5, 0.5, 0.0, 0.94], color: main}
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.94, 1.0], color: accent}
@@ -251,6 +275,7 @@ fridge:
   size: {length: [0.6, 0.75], depth: [0.6, 0.7], height: [1.8, 1.9]}
   palette: office_white
   accent: office_grey
+  materials: {main: plastic, accent: metal}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [0.5, 0.53, 0.35, 0.42, 0.45, 0.6], color: accent}
@@ -262,6 +287,7 @@ bed:
   accent: office_grey
   seats: 1
   seat_height: 0.58
+  materials: {main: fabric, accent: plastic, "#ffffff": fabric, "#333333": plastic}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.1, 0.45], color: accent}
     - {box: [-0.48, 0.48, -0.48, 0.48, 0.45, 0.62], color: main}
@@ -274,6 +300,7 @@ round_table:
   size: {length: [0.7, 0.9], depth: [0.7, 0.9], height: [0.74, 0.76]}
   palette: wood_light
   accent: office_grey
+  materials: {main: wood, accent: metal}
   parts:
     - {cyl: [0.0, 0.0, 0.95, 1.0, 1.0], color: main}
     - {cyl: [0.0, 0.0, 0.0, 0.95, 0.08], color: accent}
@@ -283,6 +310,7 @@ school_desk:
   size: {length: [1.1, 1.3], depth: [0.5, 0.6], height: [0.72, 0.76]}
   palette: wood_light
   accent: office_grey
+  materials: {main: wood, accent: metal, "#f4f4f4": paper}
   parts:
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.94, 1.0], color: main}
     - {box: [-0.45, 0.45, -0.48, -0.44, 0.0, 0.94], color: accent}
@@ -293,6 +321,7 @@ reception_desk:
   size: {length: [2.0, 3.0], depth: [0.7, 0.8], height: [1.1, 1.15]}
   palette: wood_dark
   accent: office_white
+  materials: {main: wood, accent: plastic, "#1a1a1a": plastic}
   parts:
     - {box: [-0.1, 0.5, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [-0.5, 0.5, -0.5, 0.5, 0.64, 0.68], color: accent}
@@ -302,6 +331,7 @@ bookcase:
   size: {length: [1.6, 2.4], depth: [0.35, 0.4], height: [2.0, 2.2]}
   palette: wood_dark
   accent: fabric
+  materials: {main: wood, accent: books, "#7b2d26": books, "#2d4a7b": books}
   parts:
     - {box: [-0.5, -0.42, -0.5, 0.5, 0.0, 1.0], color: main}
     - {box: [-0.5, 0.5, -0.5, -0.47, 0.0, 1.0], color: main}

@@ -1,12 +1,17 @@
-"""Scene building vs rendering, per frame, over rounds.
+"""Scene building vs rendering, per frame, over rounds; and the textured look's cost against the flat one.
 
-    .venv/bin/python benchmarks/bench_render.py [--per-domain 3] [--large-per-domain 1] [--rounds 5]
+    .venv/bin/python benchmarks/bench_render.py [--per-domain 3] [--large-per-domain 1] [--rounds 5] [--only styles]
 
 Per size (256x144 and 1920x1080), every frame builds a new SceneConfig (what
 generation does) and draws it; the two steps are timed apart, so they alternate frame
 by frame. Each round sums both over all scenes; the headline is the median of the
 per-round ratios build time / render time with its min and max
 (``benchmarks/measure.py``). The aim (issue 2): building costs no more than rendering.
+
+Styles (issue 24): a flat and a textured Renderer of the same size in this process build
+and draw the same scenes (build + draw per frame), the sides alternating between rounds
+(``measure.alternate``); the headline is the median of the per-round ratios textured
+time / flat time. The aim: at most 1.3 at 256x144 and at 1920x1080.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import Timings, load, peak_memory_mib, readme_row  # noqa: E402
+from measure import Timings, alternate, load, peak_memory_mib, readme_row  # noqa: E402
 
 from edd_sim.render import Renderer  # noqa: E402
 from edd_sim.sampling import sample_scene, scene_seed  # noqa: E402
@@ -52,12 +57,38 @@ def bench(width: int, height: int, per_domain: int, rounds: int) -> dict:
             "share": share, "t": t}
 
 
+def styles(width: int, height: int, per_domain: int, rounds: int) -> dict:
+    """Textured vs flat: the same scenes built and drawn by one renderer of each style, sides alternating."""
+    configs = [sample_scene(get_spec(d), scene_seed(0, d, i)) for d in spec_files() for i in range(per_domain)]
+    renderers = {style: Renderer(width, height, style=style) for style in ("flat", "textured")}
+
+    def side(style: str):
+        return lambda: [renderers[style].render(config) for config in configs]
+
+    t = alternate({style: side(style) for style in renderers}, rounds)  # the warm-up makes every texture
+    n = len(configs)
+    print(f"\nstyles at {width}x{height}, {n} scenes per round, {rounds} rounds (build + draw per frame)")
+    print(t.summary("frames/s", n))
+    cost = t.ratios("flat", "textured")  # time(textured) / time(flat) per round
+    print(f"textured / flat time per frame: median {statistics.median(cost):.2f} (min {min(cost):.2f}, "
+          f"max {max(cost):.2f})")
+    return {"size": f"{width}×{height}", "cost": cost, "t": t}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-domain", type=int, default=3)
     parser.add_argument("--large-per-domain", type=int, default=1)
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--only", choices=("build", "styles"), default=None, help="run one of the two benchmarks")
     args = parser.parse_args()
+    if args.only != "build":
+        looks = [styles(256, 144, args.per_domain, args.rounds), styles(1920, 1080, args.large_per_domain, args.rounds)]
+        readme_row("bench_render.py", "textured vs flat look, build + draw per frame, 256×144 and 1920×1080",
+                   "; ".join(f"{r['size']}: textured / flat time {statistics.median(r['cost']):.2f} (min "
+                             f"{min(r['cost']):.2f}, max {max(r['cost']):.2f}), {r['t'].load_text()}" for r in looks))
+    if args.only == "styles":
+        return
     rows = [bench(256, 144, args.per_domain, args.rounds), bench(1920, 1080, args.large_per_domain, args.rounds)]
     peak = peak_memory_mib()
     print(f"\npeak memory of this process (VmHWM): {peak:.0f} MiB")

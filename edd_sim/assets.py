@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable
@@ -37,6 +37,7 @@ class Part:
     color: RGB
     roughness: float = 0.7
     metallic: float = 0.0
+    material: str = ""  # textured look: a key of edd_sim.textures.MATERIALS; "" draws the plain colour
 
 
 # ---------------------------------------------------------------- recipes
@@ -51,6 +52,7 @@ class Recipe:
     seat_height: float = 0.0
     solid: bool = True
     wall: bool = False
+    materials: tuple[tuple[str, str], ...] = ()  # colour role -> texture material (the textured look)
 
 
 @lru_cache(maxsize=None)
@@ -68,7 +70,28 @@ def furniture_recipes() -> dict[str, Recipe]:
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{path}: recipe {kind!r}: malformed ({exc!r})") from None
+        recipes[kind] = replace(recipes[kind], materials=_recipe_materials(path, kind, entry))
     return recipes
+
+
+def _recipe_materials(path: Path, kind: str, entry: dict) -> tuple[tuple[str, str], ...]:
+    """A recipe's ``materials`` (colour role -> material), checked: one error naming the file, the field
+    and the allowed values."""
+    from .textures import MATERIALS
+
+    given = entry.get("materials") or {}
+    roles = {part.get("color", "main") for part in entry["parts"]}
+    if not isinstance(given, dict):
+        raise ValueError(f"{path}: recipe {kind!r}: field 'materials': expected a mapping of colour role to "
+                         f"material; allowed materials: {', '.join(MATERIALS)}")
+    for role, material in given.items():
+        if role not in roles:
+            raise ValueError(f"{path}: recipe {kind!r}: field 'materials.{role}': no part has this colour role; "
+                             f"allowed: {', '.join(sorted(roles))}")
+        if material not in MATERIALS:
+            raise ValueError(f"{path}: recipe {kind!r}: field 'materials.{role}': unknown material {material!r}; "
+                             f"allowed: {', '.join(MATERIALS)}")
+    return tuple((str(role), str(material)) for role, material in given.items())
 
 
 def _hex(color: str) -> RGB:
@@ -110,7 +133,9 @@ def furniture_parts(item: Furniture) -> list[Part]:
     meshes = _cached_parts(("furniture", item.kind, item.size), build)
     roughness = 0.35 if item.kind in ("whiteboard", "screen", "window") else 0.75
     colors = {"main": item.color, "accent": item.accent}
-    return [Part(path, colors.get(role) or _hex(role), roughness) for role, path in meshes.items()]
+    materials = dict(recipe.materials)
+    return [Part(path, colors.get(role) or _hex(role), roughness, material=materials.get(role, ""))
+            for role, path in meshes.items()]
 
 
 # ---------------------------------------------------------------- mesh cache

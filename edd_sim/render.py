@@ -19,6 +19,7 @@ from .assets import Part, agent_parts, furniture_parts, furniture_recipes, work_
 from .constants import AGENT_KINDS
 from .frame import Frame, InstanceInfo
 from .scene_config import Camera, SceneConfig
+from .surfaces import DEFAULT_STYLE, check_style
 
 FLOOR_ROUGHNESS = {"wood": 0.55, "carpet": 0.95, "tiles": 0.3, "concrete": 0.8}
 WALL_THICKNESS = 0.1
@@ -140,12 +141,18 @@ def yaw_quaternion(yaw: float) -> list[float]:
 
 
 class Renderer:
-    """Renders SceneConfigs at one resolution; one per process (or worker)."""
+    """Renders SceneConfigs at one resolution in one style; one per process (or worker).
 
-    def __init__(self, width: int = 256, height: int = 144, shader: str = "default"):
+    ``style="textured"`` (the default) draws surfaces with the procedural materials of
+    :mod:`edd_sim.textures` and the light of :func:`edd_sim.surfaces.add_textured_lights`;
+    ``style="flat"`` draws every part in its one colour, the frames of edd-sim before textures.
+    Both give the same instance, class and depth maps of the same SceneConfig."""
+
+    def __init__(self, width: int = 256, height: int = 144, shader: str = "default", style: str = DEFAULT_STYLE):
         import sapien
 
         self._sapien = sapien
+        self.style = check_style(style)
         sapien.render.set_camera_shader_dir(shader)
         self.width, self.height = width, height
         self.scene = sapien.Scene()
@@ -153,6 +160,11 @@ class Renderer:
         self._entities: list = []
         self._lights: list = []
         self._materials: dict[tuple, object] = {}
+        self._textured = None
+        if style == "textured":
+            from .surfaces import Materials
+
+            self._textured = Materials(sapien)
 
     # -- building -------------------------------------------------------
     def _material(self, color, roughness: float, metallic: float = 0.0):
@@ -191,9 +203,49 @@ class Renderer:
             self.scene.remove_light(light)
         self._entities, self._lights = [], []
 
+    def _add_textured(self, item: Item, config: SceneConfig):
+        """One item of the textured look: meshes with real-world UVs and their materials."""
+        from .surfaces import box_mesh, floor_material, item_offset, part_mesh, variant_of, wall_material
+        from .textures import MATERIALS
+
+        render = self._sapien.render
+        # the room's surfaces come in texture variants; furniture in one per colour, moved by its own UV offset
+        variant = variant_of(config.seed, item.name) if item.box is not None else 0
+        offset = item_offset(config.seed, item.name)
+        body = render.RenderBodyComponent()
+        x, y, z, yaw = item.pose
+        if item.box is not None:
+            half, color, roughness = item.box
+            material = floor_material(config.room) if item.name == "floor" else wall_material(config.room)
+            verts, tris, normals, uvs = box_mesh((x, y, z), half)
+            if item.name == "floor" and variant % 2:  # planks run along x or y
+                uvs = uvs[:, ::-1]
+            shapes = [(verts, tris, normals, uvs, material, color, roughness)]
+        else:
+            shapes = [(*part_mesh(p.mesh), p.material, p.color, p.roughness) if p.material else p
+                      for p in item.parts]
+        for shape in shapes:
+            if isinstance(shape, Part):  # no material named: the plain colour, as in the flat look
+                body.attach(render.RenderShapeTriangleMesh(shape.mesh, material=self._material(shape.color,
+                                                                                               shape.roughness)))
+                continue
+            verts, tris, normals, uvs, material, color, _ = shape
+            uvs = uvs / np.float32(MATERIALS[material].tile) + offset
+            body.attach(render.RenderShapeTriangleMesh(verts, tris, normals, np.ascontiguousarray(uvs, np.float32),
+                                                       self._textured.get(material, color, variant)))
+        entity = self._sapien.Entity()
+        entity.name = item.name
+        entity.add_component(body)
+        entity.set_pose(self._sapien.Pose([x, y, z], yaw_quaternion(yaw)))
+        self.scene.add_entity(entity)
+        self._entities.append(entity)
+        return entity
+
     def build(self, config: SceneConfig) -> dict[int, int]:
         """Replace the scene's contents with ``config``; returns entity id -> instance id."""
         self.clear()
+        if self.style == "textured":
+            return self._build_textured(config)
         instance_of: dict[int, int] = {}
         self._semantic = {}
         for item in scene_items(config):
@@ -213,9 +265,26 @@ class Renderer:
                                                                      shadow_scale=max(w, d), shadow_map_size=1024))
             else:
                 self._lights.append(self.scene.add_point_light(list(light.position), list(light.color), shadow=False))
+        self._place_camera(config)
+        return instance_of
+
+    def _build_textured(self, config: SceneConfig) -> dict[int, int]:
+        from .surfaces import add_textured_lights
+
+        instance_of: dict[int, int] = {}
+        self._semantic = {}
+        for item in scene_items(config):
+            entity = self._add_textured(item, config)
+            self._semantic[entity.per_scene_id] = semantic_class(item.name)
+            if item.agent >= 0:
+                instance_of[entity.per_scene_id] = item.agent + 1
+        self._lights = add_textured_lights(self.scene, config)
+        self._place_camera(config)
+        return instance_of
+
+    def _place_camera(self, config: SceneConfig) -> None:
         self.camera.set_fovy(math.radians(config.camera.fovy))
         self.camera.entity.set_pose(self._sapien.Pose(camera_pose_matrix(config.camera)))
-        return instance_of
 
     # -- drawing --------------------------------------------------------
     def render(self, config: SceneConfig) -> Frame:
@@ -246,8 +315,8 @@ class Renderer:
                      depth=depth.astype(np.float32))
 
 
-def render(config: SceneConfig, width: int = 256, height: int = 144) -> Frame:
+def render(config: SceneConfig, width: int = 256, height: int = 144, style: str = DEFAULT_STYLE) -> Frame:
     """Render one scene with a fresh renderer (use :class:`Renderer` for many)."""
-    return Renderer(width, height).render(config)
+    return Renderer(width, height, style=style).render(config)
 
 

@@ -1,0 +1,157 @@
+"""The textured look: meshes with UVs at real-world scale, their materials, and the lights.
+
+UVs are box-mapped (each triangle is projected along the axis its normal is closest to)
+in metres, then divided by the material's tile size (:mod:`edd_sim.textures`), so one
+texel is the same size on every surface: a plank is a plank's width in any room. Room
+boxes use world coordinates (planks and tiles run on across the floor); furniture uses
+its local frame plus an offset of its own, so two tables do not show the same grain.
+
+Nothing here reads or changes a SceneConfig's labels: the same SceneConfig gives the
+same features and scores whichever style draws it, and the style is not part of it.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections import OrderedDict
+from functools import lru_cache
+
+import numpy as np
+
+from .textures import FLOOR_TEXTURES, MATERIALS, VARIANTS, WALL_TEXTURE, load_texture
+
+STYLES = ("textured", "flat")
+DEFAULT_STYLE = "textured"
+CREASE = math.cos(math.radians(35))  # faces meeting at more than this are shaded apart (box edges stay sharp)
+MIPMAP_LEVELS = 8  # down to 4 or 2 texels: no shimmer where a texture is far away
+# Light of the textured look, from the SceneConfig's own lights: less ambient (surfaces read 3-D from the
+# key light's shading and shadow) and ceiling lamps as downward spot lights with a soft edge.
+AMBIENT_SCALE = 0.75
+LAMP_GAIN = 4.0  # a spot light's cone puts the lamp's power on the floor below it
+LAMP_CONE = (math.radians(70), math.radians(150))  # inner, outer full angles
+
+
+def check_style(style: str) -> str:
+    if style not in STYLES:
+        raise ValueError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
+    return style
+
+
+def variant_of(seed: int, name: str) -> int:
+    """Which of the texture variants an item of a scene gets (fixed by the scene's seed and the item)."""
+    return zlib.crc32(f"{seed}:{name}".encode()) % VARIANTS
+
+
+def item_offset(seed: int, name: str) -> np.ndarray:
+    """A UV offset (tiles) of its own for each item of each scene."""
+    h = zlib.crc32(f"offset:{seed}:{name}".encode())
+    return np.array([(h & 0xFFFF) / 0xFFFF, (h >> 16) / 0xFFFF], np.float32)
+
+
+# ---------------------------------------------------------------- geometry
+def box_uvs(vertices: np.ndarray, normals: np.ndarray, swap: bool = False) -> np.ndarray:
+    """Metres along the two axes across each vertex's normal: (y, x) on tops, (y, z) facing x, (x, z) facing y."""
+    axis = np.abs(normals).argmax(1)
+    x, y, z = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+    u = np.where(axis == 1, x, y)
+    v = np.where(axis == 2, x, z)
+    uv = np.stack([v, u] if swap else [u, v], 1)
+    return uv.astype(np.float32)
+
+
+@lru_cache(maxsize=None)
+def _unit_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A box of half size 1: 24 vertices (4 per face, outward normals), 12 triangles."""
+    verts, norms, tris = [], [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            n = np.zeros(3)
+            n[axis] = sign
+            a, b = [i for i in range(3) if i != axis]
+            corners = []
+            for ca, cb in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = np.zeros(3)
+                p[axis], p[a], p[b] = sign, ca, cb
+                corners.append(p)
+            base = len(verts)
+            verts += corners
+            norms += [n] * 4
+            first = [base, base + 1, base + 2, base, base + 2, base + 3]
+            if np.dot(np.cross(corners[1] - corners[0], corners[2] - corners[0]), n) < 0:
+                first = [base, base + 2, base + 1, base, base + 3, base + 2]
+            tris += [first[:3], first[3:]]
+    return np.array(verts, np.float32), np.array(tris, np.uint32), np.array(norms, np.float32)
+
+
+def box_mesh(centre, half) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (local, around the centre), triangles, normals and world-metre UVs of a box."""
+    unit, tris, norms = _unit_box()
+    local = unit * np.asarray(half, np.float32)
+    return local, tris, norms, box_uvs(local + np.asarray(centre, np.float32), norms)
+
+
+@lru_cache(maxsize=None)
+def part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A cached part mesh unwelded, with crease-angle normals and box-mapped UVs in metres (its local frame)."""
+    import trimesh
+
+    mesh = trimesh.load(path, force="mesh", process=False)
+    faces = np.asarray(mesh.faces)
+    verts = np.asarray(mesh.vertices, np.float32)[faces].reshape(-1, 3)
+    face_n = np.repeat(np.asarray(mesh.face_normals, np.float32), 3, axis=0)
+    smooth = np.asarray(mesh.vertex_normals, np.float32)[faces].reshape(-1, 3)
+    normals = np.where((np.sum(smooth * face_n, 1) > CREASE)[:, None], smooth, face_n).astype(np.float32)
+    tris = np.arange(len(verts), dtype=np.uint32).reshape(-1, 3)
+    return verts, tris, normals, box_uvs(verts, face_n)  # the face's axis: one projection per triangle
+
+
+# ---------------------------------------------------------------- materials
+class Materials:
+    """RenderMaterials of the textured look, each texture uploaded once per process (least recently used
+    dropped past ``limit``)."""
+
+    def __init__(self, sapien, limit: int = 400):
+        self._sapien, self._limit = sapien, limit
+        self._cache: OrderedDict[tuple, object] = OrderedDict()
+
+    def get(self, material: str, color, variant: int):
+        key = (material, tuple(round(float(c), 4) for c in color), variant)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        spec = MATERIALS[material]
+        render = self._sapien.render
+        texture = render.RenderTexture2D(load_texture(material, key[1], variant), "R8G8B8A8Unorm",
+                                         mipmap_levels=MIPMAP_LEVELS, srgb=True)
+        mat = render.RenderMaterial(base_color=[*key[1], 1.0], roughness=spec.roughness, metallic=spec.metallic)
+        mat.base_color_texture = texture
+        self._cache[key] = mat
+        while len(self._cache) > self._limit:
+            self._cache.popitem(last=False)
+        return mat
+
+
+def floor_material(room) -> str:
+    return FLOOR_TEXTURES[room.floor_material]
+
+
+def wall_material(room) -> str:
+    return WALL_TEXTURE
+
+
+# ---------------------------------------------------------------- light
+def add_textured_lights(scene, config) -> list:
+    """The SceneConfig's lights as the textured look draws them (the SceneConfig is not changed)."""
+    room = config.room
+    scene.set_ambient_light([AMBIENT_SCALE * c for c in config.lighting.ambient])
+    lights = []
+    for light in config.lighting.lights:
+        if light.kind == "directional":
+            lights.append(scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+                                                      shadow_scale=max(room.width, room.depth),
+                                                      shadow_map_size=1024))
+        else:
+            lights.append(scene.add_spot_light(list(light.position), [0.0, 0.0, -1.0], LAMP_CONE[0], LAMP_CONE[1],
+                                               [LAMP_GAIN * c for c in light.color], shadow=False))
+    return lights
