@@ -86,6 +86,8 @@ def generate(
                                 "extra): the same dataset byte for byte."),
     address: str = typer.Option(None, help="Ray cluster to use with --backend ray: HOST:PORT of its head, "
                                 "ray://HOST:PORT or auto (default: a local Ray of --workers CPUs)."),
+    style: str = typer.Option("textured", help="textured (procedural materials, shadows, lamps) | flat (one "
+                              "colour per part: the frames of earlier versions). Labels are the same."),
 ) -> None:
     """Render and label a dataset in the real datasets' layout (resumable)."""
     from .generate import generate as run
@@ -97,7 +99,7 @@ def generate(
         width, height = parse_size(size)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection = run([d.strip() for d in domains.split(",") if d.strip()], per_domain, seed, out, width,
-                             height, workers, robot, backend=backend, address=address)
+                             height, workers, robot, backend=backend, address=address, style=style)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")

@@ -11,8 +11,8 @@ ends byte for byte like an uninterrupted one (the manifest's timestamps aside).
 Before the first scene: every input is checked (domains, their specs sampled once,
 the robot name, ``OUT`` writable), ``OUT`` is locked against a second writer
 (:func:`edd_sim.guard.output_lock`) and ``Rendered/manifest.json`` records the
-settings with the run still ``unfinished``. A folder made with another seed, size or
-robot is refused, and so is resuming an unfinished run with other domains or images
+settings with the run still ``unfinished``. A folder made with another seed, size,
+robot or look (``style``: textured or flat; a manifest from before styles is flat) is refused, and so is resuming an unfinished run with other domains or images
 per domain; a finished dataset may be extended (more domains, more per domain: the
 same files as one run making all of them).
 
@@ -43,6 +43,7 @@ from .constants import ACTIONS
 from .guard import GuardError, check_robot, die_with_parent, output_lock
 from .io import atomic_write, encode_png, json_bytes, write_json
 from .sampling import SamplingError, sample_scene, scene_seed, stage_rng
+from .surfaces import DEFAULT_STYLE, STYLES
 
 COLLECTION = "Rendered"
 N_RATERS = 3
@@ -60,6 +61,7 @@ class Job:
     # (domain, index, scene seed) -> (SceneConfig, DomainSpec that labels it); None samples the domain's spec.
     # Module-level functions (or partials of them) so that worker processes can unpickle it.
     scene_fn: Callable[[str, int, int], tuple] | None = None
+    style: str = DEFAULT_STYLE  # the look (edd_sim.surfaces.STYLES); not part of the SceneConfig or its labels
 
 
 def image_name(domain: str, index: int) -> str:
@@ -129,12 +131,12 @@ def worker_pool(workers: int):
     pool.shutdown()
 
 
-def _renderer(width: int, height: int):
+def _renderer(width: int, height: int, style: str = DEFAULT_STYLE):
     global _RENDERER
-    if _RENDERER is None or (_RENDERER.width, _RENDERER.height) != (width, height):
+    if _RENDERER is None or (_RENDERER.width, _RENDERER.height, _RENDERER.style) != (width, height, style):
         from .render import Renderer
 
-        _RENDERER = Renderer(width, height)
+        _RENDERER = Renderer(width, height, style=style)
     return _RENDERER
 
 
@@ -166,7 +168,7 @@ def scene_files(job: Job) -> dict[str, bytes]:
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
-    frame = _renderer(job.width, job.height).render(config)
+    frame = _renderer(job.width, job.height, job.style).render(config)
     sidecar = {
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,
@@ -206,9 +208,13 @@ BACKENDS = ("local", "ray")  # ray: edd_sim.distributed (the [ray] extra); local
 
 
 def check_request(domains: list[str], per_domain: int, seed: int, width: int, height: int, workers: int,
-                  robot: str, scene_fn=None, backend: str = "local", address: str | None = None) -> None:
+                  robot: str, scene_fn=None, backend: str = "local", address: str | None = None,
+                  style: str = DEFAULT_STYLE) -> None:
     """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError)."""
     from .spec import get_spec
+
+    if style not in STYLES:
+        raise GenerateError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
 
     if backend not in BACKENDS:
         raise GenerateError(f"--backend {backend!r}: expected {' or '.join(BACKENDS)}")
@@ -242,8 +248,8 @@ def check_request(domains: list[str], per_domain: int, seed: int, width: int, he
                                     f"({exc}); loosen it (room size, counts, placement)") from None
 
 
-def _settings(seed: int, width: int, height: int, robot: str) -> dict:
-    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": N_RATERS}
+def _settings(seed: int, width: int, height: int, robot: str, style: str = DEFAULT_STYLE) -> dict:
+    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": N_RATERS, "style": style}
 
 
 def _read_manifest(path: Path) -> dict:
@@ -262,6 +268,8 @@ def _read_manifest(path: Path) -> dict:
 def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: list[str], per_domain: int,
                   settings: dict) -> None:
     """Refuse to add scenes of other settings to what ``folder`` holds."""
+    if previous and "style" not in previous:  # written before there were styles: the flat look
+        previous = {**previous, "style": "flat"}
     for key, value in settings.items():
         if previous and key in previous and previous[key] != value:
             raise GenerateError(f"{manifest_path}: this dataset was made with {key}={previous[key]!r}, not "
@@ -314,8 +322,12 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
 
 def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
              workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn=None, backend: str = "local",
-             address: str | None = None) -> Path:
+             address: str | None = None, style: str = DEFAULT_STYLE) -> Path:
     """Write (or complete) a rendered dataset; returns the collection folder.
+
+    ``style`` is the look (``textured``, the default, or ``flat``: the frames of edd-sim before
+    textures, so that an old dataset can be made again); the manifest records it and a folder
+    of the other look is refused. Labels do not depend on it.
 
     ``backend="ray"`` runs the scenes as Ray tasks (:mod:`edd_sim.distributed.generate`) on the cluster at
     ``address`` or, without one, on a local Ray of ``workers`` CPUs; the dataset is the same byte for byte.
@@ -325,20 +337,20 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
     another dataset and a folder another process is writing raise GenerateError /
     SpecError / GuardError before anything is written."""
     domains = list(domains)
-    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address)
+    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address, style)
     with output_lock(out, "edd-sim generate"):
         collection = Path(out) / COLLECTION
         folder = collection / robot
         manifest_path = collection / "manifest.json"
         previous = _read_manifest(manifest_path)
-        settings = _settings(seed, width, height, robot)
+        settings = _settings(seed, width, height, robot, style)
         _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
         manifest = {"generator": f"edd-sim {__version__}", **settings, "domains": previous.get("domains", {}),
                     "created": previous.get("created", now), "updated": now}
         write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
         names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn)
+        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, style)
                 for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
         bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
         _run_jobs(todo, workers, bar, backend, address)

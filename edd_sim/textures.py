@@ -224,9 +224,9 @@ BOOK_COLOURS = ((0.55, 0.16, 0.14), (0.14, 0.25, 0.45), (0.85, 0.8, 0.68), (0.2,
 
 
 def _glass(rng, base: RGB, n: int) -> np.ndarray:
-    """Window glass (2 m tile): the sky's vertical gradient and faint reflections."""
-    v = np.linspace(0, 1, n)[:, None]
-    lum = 1.08 - 0.2 * v + 0.05 * noise(rng, n, 40, 8) + 0 * v.T
+    """Window glass (2 m tile): a brighter and a darker band of sky and faint reflections."""
+    v = np.arange(n)[:, None] / n
+    lum = 1 + 0.1 * np.cos(2 * np.pi * v) + 0.05 * noise(rng, n, 40, 8) + 0 * v.T
     return np.asarray(base) * lum[..., None]
 
 

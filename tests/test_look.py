@@ -1,0 +1,222 @@
+"""The textured look (issue 24): procedural materials, real-world UVs, the flat look kept as it was."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from edd_sim.assets import _recipe_materials
+from edd_sim.generate import GenerateError, generate
+from edd_sim.render import Renderer, camera_pose_matrix, scene_items, semantic_class
+from edd_sim.sampling import sample_scene, scene_seed
+from edd_sim.spec import SpecError, get_spec, load_spec
+from edd_sim.textures import MATERIALS, make_texture
+
+W, H = 256, 144
+
+
+@pytest.fixture(scope="module")
+def renderers() -> dict[str, Renderer]:
+    return {style: Renderer(W, H, style=style) for style in ("flat", "textured")}
+
+
+def _config(domain: str = "Home", index: int = 0):
+    return sample_scene(get_spec(domain), scene_seed(0, domain, index))
+
+
+def texture_energy(rgb: np.ndarray) -> float:
+    """Mean |Laplacian| of the grey image at 256 px wide, away from strong edges (docs/look.md)."""
+    h = round(rgb.shape[0] * 256 / rgb.shape[1])
+    grey = cv2.cvtColor(cv2.resize(rgb, (256, h), interpolation=cv2.INTER_AREA), cv2.COLOR_RGB2GRAY).astype(np.float32)
+    lap = np.abs(cv2.Laplacian(grey, cv2.CV_32F))
+    strong = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)) > 100
+    strong = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    return float(lap[~strong].mean())
+
+
+# ---------------------------------------------------------------- textures
+def _seam_ratio(image: np.ndarray, axis: int) -> float:
+    """The wrap-around step (last row to first) against the largest step inside (element borders included)."""
+    img = image.astype(np.float32)
+    steps = np.abs(np.diff(img, axis=axis)).mean(axis=(1 - axis, 2))
+    wrap = np.abs(img.take(0, axis) - img.take(-1, axis)).mean()
+    return float(wrap / (steps.max() + 1e-6))
+
+
+@pytest.mark.parametrize("material", list(MATERIALS))
+def test_textures_tile_seamlessly(material):
+    image = make_texture(material, (0.6, 0.45, 0.3), variant=1, size=128)
+    assert image.shape == (128, 128, 3) and image.dtype == np.uint8
+    for axis in (0, 1):
+        assert _seam_ratio(image, axis) <= 1.5, f"{material}: a seam where copies meet (axis {axis})"
+
+
+def test_the_seam_check_finds_a_seam():
+    rng = np.random.default_rng(0)
+    ramp = np.linspace(0, 200, 128)[None, :, None] + rng.normal(0, 1, (128, 128, 3))  # no wrap
+    assert _seam_ratio(np.clip(ramp, 0, 255).astype(np.uint8), 1) > 3
+
+
+def test_textures_are_seeded_and_varied():
+    a = make_texture("planks", (0.64, 0.46, 0.32), variant=0, size=128)
+    assert np.array_equal(a, make_texture("planks", (0.64, 0.46, 0.32), variant=0, size=128))
+    assert not np.array_equal(a, make_texture("planks", (0.64, 0.46, 0.32), variant=1, size=128))
+    mean = a.reshape(-1, 3).mean(0) / 255
+    assert np.allclose(mean, [0.64, 0.46, 0.32], atol=0.12)  # the palette's colour, varied around it
+
+
+# ---------------------------------------------------------------- UVs at real-world scale
+def _floor_texels_per_metre(renderer: Renderer, config) -> tuple[float, float]:
+    import sapien
+
+    renderer.build(config)
+    floor = next(e for e in renderer._entities if e.name == "floor")
+    part = floor.find_component_by_type(sapien.render.RenderBodyComponent).render_shapes[0].parts[0]
+    xyz, uv = part.get_vertices(), part.get_vertex_uv()
+    top = part.get_vertex_normal()[:, 2] > 0.5  # the floor box's top face
+    size = MATERIALS["planks"].size
+    uv_spans, metre_spans = np.sort(np.ptp(uv[top], 0)), np.sort(np.ptp(xyz[top][:, :2], 0))
+    return tuple(uv_spans * size / metre_spans)
+
+
+def test_uv_scale_is_real_world_whatever_the_room(renderers):
+    config = _config()
+    small = config.replace(room=dataclasses.replace(config.room, width=3.0, depth=2.5))
+    large = config.replace(room=dataclasses.replace(config.room, width=14.0, depth=9.0))
+    expected = MATERIALS["planks"].size / MATERIALS["planks"].tile  # texels per metre: a plank is 15 cm anywhere
+    for room in (small, large):
+        for span in _floor_texels_per_metre(renderers["textured"], room):
+            assert span == pytest.approx(expected, rel=0.02)
+
+
+def test_furniture_uvs_are_metres_over_the_tile():
+    from edd_sim.assets import furniture_parts
+    from edd_sim.surfaces import part_mesh
+
+    config = _config()
+    sofa = next(f for f in config.furniture if f.kind == "sofa")
+    for size in (sofa.size, (sofa.size[0] * 1.3, sofa.size[1], sofa.size[2])):
+        part = next(p for p in furniture_parts(dataclasses.replace(sofa, size=size)) if p.material)
+        verts, _, _, uvs = part_mesh(part.mesh)
+        # along y (the sofa's length) the u coordinate is metres: the same texel size on a longer sofa
+        top = np.abs(verts[:, 1]).argmax()
+        assert abs(uvs[top, 0]) == pytest.approx(abs(verts[top, 1]), abs=1e-5)
+
+
+# ---------------------------------------------------------------- frames
+def _legacy_build(renderer: Renderer, config) -> dict[int, int]:
+    """The build of edd-sim before styles, line for line (box visuals, plain materials, point lights)."""
+    sapien = renderer._sapien
+    renderer.clear()
+    instance_of, renderer._semantic = {}, {}
+    for item in scene_items(config):
+        if item.box is not None:
+            half, color, roughness = item.box
+            entity = renderer._add_box(item.pose[:3], half, color, roughness, item.name)
+        else:
+            entity = renderer._add(list(item.parts), *item.pose, item.name)
+        renderer._semantic[entity.per_scene_id] = semantic_class(item.name)
+        if item.agent >= 0:
+            instance_of[entity.per_scene_id] = item.agent + 1
+    renderer.scene.set_ambient_light(list(config.lighting.ambient))
+    w, d = config.room.width, config.room.depth
+    for light in config.lighting.lights:
+        if light.kind == "directional":
+            renderer._lights.append(renderer.scene.add_directional_light(
+                list(light.direction), list(light.color), shadow=True, shadow_scale=max(w, d), shadow_map_size=1024))
+        else:
+            renderer._lights.append(renderer.scene.add_point_light(list(light.position), list(light.color), shadow=False))
+    renderer.camera.set_fovy(math.radians(config.camera.fovy))
+    renderer.camera.entity.set_pose(sapien.Pose(camera_pose_matrix(config.camera)))
+    return instance_of
+
+
+def test_flat_reproduces_the_frames_before_styles(renderers):
+    for domain in ("Home", "Hallway"):
+        config = _config(domain)
+        flat = renderers["flat"].render(config)
+        legacy = renderers["flat"].draw(config, _legacy_build(renderers["flat"], config))
+        assert np.array_equal(flat.rgb, legacy.rgb) and np.array_equal(flat.instances, legacy.instances)
+
+
+def test_textured_frames_have_texture_and_the_same_masks(renderers):
+    config = _config("Home")
+    flat, textured = renderers["flat"].render(config), renderers["textured"].render(config)
+    assert texture_energy(textured.rgb) > 2.5 * texture_energy(flat.rgb)
+    assert np.array_equal(flat.instances, textured.instances)  # the same geometry: the same masks
+    assert flat.table == textured.table
+    dense_flat = renderers["flat"].draw(config, renderers["flat"].build(config), dense=True)
+    dense_tex = renderers["textured"].draw(config, renderers["textured"].build(config), dense=True)
+    assert np.array_equal(dense_flat.semantic, dense_tex.semantic)
+    assert np.allclose(dense_flat.depth, dense_tex.depth, atol=1e-3)
+
+
+def test_textured_frames_are_deterministic(renderers):
+    first = renderers["textured"].render(_config("SmallOffice"))
+    renderers["textured"].render(_config("Hallway"))
+    again = Renderer(W, H, style="textured").render(_config("SmallOffice"))
+    assert np.array_equal(first.rgb, renderers["textured"].render(_config("SmallOffice")).rgb)
+    assert np.array_equal(first.rgb, again.rgb)
+
+
+def test_floor_material_is_visible(renderers):
+    config, renderer = _config("Home"), renderers["textured"]
+    looks, floor = {}, None
+    for material in ("wood", "tiles", "carpet", "concrete"):
+        scene = config.replace(room=dataclasses.replace(config.room, floor_material=material))
+        frame = renderer.draw(scene, renderer.build(scene), dense=True)
+        looks[material], floor = frame.rgb.astype(np.int16), frame.semantic == 0  # class 0: the floor
+    names = list(looks)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            assert np.abs(looks[a] - looks[b])[floor].mean() > 4, f"{a} and {b} floors look alike"
+
+
+# ---------------------------------------------------------------- bad input
+def test_unknown_floor_material_names_the_file_the_field_and_the_allowed_values(tmp_path: Path):
+    data = yaml.safe_load(Path(get_spec("Home").path).read_text())
+    data["room"]["floor_material"] = "marble"
+    path = tmp_path / "marble.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(SpecError) as err:
+        load_spec(path)
+    message = str(err.value)
+    assert str(path) in message and "room.floor_material" in message and "wood, carpet, tiles, concrete" in message
+
+
+def test_unknown_recipe_material_names_the_file_the_field_and_the_allowed_values():
+    entry = {"parts": [{"box": [0, 1, 0, 1, 0, 1], "color": "main"}], "materials": {"main": "marble"}}
+    with pytest.raises(ValueError) as err:
+        _recipe_materials(Path("assets/recipes.yaml"), "plinth", entry)
+    message = str(err.value)
+    assert "assets/recipes.yaml" in message and "materials.main" in message and "planks, tiles" in message
+    with pytest.raises(ValueError, match="no part has this colour role"):
+        _recipe_materials(Path("assets/recipes.yaml"), "plinth", {**entry, "materials": {"legs": "wood"}})
+
+
+# ---------------------------------------------------------------- generate --style
+def test_generate_records_the_style_and_labels_do_not_change(tmp_path: Path):
+    flat, textured = tmp_path / "flat", tmp_path / "textured"
+    generate(["Hallway"], 1, seed=3, out=flat, width=64, height=36, progress=False, style="flat")
+    generate(["Hallway"], 1, seed=3, out=textured, width=64, height=36, progress=False)
+    scene = Path("Rendered/Pepper/Scenes/Hallway_0.json")
+    assert (flat / scene).read_bytes() == (textured / scene).read_bytes()  # features, scores, ratings, instances
+    manifest = flat / "Rendered" / "manifest.json"
+    assert json.loads(manifest.read_text())["style"] == "flat"
+    assert json.loads((textured / "Rendered" / "manifest.json").read_text())["style"] == "textured"
+    with pytest.raises(GenerateError, match="style='flat'"):
+        generate(["Hallway"], 2, seed=3, out=flat, width=64, height=36, progress=False, style="textured")
+    old = {k: v for k, v in json.loads(manifest.read_text()).items() if k != "style"}  # a manifest from before styles
+    manifest.write_text(json.dumps(old))
+    with pytest.raises(GenerateError, match="style='flat'"):
+        generate(["Hallway"], 2, seed=3, out=flat, width=64, height=36, progress=False)
+    generate(["Hallway"], 2, seed=3, out=flat, width=64, height=36, progress=False, style="flat")
+    with pytest.raises(GenerateError, match="--style 'glossy'"):
+        generate(["Hallway"], 1, seed=3, out=tmp_path / "x", width=64, height=36, progress=False, style="glossy")
