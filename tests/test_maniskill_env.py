@@ -22,7 +22,7 @@ obs, _ = env.reset()
 camera = obs["sensor_data"]["camera"]
 rgb = camera["rgb"][0].numpy()
 instances = env.unwrapped.instance_map(camera["segmentation"][0, ..., 0].numpy())
-frame = Renderer(256, 144).render(env.unwrapped.config)
+frame = Renderer(256, 144, style="flat").render(env.unwrapped.config)  # the env draws the flat look
 assert np.array_equal(instances, frame.instances), "instance maps differ"
 assert np.abs(rgb.astype(int) - frame.rgb.astype(int)).mean() < 2.0, "RGB differs"
 obs, _ = env.reset(options={"domain": "Hallway", "seed": 1, "reconfigure": True})
