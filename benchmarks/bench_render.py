@@ -1,6 +1,7 @@
 """Scene building vs rendering, per frame, over rounds; and the textured look's cost against the flat one.
 
-    .venv/bin/python benchmarks/bench_render.py [--per-domain 3] [--large-per-domain 1] [--rounds 5] [--only styles]
+    .venv/bin/python benchmarks/bench_render.py [--per-domain 3] [--large-per-domain 1] [--rounds 5]
+        [--only build|styles|shadow]
 
 Per size (256x144 and 1920x1080), every frame builds a new SceneConfig (what
 generation does) and draws it; the two steps are timed apart, so they alternate frame
@@ -75,13 +76,31 @@ def styles(width: int, height: int, per_domain: int, rounds: int) -> dict:
     return {"size": f"{width}×{height}", "cost": cost, "t": t}
 
 
+def shadow(width: int, height: int, per_domain: int, rounds: int) -> dict:
+    """The textured look with and without the key light's shadow, sides alternating."""
+    configs = [sample_scene(get_spec(d), scene_seed(0, d, i)) for d in spec_files() for i in range(per_domain)]
+    renderers = {"shadow": Renderer(width, height), "no shadow": Renderer(width, height)}
+    renderers["no shadow"].key_shadow = False
+    t = alternate({name: (lambda r=r: [r.render(c) for c in configs]) for name, r in renderers.items()}, rounds)
+    print(f"\nkey light's shadow at {width}x{height}, {len(configs)} scenes per round, {rounds} rounds")
+    print(t.summary("frames/s", len(configs)))
+    cost = t.ratios("no shadow", "shadow")
+    print(f"with / without the shadow, time per frame: median {statistics.median(cost):.2f} (min {min(cost):.2f}, "
+          f"max {max(cost):.2f})")
+    return {"size": f"{width}×{height}", "cost": cost, "t": t}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-domain", type=int, default=3)
     parser.add_argument("--large-per-domain", type=int, default=1)
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--only", choices=("build", "styles"), default=None, help="run one of the two benchmarks")
+    parser.add_argument("--only", choices=("build", "styles", "shadow"), default=None,
+                        help="run one benchmark (shadow: the key light's shadow in the textured look, 256x144)")
     args = parser.parse_args()
+    if args.only == "shadow":
+        shadow(256, 144, args.per_domain, args.rounds)
+        return
     if args.only != "build":
         looks = [styles(256, 144, args.per_domain, args.rounds), styles(1920, 1080, args.large_per_domain, args.rounds)]
         readme_row("bench_render.py", "textured vs flat look, build + draw per frame, 256×144 and 1920×1080",

@@ -161,6 +161,7 @@ class Renderer:
         self._lights: list = []
         self._materials: dict[tuple, object] = {}
         self._textured = None
+        self.key_shadow = True  # textured look: the key light casts its shadow (False only to measure its cost)
         if style == "textured":
             from .surfaces import Materials
 
@@ -278,7 +279,7 @@ class Renderer:
             self._semantic[entity.per_scene_id] = semantic_class(item.name)
             if item.agent >= 0:
                 instance_of[entity.per_scene_id] = item.agent + 1
-        self._lights = add_textured_lights(self.scene, config)
+        self._lights = add_textured_lights(self.scene, config, self.key_shadow)
         self._place_camera(config)
         return instance_of
 

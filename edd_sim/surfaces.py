@@ -141,14 +141,15 @@ def wall_material(room) -> str:
 
 
 # ---------------------------------------------------------------- light
-def add_textured_lights(scene, config) -> list:
-    """The SceneConfig's lights as the textured look draws them (the SceneConfig is not changed)."""
+def add_textured_lights(scene, config, shadow: bool = True) -> list:
+    """The SceneConfig's lights as the textured look draws them (the SceneConfig is not changed);
+    ``shadow=False`` leaves the key light's shadow out (to measure its cost)."""
     room = config.room
     scene.set_ambient_light([AMBIENT_SCALE * c for c in config.lighting.ambient])
     lights = []
     for light in config.lighting.lights:
         if light.kind == "directional":
-            lights.append(scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+            lights.append(scene.add_directional_light(list(light.direction), list(light.color), shadow=shadow,
                                                       shadow_scale=max(room.width, room.depth),
                                                       shadow_map_size=1024))
         else:
