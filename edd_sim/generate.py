@@ -12,7 +12,8 @@ Before the first scene: every input is checked (domains, their specs sampled onc
 the robot name, ``OUT`` writable), ``OUT`` is locked against a second writer
 (:func:`edd_sim.guard.output_lock`) and ``Rendered/manifest.json`` records the
 settings with the run still ``unfinished``. A folder made with another seed, size,
-robot or look (``style``: textured or flat; a manifest from before styles is flat) is refused, and so is resuming an unfinished run with other domains or images
+robot or look (``style``: textured or flat; a manifest from before styles is flat) is
+refused, and so is resuming an unfinished run with other domains or images
 per domain; a finished dataset may be extended (more domains, more per domain: the
 same files as one run making all of them).
 

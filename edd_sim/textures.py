@@ -16,9 +16,9 @@ material, colour, variant, size and :data:`TEXTURE_VERSION`.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -299,7 +299,7 @@ def texture_path(material: str, color: RGB, variant: int = 0, size: int | None =
     path = cache_dir() / "textures" / f"{material}-{hashlib.sha1(key.encode()).hexdigest()[:16]}.png"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        ok, data = cv2.imencode(".png", make_texture(material, color, variant, size)[..., ::-1])
+        _, data = cv2.imencode(".png", make_texture(material, color, variant, size)[..., ::-1])
         atomic_write(path, data.tobytes())
     return path
 
