@@ -58,16 +58,19 @@ def render(
     seed: int = typer.Option(0, help="Base seed: scene i uses scene_seed(seed, domain, i)."),
     out: Path = typer.Option(Path("out/render"), help="Output folder."),
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT, up to 1920x1080."),
+    style: str = typer.Option("textured", help="textured | flat (see docs/look.md)."),
 ) -> None:
     """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
     from .quicklook import render_scenes
-    from .render import parse_size
+    from .render import Renderer, parse_size
     from .spec import SpecError, get_spec
+    from .surfaces import check_style
 
     try:
         spec = get_spec(domain)
         width, height = parse_size(size)
-        written = render_scenes(spec, n, seed, out, width, height)
+        renderer = Renderer(width, height, style=check_style(style))
+        written = render_scenes(spec, n, seed, out, width, height, renderer=renderer)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")

@@ -220,3 +220,16 @@ def test_generate_records_the_style_and_labels_do_not_change(tmp_path: Path):
     generate(["Hallway"], 2, seed=3, out=flat, width=64, height=36, progress=False, style="flat")
     with pytest.raises(GenerateError, match="--style 'glossy'"):
         generate(["Hallway"], 1, seed=3, out=tmp_path / "x", width=64, height=36, progress=False, style="glossy")
+
+
+def test_the_commands_refuse_an_unknown_style(tmp_path: Path):
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+
+    runner = CliRunner()
+    for command in (["render", "--domain", "Home", "--n", "1", "--out", str(tmp_path / "r")],
+                    ["generate", "--out", str(tmp_path / "g"), "--domains", "Home", "--per-domain", "1"]):
+        result = runner.invoke(app, [*command, "--style", "glossy"])
+        assert result.exit_code == 2 and "--style 'glossy'" in result.output and "textured, flat" in result.output
+    assert not (tmp_path / "g").exists() and not (tmp_path / "r").exists()
