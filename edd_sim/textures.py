@@ -26,7 +26,7 @@ import numpy as np
 from .io import atomic_write
 from .resources import cache_dir
 
-TEXTURE_VERSION = 1
+TEXTURE_VERSION = 2
 SIZE = 512  # texels per side of every texture
 VARIANTS = 4  # seeds per (material, colour)
 RGB = tuple[float, float, float]
@@ -116,7 +116,7 @@ def _carpet(rng, base: RGB, n: int) -> np.ndarray:
     """Office carpet squares (2x2 of 50 cm in 1 m), quarter-turned, with tufted pile and mottling."""
     tufts = 0.14 * noise(rng, n, 0.6)
     rows_u, rows_v = 0.10 * noise(rng, n, 5, 0.6), 0.10 * noise(rng, n, 0.6, 5)
-    mottle = 0.07 * noise(rng, n, 26)
+    mottle = 0.04 * noise(rng, n, 26)
     half = n // 2
     out = np.zeros((n, n, 3))
     for i in range(2):
@@ -124,6 +124,9 @@ def _carpet(rng, base: RGB, n: int) -> np.ndarray:
             s = (slice(i * half, (i + 1) * half), slice(j * half, (j + 1) * half))
             pile = rows_u[s] if (i + j) % 2 == 0 else rows_v[s]
             out[s] = _shade(base, rng, 0.05, 0.01) * (1 + tufts[s] + pile + mottle[s])[..., None]
+    for k in (0, half):  # the seams between squares
+        out[k] *= 0.85
+        out[:, k] *= 0.85
     return out
 
 
