@@ -73,16 +73,19 @@ def render(
     seed: int = typer.Option(0, help="Base seed: scene i uses scene_seed(seed, domain, i)."),
     out: Path = typer.Option(Path("out/render"), help="Output folder."),
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT, up to 1920x1080."),
+    style: str = typer.Option("textured", help="textured | flat (see docs/look.md)."),
 ) -> None:
     """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
     from edd_sim.quicklook import render_scenes
-    from edd_sim.scene.render import parse_size
+    from edd_sim.scene.render import Renderer, parse_size
     from edd_sim.scene.spec import SpecError, get_spec, resolve_domain
+    from edd_sim.scene.surfaces import check_style
 
     try:
         spec = get_spec(resolve_domain(domain, "--domain"))
         width, height = parse_size(size)
-        written = render_scenes(spec, n, seed, out, width, height)
+        renderer = Renderer(width, height, style=check_style(style))
+        written = render_scenes(spec, n, seed, out, width, height, renderer=renderer)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")
@@ -103,6 +106,8 @@ def generate(
                                 "extra): the same dataset byte for byte."),
     address: str = typer.Option(None, help="Ray cluster to use with --backend ray: HOST:PORT of its head, "
                                 "ray://HOST:PORT or auto (default: a local Ray of --workers CPUs)."),
+    style: str = typer.Option("textured", help="textured (procedural materials, shadows, lamps) | flat (one "
+                              "colour per part: the frames of earlier versions). Labels are the same."),
 ) -> None:
     """Render and label a dataset in the real datasets' layout (resumable)."""
     from edd_sim.data.generate import generate as run
@@ -114,8 +119,8 @@ def generate(
         width, height = parse_size(size)
         chosen = resolve_domains(domains)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
-            collection = run(chosen, per_domain, seed, out, width,
-                             height, workers, robot, backend=backend, address=address, n_raters=raters)
+            collection = run(chosen, per_domain, seed, out, width, height, workers, robot, backend=backend,
+                             address=address, n_raters=raters, style=style)
     except (SpecError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")

@@ -11,7 +11,8 @@ ends byte for byte like an uninterrupted one (the manifest's timestamps aside).
 Before the first scene: every input is checked (domains, their specs sampled once,
 the robot name, ``OUT`` writable), ``OUT`` is locked against a second writer
 (:func:`edd_sim.guard.output_lock`) and ``Rendered/manifest.json`` records the
-settings with the run still ``unfinished``. A folder made with another seed, size, robot,
+settings with the run still ``unfinished``. A folder made with another look (``style``: textured or
+flat; a manifest from before styles is flat), seed, size, robot,
 number of raters or rater model (:mod:`edd_sim.labels.raters`; a manifest that names none is
 of the rounded Gaussian raters before it) is refused, and so is resuming an unfinished
 run with other domains or images per domain; a finished dataset may be extended (more
@@ -37,6 +38,7 @@ from edd_sim.constants import ACTIONS
 from edd_sim.guard import GuardError, check_robot, output_lock
 from edd_sim.io import atomic_write, write_json
 from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed
+from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES
 
 from edd_sim.data.scene_jobs import (COLLECTION, N_RATERS, GenerateError, Job, image_name, is_complete, run_job,
                                      spec_file, worker_pool)
@@ -47,9 +49,13 @@ BACKENDS = ("local", "ray")  # ray: edd_sim.data.ray_backend (the [ray] extra); 
 
 
 def check_request(domains: list[str], per_domain: int, seed: int, width: int, height: int, workers: int,
-                  robot: str, scene_fn=None, backend: str = "local", address: str | None = None) -> None:
+                  robot: str, scene_fn=None, backend: str = "local", address: str | None = None,
+                  style: str = DEFAULT_STYLE) -> None:
     """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError)."""
     from edd_sim.scene.spec import get_spec
+
+    if style not in STYLES:
+        raise GenerateError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
 
     if backend not in BACKENDS:
         raise GenerateError(f"--backend {backend!r}: expected {' or '.join(BACKENDS)}")
@@ -83,10 +89,12 @@ def check_request(domains: list[str], per_domain: int, seed: int, width: int, he
                                     f"({exc}); loosen it (room size, counts, placement)") from None
 
 
-def _settings(seed: int, width: int, height: int, robot: str, n_raters: int = N_RATERS) -> dict:
+def _settings(seed: int, width: int, height: int, robot: str, n_raters: int = N_RATERS,
+              style: str = DEFAULT_STYLE) -> dict:
     from edd_sim.labels.raters import version
 
-    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": n_raters, "raters": version()}
+    return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": n_raters, "raters": version(),
+            "style": style}
 
 
 def _read_manifest(path: Path) -> dict:
@@ -105,6 +113,8 @@ def _read_manifest(path: Path) -> dict:
 def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: list[str], per_domain: int,
                   settings: dict) -> None:
     """Refuse to add scenes of other settings to what ``folder`` holds."""
+    if previous and "style" not in previous:  # written before there were styles: the flat look
+        previous = {**previous, "style": "flat"}
     from edd_sim.labels.raters import LEGACY_VERSION
 
     made_with = previous.get("raters", LEGACY_VERSION) if previous else None
@@ -184,8 +194,12 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
 
 def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
              workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn=None, backend: str = "local",
-             address: str | None = None, n_raters: int = N_RATERS) -> Path:
+             address: str | None = None, n_raters: int = N_RATERS, style: str = DEFAULT_STYLE) -> Path:
     """Write (or complete) a rendered dataset; returns the collection folder.
+
+    ``style`` is the look (``textured``, the default, or ``flat``: the frames of edd-sim before
+    textures, so that an old dataset can be made again); the manifest records it and a folder
+    of the other look is refused. Labels do not depend on it.
 
     ``backend="ray"`` runs the scenes as Ray tasks (:mod:`edd_sim.data.ray_backend`) on the cluster at
     ``address`` or, without one, on a local Ray of ``workers`` CPUs; the dataset is the same byte for byte.
@@ -196,7 +210,7 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
     another dataset and a folder another process is writing raise GenerateError /
     SpecError / GuardError before anything is written."""
     domains = list(domains)
-    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address)
+    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address, style)
     if isinstance(n_raters, bool) or not isinstance(n_raters, int) or n_raters < 1:
         raise GenerateError(f"--raters must be an integer of at least 1, got {n_raters!r}")
     with output_lock(out, "edd-sim generate"):
@@ -204,7 +218,7 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         folder = collection / robot
         manifest_path = collection / "manifest.json"
         previous = _read_manifest(manifest_path)
-        settings = _settings(seed, width, height, robot, n_raters)
+        settings = _settings(seed, width, height, robot, n_raters, style)
         _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
         specs = {**previous.get("specs", {}), **_check_specs(manifest_path, previous, domains)}
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -212,7 +226,7 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
                     "specs": specs, "created": previous.get("created", now), "updated": now}
         write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
         names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters)
+        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters, style)
                 for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
         bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
         _run_jobs(todo, workers, bar, backend, address)

@@ -22,6 +22,7 @@ import numpy as np
 from edd_sim.constants import ACTIONS
 from edd_sim.guard import die_with_parent
 from edd_sim.io import atomic_write, encode_png, json_bytes
+from edd_sim.scene.surfaces import DEFAULT_STYLE
 from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed, stage_rng
 
 COLLECTION = "Rendered"
@@ -41,6 +42,7 @@ class Job:
     # Module-level functions (or partials of them) so that worker processes can unpickle it.
     scene_fn: Callable[[str, int, int], tuple] | None = None
     n_raters: int = N_RATERS
+    style: str = DEFAULT_STYLE  # the look (edd_sim.scene.surfaces.STYLES); not part of the SceneConfig or its labels
 
 
 def image_name(domain: str, index: int) -> str:
@@ -117,12 +119,12 @@ def worker_pool(workers: int):
     pool.shutdown()
 
 
-def _renderer(width: int, height: int):
+def _renderer(width: int, height: int, style: str = DEFAULT_STYLE):
     global _RENDERER
-    if _RENDERER is None or (_RENDERER.width, _RENDERER.height) != (width, height):
+    if _RENDERER is None or (_RENDERER.width, _RENDERER.height, _RENDERER.style) != (width, height, style):
         from edd_sim.scene.render import Renderer
 
-        _RENDERER = Renderer(width, height)
+        _RENDERER = Renderer(width, height, style=style)
     return _RENDERER
 
 
@@ -154,7 +156,7 @@ def scene_files(job: Job) -> dict[str, bytes]:
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
-    frame = _renderer(job.width, job.height).render(config)
+    frame = _renderer(job.width, job.height, job.style).render(config)
     sidecar = {
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,
