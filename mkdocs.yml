@@ -24,7 +24,7 @@ nav:
   - Scenes:
       - Writing your own domain: scenes.md
       - Scenes and datasets: scenes-and-datasets.md
-      - The look: materials and light: look.md
+      - The look, materials and light: look.md
       - Simulated raters: raters.md
   - Learning:
       - Training and the paper's protocol: training.md
