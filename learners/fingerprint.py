@@ -1,7 +1,8 @@
 """What a training run was made from, so that a resume on anything else is refused.
 
 ``config.yaml`` holds the run's settings (``config``, the continual-learning method and its
-options among them: a resume with another method is refused) and this fingerprint
+options among them: a resume with another method or other options, e.g. ER's replay refill or
+mix, is refused) and this fingerprint
 (``fingerprint``): the images (their ids; the size and modification time of each
 image, mask and scene file; the mean scores), the Detections file (path, size,
 modification time), the encoder weights (loaded or not; the file's identity), the
@@ -84,6 +85,19 @@ def _image_changes(out: Path, df: pd.DataFrame) -> list[str]:
     return out_
 
 
+def _options(cfg: dict) -> dict:
+    """A config's method options as the method resolves them (typed, defaults filled in), so that an
+    option left out and the same option given at its default are the same run, and a run from before
+    an option existed resumes under its default; the recorded ones where they do not resolve."""
+    from .methods import MethodError, build_method
+
+    given = dict(cfg.get("method_options") or {})
+    try:
+        return build_method(cfg.get("method"), given).opts
+    except (MethodError, TypeError):
+        return given
+
+
 def resume_changes(out: Path, recorded: dict, cfg, fingerprint: dict, df: pd.DataFrame) -> list[str]:
     """Every difference between the run recorded in ``out/config.yaml`` (``recorded``) and this one."""
     old_cfg, new_cfg = dict(recorded.get("config") or {}), cfg.to_dict()
@@ -91,6 +105,7 @@ def resume_changes(out: Path, recorded: dict, cfg, fingerprint: dict, df: pd.Dat
         from .methods import REGIME_METHOD
 
         old_cfg.update(method=REGIME_METHOD.get(old_cfg.get("regime")), method_options={})
+    old_cfg["method_options"], new_cfg["method_options"] = _options(old_cfg), _options(new_cfg)
     found = changes({k: old_cfg.get(k) for k in new_cfg if k not in VOLATILE},
                     {k: v for k, v in new_cfg.items() if k not in VOLATILE})
     images = _image_changes(out, df)

@@ -152,14 +152,14 @@ def feature_head(n_features: int, mean: np.ndarray, std: np.ndarray):
 def learned_reference(cfg, order: list[str], splits: pd.DataFrame, features: np.ndarray,
                       table: pd.DataFrame) -> pd.DataFrame:
     """predictions.csv of EDD's head trained on ``features`` (rows aligned with ``table``) with the
-    regime, buffer and optimiser settings of ``cfg`` (a RunConfig) on ``splits`` (a run's
-    splits.csv), up to 60 epochs per step."""
+    regime, buffer (an ER run's refill and mix among them) and optimiser settings of ``cfg`` (a
+    RunConfig) on ``splits`` (a run's splits.csv), up to 60 epochs per step."""
     import dataclasses
 
     import torch
 
+    from .methods.er import ER
     from .protocol import prediction_frame, seed_of
-    from .replay import ReplayBuffer
     from .train import predict, train_step
 
     table = table.astype({"image_id": str}).reset_index(drop=True)
@@ -180,13 +180,18 @@ def learned_reference(cfg, order: list[str], splits: pd.DataFrame, features: np.
         with torch.random.fork_rng():
             torch.manual_seed(seed_of(cfg.seed, "reference-init", k))
             model = feature_head(x.shape[1], mean, std)
-        buffer = ReplayBuffer(cfg.buffer) if cfg.regime == "cl" else None
+        # ER's replay (with an ER run's refill and mix options) for every replay method's run
+        replay = ER.hooks(cfg.buffer, cfg.build_method().opts if cfg.method == "er" else {}) \
+            if cfg.regime == "cl" else None
         for s, step_domains in enumerate(steps):
             on = np.isin(domain_of, step_domains)
             train_idx, val_idx = part["train"][on[part["train"]]], part["val"][on[part["val"]]]
-            train_step(model, x, y, train_idx, val_idx, settings, seed_of(cfg.seed, "reference", k, s), "cpu", buffer)
-            if buffer is not None:
-                buffer.add_domain(through[s], train_idx, np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
+            if replay is not None:
+                replay.new_domain()
+            train_step(model, x, y, train_idx, val_idx, settings, seed_of(cfg.seed, "reference", k, s), "cpu",
+                       hooks=replay)
+            if replay is not None:
+                replay.end_step(through[s], train_idx, np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
             pred = predict(model, x, part["test"], "cpu")
             frames.append(prediction_frame(k, s, through[s], table.iloc[part["test"]].reset_index(drop=True), pred))
     return pd.concat(frames, ignore_index=True)

@@ -201,6 +201,7 @@ def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device, fi
     resolved = {
         "order": list(order), "weights": weights_info, "device": str(device),
         "method": {"name": cfg.method, "options": cfg.build_method().opts},
+        "recipe": recipe(cfg),
         "precise_bn": cfg.settings(random_encoders=not weights_info["loaded"]).precise_bn,
         "images_per_domain": {d: int(n) for d, n in df["domain"].value_counts().reindex(order).items()},
         "versions": {"python": platform.python_version(), "torch": str(torch.__version__),
@@ -209,6 +210,22 @@ def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device, fi
     }
     write_text(out / "config.yaml", yaml.safe_dump({"config": cfg.to_dict(), "resolved": resolved,
                                                     "fingerprint": fingerprint}, sort_keys=False))
+
+
+def recipe(cfg: RunConfig) -> dict:
+    """The training recipe a run used, in words (``resolved.recipe`` of config.yaml): early stopping and,
+    for ER, how its buffer refills and when its mix is drawn (``--opt refill``, ``--opt mix``)."""
+    out = {"early_stopping": {"patience": cfg.patience, "min_delta": cfg.min_delta,
+                              "restores_best": "when patience runs out and at the last epoch"}}
+    if cfg.method == "er":
+        opts = cfg.build_method().opts
+        out["replay"] = {
+            "buffer": cfg.buffer,
+            "refill": {"kept": "kept: past domains downsampled from what the buffer kept",
+                       "full": "full: past domains re-drawn from their whole training sets"}[opts["refill"]],
+            "mix": {"epoch": "epoch: the replay mix drawn afresh every epoch",
+                    "domain": "domain: the replay mix drawn once per domain, reshuffled every epoch"}[opts["mix"]]}
+    return out
 
 
 def finish_run(out: Path, cfg: RunConfig, order: list[str], log=print) -> Path:

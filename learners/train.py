@@ -6,6 +6,11 @@ fp16 autocast + GradScaler on CUDA only, batch 32, up to 60 epochs with early
 stopping on the validation loss (patience 15, min delta 0.003) restoring the best
 weights. MSE on targets scaled to [0, 1].
 
+Early stopping: an epoch improves when its validation loss is below the best so far by more
+than ``min_delta``; the weights of the last improving epoch are restored when the patience
+runs out, when the last epoch is reached without it running out, and after a non-finite
+validation loss (:func:`train_step` restores them after the loop however it ends).
+
 ``precise_bn`` (not in the paper; the run turns it on when the encoders start
 from random weights): before each validation the BatchNorm running statistics are
 recomputed on the epoch's training samples (torch's ``swa_utils.update_bn``, the
@@ -18,7 +23,7 @@ A continual-learning method (:mod:`learners.methods`) plugs in through ``hooks``
 epoch's samples, the batch loss, what follows each update, the network that is validated.
 With ER's replay buffer (CL) every epoch mixes the n current samples with n replay
 samples split evenly over the past domains (the paper's 1:1 mixing), shuffled
-together. All randomness (shuffling, replay draws, dropout) comes from ``seed``,
+together (ER's ``mix=domain`` draws that mix once per domain instead, :mod:`learners.methods.er`). All randomness (shuffling, replay draws, dropout) comes from ``seed``,
 so a step's result depends only on the model it starts from, the buffer and the
 seed: resuming after a completed step gives the same result.
 """

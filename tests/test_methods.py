@@ -60,7 +60,10 @@ def test_regimes_name_their_methods_and_a_method_sets_the_regime(data):
 
 @pytest.mark.parametrize("kw, message", [
     ({"method": "mas"}, "unknown method 'mas'; allowed: er, ft, joint"),
-    ({"method": "er", "method_options": {"alpha": "0.1"}}, "--opt alpha: not an option of method 'er' .it takes none"),
+    ({"method": "ft", "method_options": {"alpha": "0.1"}}, "--opt alpha: not an option of method 'ft' .it takes none"),
+    ({"method": "er", "method_options": {"alpha": "0.1"}}, "--opt alpha: not an option of method 'er' .its options: "
+                                                            "refill, mix"),
+    ({"method": "er", "method_options": {"mix": "weekly"}}, "--opt mix .method er.: expected one of epoch, domain"),
     ({"method": "derpp", "method_options": {"gamma": "1"}}, "--opt gamma: not an option of method 'derpp' .its options"),
     ({"method": "derpp", "method_options": {"alpha": "x"}}, "--opt alpha .method derpp.: expected float"),
     ({"method": "derpp", "method_options": {"alpha": "-1"}}, "--opt alpha .method derpp.: must be a finite number"),
