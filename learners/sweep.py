@@ -89,7 +89,10 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
                  workers=max(1, int(ray.cluster_resources().get("CPU", 1))), progress=progress, backend="ray", **gen)
         data = str(out / "data")
     data = str(Path(data).resolve())
-    trials = [dataclasses.replace(t, config=dataclasses.replace(t.config, data=data)) for t in sweep.trials]
+    # a relative cache is the driver's (Tune runs a trial in a working directory of its own)
+    trials = [dataclasses.replace(t, config=dataclasses.replace(
+        t.config, data=data, cache=str(Path(t.config.cache).resolve()) if t.config.cache else None))
+        for t in sweep.trials]
     for trial in trials:
         try:
             load_inputs(trial.config)

@@ -189,6 +189,25 @@ def test_shipped_specs_expand_to_their_grids():
     assert (recipe["cl-paper-stop"].min_delta, recipe["cl-min-delta-0"].min_delta) == (0.003, 0.0)
     assert (recipe["joint-min-delta-0"].regime, recipe["cl-buffer300-lr3e-4"].buffer,
             recipe["cl-buffer300-lr3e-4"].lr) == ("joint", 300, 0.0003)
+    recipes = {t.name: t.config for t in load_sweep("recipes").trials}  # issue 27: the paper's text vs its code
+    assert list(recipes) == ["text", "code", "refill-full", "mix-domain", "min-delta-0.001", "demo"]
+    assert (recipes["text"].method, recipes["text"].method_options, recipes["text"].min_delta) == ("er", {}, 0.003)
+    assert (recipes["code"].method_options, recipes["code"].min_delta) == ({"refill": "full", "mix": "domain"}, 0.001)
+
+
+def test_a_relative_cache_of_a_spec_is_the_drivers(tmp_path, monkeypatch):
+    """Tune runs a trial in a working directory of its own: ``prepare`` makes a spec's cache absolute."""
+    from learners.sweep import prepare
+
+    data = write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=SIZE)
+    spec = _spec(tmp_path, f"""
+        data: {data}
+        fixed: {{domains: "Home,Hallway", folds: 2, weights: none, cache: shared/cache}}
+        grid: {{regime: [cl, ft]}}
+    """)
+    monkeypatch.chdir(tmp_path)
+    trials = prepare(load_sweep(spec), tmp_path / "out", ray=None, progress=False)
+    assert {t.config.cache for t in trials} == {str(tmp_path / "shared" / "cache")}
 
 
 def test_spec_errors_name_the_file_and_the_key(tmp_path):
