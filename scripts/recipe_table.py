@@ -6,7 +6,8 @@
 Every argument is the OUT of one sweep of ``scenes/sweeps/recipes.yaml`` (its own dataset). Per trial:
 overall RMSE and BWT and the fraction of the floor-to-ceiling RMSE gap closed (per fold, against that
 fold's no-image floor and noise-free ceiling), mean (SD) over all folds of all datasets; the gap closed
-on each dataset; and the paired difference from ``--base`` (the same folds and test images), mean (SD)
+on each dataset; the epochs trained per domain after the first (mean over domains and folds); and
+the paired difference from ``--base`` (the same folds and test images), mean (SD)
 over the folds. A difference is *within noise* when its mean is at most its SD over folds, *outside
 noise* beyond twice it, and *> 1 SD* between. Then the floor and the ceiling rows.
 """
@@ -58,7 +59,11 @@ def collect(sweeps: list[Path]) -> tuple[dict, dict, list[str]]:
             rmse, bwt = _folds(summary, "rmse"), _folds(summary, "bwt")
             gap = np.array([fraction_of_gap(v, f, c) for v, f, c in
                             zip(rmse, _folds(floor, "rmse"), _folds(ceiling, "rmse"))])
-            row = trials.setdefault(name, {"rmse": [], "bwt": [], "gap": [], "per_dataset": {}, "sweeps": []})
+            row = trials.setdefault(name, {"rmse": [], "bwt": [], "gap": [], "per_dataset": {}, "sweeps": [],
+                                           "epochs": []})
+            history = pd.read_csv(sweep / "runs" / name / "history.csv")
+            later = history[history["step"] > 0].groupby(["fold", "step"])["epoch"].max()
+            row["epochs"] += list(later.groupby("fold").mean())
             row["rmse"] += list(rmse)
             row["bwt"] += list(bwt)
             row["gap"] += list(gap)
@@ -84,7 +89,8 @@ def table(sweeps: list[Path], base: str) -> pd.DataFrame:
     rows = []
     for name in order:
         t = trials[name]
-        row = {"recipe": name, "RMSE": _cell(t["rmse"]), "BWT": _cell(t["bwt"]), "RMSE gap closed": _cell(t["gap"])}
+        row = {"recipe": name, "RMSE": _cell(t["rmse"]), "BWT": _cell(t["bwt"]), "RMSE gap closed": _cell(t["gap"]),
+               "epochs, later domains": f"{np.mean(t['epochs']):.1f}"}
         row.update({f"gap {s}": _cell(t["per_dataset"][s]) if s in t["per_dataset"] else "--"
                     for s in (p.name for p in sweeps)})
         if name != base and t["sweeps"] == b["sweeps"]:
