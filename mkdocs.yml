@@ -30,6 +30,7 @@ nav:
       - Training and the paper's protocol: training.md
       - Sim pretraining and learning curves: learning.md
       - Continual-learning methods: methods.md
+      - The paper's text and its code: paper-text-vs-code.md
   - Evaluating:
       - Segmentation and stress testing: segmentation.md
       - Probing on rendered shifts: probing.md
