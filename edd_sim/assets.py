@@ -22,6 +22,7 @@ import numpy as np
 import trimesh
 import yaml
 
+from .figures import Look, draw_look, person, person_colors, pet, pet_colors
 from .io import atomic_write
 from .resources import assets_dir, cache_dir
 from .scene_config import RGB, Agent, Furniture
@@ -37,6 +38,7 @@ class Part:
     color: RGB
     roughness: float = 0.7
     metallic: float = 0.0
+    scale: float = 1.0  # uniform: people and pets are built once at unit size and scaled to their height
 
 
 # ---------------------------------------------------------------- recipes
@@ -163,83 +165,6 @@ def _lathe(profile: list[tuple[float, float]], sections: int = 24) -> trimesh.Tr
     return trimesh.creation.revolve(np.array(profile, float), sections=sections)
 
 
-# ---------------------------------------------------------------- people
-def _person(height: float, posture: str, seat_height: float, child: bool) -> Pieces:
-    h = height
-    head_r = (0.085 if child else 0.066) * h
-    leg_len = (0.42 if child else 0.47) * h
-    hip_w, limb = 0.055 * h, (0.034 if child else 0.03) * h
-    skin, top, bottom, hair = "skin", "top", "bottom", "hair"
-    p: Pieces = {skin: [], top: [], bottom: [], hair: []}
-    if posture == "standing":
-        hip_z = leg_len
-        for side in (-1, 1):
-            p[bottom].append(_cyl([0, side * hip_w, 0.0], [0, side * hip_w, hip_z], limb * 1.2))
-            p[bottom].append(_box([0.03 * h, side * hip_w, 0.015 * h], [0.12 * h, 0.05 * h, 0.03 * h]))
-    else:  # sitting (on a seat) or lying (along the seat): thighs forward, shins down
-        hip_z = seat_height + limb
-        knee_x = 0.24 * h
-        for side in (-1, 1):
-            p[bottom].append(_cyl([0, side * hip_w, hip_z], [knee_x, side * hip_w, hip_z], limb * 1.2))
-            p[bottom].append(_cyl([knee_x, side * hip_w, hip_z], [knee_x + 0.02 * h, side * hip_w, 0.03 * h], limb))
-            p[bottom].append(_box([knee_x + 0.06 * h, side * hip_w, 0.015 * h], [0.12 * h, 0.05 * h, 0.03 * h]))
-    torso_h = (0.3 if child else 0.35) * h
-    shoulder_z = hip_z + torso_h
-    p[bottom].append(_box([0, 0, hip_z + 0.03 * h], [0.13 * h, 0.2 * h, 0.08 * h]))
-    p[top].append(_box([0, 0, hip_z + torso_h / 2 + 0.02 * h], [0.13 * h, 0.22 * h, torso_h - 0.02 * h]))
-    arm_len = 0.33 * h
-    for side in (-1, 1):
-        shoulder = np.array([0, side * 0.125 * h, shoulder_z - 0.02 * h])
-        hand = shoulder + ([0.12 * h, side * 0.01 * h, -arm_len * 0.8] if posture != "standing" else [0.02 * h, side * 0.02 * h, -arm_len])
-        p[top].append(_cyl(shoulder, hand, limb * 0.95))
-        p[skin].append(_ball(hand, limb * 1.2, 1))
-    neck_top = shoulder_z + 0.05 * h
-    p[skin].append(_cyl([0, 0, shoulder_z - 0.01 * h], [0, 0, neck_top], limb * 1.3))
-    head_c = np.array([0.01 * h, 0, neck_top + head_r * 0.9])
-    p[skin].append(_ball(head_c, head_r))
-    p[hair].append(_ball(head_c + [-0.018 * h, 0, 0.016 * h], head_r * 0.98))
-    p[hair].append(_box(head_c + [0.058 * h, -0.02 * h, 0.015 * h], [0.01 * h, 0.022 * h, 0.012 * h]))  # eye
-    p[hair].append(_box(head_c + [0.058 * h, 0.02 * h, 0.015 * h], [0.01 * h, 0.022 * h, 0.012 * h]))  # eye
-    if posture == "lying":  # lie back along -x on the seat: rotate the sitting body
-        rot = trimesh.transformations.rotation_matrix(np.pi / 2.6, [0, 1, 0], point=[0, 0, hip_z])
-        for meshes in p.values():
-            for mesh in meshes:
-                mesh.apply_transform(rot)
-    return p
-
-
-# ---------------------------------------------------------------- pets
-def _pet(shoulder: float, cat: bool) -> Pieces:
-    fur, marks = "fur", "marks"
-    s = shoulder
-    body_len = (1.35 if cat else 1.25) * s
-    body_r = (0.2 if cat else 0.24) * s
-    leg_r = (0.05 if cat else 0.07) * s
-    p: Pieces = {fur: [], marks: []}
-    body_z = 0.78 * s
-    p[fur].append(trimesh.creation.capsule(height=body_len, radius=body_r, count=[10, 10]).apply_transform(
-        trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])).apply_translation([0, 0, body_z]))
-    for fx in (-0.38, 0.38):
-        for side in (-1, 1):
-            p[fur].append(_cyl([fx * body_len, side * 0.11 * s, body_z], [fx * body_len, side * 0.11 * s, 0.0], leg_r))
-    head_c = np.array([0.62 * body_len, 0, body_z + 0.3 * s])
-    p[fur].append(_cyl([0.45 * body_len, 0, body_z], head_c, body_r * 0.6))
-    p[fur].append(_ball(head_c, (0.2 if cat else 0.19) * s))
-    if cat:
-        for side in (-1, 1):
-            ear = trimesh.creation.cone(radius=0.07 * s, height=0.14 * s, sections=8)
-            p[marks].append(ear.apply_translation(head_c + [0, side * 0.1 * s, 0.13 * s]))
-        tail_end = [-0.75 * body_len, 0, body_z + 0.7 * s]
-        p[marks].append(_cyl([-0.5 * body_len, 0, body_z], tail_end, 0.035 * s))
-    else:
-        p[marks].append(_box(head_c + [0.2 * s, 0, -0.05 * s], [0.2 * s, 0.13 * s, 0.12 * s]))  # snout
-        p[marks].append(_ball(head_c + [0.3 * s, 0, -0.02 * s], 0.035 * s, 1))  # nose
-        for side in (-1, 1):
-            p[marks].append(_box(head_c + [-0.03 * s, side * 0.15 * s, 0.0], [0.08 * s, 0.04 * s, 0.2 * s]))  # ears
-        p[fur].append(_cyl([-0.5 * body_len, 0, body_z + 0.05 * s], [-0.72 * body_len, 0, body_z + 0.4 * s], 0.045 * s))
-    return p
-
-
 # ---------------------------------------------------------------- robots
 ROBOT_MODELS: dict[str, Callable[[float], Pieces]] = {}
 
@@ -332,21 +257,27 @@ def _pr2(height: float) -> Pieces:
 
 
 # ---------------------------------------------------------------- agents
-def agent_parts(agent: Agent) -> list[Part]:
-    """The parts of one social agent in its local frame (facing +x)."""
+def agent_parts(agent: Agent, look: Look | None = None) -> list[Part]:
+    """The parts of one social agent in its local frame (facing +x); ``look`` is its
+    :func:`edd_sim.figures.agent_look` (None: the one drawn for agent 0 of seed 0)."""
     height = round(agent.height, 2)
     if agent.kind == "robot":
-        meshes = _cached_parts(("robot", agent.model, height), lambda: ROBOT_MODELS[agent.model](height))
+        meshes = _cached_parts(("robot-v2", agent.model, height), lambda: ROBOT_MODELS[agent.model](height))
         return [Part(path, ROBOT_COLORS[role], 0.35) for role, path in meshes.items()]
-    if agent.kind in ("dog", "cat"):
-        meshes = _cached_parts(("pet", agent.kind, height), lambda: _pet(height, agent.kind == "cat"))
-        colors = {"fur": agent.top, "marks": agent.bottom}
-    else:
-        seat = round(agent.seat_height, 2)
-        meshes = _cached_parts(("person", agent.kind, height, agent.posture, seat),
-                               lambda: _person(height, agent.posture, seat, agent.kind == "child"))
-        colors = {"skin": agent.skin, "top": agent.top, "bottom": agent.bottom, "hair": agent.hair}
-    return [Part(path, colors[role], 0.85) for role, path in meshes.items()]
+    look = look or draw_look(agent, 0, 0)
+    if agent.kind in ("dog", "cat"):  # built at unit shoulder height, scaled to the pet's
+        meshes = _cached_parts(("pet-v2", agent.kind, look.coat, look.floppy),
+                               lambda: pet(1.0, agent.kind == "cat", look))
+        colors = pet_colors(agent, look)
+    else:  # built at unit height with the seat at its share of the person's height (to 2 %)
+        seat = round(round(agent.seat_height / height * 50) / 50, 2) if agent.posture != "standing" else 0.0
+        meshes = _cached_parts(("person-v2", agent.kind, agent.posture, seat, look.geometry_key()),
+                               lambda: person(1.0, agent.posture, seat, agent.kind == "child", look))
+        colors = person_colors(agent, look)
+    return [Part(path, colors[role], SHINY.get(role, 0.85), scale=height) for role, path in meshes.items()]
+
+
+SHINY = {"eye_white": 0.3, "iris": 0.2, "lips": 0.6, "eye": 0.2, "nose": 0.4, "shoes": 0.5}
 
 
 WORK_CIRCLE_COLOR: RGB = (0.98, 0.78, 0.1)

@@ -55,7 +55,7 @@ def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[
             half, color, roughness = item.box
             builder.add_box_visual(half_size=half, material=material(color, roughness))
         for part in item.parts:
-            builder.add_visual_from_file(part.mesh, material=material(part.color, part.roughness))
+            builder.add_visual_from_file(part.mesh, scale=[part.scale] * 3, material=material(part.color, part.roughness))
         x, y, z, yaw = item.pose
         builder.initial_pose = sapien.Pose([x, y, z], yaw_quaternion(yaw))
         if scene_idxs is not None:

@@ -17,6 +17,7 @@ import numpy as np
 
 from .assets import Part, agent_parts, furniture_parts, furniture_recipes, work_circle_part
 from .constants import AGENT_KINDS
+from .figures import agent_look
 from .frame import Frame, InstanceInfo
 from .scene_config import Camera, SceneConfig
 
@@ -106,7 +107,8 @@ def scene_items(config: SceneConfig) -> list[Item]:
     for i, f in enumerate(config.furniture):
         items.append(Item(f"furniture-{i}-{f.kind}", (f.x, f.y, 0.0, f.yaw), tuple(furniture_parts(f))))
     for i, a in enumerate(config.agents):
-        items.append(Item(f"agent-{i}-{a.kind}", (a.x, a.y, 0.0, a.yaw), tuple(agent_parts(a)), agent=i))
+        items.append(Item(f"agent-{i}-{a.kind}", (a.x, a.y, 0.0, a.yaw), tuple(agent_parts(a, agent_look(config, i))),
+                          agent=i))
     robot = config.robot  # the robot's work-area circle on the floor, as in MannersDB's images
     items.append(Item("work-circle", (robot.x, robot.y, 0.002, 0.0), (work_circle_part(config.work_radius),)))
     return items
@@ -167,7 +169,8 @@ class Renderer:
         sapien = self._sapien
         body = sapien.render.RenderBodyComponent()
         for part in parts:
-            body.attach(sapien.render.RenderShapeTriangleMesh(part.mesh, material=self._material(part.color, part.roughness)))
+            body.attach(sapien.render.RenderShapeTriangleMesh(part.mesh, [part.scale] * 3,
+                                                              self._material(part.color, part.roughness)))
         entity = sapien.Entity()
         entity.name = name
         entity.add_component(body)
