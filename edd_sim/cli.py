@@ -120,6 +120,30 @@ def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered).
     typer.echo(render_text(summarise(table)))
 
 
+@app.command()
+def realism(
+    real_dir: Path = typer.Argument(..., help="Real frames: a MannersDB+/OfficeDB root, or any folder of .png/.jpg "
+                                    "(sub-folders = domains)."),
+    data: Path = typer.Argument(..., help="Rendered dataset root (edd-sim generate's --out)."),
+    out: Path = typer.Option(Path("out/realism"), help="Where realism.csv, realism-images.csv and realism.md go."),
+    width: int = typer.Option(256, help="Statistics on images resized to this width (pixels)."),
+    detectors: str = typer.Option("hog,mediapipe", help="People detectors to run on both: hog, mediapipe "
+                                  "(comma-separated) or none."),
+    real_boxes: Path = typer.Option(None, help="CSV of the real frames' agents: image,x1,y1,x2,y2[,kind]; gives "
+                                    "their box heights and what the detectors find."),
+) -> None:
+    """Image statistics of rendered frames beside real ones, per domain: texture, saturation, colours, spectrum,
+    agent sizes, detectors (docs/realism.md)."""
+    from .realism import RealismError, compare, parse_detectors
+
+    try:
+        paths = compare(real_dir, data, out, width, parse_detectors(detectors), real_boxes, log=typer.echo)
+    except RealismError as exc:
+        _fail(str(exc))
+    typer.echo(paths["markdown"].read_text().split("\n\n", 2)[-1])
+    typer.echo(f"written: {paths['table']}, {paths['images']}, {paths['markdown']}")
+
+
 from .demo import DemoConfig as _DemoConfig  # noqa: E402  (plain dataclass; no heavy imports)
 
 _DEMO = _DemoConfig()
