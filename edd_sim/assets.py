@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 import yaml
 
-from .figures import Look, draw_look, person, person_colors, pet, pet_colors
+from .figures import MODEL_VERSION, Look, draw_look, person, person_colors, pet, pet_colors
 from .io import atomic_write
 from .resources import assets_dir, cache_dir
 from .scene_config import RGB, Agent, Furniture
@@ -204,7 +204,17 @@ def _pepper(height: float) -> Pieces:
         p[WHITE].append(_ball(shoulder, 0.055 * k, 1))
         p[WHITE].append(_cyl(shoulder, elbow, 0.042 * k))
         p[WHITE].append(_cyl(elbow, hand, 0.036 * k))
+        p[GREY].append(_ball(elbow, 0.04 * k, 1))  # elbow joint
         p[GREY].append(_ball(hand, 0.04 * k, 1))
+        for finger in (-1, 0, 1):  # three fingers curled forward
+            tip = hand + [0.07 * k, side * 0.004 * k + finger * 0.022 * k, -0.03 * k]
+            p[GREY].append(_cyl(hand + [0.02 * k, finger * 0.02 * k, 0], tip, 0.011 * k))
+        p[GREY].append(_cyl(head_c + [0, side * 0.112 * k, 0], head_c + [0, side * 0.128 * k, 0], 0.05 * k))  # ears
+        p[DARK].append(_cyl(head_c + [0.112 * k, side * 0.045 * k, 0.01 * k],
+                            head_c + [0.12 * k, side * 0.047 * k, 0.01 * k], 0.036 * k))  # the eyes' LED rims
+    p[GREY].append(_lathe([(0.0, 0.545 * k), (0.118 * k, 0.545 * k), (0.118 * k, 0.565 * k), (0.0, 0.565 * k)]))  # hip
+    p[GREY].append(_lathe([(0.0, 0.93 * k), (0.07 * k, 0.93 * k), (0.06 * k, 0.965 * k), (0.0, 0.965 * k)]))  # neck
+    p[DARK].append(_box(head_c + [0.112 * k, 0, -0.055 * k], [0.01 * k, 0.04 * k, 0.006 * k]))  # mouth
     p[DARK].append(_box([0.158 * k, 0, 0.76 * k], [0.02 * k, 0.2 * k, 0.14 * k]))  # tablet
     p[GREY].append(_box([0.15 * k, 0, 0.76 * k], [0.02 * k, 0.23 * k, 0.17 * k]))
     return p
@@ -262,22 +272,22 @@ def agent_parts(agent: Agent, look: Look | None = None) -> list[Part]:
     :func:`edd_sim.figures.agent_look` (None: the one drawn for agent 0 of seed 0)."""
     height = round(agent.height, 2)
     if agent.kind == "robot":
-        meshes = _cached_parts(("robot-v2", agent.model, height), lambda: ROBOT_MODELS[agent.model](height))
+        meshes = _cached_parts(("robot", MODEL_VERSION, agent.model, height), lambda: ROBOT_MODELS[agent.model](height))
         return [Part(path, ROBOT_COLORS[role], 0.35) for role, path in meshes.items()]
     look = look or draw_look(agent, 0, 0)
     if agent.kind in ("dog", "cat"):  # built at unit shoulder height, scaled to the pet's
-        meshes = _cached_parts(("pet-v2", agent.kind, look.coat, look.floppy),
+        meshes = _cached_parts(("pet", MODEL_VERSION, agent.kind, look.coat, look.floppy),
                                lambda: pet(1.0, agent.kind == "cat", look))
         colors = pet_colors(agent, look)
     else:  # built at unit height with the seat at its share of the person's height (to 2 %)
         seat = round(round(agent.seat_height / height * 50) / 50, 2) if agent.posture != "standing" else 0.0
-        meshes = _cached_parts(("person-v2", agent.kind, agent.posture, seat, look.geometry_key()),
+        meshes = _cached_parts(("person", MODEL_VERSION, agent.kind, agent.posture, seat, look.geometry_key()),
                                lambda: person(1.0, agent.posture, seat, agent.kind == "child", look))
         colors = person_colors(agent, look)
     return [Part(path, colors[role], SHINY.get(role, 0.85), scale=height) for role, path in meshes.items()]
 
 
-SHINY = {"eye_white": 0.3, "iris": 0.2, "lips": 0.6, "eye": 0.2, "nose": 0.4, "shoes": 0.5}
+SHINY = {"eyes": 0.2, "eye": 0.2, "nose": 0.4, "shoes": 0.5}
 
 
 WORK_CIRCLE_COLOR: RGB = (0.98, 0.78, 0.1)

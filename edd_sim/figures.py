@@ -29,19 +29,17 @@ from .scene_config import RGB, Agent, SceneConfig
 
 Pieces = dict[str, list[trimesh.Trimesh]]
 LOOK_STAGE = "appearance"
+MODEL_VERSION = 6  # part of the mesh cache's keys: bump it whenever the builders' geometry or roles change
 
 HAIR_STYLES = ("short", "crop", "long", "bun", "ponytail", "curly")
 PATTERNS = ("plain", "stripes", "checks", "print", "jacket", "raglan")
 COATS_DOG = ("solid", "bicolour", "saddle", "spots")
 COATS_CAT = ("solid", "tabby", "tuxedo", "spots")
 SHOES = ("#1a1a1a", "#3b2a20", "#efefef", "#5b4636", "#2b3a55", "#777777", "#8a1c1c")
-IRIS = ("#3b2414", "#5a3b1e", "#2e5a88", "#4a6b3a", "#1e1e1e")
+IRIS = ("#2a1a10", "#3b2414", "#22405f", "#33492a", "#141414")  # dark: eyes are a few pixels
 PATTERN_COLOURS = ("#f2f0ea", "#1c1c1c", "#c8a165", "#9b2226", "#264653", "#e9c46a", "#7fb3d5", "#e5989b",
                    "#2a9d8f", "#bc6c25")
-EYE_WHITE: RGB = (0.92, 0.9, 0.86)
 PET_EYE: RGB = (0.06, 0.05, 0.04)
-CAT_EYE: RGB = (0.55, 0.62, 0.18)
-PET_NOSE: RGB = (0.09, 0.07, 0.07)
 
 
 @dataclass(frozen=True)
@@ -147,8 +145,8 @@ def agent_look(config: SceneConfig, index: int) -> Look:
 def person_colors(agent: Agent, look: Look) -> dict[str, RGB]:
     skin = np.asarray(agent.skin, float)
     return {
-        "skin": agent.skin, "skin_shade": tuple(skin * 0.8), "lips": tuple(skin * 0.55 + np.array([0.5, 0.2, 0.2]) * 0.45),
-        "eye_white": EYE_WHITE, "iris": look.iris, "hair": agent.hair, "top": agent.top, "top2": look.top2,
+        "skin": agent.skin, "skin_shade": tuple(skin * 0.78 + np.array([0.12, 0.02, 0.02])), "eyes": look.iris,
+        "hair": agent.hair, "top": agent.top, "top2": look.top2,
         "accent": look.accent, "bottom": agent.bottom, "shoes": look.shoes,
     }
 
@@ -157,8 +155,7 @@ def pet_colors(agent: Agent, look: Look) -> dict[str, RGB]:
     fur, marks = np.asarray(agent.top, float), np.asarray(agent.bottom, float)
     if np.abs(fur - marks).max() < 0.15:  # same fur twice: the markings a lighter or darker shade of it
         marks = fur * 0.45 if _luma(fur) > 0.45 else fur * 0.4 + 0.6
-    return {"fur": agent.top, "marks": tuple(marks), "eye": CAT_EYE if agent.kind == "cat" else PET_EYE,
-            "nose": PET_NOSE}
+    return {"fur": agent.top, "marks": tuple(marks), "eye": PET_EYE}
 
 
 # ---------------------------------------------------------------- primitives
@@ -166,6 +163,13 @@ def pet_colors(agent: Agent, look: Look) -> dict[str, RGB]:
 # is some hundred primitives, and building one must stay a small share of rendering a frame.
 def _mesh(vertices, faces) -> trimesh.Trimesh:
     return trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False)
+
+
+def _compact(vertices, faces) -> trimesh.Trimesh:
+    """A mesh of only the vertices ``faces`` use (a part cut out of a bigger mesh)."""
+    faces = np.asarray(faces, np.int64)
+    used, inverse = np.unique(faces, return_inverse=True)
+    return _mesh(np.asarray(vertices)[used], inverse.reshape(faces.shape))
 
 
 @lru_cache(maxsize=None)
@@ -186,7 +190,7 @@ def _tube_faces(n: int) -> np.ndarray:
     return np.concatenate([side, caps])
 
 
-def _frustum(a, b, r1: float, r2: float, sections: int = 10) -> trimesh.Trimesh:
+def _frustum(a, b, r1: float, r2: float, sections: int = 8) -> trimesh.Trimesh:
     """A closed truncated cone from point a (radius r1) to b (radius r2)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     axis = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
@@ -217,7 +221,7 @@ def _split(mesh: trimesh.Trimesh, inside) -> tuple[trimesh.Trimesh | None, trime
     """The faces of ``mesh`` whose centroid ``inside(points)`` holds, and the others."""
     verts, faces = mesh.vertices, mesh.faces
     mask = np.asarray(inside(verts[faces].mean(axis=1)), bool)
-    return tuple(_mesh(verts, faces[sel]) if sel.any() else None for sel in (mask, ~mask))
+    return tuple(_compact(verts, faces[sel]) if sel.any() else None for sel in (mask, ~mask))
 
 
 def _add_split(p: Pieces, mesh, inside, role_in: str, role_out: str) -> None:
@@ -243,7 +247,7 @@ def _lathe(profile, sections: int, xscale: float, role_of) -> Pieces:
             k = (j + 1) % sections
             v00, v01, v10, v11 = i * sections + j, i * sections + k, (i + 1) * sections + j, (i + 1) * sections + k
             out.setdefault(role_of(zm, mid_angles[j]), []).extend([(v00, v01, v11), (v00, v11, v10)])
-    return {role: [_mesh(verts, f)] for role, f in out.items()}
+    return {role: [_compact(verts, f)] for role, f in out.items()}
 
 
 def _merge(p: Pieces, more: Pieces) -> None:
@@ -267,8 +271,7 @@ def _knee(hip, ankle, thigh: float, shin: float, bend) -> np.ndarray:
 def person(height: float, posture: str, seat_height: float, child: bool, look: Look) -> Pieces:
     """A person standing (idle, walking or talking), sitting on a seat of ``seat_height`` or lying on it."""
     u = height
-    p: Pieces = {role: [] for role in ("skin", "skin_shade", "lips", "eye_white", "iris", "hair", "top", "top2",
-                                       "accent", "bottom", "shoes")}
+    p: Pieces = {role: [] for role in ("skin", "skin_shade", "eyes", "hair", "top", "top2", "accent", "bottom", "shoes")}
     head_r = (0.078 if child else 0.062) * u
     shoulder_std = u - 2.2 * head_r - (0.03 if child else 0.035) * u
     hip_std = (0.44 if child else 0.49) * u
@@ -303,7 +306,7 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
             mid = hip + (knee - hip) * 0.6
             p["bottom"].append(_frustum(hip, mid, 0.05 * u * thick, 0.044 * u * thick))
             p["skin"].append(_frustum(mid, knee, 0.038 * u * thick, 0.034 * u * thick))
-            p["skin"].append(_ball(knee, 0.034 * u * thick))
+            p["skin"].append(_ball(knee, 0.034 * u * thick, 0))
         else:
             p[thigh_role].append(_frustum(hip, knee, 0.047 * u * thick, 0.036 * u * thick))
             p[thigh_role].append(_ball(knee, 0.036 * u * thick))
@@ -314,8 +317,8 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
     # torso (pelvis in the trousers' colour, the top patterned), a skirt over the hips
     shoulder_z = hip_z + (shoulder_std - hip_std)
     waist = hip_z + 0.09 * u
-    sections = 16
-    zs = np.linspace(hip_z - 0.03 * u, shoulder_z, 20)
+    sections = 12
+    zs = np.linspace(hip_z - 0.03 * u, shoulder_z, 13)
     knots = np.array([[0.075, hip_z - 0.03 * u], [0.092, hip_z + 0.03 * u], [0.086, waist], [0.082, hip_z + 0.15 * u],
                       [0.097, shoulder_z - 0.12 * u], [0.1, shoulder_z - 0.04 * u], [0.088, shoulder_z]], float)
     knots[:, 0] *= u
@@ -330,7 +333,7 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
         if look.pattern == "stripes":
             return "top2" if int((z - waist) / band) % 2 else "top"
         if look.pattern == "checks":
-            return "top2" if (int((z - waist) / (0.04 * u)) + int((angle + np.pi) / (2 * np.pi / 8))) % 2 else "top"
+            return "top2" if (int((z - waist) / (0.04 * u)) + int((angle + np.pi) / (2 * np.pi / 6))) % 2 else "top"
         if look.pattern == "print" and chest[0] < z < chest[1] and abs(angle) < 0.6:
             return "top2"
         if look.pattern == "jacket" and abs(angle) < 0.35 and z > waist + 0.06 * u:
@@ -341,7 +344,7 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
     _merge(upper, _lathe(profile, sections, 0.7 if child else 0.6, role_of))
     if look.legwear == "skirt" and not sitting:
         knee_z = max(k[1][2] for k in legs)
-        skirt = _frustum([0, 0, waist], [0, 0, knee_z + 0.03 * u], 0.09 * u, 0.13 * u, 16)
+        skirt = _frustum([0, 0, waist], [0, 0, knee_z + 0.03 * u], 0.09 * u, 0.13 * u, 12)
         skirt.vertices = skirt.vertices * [0.8, 1, 1]
         p["bottom"].append(skirt)
 
@@ -372,11 +375,11 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
         else:
             upper[sleeve].append(_frustum(shoulder, elbow, 0.034 * u * thick, 0.029 * u * thick))
             fore_role = sleeve
-        upper.setdefault(fore_role, []).append(_ball(elbow, 0.028 * u * thick))
+        upper.setdefault(fore_role, []).append(_ball(elbow, 0.028 * u * thick, 0))
         upper[fore_role].append(_frustum(elbow, wrist, 0.028 * u * thick, 0.022 * u * thick))
         hand_dir = (wrist - elbow) / fore_len
-        upper.setdefault("skin", []).append(_frustum(wrist, wrist + hand_dir * 0.06 * u, 0.021 * u, 0.019 * u, 8))
-        upper["skin"].append(_ball(wrist + hand_dir * 0.065 * u, 0.02 * u))
+        upper.setdefault("skin", []).append(_frustum(wrist, wrist + hand_dir * 0.06 * u, 0.021 * u, 0.019 * u, 6))
+        upper["skin"].append(_ball(wrist + hand_dir * 0.065 * u, 0.02 * u, 0))
 
     # neck and head
     head_c = np.array([0.01 * u, 0, shoulder_z + (u - shoulder_std) - 1.1 * head_r])
@@ -407,7 +410,7 @@ def _lay_down(p: Pieces, seat_height: float, look: Look, height: float) -> None:
 
 
 def _head(c, r: float, look: Look, child: bool) -> Pieces:
-    p: Pieces = {"skin": [], "skin_shade": [], "lips": [], "eye_white": [], "iris": [], "hair": []}
+    p: Pieces = {"skin": [], "skin_shade": [], "eyes": [], "hair": []}
     radii = np.array([0.95, 0.86, 1.08]) * r
     p["skin"].append(_ellipsoid(c, radii, 2))
 
@@ -417,12 +420,11 @@ def _head(c, r: float, look: Look, child: bool) -> Pieces:
 
     eye_az = 0.4 if not child else 0.42
     for s in (-1, 1):
-        p["eye_white"].append(_ellipsoid(surface(s * eye_az, 0.1, 0.93), (0.1 * r, 0.16 * r, 0.1 * r), 1))
-        p["iris"].append(_ellipsoid(surface(s * eye_az, 0.1, 1.01), (0.04 * r, 0.075 * r, 0.075 * r), 1))
-        p["hair"].append(_ellipsoid(surface(s * eye_az, 0.34, 1.0), (0.05 * r, 0.17 * r, 0.04 * r), 1))  # brows
-        p["skin_shade"].append(_ellipsoid(c + [-0.05 * r, s * 0.86 * r, -0.05 * r], (0.14 * r, 0.08 * r, 0.26 * r), 1))
+        p["eyes"].append(_ellipsoid(surface(s * eye_az, 0.1, 0.97), (0.07 * r, 0.11 * r, 0.09 * r), 0))
+        p["hair"].append(_ellipsoid(surface(s * eye_az, 0.34, 1.0), (0.05 * r, 0.17 * r, 0.04 * r), 0))  # brows
+        p["skin_shade"].append(_ellipsoid(c + [-0.05 * r, s * 0.86 * r, -0.05 * r], (0.14 * r, 0.08 * r, 0.26 * r), 0))
     p["skin_shade"].append(_ellipsoid(surface(0, -0.12, 0.97), (0.2 * r, 0.12 * r, 0.24 * r), 1))  # nose
-    p["lips"].append(_ellipsoid(surface(0, -0.5, 0.94), (0.08 * r, 0.24 * r, 0.065 * r), 1))
+    p["skin_shade"].append(_ellipsoid(surface(0, -0.5, 0.94), (0.08 * r, 0.24 * r, 0.065 * r), 0))  # lips
     p["hair"].extend(_hair(c, radii, look.hair))
     return p
 
@@ -432,9 +434,9 @@ def _hair(c, radii, style: str) -> list[trimesh.Trimesh]:
     verts, faces = _unit_cap(style)
     out = [_mesh(verts * r + c, faces)]
     if style == "long":
-        out.append(_ellipsoid(c + [-0.45 * r, 0, -0.8 * r], (0.55 * r, 0.92 * r, 1.15 * r), 2))
+        out.append(_ellipsoid(c + [-0.45 * r, 0, -0.8 * r], (0.55 * r, 0.92 * r, 1.15 * r), 1))
     elif style == "bun":
-        out.append(_ball(c + [-0.7 * r, 0, 0.8 * r], 0.36 * r, 2))
+        out.append(_ball(c + [-0.7 * r, 0, 0.8 * r], 0.36 * r, 1))
     elif style == "ponytail":
         out.append(_frustum(c + [-0.95 * r, 0, 0.25 * r], c + [-1.25 * r, 0, -1.2 * r], 0.24 * r, 0.09 * r, 8))
     return out
@@ -445,9 +447,9 @@ def _unit_cap(style: str) -> tuple[np.ndarray, np.ndarray]:
     """The hair over a head of radius 1 at the origin: the back and top of a slightly rough shell."""
     radii = np.array([0.95, 0.86, 1.08])
     grow = {"crop": 1.03, "curly": 1.2}.get(style, 1.07)
-    cap = trimesh.creation.icosphere(subdivisions=3 if style == "curly" else 2, radius=1.0)
+    cap = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
     cap.apply_scale(radii * grow)
-    rough = np.random.default_rng(zlib.crc32(style.encode())).normal(0, 0.04 if style == "curly" else 0.012,
+    rough = np.random.default_rng(zlib.crc32(style.encode())).normal(0, 0.05 if style == "curly" else 0.012,
                                                                      len(cap.vertices))
     cap.vertices = cap.vertices * (1 + rough)[:, None]  # strands: a slightly rough surface
     normal = np.array([-0.544, 0, 0.839])
@@ -460,12 +462,13 @@ def _unit_cap(style: str) -> tuple[np.ndarray, np.ndarray]:
 def pet(shoulder: float, cat: bool, look: Look) -> Pieces:
     """A dog or cat standing on four legs, its coat in two colours (fur and markings) by ``look.coat``."""
     s = shoulder
-    p: Pieces = {"fur": [], "marks": [], "eye": [], "nose": []}
+    p: Pieces = {"fur": [], "marks": [], "eye": []}  # eye: the eyes and the nose
     body_z = 0.8 * s
     half = (0.62 if cat else 0.58) * s
-    body = _ellipsoid([0, 0, body_z], (half, (0.19 if cat else 0.23) * s, (0.2 if cat else 0.25) * s), 3)
-    chest = _ellipsoid([0.32 * s, 0, body_z + 0.03 * s], (0.3 * s, (0.2 if cat else 0.24) * s, (0.22 if cat else 0.29) * s), 2)
     coat = look.coat
+    fine = 3 if coat in ("tabby", "spots") else 2  # stripes and spots need the finer mesh
+    body = _ellipsoid([0, 0, body_z], (half, (0.19 if cat else 0.23) * s, (0.2 if cat else 0.25) * s), fine)
+    chest = _ellipsoid([0.32 * s, 0, body_z + 0.03 * s], (0.3 * s, (0.2 if cat else 0.24) * s, (0.22 if cat else 0.29) * s), 2)
     rng = np.random.default_rng(zlib.crc32(f"{coat}{cat}".encode()))
     spots = rng.uniform([-half, -0.3 * s, body_z - 0.1 * s], [half, 0.3 * s, body_z + 0.3 * s], (5, 3))
 
@@ -503,7 +506,7 @@ def pet(shoulder: float, cat: bool, look: Look) -> Pieces:
     muzzle_role = "marks" if coat in ("bicolour", "tuxedo") else "fur"
     if cat:
         p[muzzle_role].append(_ellipsoid(head_c + [0.12 * s, 0, -0.05 * s], (0.07 * s, 0.09 * s, 0.06 * s), 1))
-        p["nose"].append(_ball(head_c + [0.19 * s, 0, -0.025 * s], 0.018 * s))
+        p["eye"].append(_ball(head_c + [0.19 * s, 0, -0.025 * s], 0.018 * s))
         for side in (-1, 1):
             base = head_c + [-0.01 * s, side * 0.09 * s, 0.1 * s]
             p["fur"].append(_frustum(base, base + [0.01 * s, side * 0.01 * s, 0.13 * s], 0.06 * s, 0.004 * s, 8))
@@ -513,7 +516,7 @@ def pet(shoulder: float, cat: bool, look: Look) -> Pieces:
     else:
         snout_end = head_c + [0.3 * s, 0, -0.07 * s]
         p[muzzle_role].append(_frustum(head_c + [0.06 * s, 0, -0.04 * s], snout_end, 0.1 * s, 0.065 * s, 10))
-        p["nose"].append(_ball(snout_end + [0.005 * s, 0, 0.02 * s], 0.04 * s))
+        p["eye"].append(_ball(snout_end + [0.005 * s, 0, 0.02 * s], 0.04 * s))
         for side in (-1, 1):
             if look.floppy:
                 ear = _ellipsoid(head_c + [-0.02 * s, side * 0.15 * s, -0.05 * s], (0.07 * s, 0.03 * s, 0.13 * s), 1)

@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-EDGE_THRESHOLD = 8.0  # grey levels per pixel (Sobel magnitude / 8) that make an edge strong
+EDGE_THRESHOLD = 12.0  # grey levels per pixel (Sobel magnitude / 8) that make an edge strong
 FOUND_IOU = 0.3
 HIST_BINS = 8
 SLOPE_BAND = (4, 64)  # cycles per image width
@@ -299,11 +299,12 @@ def summarise(per_image: pd.DataFrame, detectors: Iterable[str] = ()) -> pd.Data
     return pd.DataFrame(out)
 
 
+COUNTS = ("images", "agents", "people")
+
+
 def _fmt(value, digits: int = 2) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
-    if isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer() and abs(value) > 10):
-        return str(int(value))
     return f"{value:.{digits}f}"
 
 
@@ -315,7 +316,7 @@ def markdown(table: pd.DataFrame, detectors: Iterable[str] = ()) -> str:
                *[(f"found_{d}", f"found by {d}") for d in detectors]]
     lines = ["| " + " | ".join(title for _, title in columns) + " |", "|" + "---|" * len(columns)]
     for row in table.to_dict("records"):
-        cells = [_fmt(row[key], 1 if key == "saturation" else 2) if not isinstance(row[key], str) else row[key]
+        cells = [row[key] if isinstance(row[key], str) else _fmt(row[key], 0 if key in COUNTS else 1 if key == "saturation" else 2)
                  for key, _ in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -31,7 +31,7 @@ def gallery_scene(seed: int) -> SceneConfig:
 
     sofa = furniture[0]
     agents = (
-        Agent("robot", 2.0, 2.2, 30.0, 1.2, model="pepper", top=(0.93, 0.93, 0.92), bottom=(0.55, 0.56, 0.58)),
+        Agent("robot", 2.0, 2.2, 305.0, 1.2, model="pepper", top=(0.93, 0.93, 0.92), bottom=(0.55, 0.56, 0.58)),
         person("adult", 3.2, 2.6, 250.0, 1.76, 0),
         person("adult", 4.2, 2.5, 290.0, 1.66, 1, group=0),
         person("adult", 4.9, 3.1, 200.0, 1.82, 2, group=0),

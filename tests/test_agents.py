@@ -92,6 +92,6 @@ def test_models_stay_modest_and_use_their_colour_roles():
             assert "top2" in pieces
     for kind in ("dog", "cat"):
         pieces = pet(1.0, kind == "cat", draw_look(Agent(kind, 0, 0, 0, 0.5), 0, 0))
-        assert {"fur", "eye", "nose"} <= set(pieces)
+        assert {"fur", "eye"} <= set(pieces)
     parts = agent_parts(Agent("adult", 0, 0, 0, 1.72), draw_look(Agent("adult", 0, 0, 0, 1.72), 3, 2))
     assert all(p.scale == pytest.approx(1.72) for p in parts) and all(Path(p.mesh).exists() for p in parts)
