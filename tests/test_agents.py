@@ -62,7 +62,7 @@ def test_postures_sit_on_the_seat_stand_on_the_floor_and_lie_along_the_sofa():
     standing = _points(person(1.0, "standing", 0.0, False, draw_look(adult, 0, 0)))
     assert abs(standing[:, 2].min()) < 0.01 and abs(standing[:, 2].max() - 1.0) < 0.03
     seat = 0.26
-    sitting = person(1.0, "sitting", seat, False, draw_look(adult.__class__("adult", 0, 0, 0, 1.0, posture="sitting"), 0, 0))
+    sitting = person(1.0, "sitting", seat, False, draw_look(Agent("adult", 0, 0, 0, 1.0, posture="sitting"), 0, 0))
     hips = _points({"bottom": sitting["bottom"]})
     assert hips[:, 2].max() < 0.82 and _points(sitting)[:, 2].max() < 0.9  # shorter than standing
     assert abs(hips[np.abs(hips[:, 0]) < 0.05][:, 2].min() - seat) < 0.03  # sits on the seat surface

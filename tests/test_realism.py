@@ -64,9 +64,6 @@ def rendered(tmp_path_factory) -> Path:
     from edd_sim.generate import generate
 
     root = tmp_path_factory.mktemp("rendered")
-    import os
-
-    os.environ.setdefault("EDD_SIM_CACHE", str(root / "cache"))
     generate(["Home"], 2, seed=3, out=root / "data", width=128, height=72, progress=False)
     return root / "data"
 
