@@ -29,7 +29,7 @@ from .scene_config import RGB, Agent, SceneConfig
 
 Pieces = dict[str, list[trimesh.Trimesh]]
 LOOK_STAGE = "appearance"
-MODEL_VERSION = 6  # part of the mesh cache's keys: bump it whenever the builders' geometry or roles change
+MODEL_VERSION = 7  # part of the mesh cache's keys: bump it whenever the builders' geometry or roles change
 
 HAIR_STYLES = ("short", "crop", "long", "bun", "ponytail", "curly")
 PATTERNS = ("plain", "stripes", "checks", "print", "jacket", "raglan")
@@ -355,7 +355,7 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
         shoulder = np.array([0, s * 0.112 * u, shoulder_z - 0.035 * u])
         if sitting:
             elbow = shoulder + upper_len * np.array([0.3, 0.05 * s, -0.95])
-            wrist = elbow + fore_len * np.array([0.97, -0.08 * s, -0.2])
+            wrist = elbow + fore_len * np.array([0.85, -0.1 * s, -0.5])  # hands on the lap
         elif pose == "walk":
             swing = 0.3 * (-1 if s == look.side else 1)  # the arm opposite the leading leg swings forward
             elbow = shoulder + upper_len * np.array([math.sin(swing), 0.08 * s, -math.cos(swing)])
