@@ -25,6 +25,7 @@ nav:
       - Writing your own domain: scenes.md
       - Scenes and datasets: scenes-and-datasets.md
       - The look, materials and light: look.md
+      - Realism against real frames: realism.md
       - Simulated raters: raters.md
   - Learning:
       - Training and the paper's protocol: training.md

@@ -20,6 +20,7 @@ from edd_sim.constants import AGENT_KINDS
 from edd_sim.scene.frame import Frame, InstanceInfo
 from edd_sim.scene.scene_config import Camera, SceneConfig
 from edd_sim.scene.surfaces import DEFAULT_STYLE, check_style
+from edd_sim.scene.figures import agent_look
 
 FLOOR_ROUGHNESS = {"wood": 0.55, "carpet": 0.95, "tiles": 0.3, "concrete": 0.8}
 WALL_THICKNESS = 0.1
@@ -107,7 +108,8 @@ def scene_items(config: SceneConfig) -> list[Item]:
     for i, f in enumerate(config.furniture):
         items.append(Item(f"furniture-{i}-{f.kind}", (f.x, f.y, 0.0, f.yaw), tuple(furniture_parts(f))))
     for i, a in enumerate(config.agents):
-        items.append(Item(f"agent-{i}-{a.kind}", (a.x, a.y, 0.0, a.yaw), tuple(agent_parts(a)), agent=i))
+        items.append(Item(f"agent-{i}-{a.kind}", (a.x, a.y, 0.0, a.yaw), tuple(agent_parts(a, agent_look(config, i))),
+                          agent=i))
     robot = config.robot  # the robot's work-area circle on the floor, as in MannersDB's images
     items.append(Item("work-circle", (robot.x, robot.y, 0.002, 0.0), (work_circle_part(config.work_radius),)))
     return items
@@ -138,6 +140,13 @@ def yaw_quaternion(yaw: float) -> list[float]:
     """SAPIEN's (w, x, y, z) quaternion of a rotation by ``yaw`` degrees about z."""
     half = math.radians(yaw) / 2
     return [math.cos(half), 0.0, 0.0, math.sin(half)]
+
+
+def _scaled(mesh: tuple, scale: float) -> tuple:
+    """(vertices, triangles, normals, uvs) of a part built at unit size, at ``scale`` (UVs stay in metres)."""
+    verts, tris, normals, uvs = mesh
+    return (verts, tris, normals, uvs) if scale == 1.0 else (verts * np.float32(scale), tris, normals,
+                                                            uvs * np.float32(scale))
 
 
 class Renderer:
@@ -180,7 +189,8 @@ class Renderer:
         sapien = self._sapien
         body = sapien.render.RenderBodyComponent()
         for part in parts:
-            body.attach(sapien.render.RenderShapeTriangleMesh(part.mesh, material=self._material(part.color, part.roughness)))
+            body.attach(sapien.render.RenderShapeTriangleMesh(part.mesh, [part.scale] * 3,
+                                                              self._material(part.color, part.roughness)))
         entity = sapien.Entity()
         entity.name = name
         entity.add_component(body)
@@ -223,12 +233,12 @@ class Renderer:
                 uvs = uvs[:, ::-1]
             shapes = [(verts, tris, normals, uvs, material, color, roughness)]
         else:
-            shapes = [(*part_mesh(p.mesh), p.material, p.color, p.roughness) if p.material else p
+            shapes = [(*_scaled(part_mesh(p.mesh), p.scale), p.material, p.color, p.roughness) if p.material else p
                       for p in item.parts]
         for shape in shapes:
             if isinstance(shape, Part):  # no material named: the plain colour, as in the flat look
-                body.attach(render.RenderShapeTriangleMesh(shape.mesh, material=self._material(shape.color,
-                                                                                               shape.roughness)))
+                body.attach(render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3,
+                                                           self._material(shape.color, shape.roughness)))
                 continue
             verts, tris, normals, uvs, material, color, _ = shape
             uvs = uvs / np.float32(MATERIALS[material].tile) + offset
