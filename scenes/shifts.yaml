@@ -18,6 +18,7 @@
 #   palette     SceneConfig wall_palette, floor_palette, furniture_palette (colours blend toward a
 #                           seeded pick), floor_material (set at any severity >= 1)
 #   domain      DomainSpec  domain: scenes of another (extra) domain, labelled with its norms
+#   style       rendering   style (textured | flat): the same scenes, masks and labels drawn another way
 #
 # Optional on every shift: description, severities (the levels a probe renders; default 1-5,
 # or [1] for kinds without a severity).
@@ -136,3 +137,7 @@ shifts:
   lobby:
     kind: domain
     domain: Lobby
+  flat-look:
+    kind: style
+    description: The same scenes drawn flat (one colour per part, no textures, no lamps) - how much of a score is the look.
+    style: flat

@@ -353,3 +353,19 @@ def test_sequence_command_end_to_end(tmp_path: Path):
                           (["--domains", "Home,Home"], "given twice")):
         result = runner.invoke(app, ["sequence", "--out", str(tmp_path / "bad"), *args])
         assert result.exit_code == 2 and message in result.output, (args, result.output)
+
+
+def test_a_style_shift_draws_the_same_scenes_and_labels_another_way(tmp_path):
+    """``flat-look`` (kind style): the probe's shifted set holds the unshifted set's scenes, masks and labels;
+    only the pixels differ, so a score difference between them is the look's alone."""
+    from edd_sim.probe.shifts import render_shifted
+
+    sets = {s: render_shifted(["Home"], "flat-look", s, 2, 5, tmp_path / f"s{s}", width=64, height=36,
+                              progress=False) for s in (0, 1)}
+    base, flat = (sets[s] / "Pepper" for s in (0, 1))
+    for name in ("Home_0", "Home_1"):
+        assert (flat / "Scenes" / f"{name}.json").read_bytes() == (base / "Scenes" / f"{name}.json").read_bytes()
+        assert (flat / "Masks" / f"{name}.png").read_bytes() == (base / "Masks" / f"{name}.png").read_bytes()
+        assert (flat / "Images" / f"{name}.png").read_bytes() != (base / "Images" / f"{name}.png").read_bytes()
+    manifests = [json.loads((sets[s] / "manifest.json").read_text()) for s in (0, 1)]
+    assert [m["style"] for m in manifests] == ["textured", "flat"]

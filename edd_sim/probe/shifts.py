@@ -50,8 +50,9 @@ MAX_SEVERITY = 5
 SHIFT_NAME = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")
 SPEC_KINDS = ("clutter", "crowding", "placement", "domain")
 CONFIG_KINDS = ("lighting", "camera", "appearance", "embodiment", "palette")
-KINDS = CONFIG_KINDS + SPEC_KINDS
-NO_SEVERITY = ("embodiment", "domain")
+RENDER_KINDS = ("style",)  # the same scenes drawn another way (edd_sim.scene.surfaces.STYLES)
+KINDS = CONFIG_KINDS + SPEC_KINDS + RENDER_KINDS
+NO_SEVERITY = ("embodiment", "domain", "style")
 RESAMPLE_ATTEMPTS = 10
 HUMANS = ("adult", "child")
 
@@ -71,6 +72,7 @@ PARAMETERS: dict[str, dict[str, tuple[str, float, float]]] = {
     "palette": {"wall_palette": ("palette", 0, 0), "floor_palette": ("palette", 0, 0),
                 "furniture_palette": ("palette", 0, 0), "floor_material": ("material", 0, 0)},
     "domain": {"domain": ("domain", 0, 0)},
+    "style": {"style": ("style", 0, 0)},
 }
 # Limits the shifted specs keep to (the spec validator's ranges).
 _COUNT_MAX = {"adults": 30, "children": 10, "dogs": 5, "cats": 5}
@@ -96,8 +98,8 @@ class Shift:
 
     @property
     def level(self) -> str:
-        """Where the shift acts: ``spec`` (before sampling) or ``config`` (after)."""
-        return "spec" if self.kind in SPEC_KINDS else "config"
+        """Where the shift acts: ``spec`` (before sampling), ``config`` (after) or ``render`` (how it is drawn)."""
+        return "spec" if self.kind in SPEC_KINDS else ("render" if self.kind in RENDER_KINDS else "config")
 
     def check_severity(self, severity: int) -> int:
         allowed = range(0, MAX_SEVERITY + 1) if self.has_severity else range(0, 2)
@@ -156,6 +158,10 @@ def parse_shifts(data: Any, path: str) -> dict[str, Shift]:
                 params[key] = r.text(key, choices=FLOOR_MATERIALS)
             elif typ == "model":
                 params[key] = r.text(key, choices=tuple(ROBOT_MODELS))
+            elif typ == "style":
+                from edd_sim.scene.surfaces import STYLES
+
+                params[key] = r.text(key, choices=STYLES)
             elif typ == "domain":
                 params[key] = r.text(key, choices=tuple(sorted(domains)))
             elif typ == "kinds":
@@ -244,7 +250,7 @@ def shift_spec(spec: DomainSpec, shift: str | Shift, severity: int) -> DomainSpe
     """The DomainSpec a spec-level shift samples from (``spec`` itself for config-level kinds)."""
     shift = get_shift(shift)
     t = _fraction(shift, severity)
-    if t == 0 or shift.level == "config":
+    if t == 0 or shift.level != "spec":
         return spec
     p = shift.params
     if shift.kind == "domain":
@@ -341,7 +347,7 @@ def shift_config(config: SceneConfig, shift: str | Shift, severity: int, seed: i
     ``seed`` (default ``config.seed``) seeds the shift's random choices."""
     shift = get_shift(shift)
     t = _fraction(shift, severity)
-    if t == 0 or shift.level == "spec":
+    if t == 0 or shift.level != "config":
         return config
     p = shift.params
     rng = shift_rng(config.seed if seed is None else seed, shift)
@@ -442,7 +448,8 @@ def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n:
     Scene ``i`` of a domain uses the seed :func:`edd_sim.data.generate.generate` gives it, so
     ``OUT/.../<Domain>_<i>`` pairs with the same image of an unshifted set made with the
     same seed (and, but for the shift, has the same simulated raters). A ``domain`` shift
-    renders ``n`` scenes of its domain instead. The shift is recorded in
+    renders ``n`` scenes of its domain instead; a ``style`` shift renders the unshifted scenes in its style
+    (same SceneConfigs, masks and labels: what changes is only how the frames look). The shift is recorded in
     ``<collection>/shift.json``; resuming a folder made with another shift is an error.
     """
     from edd_sim.data.generate import COLLECTION, generate
@@ -464,11 +471,14 @@ def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n:
     elif (marker.parent / "manifest.json").exists():
         raise ValueError(f"{marker.parent}: holds an unshifted dataset; use another folder for shift {shift.name!r}")
     target = shifted_domains(domains, shift, severity)
-    scene_fn = None if severity == 0 or shift.kind == "domain" else partial(_job_scene, shift=shift, severity=severity)
+    scene_fn = None if severity == 0 or shift.level in ("render",) or shift.kind == "domain" else \
+        partial(_job_scene, shift=shift, severity=severity)
+    style = shift.params["style"] if shift.level == "render" and severity > 0 else None
     for domain in target:
         get_spec(domain)  # bad domains fail before the marker is written
     write_json(marker, record)  # first, so that a half-rendered folder already says what it holds
-    return generate(target, n, seed, Path(out), width, height, workers, robot, progress, scene_fn=scene_fn)
+    return generate(target, n, seed, Path(out), width, height, workers, robot, progress, scene_fn=scene_fn,
+                    **({"style": style} if style else {}))
 
 
 def _plain(value: Any) -> Any:
