@@ -94,3 +94,29 @@ def tiny_run_config(data, **kw):
     base = dict(data=str(data), domains=("Home", "BigOffice-2"), folds=2, epochs=1, weights="none", size=(18, 32),
                 workers=1, threads=1)
     return RunConfig(**{**base, **kw})
+
+
+def tiny_net():
+    """A one-view linear model on 4x4 uint8 views (N x 1 x 3 x 4 x 4) to nine outputs: training-loop tests."""
+    from torch import nn
+
+    class Tiny(nn.Module):
+        n_views = 1
+
+        def __init__(self):
+            super().__init__()
+            self.fc = nn.Linear(3 * 4 * 4, 9)
+
+        def forward(self, x):
+            return self.fc(x.float().flatten(1) / 255)
+
+    return Tiny()
+
+
+def cli_error(runner, app, args) -> str:
+    """Run the CLI; it must fail with exit code 2 and one ``error:`` line, no traceback. Returns the line."""
+    res = runner.invoke(app, [str(a) for a in args])
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output + repr(res.exception)
+    lines = [line for line in res.output.splitlines() if line.startswith("error: ")]
+    assert len(lines) == 1, res.output
+    return lines[0]

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fixtures import tiny_run_config, write_fixture_dataset  # noqa: E402
+from fixtures import tiny_net, tiny_run_config, write_fixture_dataset  # noqa: E402
 
 from learners import metrics as M  # noqa: E402
 from learners.networks import DualBranch, SingleBranch, build_model, load_encoder_weights  # noqa: E402
@@ -141,17 +141,6 @@ def test_mixing_is_one_to_one_and_even_over_past_domains():
 
 
 # ---------------------------------------------------------------- training loop
-class _Tiny(nn.Module):
-    n_views = 1
-
-    def __init__(self):
-        super().__init__()
-        self.fc = nn.Linear(3 * 4 * 4, 9)
-
-    def forward(self, x):
-        return self.fc(x.float().flatten(1) / 255)
-
-
 def test_schedule_warms_up_then_decays():
     opt = torch.optim.Adam([nn.Parameter(torch.zeros(1))], lr=1.0)
     sched = linear_schedule(opt, 100, 0.05)
@@ -168,7 +157,7 @@ def test_early_stopping_restores_the_best_weights():
     torch.manual_seed(0)
     views = torch.randint(0, 255, (40, 1, 3, 4, 4), dtype=torch.uint8)
     targets = torch.rand(40, 9)
-    model = _Tiny()
+    model = tiny_net()
     snapshots = []
     settings = TrainSettings(lr=0.5, batch_size=8, epochs=12, patience=3, min_delta=0.0)
     hist = train_step(model, views, targets, np.arange(30), np.arange(30, 40), settings, seed=0, device="cpu",
@@ -178,9 +167,9 @@ def test_early_stopping_restores_the_best_weights():
     assert len(hist) <= 12 and (len(hist) == 12 or len(hist) - 1 - best == 3)
     assert all(torch.equal(model.state_dict()[k], snapshots[best][k]) for k in snapshots[best])
     # same seed, same start: the same result
-    again = _Tiny()
+    again = tiny_net()
     again.load_state_dict(model.state_dict())
-    model2 = _Tiny()
+    model2 = tiny_net()
     model2.load_state_dict(again.state_dict())
     h1 = train_step(again, views, targets, np.arange(30), np.arange(30, 40), settings, 5, "cpu")
     h2 = train_step(model2, views, targets, np.arange(30), np.arange(30, 40), settings, 5, "cpu")

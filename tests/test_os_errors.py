@@ -8,6 +8,7 @@ import errno
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,16 +16,15 @@ from typer.testing import CliRunner
 
 from edd_sim.cli import app
 
+sys.path.insert(0, str(Path(__file__).parent))
+from fixtures import cli_error  # noqa: E402
+
 runner = CliRunner()
 GENERATE = ["generate", "--domains", "Home", "--size", "64x36"]
 
 
 def _error(args) -> str:
-    res = runner.invoke(app, [str(a) for a in args])
-    assert res.exit_code == 2 and "Traceback" not in res.output, res.output + repr(res.exception)
-    lines = [line for line in res.output.splitlines() if line.startswith("error: ")]
-    assert len(lines) == 1, res.output
-    return lines[0]
+    return cli_error(runner, app, args)
 
 
 def _files(root: Path) -> dict[str, bytes]:

@@ -22,7 +22,7 @@ from torch import nn
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from fixtures import tiny_run_config, write_fixture_dataset  # noqa: E402
+from fixtures import tiny_net, tiny_run_config, write_fixture_dataset  # noqa: E402
 
 from learners import train as T  # noqa: E402
 from learners.fingerprint import resume_changes  # noqa: E402
@@ -130,17 +130,6 @@ def test_domain_mix_is_the_same_set_every_epoch_of_a_domain():
     assert once.epoch_size(77) == every.epoch_size(77) == 154 and once.epoch_size(10) == 86
 
 
-class _Tiny(nn.Module):
-    n_views = 1
-
-    def __init__(self):
-        super().__init__()
-        self.fc = nn.Linear(3 * 4 * 4, 9)
-
-    def forward(self, x):
-        return self.fc(x.float().flatten(1) / 255)
-
-
 def _data(n=300):
     g = torch.Generator().manual_seed(0)
     return torch.randint(0, 255, (n, 1, 3, 4, 4), dtype=torch.uint8, generator=g), torch.rand(n, 9, generator=g)
@@ -157,7 +146,7 @@ def test_train_step_reuses_the_domain_mix(monkeypatch):
     monkeypatch.setattr(hooks, "epoch_indices", lambda idx, r: seen.append(original(idx, r)) or seen[-1])
     settings = TrainSettings(batch_size=16, epochs=4, patience=10, min_delta=0.0, amp=False)
     hooks.new_domain()
-    hist = train_step(_Tiny(), views, targets, np.arange(200, 230), np.arange(230, 240), settings, 0, "cpu",
+    hist = train_step(tiny_net(), views, targets, np.arange(200, 230), np.arange(230, 240), settings, 0, "cpu",
                       hooks=hooks)
     assert [h["samples"] for h in hist] == [120] * 4  # 60 current (30 drawn again to match the buffer's 60) + 60
     assert all(np.array_equal(np.sort(s), np.sort(seen[0])) for s in seen)
@@ -173,7 +162,7 @@ def test_best_weights_restored_at_the_last_epoch(monkeypatch, min_delta, best_ep
     """The loop ends at its last epoch (patience not run out): the best epoch's weights come back.
     Epoch 3 improves on epoch 1 by 0.002: an improvement under min delta 0.001, not under 0.003."""
     views, targets = _data(40)
-    model, snapshots = _Tiny(), []
+    model, snapshots = tiny_net(), []
     _scripted(monkeypatch, [0.030, 0.0295, 0.028, 0.029, 0.0285])
     settings = TrainSettings(lr=0.5, batch_size=8, epochs=5, patience=15, min_delta=min_delta, amp=False)
     hist = train_step(model, views, targets, np.arange(30), np.arange(30, 40), settings, seed=0, device="cpu",

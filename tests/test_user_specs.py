@@ -5,12 +5,16 @@ made from and refuses to resume after the spec's fields changed."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import yaml
 from typer.testing import CliRunner
 
 from edd_sim.cli import app
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fixtures import cli_error  # noqa: E402
 from edd_sim.scene.spec import get_spec
 
 runner = CliRunner()
@@ -34,11 +38,7 @@ def _ok(args) -> str:
 
 
 def _error(args) -> str:
-    res = runner.invoke(app, [str(a) for a in args])
-    assert res.exit_code == 2 and "Traceback" not in res.output, res.output + repr(res.exception)
-    lines = [line for line in res.output.splitlines() if line.startswith("error: ")]
-    assert len(lines) == 1, res.output
-    return lines[0]
+    return cli_error(runner, app, args)
 
 
 def test_generate_takes_a_spec_file_and_records_it(tmp_path):
