@@ -193,13 +193,15 @@ def demo(
     from learners.cli import _errors
 
     from edd_sim.data.generate import GenerateError
+    from edd_sim.probe.sets import ProbeError
+    from edd_sim.scene.spec import SpecError
 
     try:
         with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
             written = run_demo(_DemoConfig(out=out, per_domain=per_domain, seed=seed, workers=workers, data=data,
                                            folds=folds, epochs=epochs, weights=weights,
                                            train_workers=train_workers), log=typer.echo)
-    except (*_errors(), GenerateError) as exc:
+    except (*_errors(), GenerateError, ProbeError, SpecError) as exc:
         _fail(str(exc))
     typer.echo("\nwritten:")
     for name, path in written.items():

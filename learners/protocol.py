@@ -32,6 +32,8 @@ This module holds the run's config, the folds and the checks; the loop is in
 from __future__ import annotations
 
 import contextlib
+import os
+import sys
 import dataclasses
 import json
 import math
@@ -420,11 +422,40 @@ def load_pools(path: Path) -> dict:
     return {k: data[k] for k in data.files}
 
 
+_MALLOC_TUNED = False
+
+
+def keep_freed_memory() -> bool:
+    """Ask glibc's malloc to keep freed memory for reuse instead of handing it back to the kernel at once.
+
+    The frozen trunk's forward pass over a dataset (a run's cached trunk outputs) frees and allocates
+    tens of MB per batch; by default glibc returns them to the kernel and faults them in again: a 360-image
+    cache build spent 10 s in the kernel (2.8 M page faults) of 34-42 s, and 2 s (0.35 M) of 24 s with these
+    settings, predictions the same bytes (``benchmarks/bench_malloc.py``). Process-wide and idempotent;
+    glibc only (elsewhere, or with ``EDD_SIM_MALLOC=default``, nothing changes). Returns whether it holds."""
+    global _MALLOC_TUNED
+    if _MALLOC_TUNED:
+        return True
+    if os.environ.get("EDD_SIM_MALLOC", "") == "default" or not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # <malloc.h>
+    _MALLOC_TUNED = bool(libc.mallopt(m_mmap_threshold, 32 << 20) and libc.mallopt(m_trim_threshold, 1 << 30)
+                         and libc.mallopt(m_top_pad, 64 << 20))
+    return _MALLOC_TUNED
+
+
 @contextlib.contextmanager
 def torch_threads(n: int):
-    """Use ``n`` torch CPU threads inside the block (0: leave as is)."""
+    """Use ``n`` torch CPU threads inside the block (0: leave as is), with :func:`keep_freed_memory`."""
     import torch
 
+    keep_freed_memory()
     old = torch.get_num_threads()
     if n:
         torch.set_num_threads(n)
