@@ -315,7 +315,7 @@ def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
 
     base = "gt" if cfg.data is None else _segmenter()  # real images: corrupt the segmenter's masks
     written = stress(runs, data, sources=[base], corruptions=list(cfg.corruptions), severities=list(cfg.severities),
-                     base=base, seed=cfg.seed, out=out / "stress", threads=cfg.threads or None,
+                     base=base, seed=cfg.seed, out=out / "stress", threads=cfg.threads,  # 0: torch's (both cores)
                      per_domain=cfg.stress_per_domain)
     return written["compare"] / "summary.md"
 
