@@ -34,7 +34,7 @@ from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
 
 from edd_sim.constants import MU_RGB  # noqa: E402
 from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
-from edd_sim import decomposition as D  # noqa: E402
+from edd_sim.views import decomposition as D  # noqa: E402
 
 SIZE = (144, 256)
 DOMAINS = ("Home", "MeetingRoom", "BigOffice-2")
