@@ -68,9 +68,20 @@ def test_domains_differ_only_where_their_norms_say(dataset: Path):
     """The same scene judged with MeetingRoom's norms instead of Home's."""
     from edd_sim.data.info import norm_shift
 
-    shift = norm_shift(load_dataset(dataset)).loc["MeetingRoom"]
+    table = load_dataset(dataset)
+    shift = norm_shift(table).loc["MeetingRoom"]
     assert shift["Carry Warm Food"] == 0 and shift["Cleaning"] == 0
     assert shift["Vaccum Cleaning"] < 0 and shift["Starting a conversation"] <= 0
+    # all scenes at once (the home model on a table) = scene by scene (expected_scores), in the same test
+    from edd_sim.labels.norm_model import expected_scores
+    from edd_sim.scene.scene_config import SceneConfig
+    from edd_sim.scene.spec import get_spec
+
+    rows = table[table["domain"] == "MeetingRoom"]
+    configs = [SceneConfig.from_dict(json.loads(Path(p).read_text())["config"]) for p in rows["scene_path"]]
+    one_by_one = np.mean([expected_scores(c, get_spec("MeetingRoom")) - expected_scores(c, get_spec("Home"))
+                          for c in configs], axis=0)
+    np.testing.assert_allclose(shift.to_numpy(float), one_by_one, rtol=0, atol=1e-9)
 
 
 def test_info_summarises_the_dataset(dataset: Path):

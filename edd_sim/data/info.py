@@ -91,7 +91,8 @@ def norm_shift(table: pd.DataFrame) -> pd.DataFrame | None:
     import json
 
     from edd_sim.data.dataset import DatasetError
-    from edd_sim.labels.norm_model import expected_scores
+    from edd_sim.labels.features import scene_features, scene_terms
+    from edd_sim.labels.norm_model import apply_modifiers, predict_raw
     from edd_sim.scene.scene_config import SceneConfig
     from edd_sim.scene.spec import get_spec
 
@@ -99,7 +100,7 @@ def norm_shift(table: pd.DataFrame) -> pd.DataFrame | None:
     rows = {}
     for domain, group in table.groupby("domain", sort=False):
         spec = get_spec(domain)
-        shifts = []
+        raws, terms = [], []
         for path in group["scene_path"]:
             try:
                 scene = json.loads(Path(path).read_text())
@@ -108,7 +109,11 @@ def norm_shift(table: pd.DataFrame) -> pd.DataFrame | None:
             if not isinstance(scene, dict) or "config" not in scene:
                 return None
             config = SceneConfig.from_dict(scene["config"])
-            shifts.append(expected_scores(config, spec) - expected_scores(config, home))
+            raws.append(scene_features(config))
+            terms.append(scene_terms(config))
+        base = predict_raw(pd.DataFrame(raws))  # the home model on every scene at once; the norms per scene
+        shifts = [apply_modifiers(b, r, t, spec.norms) - apply_modifiers(b, r, t, home.norms)
+                  for b, r, t in zip(base, raws, terms)]
         rows[domain] = pd.Series(sum(shifts) / len(shifts), index=list(ACTIONS))
     return pd.DataFrame(rows).T
 
