@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..train import LoopHooks
+from ..train import LoopHooks, predict, train_step
 
 
 class MethodError(ValueError):
@@ -117,8 +117,6 @@ class Method(LoopHooks):
         self.rng: np.random.Generator | None = None
 
     def fit(self, train_idx, val_idx, seed: int, on_epoch=None) -> list[dict]:
-        from ..train import train_step
-
         ctx = self.ctx
         return train_step(ctx.learner, ctx.inputs, ctx.targets, train_idx, val_idx, ctx.settings, seed, ctx.device,
                           on_epoch=on_epoch, hooks=self)
@@ -135,8 +133,6 @@ class Method(LoopHooks):
         return None
 
     def predict(self, idx) -> np.ndarray:
-        from ..train import predict
-
         return predict(self.predictor(), self.ctx.inputs, idx, self.ctx.device, amp=self.ctx.amp)
 
     def state_dict(self) -> dict:
