@@ -1,8 +1,11 @@
 # Named colour palettes (sRGB hex). Specs and recipes refer to them by name.
 walls_home: ["#efe6d8", "#e8dcc8", "#dfe6e0", "#f2efe8", "#e6d5c3", "#d9e2ea", "#efe0d0"]
 walls_office: ["#f2f2f0", "#e9ecef", "#dcdfe3", "#eef0ea", "#e4e7ea"]
+walls_office_painted: ["#e4c99e", "#dcc08f", "#c9d3ae", "#e6c7a4", "#d7b98e", "#c7d6c4", "#e9d2ad"]
+walls_corridor_painted: ["#e2c393", "#d3b98d", "#c2cfa6", "#dcb68f", "#e6d0a6"]
 walls_corridor: ["#ecebe6", "#dfe3e6", "#e8e2d6", "#d7dbd2"]
 floor_wood: ["#a47551", "#8b5e3c", "#b88a5a", "#c29a6b", "#7a4f32"]
+floor_carpet_warm: ["#8a4b3a", "#6e5a3e", "#7a3f45", "#5f6a3d", "#9a6a3f"]
 floor_carpet_office: ["#5c6670", "#6e7073", "#4b5563", "#707a6a", "#8a8478"]
 floor_tiles: ["#c8c4bc", "#b9b5ad", "#d6d2c8", "#a9aaa6"]
 floor_concrete: ["#9a9a96", "#8c8f91", "#a7a49c"]

@@ -5,9 +5,9 @@ room:
   width: [10.0, 14.0]
   depth: [8.0, 11.0]
   height: [2.8, 3.2]
-  wall_palette: walls_office
-  floor_palette: floor_carpet_office
-  floor_material: carpet
+  wall_palette: walls_office_painted
+  floor_palette: floor_wood
+  floor_material: wood
   doors: [1, 2]
   windows: [2, 4]
 furniture:
@@ -38,7 +38,7 @@ camera:
 lighting:
   ambient: [0.45, 0.6]
   sun: [1.0, 1.8]
-  color_temperature: [4000, 6000]
+  color_temperature: [3200, 4800]
   lamps: [2, 4]
 norms:
   offsets: {Vaccum Cleaning: -0.25, Mopping the Floor: -0.35, Starting a conversation: -0.2, Carry Small Objects: 0.1}

@@ -5,9 +5,9 @@ room:
   width: [11.0, 15.0]
   depth: [7.0, 9.0]
   height: [2.8, 3.3]
-  wall_palette: walls_office
-  floor_palette: floor_concrete
-  floor_material: concrete
+  wall_palette: walls_office_painted
+  floor_palette: floor_carpet_warm
+  floor_material: carpet
   doors: [1, 2]
   windows: [3, 5]
 furniture:
@@ -41,7 +41,7 @@ camera:
 lighting:
   ambient: [0.5, 0.65]
   sun: [1.2, 2.0]
-  color_temperature: [4500, 6500]
+  color_temperature: [3500, 5000]
   lamps: [2, 4]
 norms:
   offsets: {Vaccum Cleaning: -0.2, Mopping the Floor: -0.25, Starting a conversation: -0.1, Carry Drinks: 0.1}

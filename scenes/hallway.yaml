@@ -5,9 +5,9 @@ room:
   width: [12.0, 18.0]
   depth: [2.4, 3.2]
   height: [2.6, 3.0]
-  wall_palette: walls_corridor
-  floor_palette: floor_tiles
-  floor_material: tiles
+  wall_palette: walls_corridor_painted
+  floor_palette: floor_wood
+  floor_material: wood
   doors: [3, 6]
   windows: [0, 2]
 furniture:
@@ -37,7 +37,7 @@ camera:
 lighting:
   ambient: [0.4, 0.55]
   sun: [0.6, 1.2]
-  color_temperature: [4000, 5500]
+  color_temperature: [3200, 4800]
   lamps: [2, 4]
 norms:
   offsets: {Vaccum Cleaning: -0.3, Mopping the Floor: -0.4, Cleaning: -0.3, Carry Small Objects: 0.2, Carry Drinks: 0.15, Carry Large Objects: -0.2}

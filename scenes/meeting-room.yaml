@@ -5,8 +5,8 @@ room:
   width: [6.0, 8.0]
   depth: [4.5, 6.0]
   height: [2.7, 3.0]
-  wall_palette: walls_office
-  floor_palette: floor_carpet_office
+  wall_palette: walls_office_painted
+  floor_palette: floor_carpet_warm
   floor_material: carpet
   doors: [1, 1]
   windows: [1, 3]
@@ -39,7 +39,7 @@ camera:
 lighting:
   ambient: [0.45, 0.6]
   sun: [0.8, 1.6]
-  color_temperature: [4000, 6000]
+  color_temperature: [3200, 4800]
   lamps: [1, 3]
 norms:
   offsets: {Vaccum Cleaning: -0.2, Mopping the Floor: -0.2}

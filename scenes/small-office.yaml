@@ -5,7 +5,7 @@ room:
   width: [3.5, 5.0]
   depth: [3.0, 4.5]
   height: [2.6, 2.9]
-  wall_palette: walls_office
+  wall_palette: walls_office_painted
   floor_palette: floor_wood
   floor_material: wood
   doors: [1, 1]
@@ -39,7 +39,7 @@ camera:
 lighting:
   ambient: [0.4, 0.55]
   sun: [1.0, 2.0]
-  color_temperature: [3500, 5500]
+  color_temperature: [3000, 4500]
   lamps: [1, 2]
 norms:
   offsets: {Vaccum Cleaning: -0.1, Carry Large Objects: -0.3, Starting a conversation: 0.1}
