@@ -184,7 +184,7 @@ def _run_configs(cfg: DemoConfig, data: Path, detections: Path | None) -> dict:
     return {name: RunConfig(data=str(data), regime=regime, arch=arch, strategy=strategy, order=order,
                             folds=cfg.folds, epochs=cfg.epochs, patience=cfg.patience, lr=cfg.lr,
                             min_delta=cfg.min_delta, buffer=cfg.buffer, weights=weights,
-                            cache=str(cfg.out / "cache" / f"{strategy}-{order}"),  # shared views and trunk outputs
+                            cache=str(cfg.out / "cache"),  # one folder: images, views and trunk outputs shared
                             freeze_blocks=cfg.freeze_blocks if weights == "sim" else 0, size=cfg.train_size,
                             threads=threads, detections=str(detections) if detections else None,
                             robot="Pepper" if cfg.data is not None else None)
@@ -200,14 +200,21 @@ def _train_one(run_cfg, folder: str) -> tuple[str, float]:
 
 
 def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
-    """The six runs, one after another or ``train_workers`` at a time. Runs that share a cache (views and
-    trunk outputs) wait for the first of them, which builds it, so nothing is computed twice."""
-    from learners.protocol import run_experiment
+    """The six runs, one after another or ``train_workers`` at a time, sharing one cache folder. The
+    images are read once, here; runs that share views and trunk outputs (same strategy and architecture:
+    every order, regime and method) wait for the first of them, which builds them, so nothing is computed
+    twice."""
+    from learners.protocol import load_inputs, run_experiment, torch_threads
+    from learners.runner import prepared_images
 
     detections = _real_detections(data, out, log) if cfg.data is not None else None
     configs = _run_configs(cfg, data, detections)
     for name, (arch, regime, strategy, order) in RUNS.items():
         log(f"    {name}: {arch}-branch, {regime}, {strategy}, order {order}")
+    first = next(iter(configs.values()))
+    with torch_threads(first.threads):
+        df, _, dets = load_inputs(first)
+        prepared_images(first, df, dets, Path(first.cache))
     if cfg.train_workers <= 1:
         return {name: run_experiment(c, out / "runs" / name, progress=True, log=log) for name, c in configs.items()}
 
@@ -215,12 +222,13 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
 
     from edd_sim.data.scene_jobs import worker_pool
 
-    builders: dict[str, str] = {}  # cache -> the first run using it
-    waiting: dict[str, list[str]] = {}  # builder -> runs that wait for its cache
+    builders: dict[tuple, str] = {}  # (strategy, arch) -> the first run using those views and trunks
+    waiting: dict[str, list[str]] = {}  # builder -> runs that wait for its views and trunk outputs
     for name, c in configs.items():
-        builders.setdefault(c.cache, name)
-        if builders[c.cache] != name:
-            waiting.setdefault(builders[c.cache], []).append(name)
+        shared = (c.strategy, c.arch)
+        builders.setdefault(shared, name)
+        if builders[shared] != name:
+            waiting.setdefault(builders[shared], []).append(name)
     runs: dict[str, Path] = {}
     with worker_pool(cfg.train_workers) as pool:
         pending = {pool.submit(_train_one, configs[n], str(out / "runs" / n)): n for n in configs if n in builders.values()}

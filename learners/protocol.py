@@ -22,7 +22,12 @@ Run folder::
     folds/fold<k>/checkpoint.pt latest completed step (model, method state, history, RNG state)
     folds/fold<k>/predictions-step<s>.csv, history.csv, R.csv, pools.npz (bbox)
     cache/prepared-<key>.npz    images + reduced detections at the training size
-    cache/views-fold<k>.npy     the fold's views (uint8 N x V x 3 x H x W) + .json key
+    cache/views-<strategy>-fold<k>.npy  the fold's views (uint8 N x V x 3 x H x W) + .json key
+    cache/trunk-<strategy>-<arch>-fold<k>-k<K>.npy  frozen-trunk outputs (--freeze-blocks K) + .json key
+
+Rows stay in the dataset's order whatever the training order, so runs that differ only in their order
+(or method, regime, recipe) have the same folds and can share one ``--cache`` folder: every file there is
+reused only while its key matches.
     predictions.csv history.csv metrics.json metrics.csv
 
 This module holds the run's config, the folds and the checks; the loop is in
@@ -312,8 +317,9 @@ def load_inputs(cfg: RunConfig):
     if cfg.per_domain:
         df = df.groupby("domain", sort=False).head(cfg.per_domain).reset_index(drop=True)
     check_inputs(cfg, df, order)
-    df = df[df["domain"].isin(order)]
-    df = df.iloc[np.argsort([order.index(d) for d in df["domain"]], kind="stable")].reset_index(drop=True)
+    # The dataset's row order, not the training order's: the folds (and with them views and trunk outputs)
+    # are then the same for every order, so an order comparison is paired image for image.
+    df = df[df["domain"].isin(order)].reset_index(drop=True)
     try:  # the file, its architecture and its pretraining card against this data
         check_weights(cfg.weights, df, order)
     except WeightsError as exc:

@@ -32,12 +32,22 @@ from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, _atomic_wr
                        write_text)
 
 
+def prepared_images(cfg: RunConfig, df, detections, cache: Path, progress=None):
+    """(the images and reduced detections at the training size, their cache key), from the ``cache``
+    folder where it holds them (``df`` and ``detections`` as :func:`load_inputs` gives them)."""
+    from edd_sim.views.decomposition import dataset_key, prepare_cached
+
+    det_id = f"{Path(cfg.detections).resolve()}:{os.stat(cfg.detections).st_mtime_ns}" if cfg.detections else "gt"
+    prepared = prepare_cached(df, cache, detections, det_id, tuple(cfg.size), cfg.workers, progress)
+    return prepared, dataset_key(df, det_id, tuple(cfg.size))
+
+
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
     """The fold's views (the bbox pool from the fold's training images), the pools and the views' cache key."""
     from edd_sim.views.decomposition import box_pools, cached_views, get_strategy
 
     pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
-    views, views_key = cached_views(prepared, cfg.strategy, cache / f"views-fold{k}.npy", pools, cfg.decoys,
+    views, views_key = cached_views(prepared, cfg.strategy, cache / f"views-{cfg.strategy}-fold{k}.npy", pools, cfg.decoys,
                                     seed_of(cfg.seed, "decoys"), key=key)
     return views, pools, views_key
 
@@ -86,14 +96,12 @@ def _check_splits(path: Path, splits: pd.DataFrame) -> None:
                                         == splits.astype({"image_id": str})[key].sort_values(key).to_numpy()).all()
     if not same:
         raise ProtocolError(f"{path} holds other folds than this version of edd-sim makes (its splits now "
-                            "come from scikit-learn); to start afresh add --overwrite or use another --out")
+                            "come from scikit-learn, on the dataset's row order whatever the training order); to start afresh add --overwrite or use another --out")
 
 
 def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path | None:
     import torch
     from tqdm import tqdm
-
-    from edd_sim.views.decomposition import dataset_key, prepare_cached
 
     from .networks import build_model
 
@@ -112,9 +120,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
     write_csv(out / "splits.csv", splits)
 
     bar = tqdm(total=len(df), desc="reading images", unit="img", disable=not progress, leave=False)
-    det_id = f"{Path(cfg.detections).resolve()}:{os.stat(cfg.detections).st_mtime_ns}" if cfg.detections else "gt"
-    prepared = prepare_cached(df, cache, detections, det_id, tuple(cfg.size), cfg.workers, bar.update)
-    pkey = dataset_key(df, det_id, tuple(cfg.size))
+    prepared, pkey = prepared_images(cfg, df, detections, cache, bar.update)
     bar.close()
     targets = torch.from_numpy(((df[list(ACTIONS)].to_numpy(np.float32)) - 1) / 4)
     steps, through = run_steps(cfg, order)
@@ -149,7 +155,8 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
             targets_d = targets
         model.to(device)
         method = fold_method(cfg, model, views, targets_d, df, device, settings,
-                             trunk_cache=(cache / f"trunk-fold{k}-k{cfg.freeze_blocks}.npy", views_key))
+                             trunk_cache=(cache / f"trunk-{cfg.strategy}-{cfg.arch}-fold{k}-k{cfg.freeze_blocks}.npy",
+                                          views_key))
         if state is not None:
             method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
         test = parts["test"]

@@ -95,7 +95,8 @@ def main() -> None:
     for encoder in model.encoders():
         encoder.features.load_state_dict(state)
     model.eval()
-    views = torch.from_numpy(np.array(np.load(Path(args.run) / "cache" / f"views-fold{args.fold}.npy", mmap_mode="r")))
+    views = torch.from_numpy(np.array(np.load(Path(cfg.cache or Path(args.run) / "cache") / f"views-{cfg.strategy}-fold{args.fold}.npy",
+                                              mmap_mode="r")))
     floor = float(np.sqrt(((y[test] - y[train].mean(0)) ** 2).mean()))
     ceiling = noise_free_rmse(df, y, test)
     rows = {"mask geometry (GT masks)": with_domain(geometry_features(df), df["domain"], order)}

@@ -189,7 +189,7 @@ def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_pa
     np.testing.assert_allclose(again[M.PRED].to_numpy(), final[M.PRED].to_numpy(), atol=1e-6)
 
     # a second run on the same views reuses the fold's trunk outputs from the shared cache: same predictions
-    trunk = run / "cache" / f"trunk-fold0-k{k}.npy"
+    trunk = run / "cache" / f"trunk-{cfg.strategy}-{cfg.arch}-fold0-k{k}.npy"
     stamp = trunk.stat().st_mtime_ns
     if k == 19:  # pooled at once: N x V x 1280 x 1 x 1
         assert np.load(trunk, mmap_mode="r").shape[2:] == (1280, 1, 1)
