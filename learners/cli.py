@@ -243,6 +243,7 @@ def pretrain(
     lr: float = typer.Option(0.002, help="Peak learning rate (one-cycle schedule)."),
     layout_weight: float = typer.Option(1.0, help="Weight of the scene-layout targets (where the agents are "
                                                   "relative to the robot) on the pooled features; 0: none."),
+    style: str = typer.Option("textured", help="The corpus's look: textured | flat (as generate --style)."),
     workers: int = typer.Option(2, help="Rendering processes."),
     threads: int = typer.Option(0, help="torch CPU threads (0: torch's default)."),
     quiet: bool = typer.Option(False, help="No progress bars."),
@@ -259,7 +260,7 @@ def pretrain(
         _fail(exc)
     cfg = PretrainConfig(domains=chosen, per_domain=per_domain,
                          seed=seed, size=_size(size), epochs=epochs, batch_size=batch_size, lr=lr,
-                         layout_weight=layout_weight, workers=workers,
+                         layout_weight=layout_weight, style=style, workers=workers,
                          threads=threads)
     from edd_sim.guard import interruptible
 

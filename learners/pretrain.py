@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from edd_sim.constants import MU_RGB, PAPER_DOMAINS
+from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES
 
 from .layout import NAMES as LAYOUT_NAMES
 
@@ -61,6 +62,7 @@ class PretrainConfig:
     seed: int = 1000  # corpus seed: scene i of domain d uses scene_seed(seed, d, i)
     size: tuple[int, int] = (72, 128)  # training resolution (H, W)
     render_size: tuple[int, int] = (144, 256)  # rendered as the datasets are, then reduced like them
+    style: str = DEFAULT_STYLE  # the look the corpus is drawn in (edd_sim.scene.surfaces.STYLES; generate --style)
     epochs: int = 10
     batch_size: int = 32
     lr: float = 0.002
@@ -93,12 +95,15 @@ def check_config(cfg: PretrainConfig) -> None:
         raise PretrainError(f"--lr must be a positive number, got {cfg.lr}")
     if not (math.isfinite(cfg.layout_weight) and cfg.layout_weight >= 0):
         raise PretrainError(f"--layout-weight must be a number >= 0, got {cfg.layout_weight}")
+    if cfg.style not in STYLES:
+        raise PretrainError(f"--style must be one of {', '.join(STYLES)}, got {cfg.style!r}")
     if min(cfg.size) < 32:
         raise PretrainError(f"--size must be at least 32 pixels on each side, got {cfg.size[1]}x{cfg.size[0]}")
 
 
 # ---------------------------------------------------------------- the corpus
-def _render_chunk(domain: str, seed: int, indices: list[int], render_size, size) -> dict[str, np.ndarray]:
+def _render_chunk(domain: str, seed: int, indices: list[int], render_size, size,
+                  style: str = DEFAULT_STYLE) -> dict[str, np.ndarray]:
     """Render scenes ``indices`` of ``domain`` (in a worker) and reduce them to the training size."""
     import cv2
 
@@ -109,7 +114,7 @@ def _render_chunk(domain: str, seed: int, indices: list[int], render_size, size)
     from edd_sim.scene.spec import get_spec
 
     spec = get_spec(domain)
-    renderer = _renderer(render_size[1], render_size[0])
+    renderer = _renderer(render_size[1], render_size[0], style)
     out = {k: [] for k in ("images", "semantic", "depth", "silhouettes", "boxes", "counts", "seeds")}
     for i in indices:
         s = scene_seed(seed, domain, i)
@@ -157,11 +162,11 @@ def build_corpus(cfg: PretrainConfig, out: Path, progress: bool = True) -> list[
 
     if cfg.workers <= 1:
         for d, c, idx in todo:
-            save(d, c, _render_chunk(d, cfg.seed, idx, cfg.render_size, cfg.size))
+            save(d, c, _render_chunk(d, cfg.seed, idx, cfg.render_size, cfg.size, cfg.style))
             bar.update(len(idx))
     elif todo:
         with worker_pool(cfg.workers) as pool:
-            futures = {pool.submit(_render_chunk, d, cfg.seed, idx, cfg.render_size, cfg.size): (d, c, idx)
+            futures = {pool.submit(_render_chunk, d, cfg.seed, idx, cfg.render_size, cfg.size, cfg.style): (d, c, idx)
                        for d, c, idx in todo}
             for future in as_completed(futures):
                 d, c, idx = futures[future]
@@ -414,7 +419,7 @@ def card(cfg: PretrainConfig, corpus: Corpus, classes, history, render_s: float,
         "corpus": {"domains": list(cfg.domains), "per_domain": cfg.per_domain, "seed": cfg.seed,
                    "scene_seeds": "scene_seed(seed, domain, i) for i < per_domain (edd_sim.scene.sampling)",
                    "n_scenes": int(len(corpus.seeds)), "views": ["full", "social", "environmental"],
-                   "render_size": list(cfg.render_size), "size": list(cfg.size)},
+                   "render_size": list(cfg.render_size), "size": list(cfg.size), "style": cfg.style},
         "targets": {"semantic_classes": list(classes), "depth": "log depth (L1)",
                     "layout": ({"names": list(LAYOUT_NAMES), "weight": cfg.layout_weight,
                                 "on": "globally pooled last features of the full and social views (MSE, standardised)"}

@@ -111,7 +111,7 @@ pose = Footprints(config).move(start, target).pose
 obs, reward, term, trunc, info = env.step(action)
 assert np.allclose(base.poses[0], pose) and np.allclose(info["pose"], pose, atol=1e-4), (base.poses[0], pose)
 moved = with_robot_pose(config, pose)
-frame = Renderer(64, 36, style="flat").render(moved)  # the gym envs draw the flat look
+frame = Renderer(64, 36).render(moved)  # the gym envs draw the textured look by default, the robot moved
 assert np.array_equal(obs["segmentation"], frame.instances), "instance maps differ"
 assert 1 in np.unique(obs["segmentation"]), "the robot is not in view"
 assert np.abs(obs["rgb"].astype(int) - frame.rgb.astype(int)).mean() < 2.0, "RGB differs"

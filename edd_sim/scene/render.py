@@ -149,6 +149,41 @@ def _scaled(mesh: tuple, scale: float) -> tuple:
                                                             uvs * np.float32(scale))
 
 
+def textured_body(sapien, item: Item, config: SceneConfig, materials, plain):
+    """``item``'s RenderBodyComponent in the textured look: meshes with real-world UVs and the
+    procedural materials of ``materials`` (:class:`edd_sim.scene.surfaces.Materials`); parts that
+    name no material get ``plain(color, roughness)``, as in the flat look. Shared by the
+    stand-alone renderer and the gym envs."""
+    from edd_sim.scene.surfaces import box_mesh, floor_material, item_offset, part_mesh, variant_of, wall_material
+    from edd_sim.scene.textures import MATERIALS
+
+    render = sapien.render
+    # the room's surfaces come in texture variants; furniture in one per colour, moved by its own UV offset
+    variant = variant_of(config.seed, item.name) if item.box is not None else 0
+    offset = item_offset(config.seed, item.name)
+    body = render.RenderBodyComponent()
+    if item.box is not None:
+        x, y, z, _ = item.pose
+        half, color, roughness = item.box
+        material = floor_material(config.room) if item.name == "floor" else wall_material(config.room)
+        verts, tris, normals, uvs = box_mesh((x, y, z), half)
+        if item.name == "floor" and variant % 2:  # planks run along x or y
+            uvs = uvs[:, ::-1]
+        shapes = [(verts, tris, normals, uvs, material, color, roughness)]
+    else:
+        shapes = [(*_scaled(part_mesh(p.mesh), p.scale), p.material, p.color, p.roughness) if p.material else p
+                  for p in item.parts]
+    for shape in shapes:
+        if isinstance(shape, Part):  # no material named: the plain colour, as in the flat look
+            body.attach(render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3, plain(shape.color, shape.roughness)))
+            continue
+        verts, tris, normals, uvs, material, color, _ = shape
+        uvs = uvs / np.float32(MATERIALS[material].tile) + offset
+        body.attach(render.RenderShapeTriangleMesh(verts, tris, normals, np.ascontiguousarray(uvs, np.float32),
+                                                   materials.get(material, color, variant)))
+    return body
+
+
 class Renderer:
     """Renders SceneConfigs at one resolution in one style; one per process (or worker).
 
@@ -216,34 +251,8 @@ class Renderer:
 
     def _add_textured(self, item: Item, config: SceneConfig):
         """One item of the textured look: meshes with real-world UVs and their materials."""
-        from edd_sim.scene.surfaces import box_mesh, floor_material, item_offset, part_mesh, variant_of, wall_material
-        from edd_sim.scene.textures import MATERIALS
-
-        render = self._sapien.render
-        # the room's surfaces come in texture variants; furniture in one per colour, moved by its own UV offset
-        variant = variant_of(config.seed, item.name) if item.box is not None else 0
-        offset = item_offset(config.seed, item.name)
-        body = render.RenderBodyComponent()
+        body = textured_body(self._sapien, item, config, self._textured, self._material)
         x, y, z, yaw = item.pose
-        if item.box is not None:
-            half, color, roughness = item.box
-            material = floor_material(config.room) if item.name == "floor" else wall_material(config.room)
-            verts, tris, normals, uvs = box_mesh((x, y, z), half)
-            if item.name == "floor" and variant % 2:  # planks run along x or y
-                uvs = uvs[:, ::-1]
-            shapes = [(verts, tris, normals, uvs, material, color, roughness)]
-        else:
-            shapes = [(*_scaled(part_mesh(p.mesh), p.scale), p.material, p.color, p.roughness) if p.material else p
-                      for p in item.parts]
-        for shape in shapes:
-            if isinstance(shape, Part):  # no material named: the plain colour, as in the flat look
-                body.attach(render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3,
-                                                           self._material(shape.color, shape.roughness)))
-                continue
-            verts, tris, normals, uvs, material, color, _ = shape
-            uvs = uvs / np.float32(MATERIALS[material].tile) + offset
-            body.attach(render.RenderShapeTriangleMesh(verts, tris, normals, np.ascontiguousarray(uvs, np.float32),
-                                                       self._textured.get(material, color, variant)))
         entity = self._sapien.Entity()
         entity.name = item.name
         entity.add_component(body)
@@ -280,7 +289,7 @@ class Renderer:
         return instance_of
 
     def _build_textured(self, config: SceneConfig) -> dict[int, int]:
-        from edd_sim.scene.surfaces import add_textured_lights
+        from edd_sim.scene.surfaces import add_textured_lights, textured_ambient
 
         instance_of: dict[int, int] = {}
         self._semantic = {}
@@ -289,6 +298,7 @@ class Renderer:
             self._semantic[entity.per_scene_id] = semantic_class(item.name)
             if item.agent >= 0:
                 instance_of[entity.per_scene_id] = item.agent + 1
+        self.scene.set_ambient_light(textured_ambient(config))
         self._lights = add_textured_lights(self.scene, config, self.key_shadow)
         self._place_camera(config)
         return instance_of

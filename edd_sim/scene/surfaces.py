@@ -141,18 +141,23 @@ def wall_material(room) -> str:
 
 
 # ---------------------------------------------------------------- light
-def add_textured_lights(scene, config, shadow: bool = True) -> list:
-    """The SceneConfig's lights as the textured look draws them (the SceneConfig is not changed);
-    ``shadow=False`` leaves the key light's shadow out (to measure its cost)."""
+def textured_ambient(config) -> list[float]:
+    """The SceneConfig's ambient light as the textured look draws it."""
+    return [AMBIENT_SCALE * c for c in config.lighting.ambient]
+
+
+def add_textured_lights(scene, config, shadow: bool = True, **where) -> list:
+    """The SceneConfig's lights (not the ambient: :func:`textured_ambient`) as the textured look draws
+    them (the SceneConfig is not changed); ``shadow=False`` leaves the key light's shadow out (to measure
+    its cost); ``where`` goes to every ``add_*_light`` call (a ManiSkill scene's ``scene_idxs``)."""
     room = config.room
-    scene.set_ambient_light([AMBIENT_SCALE * c for c in config.lighting.ambient])
     lights = []
     for light in config.lighting.lights:
         if light.kind == "directional":
             lights.append(scene.add_directional_light(list(light.direction), list(light.color), shadow=shadow,
                                                       shadow_scale=max(room.width, room.depth),
-                                                      shadow_map_size=1024))
+                                                      shadow_map_size=1024, **where))
         else:
             lights.append(scene.add_spot_light(list(light.position), [0.0, 0.0, -1.0], LAMP_CONE[0], LAMP_CONE[1],
-                                               [LAMP_GAIN * c for c in light.color], shadow=False))
+                                               [LAMP_GAIN * c for c in light.color], shadow=False, **where))
     return lights

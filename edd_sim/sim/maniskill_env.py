@@ -8,6 +8,7 @@ same :func:`edd_sim.scene.render.scene_items` as the stand-alone renderer, so bo
 same room; on a GPU, ManiSkill's batched rendering applies.
 
 On the CPU use ``sim_backend="physx_cpu", render_backend="cpu"`` (one env at a time).
+``style="textured"`` (the default) or ``"flat"`` draws the look of ``edd-sim generate --style``.
 There is no robot to control (``robot_uids="none"``): the Pepper-like robot is a
 static social agent like the others, and actions are ignored. For a robot that moves
 and a reward, see ``EDDSocialWalk-v1`` (:mod:`edd_sim.sim.social_env`), which builds its
@@ -27,19 +28,26 @@ from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
 
-from edd_sim.scene.render import Item, camera_pose_matrix, scene_items, yaw_quaternion
+from edd_sim.scene.render import Item, camera_pose_matrix, scene_items, textured_body, yaw_quaternion
 from edd_sim.scene.sampling import sample_scene
 from edd_sim.scene.scene_config import SceneConfig
 from edd_sim.scene.spec import get_spec
+from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, add_textured_lights, check_style, textured_ambient
 
 ENV_ID = "EDDSocialScene-v1"
 
 
 def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[int] | None = None,
-                 kinematic: Callable[[Item], bool] = lambda item: False) -> list[tuple[Item, object]]:
+                 kinematic: Callable[[Item], bool] = lambda item: False, style: str = DEFAULT_STYLE,
+                 textures: Materials | None = None) -> list[tuple[Item, object]]:
     """Every :func:`scene_items` item of ``config`` as a ManiSkill actor: ``[(item, actor)]``.
 
-    Static unless ``kinematic(item)``; ``scene_idxs`` puts them in some parallel scenes only."""
+    Static unless ``kinematic(item)``; ``scene_idxs`` puts them in some parallel scenes only. In the
+    textured look each actor's entities get the stand-alone renderer's render body
+    (:func:`edd_sim.scene.render.textured_body`, textures from ``textures``, uploaded once per process
+    when it is kept between calls); in the flat look the builder's own visuals."""
+    textured = check_style(style) == "textured"
+    textures = textures or (Materials(sapien) if textured else None)
     materials: dict[tuple, sapien.render.RenderMaterial] = {}
 
     def material(color, roughness):
@@ -51,22 +59,35 @@ def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[
     built = []
     for item in scene_items(config):
         builder = scene.create_actor_builder()
-        if item.box is not None:
+        if item.box is not None and not textured:
             half, color, roughness = item.box
             builder.add_box_visual(half_size=half, material=material(color, roughness))
-        for part in item.parts:
+        for part in item.parts if not textured else ():
             builder.add_visual_from_file(part.mesh, scale=[part.scale] * 3, material=material(part.color, part.roughness))
         x, y, z, yaw = item.pose
         builder.initial_pose = sapien.Pose([x, y, z], yaw_quaternion(yaw))
         if scene_idxs is not None:
             builder.set_scene_idxs(scene_idxs)
         name = item.name + suffix
-        built.append((item, builder.build_kinematic(name=name) if kinematic(item) else builder.build_static(name=name)))
+        actor = builder.build_kinematic(name=name) if kinematic(item) else builder.build_static(name=name)
+        if textured:  # one entity per parallel scene that holds the actor
+            for entity in actor._objs:
+                entity.add_component(textured_body(sapien, item, config, textures, material))
+        built.append((item, actor))
     return built
 
 
-def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None) -> None:
-    """``config``'s lights (not the ambient light, which ManiSkill shares between parallel scenes)."""
+def set_ambient(scene, config: SceneConfig, style: str = DEFAULT_STYLE) -> None:
+    """``config``'s ambient light in ``style`` (ManiSkill shares it between parallel scenes)."""
+    scene.set_ambient_light(textured_ambient(config) if check_style(style) == "textured"
+                            else list(config.lighting.ambient))
+
+
+def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None, style: str = DEFAULT_STYLE) -> None:
+    """``config``'s lights in ``style`` (not the ambient light: :func:`set_ambient`)."""
+    if check_style(style) == "textured":
+        add_textured_lights(scene, config, scene_idxs=scene_idxs)
+        return
     room = config.room
     for light in config.lighting.lights:
         if light.kind == "directional":
@@ -105,9 +126,11 @@ class EDDSocialSceneEnv(BaseEnv):
     SUPPORTED_ROBOTS = ["none"]
 
     def __init__(self, *args, config: SceneConfig | None = None, domain: str = "Home", seed: int = 0,
-                 width: int = 256, height: int = 144, **kwargs):
+                 width: int = 256, height: int = 144, style: str = DEFAULT_STYLE, **kwargs):
         self.config = config or sample_scene(get_spec(domain), seed)
         self.width, self.height = width, height
+        self.style = check_style(style)
+        self._textures = None  # the textured look's materials, made once the render device exists
         self.instance_of: dict[int, int] = {}
         kwargs.setdefault("robot_uids", "none")
         super().__init__(*args, **kwargs)
@@ -121,12 +144,14 @@ class EDDSocialSceneEnv(BaseEnv):
         super()._reconfigure(options)
 
     def _load_scene(self, options: dict) -> None:
-        self.instance_of = {int(actor.per_scene_id[0]): item.agent + 1
-                            for item, actor in build_actors(self.scene, self.config) if item.agent >= 0}
+        if self.style == "textured" and self._textures is None:
+            self._textures = Materials(sapien)
+        built = build_actors(self.scene, self.config, style=self.style, textures=self._textures)
+        self.instance_of = {int(actor.per_scene_id[0]): item.agent + 1 for item, actor in built if item.agent >= 0}
 
     def _load_lighting(self, options: dict) -> None:
-        self.scene.set_ambient_light(list(self.config.lighting.ambient))
-        add_lights(self.scene, self.config)
+        set_ambient(self.scene, self.config, self.style)
+        add_lights(self.scene, self.config, style=self.style)
 
     @property
     def _default_sensor_configs(self):

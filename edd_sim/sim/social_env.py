@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import sapien
 import torch
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
@@ -70,7 +71,8 @@ from edd_sim.sim.appropriateness import RunScorer, ScorerError, action_index
 from edd_sim.sim.base_motion import Footprints, ego_target, with_robot_pose
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.labels.features import scene_features
-from edd_sim.sim.maniskill_env import add_lights, build_actors, camera_config, instance_lookup, to_instances
+from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, check_style
+from edd_sim.sim.maniskill_env import add_lights, build_actors, camera_config, instance_lookup, set_ambient, to_instances
 from edd_sim.scene.render import Item, yaw_quaternion
 from edd_sim.scene.sampling import SamplingError, sample_scene
 from edd_sim.scene.scene_config import SceneConfig
@@ -130,8 +132,10 @@ class SocialWalkEnv(BaseEnv):
     def __init__(self, *args, domain: str = "Home", shift: str | None = None, severity: int = 3,
                  config: SceneConfig | None = None, width: int = 256, height: int = 144, control: str = "delta",
                  intent: str | int | None = None, model: str | None = None, fold: int = 0, max_step: float = 0.25,
-                 max_turn: float = 30.0, **kwargs):
+                 max_turn: float = 30.0, style: str = DEFAULT_STYLE, **kwargs):
         check_scene_request(domain, shift, severity)
+        self.style = check_style(style)
+        self._textures = None  # the textured look's materials, made once the render device exists
         _check_choice("control", control, CONTROLS)
         obs_mode = kwargs.get("obs_mode") or self.SUPPORTED_OBS_MODES[0]
         _check_choice("obs_mode", obs_mode, self.SUPPORTED_OBS_MODES)
@@ -223,12 +227,24 @@ class SocialWalkEnv(BaseEnv):
                                  "allowed: a free floor point of the room")
         return x, y, yaw % 360
 
+    def look(self) -> str:
+        """The style the scenes are drawn in: the env's, or a style shift's (``flat-look``)."""
+        from edd_sim.probe.shifts import get_shift
+
+        shift = get_shift(self.shift) if self.shift else None
+        if shift is not None and shift.level == "render" and self.severity > 0:
+            return check_style(shift.params["style"])
+        return self.style
+
     def _load_scene(self, options: dict) -> None:
         robots, circles, self._lookups = [], [], []
+        style = self.look()
+        if style == "textured" and self._textures is None:
+            self._textures = Materials(sapien)
         for i, config in enumerate(self.configs):
             several = self.num_envs > 1
             built = build_actors(self.scene, config, f"-env{i}" if several else "", [i] if several else None,
-                                 kinematic=_moves)
+                                 kinematic=_moves, style=style, textures=self._textures)
             self._lookups.append(instance_lookup({int(actor.per_scene_id[0]): item.agent + 1
                                                   for item, actor in built if item.agent >= 0}))
             robots += [actor for item, actor in built if item.agent == 0]
@@ -238,9 +254,10 @@ class SocialWalkEnv(BaseEnv):
 
     def _load_lighting(self, options: dict) -> None:
         # ManiSkill's ambient light is one for all parallel scenes: the first scene's
-        self.scene.set_ambient_light(list(self.configs[0].lighting.ambient))
+        style = self.look()
+        set_ambient(self.scene, self.configs[0], style)
         for i, config in enumerate(self.configs):
-            add_lights(self.scene, config, [i] if self.num_envs > 1 else None)
+            add_lights(self.scene, config, [i] if self.num_envs > 1 else None, style=style)
 
     @property
     def _default_sensor_configs(self):
