@@ -134,8 +134,10 @@ def evaluate(
 def table(
     runs: list[Path] = typer.Argument(..., help="Finished run folders (one table row each)."),
     csv: Optional[Path] = typer.Option(None, help="Also write the table as CSV."),
-    versus: Optional[Path] = typer.Option(None, help="Also print each run minus this run (same data, seed and "
-                                          "folds), fold by fold: mean (SD) of the paired differences."),
+    versus: list[Path] = typer.Option([], help="Also print each run minus this run (same data, seed and folds), "
+                                      "fold by fold: mean (SD) of the paired differences, and each run's 95 % interval "
+                                      "and verdict (docs/claims.md). Runs on several rendered datasets: one --versus "
+                                      "run per data seed (repeat it); the interval is over the seeds."),
     references: str = typer.Option("floor,ceiling", help="Reference rows on the first run's splits: floor "
                                    "(no image), ceiling (noise-free norm model), oracle (head on the 29 features), "
                                    "geometry (head on GT mask geometry); 'none' for none."),
@@ -169,22 +171,75 @@ def table(
             rows += list(reference_summaries(runs[0], names).items())
         except _errors() as exc:
             _fail(exc)
-    if versus is not None:
-        from learners.metrics import paired_difference
-
-        base = json.loads((versus / "metrics.json").read_text()) if (versus / "metrics.json").exists() else None
-        if base is None:
-            _fail(FileNotFoundError(f"--versus {versus}: no metrics.json (not a finished run)"))
+    intervals = None
+    if versus:
         try:
-            rows += [(f"{run.name} - {versus.name} (paired)",
-                      {"summary": paired_difference(summary["summary"], base["summary"])})
-                     for run, (_, summary) in zip(runs, rows) if run.resolve() != versus.resolve()]
-        except ValueError as exc:
+            paired, intervals = _versus(runs, dict(zip(runs, (summary for _, summary in rows))), versus)
+        except (*_errors(), ValueError) as exc:
             _fail(exc)
+        rows += paired
     frame = _print_rows(rows, layout)
+    if intervals is not None:
+        _print_intervals(intervals)
     if csv:
         frame.to_csv(csv, index=False)
         typer.echo(f"wrote {csv}")
+
+
+def _versus(runs: list[Path], summaries: dict, versus: list[Path]):
+    """The paired rows (each run minus the --versus run of its data seed) and, per condition (runs of the
+    same settings on several seeds), the interval rows of :mod:`learners.claims` on the overall metrics."""
+    import re
+
+    from learners.claims import better_sign, condition_key, data_seed, fold_differences, interval
+    from learners.metrics import METRICS, paired_difference
+
+    bases = {}
+    for base in versus:
+        if not (base / "metrics.json").exists():
+            raise FileNotFoundError(f"--versus {base}: no metrics.json (not a finished run)")
+        seed = data_seed(base)
+        if seed in bases:
+            raise ValueError(f"--versus {base}: {bases[seed][0]} is on the same data seed ({seed}); give one "
+                             "--versus run per data seed")
+        bases[seed] = (base, json.loads((base / "metrics.json").read_text())["summary"])
+    skip = {b.resolve() for b in versus}
+    paired, conditions = [], {}
+    for run in runs:
+        if run.resolve() in skip:
+            continue
+        seed = data_seed(run)
+        if seed not in bases:
+            raise ValueError(f"--versus: no run on the data seed of {run} ({seed}); give one --versus run per seed")
+        base, base_summary = bases[seed]
+        summary = summaries[run]["summary"]
+        paired.append((f"{run.name} - {base.name} (paired)", {"summary": paired_difference(summary, base_summary)}))
+        label = re.sub(r"_s\d+$", "", run.name)
+        conditions.setdefault(condition_key(run), (label, {}))[1][seed] = summary
+    base_label = re.sub(r"_s\d+$", "", versus[0].name)
+    rows = []
+    for label, by_seed in conditions.values():
+        for metric in METRICS:
+            diffs = fold_differences(by_seed, {s: b for s, (_, b) in bases.items()}, metric)
+            rows.append({"run": f"{label} - {base_label}", "metric": metric.upper(),
+                         **interval(diffs, better_sign(metric))})
+    return paired, rows
+
+
+def _print_intervals(rows: list[dict]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from learners.claims import interval_text, unit_text
+
+    tab = Table(title="overall, run - versus: mean [95 % t-interval], minimum detectable difference (80 % power); "
+                      "verdict on 'the --versus run is better' (docs/claims.md)")
+    for column in ("difference", "metric", "mean [95 % CI]", "MDE", "verdict", "unit"):
+        tab.add_column(column, justify="right" if column in ("mean [95 % CI]", "MDE") else "left")
+    for r in rows:
+        tab.add_row(r["run"], r["metric"], interval_text(r), f"{r['mde']:.3f}" if r["mde"] == r["mde"] else "--",
+                    r["verdict"], unit_text(r))
+    Console(width=250).print(tab)
 
 
 def _label(run: Path) -> str:
@@ -316,6 +371,9 @@ def sweep_command(
     address: Optional[str] = typer.Option(None, help="Ray cluster: HOST:PORT of its head, ray://HOST:PORT or auto "
                                           "(default: a local Ray on this machine's CPUs)."),
     data: Optional[Path] = typer.Option(None, help="Dataset root replacing the spec's data section."),
+    data_seeds: Optional[str] = typer.Option(None, "--data-seeds", help="Comma-separated seeds S1,S2,...: render "
+                                             "one dataset per seed (OUT/data-s<S>, replacing the spec's generate "
+                                             "seed) and run every trial on each (<trial>_s<S>)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="List the trials and their settings, run nothing."),
     quiet: bool = typer.Option(False, help="No progress output."),
 ) -> None:
@@ -328,7 +386,8 @@ def sweep_command(
     from .sweep_spec import SweepError, load_sweep
 
     try:
-        sweep = load_sweep(spec, data=str(data) if data else None)
+        sweep = load_sweep(spec, data=str(data) if data else None,
+                           data_seeds=_seed_list(data_seeds) if data_seeds is not None else None)
     except SweepError as exc:
         _fail(exc)
     out = out or Path("out") / "sweeps" / sweep.name
@@ -344,3 +403,16 @@ def sweep_command(
         _fail(exc)
     if summary["failed"]:
         raise typer.Exit(1)
+
+
+def _seed_list(text: str) -> list[int]:
+    """``--data-seeds 11,12,13``: distinct integers >= 0 (SweepError otherwise)."""
+    from .sweep_spec import SweepError
+
+    try:
+        seeds = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SweepError(f"--data-seeds: expected comma-separated integers like 11,12,13, got {text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise SweepError(f"--data-seeds: expected distinct integers >= 0, got {text!r}")
+    return seeds

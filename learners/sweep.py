@@ -9,7 +9,8 @@ holds the finished run of the same settings are skipped. Ray does the scheduling
 that fails is re-run up to ``max_failures`` times by Tune, and the other trials go on.
 
 Before any trial starts: the spec is read (:mod:`learners.sweep_spec`), the data rendered
-(``data: {generate: ...}``, as Ray tasks on the same cluster) and every trial's inputs
+(``data: {generate: ...}``, as Ray tasks on the same cluster; one dataset per data seed, ``OUT/data-s<seed>``,
+with ``generate: {seeds: [...]}`` or ``--data-seeds``) and every trial's inputs
 checked as ``train`` checks them, so a bad value is one line naming the spec and the trial.
 At the end ``OUT/trials.csv`` lists every trial's state, and ``OUT/results.md`` /
 ``results.csv`` hold the paper's table for every finished trial with the no-image floor and
@@ -75,15 +76,22 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
         domains = list(gen.pop("domains", PAPER_DOMAINS))
         per_domain = gen.pop("per_domain", 20)
         width, height = gen.pop("size", (256, 144))
-        log(f"data: rendering {per_domain} scenes per domain of {', '.join(domains)} into {out / 'data'}")
-        generate(domains, per_domain, gen.pop("seed", 0), out / "data", width, height,
-                 workers=max(1, int(ray.cluster_resources().get("CPU", 1))), progress=progress, backend="ray", **gen)
+        seeds = gen.pop("seeds", None)  # one dataset per data seed, or one for the spec's seed
+        folders = {s: out / f"data-s{s}" for s in seeds} if seeds else {gen.pop("seed", 0): out / "data"}
+        workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        for seed, folder in folders.items():
+            log(f"data: rendering {per_domain} scenes per domain of {', '.join(domains)} (seed {seed}) into {folder}")
+            generate(domains, per_domain, seed, folder, width, height, workers=workers, progress=progress,
+                     backend="ray", **gen)
         data = str(out / "data")
     data = str(Path(data).resolve())
-    # a relative cache is the driver's (Tune runs a trial in a working directory of its own)
-    trials = [dataclasses.replace(t, config=dataclasses.replace(
-        t.config, data=data, cache=str(Path(t.config.cache).resolve()) if t.config.cache else None))
-        for t in sweep.trials]
+
+    def inputs(t: Trial):  # a seed's own dataset and cache; a relative cache is the driver's (Tune runs a
+        if t.seed is not None:  # trial in a working directory of its own)
+            return {"data": str((out / f"data-s{t.seed}").resolve()), "cache": str((out / f"cache-s{t.seed}").resolve())}
+        return {"data": data, "cache": str(Path(t.config.cache).resolve()) if t.config.cache else None}
+
+    trials = [dataclasses.replace(t, config=dataclasses.replace(t.config, **inputs(t))) for t in sweep.trials]
     for trial in trials:
         try:
             load_inputs(trial.config)

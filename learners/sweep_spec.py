@@ -3,7 +3,9 @@
 A spec is YAML::
 
     data: data/rendered                  # a dataset root, or: {generate: {domains: [...], per_domain: N,
-                                         #   seed: S, size: WxH, robot: R}} rendered into OUT/data first
+                                         #   seed: S, size: WxH, robot: R}} rendered into OUT/data first,
+                                         #   or with seeds: [S1, S2, ...] instead of seed: one dataset per
+                                         #   seed (OUT/data-s<S>), every trial run on each
     fixed: {folds: 5, epochs: 60, size: 256x144, weights: imagenet}   # RunConfig fields every trial shares
     grid:                                # one trial per combination of the axes' values
       order: [default, complexity-up]    # an axis named after a RunConfig field: its values
@@ -23,6 +25,13 @@ are converted to the field's type (``size`` as WIDTHxHEIGHT, ``domains`` as a li
 A,B,C). ``threads`` defaults to the trial's CPUs. Each trial is named after its axis values
 (``default_cl_dual-bbox``) and is the run folder ``OUT/runs/<name>``. Every error is a
 :class:`SweepError` naming the file and the key.
+
+**Data seeds** (``generate: {seeds: [11, 12, 13]}``, or ``edd-sim sweep --data-seeds 11,12,13``, which
+replaces the spec's seed or seeds): every trial runs once per independently rendered dataset. Seed S's
+data is ``OUT/data-s<S>``, its cache ``OUT/cache-s<S>`` (shared by that seed's trials, replacing a
+``cache`` of ``fixed``: a cache holds one dataset's views), its trials ``<name>_s<S>``
+(``edd-cl_s11``) with the axis ``data_seed``. ``OUT/results.md`` then pools the seeds
+(:mod:`learners.claims_report`).
 """
 
 from __future__ import annotations
@@ -39,7 +48,7 @@ from pathlib import Path
 import yaml
 
 TOP_KEYS = ("name", "data", "fixed", "grid", "resources", "max_failures")
-GENERATE_KEYS = ("domains", "per_domain", "seed", "size", "robot")
+GENERATE_KEYS = ("domains", "per_domain", "seed", "seeds", "size", "robot")
 NOT_IN_GRID = ("data",)  # comes from the spec's data section
 NAME_OK = re.compile(r"[^A-Za-z0-9.+-]+")
 
@@ -53,6 +62,7 @@ class Trial:
     name: str
     config: object  # a RunConfig
     axes: dict = field(default_factory=dict)  # the values that name it
+    seed: int | None = None  # the data seed (sweeps over several rendered datasets)
 
 
 @dataclass(frozen=True)
@@ -65,6 +75,7 @@ class Sweep:
     cpu: float = 1.0
     gpu: float = 0.0
     max_failures: int = 1
+    seeds: tuple[int, ...] = ()  # data seeds: one generated dataset each (empty: one dataset)
 
 
 def find_spec(text: str | Path) -> Path:
@@ -81,8 +92,10 @@ def find_spec(text: str | Path) -> Path:
     raise SweepError(f"{text}: no such spec file (shipped specs: {', '.join(names) or 'none'})")
 
 
-def load_sweep(path: str | Path, config_cls=None, data: str | None = None) -> Sweep:
-    """Read and expand a spec; ``data`` (a dataset root) replaces the spec's data section."""
+def load_sweep(path: str | Path, config_cls=None, data: str | None = None,
+               data_seeds: list[int] | None = None) -> Sweep:
+    """Read and expand a spec; ``data`` (a dataset root) replaces the spec's data section, ``data_seeds``
+    the seed(s) of its ``generate`` (each trial once per seed)."""
     if config_cls is None:
         from .protocol import RunConfig as config_cls
     path = find_spec(path)
@@ -119,7 +132,31 @@ def load_sweep(path: str | Path, config_cls=None, data: str | None = None) -> Sw
                                  f"({seen[trial.name]} and {trial.axes}); give the axes distinct values")
             seen[trial.name] = trial.axes
             trials.append(trial)
-    return Sweep(path, str(raw.get("name") or path.stem), root, gen, trials, cpu, gpu, failures)
+    seeds = _seeds(path, gen, data, data_seeds)
+    if seeds:
+        trials = [dataclasses.replace(t, name=f"{t.name}_s{s}", axes={**t.axes, "data_seed": str(s)}, seed=s)
+                  for s in seeds for t in trials]
+    return Sweep(path, str(raw.get("name") or path.stem), root, gen, trials, cpu, gpu, failures, seeds)
+
+
+def _seeds(path: Path, gen: dict | None, data: str | None, data_seeds) -> tuple[int, ...]:
+    """The data seeds: ``--data-seeds``, else the spec's ``generate.seeds``; () for one dataset."""
+    if data_seeds:
+        if data or gen is None:
+            raise SweepError(f"--data-seeds: {'--data' if data else path} gives a dataset path; data seeds need "
+                             "a spec whose data section is generate: {...}")
+        if "seed" in gen:
+            gen.pop("seed")
+        gen["seeds"] = list(data_seeds)
+    if gen is None or "seeds" not in gen:
+        return ()
+    seeds = gen["seeds"]
+    if "seed" in gen:
+        raise SweepError(f"{path}: data.generate: give seed or seeds, not both")
+    if (not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds)
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)):
+        raise SweepError(f"{path}: data.generate.seeds: expected a list of distinct integers >= 0, got {seeds!r}")
+    return tuple(seeds)
 
 
 # ---------------------------------------------------------------- parts of a spec
