@@ -5,7 +5,8 @@ done, failed), its last message (``fold 2/5 Hallway: 9 epochs, ...``) and, when 
 its overall RMSE, PCC, CCC and BWT, redrawn in place on a terminal (rich) and as one line
 per change elsewhere (logs, CI). :func:`summarise` writes ``OUT/trials.csv`` and the paper's
 table for every finished trial (``OUT/results.md``, ``results.csv``), with the no-image floor
-and the noise-free ceiling computed on the splits of each domain order in the grid.
+and the noise-free ceiling computed on the splits of each domain order in the grid; a sweep over
+data seeds gets the pooled tables and the claims' verdicts instead (:mod:`learners.claims_report`).
 """
 
 from __future__ import annotations
@@ -178,6 +179,8 @@ def write_results(done, runs: dict, out: Path) -> dict:
     from .references import gap_text
 
     metrics = {t.name: json.loads((runs[t.name] / "metrics.json").read_text()) for t in done}
+    if any(getattr(t, "seed", None) is not None for t in done):
+        return _pooled_results(done, runs, metrics, out)
     summaries = {name: m["summary"] for name, m in metrics.items()}
     tables: dict = {}  # the datasets the references are computed on, each read once
     first_of_order = {}
@@ -208,6 +211,23 @@ def write_results(done, runs: dict, out: Path) -> dict:
         written["gap.csv"] = out / "gap.csv"
     atomic_write(out / "results.md", text.encode())
     return written
+
+
+def _pooled_results(done, runs: dict, metrics: dict, out: Path) -> dict:
+    """A sweep over data seeds: the trials as conditions (a trial without its seed) x seeds, and the floor
+    and ceiling per seed on the splits of its first trial, for :func:`learners.claims_report.write_report`."""
+    from .claims_report import write_report
+
+    conditions, first, tables = {}, {}, {}
+    for t in done:
+        name = "_".join(v for k, v in t.axes.items() if k != "data_seed")
+        conditions.setdefault(name, {})[t.seed] = metrics[t.name]["summary"]
+        first.setdefault(t.seed, runs[t.name])
+    references: dict = {}
+    for seed, run in first.items():
+        for label, summary in _references(run, tables).items():
+            references.setdefault(label, {})[seed] = summary["summary"]
+    return write_report(conditions, references, out)
 
 
 def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None = None) -> pd.DataFrame | None:

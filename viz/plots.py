@@ -11,6 +11,7 @@ a PNG (atomically). Inputs are plain tables, the same ones the Rerun logging rea
   one column per metric (optionally ``<metric>_sd`` for error bars);
 - :func:`scene_sheet`: a contact sheet of dataset rows with their masks
   (:func:`viz.contact_sheet.contact_sheet`);
+- :func:`claims_plot`: each claim's interval around 0 (``OUT/claims.png`` of a sweep over data seeds);
 """
 
 from __future__ import annotations
@@ -229,5 +230,33 @@ def learning_curve_plot(table: pd.DataFrame, path: str | Path | None = None):
         ax.set_ylabel(f"fraction of the {m.upper()} gap closed")
         ax.set_title(f"{m.upper()}: 0 = no-image floor, 1 = noise-free ceiling", fontsize=9)
     axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+# ---------------------------------------------------------------- claims
+VERDICT_COLORS = {"holds": "#2ca02c", "reversed": "#d62728"}
+
+
+def claims_plot(table: pd.DataFrame, path: str | Path | None = None):
+    """Each claim's 95 % interval around 0 (``learners.claims_report``'s claims table: claim, metric, mean,
+    low, high, mde, expected, verdict), turned to the claim's direction: right of 0 the claim holds, left
+    of it it is reversed. The grey band is +-MDE, the smallest difference the design detects (80 % power)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(table) + 1.2))
+    y = np.arange(len(table))[::-1]
+    for yi, row in zip(y, table.to_dict("records")):
+        sign = row["expected"]
+        mean, low, high = sign * row["mean"], *sorted((sign * row["low"], sign * row["high"]))
+        color = VERDICT_COLORS.get(row["verdict"], "0.45")
+        if np.isfinite(row["mde"]):
+            ax.plot([-row["mde"], row["mde"]], [yi, yi], color="0.85", lw=7, solid_capstyle="butt", zorder=1)
+        if np.isfinite(low):
+            ax.plot([low, high], [yi, yi], color=color, lw=2, zorder=2)
+        ax.plot([mean], [yi], "o", color=color, zorder=3)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_yticks(y, [f"{r['claim']}" for r in table.to_dict("records")], fontsize=8)
+    ax.set_xlabel("difference in the claim's direction (run - edd-cl, signed; > 0: the claim holds)")
+    ax.set_title("95 % t-intervals over data seeds; grey: +-minimum detectable difference", fontsize=9)
     fig.tight_layout()
     return _finish(fig, path)
