@@ -32,6 +32,7 @@ nav:
       - Sim pretraining and learning curves: learning.md
       - Continual-learning methods: methods.md
       - The paper's text and its code: paper-text-vs-code.md
+      - The paper's claims on several datasets: claims.md
   - Evaluating:
       - Segmentation and stress testing: segmentation.md
       - Probing on rendered shifts: probing.md

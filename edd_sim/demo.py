@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from edd_sim.constants import PAPER_DOMAINS
+from learners.claims import CLAIMS
 
 RUNS = {  # name: (arch, regime, strategy, order)
     "edd-cl": ("dual", "cl", "bbox", "default"),
@@ -48,14 +49,8 @@ RUNS = {  # name: (arch, regime, strategy, order)
     "edd-joint": ("dual", "joint", "bbox", "default"),
     "edd-cl-cup": ("dual", "cl", "bbox", "complexity-up"),
 }
-# The paper's claims, each a paired comparison with edd-cl on the same folds: (run, what it tests, metric).
-CLAIMS = (
-    ("edd-ft", "CL vs FT: replay reduces forgetting (BWT)", "bwt"),
-    ("edd-joint", "joint training is the upper bound (RMSE)", "rmse"),
-    ("single-cl", "dual vs single branch (RMSE)", "rmse"),
-    ("edd-sil-cl", "bbox vs silhouette decomposition (RMSE)", "rmse"),
-    ("edd-cl-cup", "order: Default vs Complexity-up (RMSE)", "rmse"),
-)
+# The paper's claims, each a paired comparison with edd-cl on the same folds: learners.claims.CLAIMS (run,
+# what it tests, metric, expected sign); `edd-sim sweep claims` tests them on 3 datasets x 5 folds.
 
 
 @dataclass(frozen=True)
@@ -304,7 +299,7 @@ def claims_table(summaries: dict[str, dict]):
     from learners.metrics import paired_difference
 
     rows = []
-    for run, claim, metric in CLAIMS:
+    for run, claim, metric in ((c.run, c.text, c.metric) for c in CLAIMS):
         if run not in summaries or "edd-cl" not in summaries:
             continue
         a, b = summaries[run]["summary"]["overall"][metric], summaries["edd-cl"]["summary"]["overall"][metric]
