@@ -364,7 +364,7 @@ def curve(
 
 
 def sweep_command(
-    spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper "
+    spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper, claims "
                                "(scenes/sweeps/)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder: runs/<trial>/, trials.csv, results.md "
                                        "(default: out/sweeps/<spec name>)."),
