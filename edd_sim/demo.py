@@ -286,30 +286,33 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
     claims = claims_table(summaries)
     write_csv(out / "claims.csv", claims)
     text += ("\nThe paper's claims, each a paired comparison with edd-cl on the same folds (difference = run - "
-             "edd-cl, mean (SD) over folds; *outside noise* when |mean| > 2 SD):\n\n"
+             "edd-cl, mean and 95 % t-interval over the folds; *detectable*: the difference this design finds "
+             "with 80 % power; the folds share one dataset, so this is not a replication: `edd-sim sweep "
+             "claims` tests the claims on 3 rendered datasets x 5 folds, docs/claims.md):\n\n"
              + markdown_table(claims.columns, claims.to_numpy()) + "\n")
     return atomic_write(out / "results.md", text.encode())
 
 
 def claims_table(summaries: dict[str, dict]):
-    """One row per entry of CLAIMS present in ``summaries`` (run name -> metrics.json content)."""
-    import numpy as np
+    """One row per entry of CLAIMS present in ``summaries`` (run name -> metrics.json content): the
+    paired difference with edd-cl, its 95 % t-interval and verdict (:mod:`learners.claims`). The demo has
+    one dataset, so the unit is the fold (flagged: folds share images; ``edd-sim sweep claims`` replicates
+    over datasets)."""
     import pandas as pd
 
-    from learners.metrics import paired_difference
+    from learners.claims import fold_differences, interval, interval_text, unit_text
 
     rows = []
-    for run, claim, metric in ((c.run, c.text, c.metric) for c in CLAIMS):
-        if run not in summaries or "edd-cl" not in summaries:
+    for c in CLAIMS:
+        if c.run not in summaries or c.base not in summaries:
             continue
-        a, b = summaries[run]["summary"]["overall"][metric], summaries["edd-cl"]["summary"]["overall"][metric]
-        d = paired_difference(summaries[run]["summary"], summaries["edd-cl"]["summary"])["overall"][metric]
-        sd = d["sd"] if d["sd"] is not None else float("nan")
-        verdict = "outside noise" if np.isfinite(sd) and abs(d["mean"]) > 2 * sd else "within noise"
-        rows.append([claim, run, metric.upper(), f"{a['mean']:.3f}", f"{b['mean']:.3f}",
-                     f"{d['mean']:+.3f} ({sd:.3f})", verdict])
-    return pd.DataFrame(rows, columns=["claim", "run", "metric", "run value", "edd-cl value", "difference",
-                                       "verdict"])
+        run, base = summaries[c.run]["summary"], summaries[c.base]["summary"]
+        row = interval(fold_differences({0: run}, {0: base}, c.metric), c.expected)
+        rows.append([c.text, c.run, c.metric.upper(), f"{run['overall'][c.metric]['mean']:.3f}",
+                     f"{base['overall'][c.metric]['mean']:.3f}", interval_text(row), f"{row['mde']:.3f}",
+                     unit_text(row), row["verdict"]])
+    return pd.DataFrame(rows, columns=["claim", "run", "metric", "run value", "edd-cl value",
+                                       "difference [95 % interval]", "detectable", "unit", "verdict"])
 
 
 def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:

@@ -14,6 +14,7 @@ from fixtures import write_fixture_dataset  # noqa: E402
 from edd_sim.constants import PAPER_DOMAINS  # noqa: E402
 from edd_sim.data.dataset import load_dataset  # noqa: E402
 from edd_sim.demo import RUNS, DemoConfig, run_demo  # noqa: E402
+from learners.claims import FOLDS_ONLY, NO_DIFFERENCE  # noqa: E402
 
 TINY = dict(per_domain=6, folds=2, epochs=1, train_size=(36, 64), workers=1, threads=1, severities=(2,),
             shifts=("dim:3",), per_shift=1, pairs=1)
@@ -41,6 +42,9 @@ def test_demo_on_rendered_default(tmp_path):
     report = _check_report(written, out, ["train mean (no image)", "norm model (noise-free truth)",
                                           "perception oracle (29 features)", "mask geometry (GT masks)"])
     assert "Fraction of the floor-to-ceiling gap closed" in report and (out / "gap.csv").exists()
+    claims = pd.read_csv(out / "claims.csv")  # one dataset: intervals over its folds, flagged as such
+    assert len(claims) == 5 and set(claims["verdict"]) <= {"holds", "reversed", NO_DIFFERENCE}
+    assert claims["unit"].str.contains(FOLDS_ONLY, regex=False).all()
     assert "rendered images per paper domain" in report
     assert written["contact sheet"].exists()
     assert len(load_dataset(out / "data")) == 6 * len(PAPER_DOMAINS)
