@@ -22,7 +22,8 @@ Run folder::
     folds/fold<k>/checkpoint.pt latest completed step (model, method state, history, RNG state)
     folds/fold<k>/predictions-step<s>.csv, history.csv, R.csv, pools.npz (bbox)
     cache/prepared-<key>.npz    images + reduced detections at the training size
-    cache/views-<strategy>-fold<k>.npy  the fold's views (uint8 N x V x 3 x H x W) + .json key
+    cache/views-<strategy>-fold<k>.npy  the fold's views (uint8 N x V x 3 x H x W) + .json key; one file
+                                        (no -fold<k>) for strategies without a decoy pool
     cache/trunk-<strategy>-<arch>-fold<k>-k<K>.npy  frozen-trunk outputs (--freeze-blocks K) + .json key
 
 Rows stay in the dataset's order whatever the training order, so runs that differ only in their order

@@ -42,12 +42,22 @@ def prepared_images(cfg: RunConfig, df, detections, cache: Path, progress=None):
     return prepared, dataset_key(df, det_id, tuple(cfg.size))
 
 
+def cache_files(cfg: RunConfig, k: int, cache: Path) -> tuple[Path, Path]:
+    """Fold ``k``'s views file and frozen-trunk file in ``cache``. Views drawn from a pool of the fold's
+    training images (bbox decoys) are the fold's own; the others are the same for every fold, hence one file."""
+    from edd_sim.views.decomposition import get_strategy
+
+    fold = f"-fold{k}" if get_strategy(cfg.strategy).uses_pool else ""
+    return (cache / f"views-{cfg.strategy}{fold}.npy",
+            cache / f"trunk-{cfg.strategy}-{cfg.arch}{fold}-k{cfg.freeze_blocks}.npy")
+
+
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
     """The fold's views (the bbox pool from the fold's training images), the pools and the views' cache key."""
     from edd_sim.views.decomposition import box_pools, cached_views, get_strategy
 
     pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
-    views, views_key = cached_views(prepared, cfg.strategy, cache / f"views-{cfg.strategy}-fold{k}.npy", pools, cfg.decoys,
+    views, views_key = cached_views(prepared, cfg.strategy, cache_files(cfg, k, cache)[0], pools, cfg.decoys,
                                     seed_of(cfg.seed, "decoys"), key=key)
     return views, pools, views_key
 
@@ -155,8 +165,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
             targets_d = targets
         model.to(device)
         method = fold_method(cfg, model, views, targets_d, df, device, settings,
-                             trunk_cache=(cache / f"trunk-{cfg.strategy}-{cfg.arch}-fold{k}-k{cfg.freeze_blocks}.npy",
-                                          views_key))
+                             trunk_cache=(cache_files(cfg, k, cache)[1], views_key))
         if state is not None:
             method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
         test = parts["test"]

@@ -242,3 +242,28 @@ def test_layout_targets_say_where_agents_are_relative_to_the_robot():
     predicted = torch.zeros(3, len(NAMES))
     predicted[2] = 100.0
     assert layout_loss(predicted, target, seen).item() == pytest.approx(1.0)
+
+
+def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained):
+    """Silhouette views draw no decoys from the fold's training images: one views file and one trunk file
+    serve every fold; a second run on the shared cache computes neither again, and a run on an empty cache
+    predicts byte for byte the same."""
+    import dataclasses
+
+    from learners.protocol import RunConfig, run_experiment
+
+    _, _, weights = pretrained
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1,
+                    weights=str(weights), size=(36, 64), workers=1, threads=1, freeze_blocks=19,
+                    strategy="silhouette", cache=str(tmp_path / "shared"))
+    run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    cached = sorted(p.name for p in (tmp_path / "shared").glob("*.npy"))
+    assert cached == ["trunk-silhouette-dual-k19.npy", "views-silhouette.npy"], cached
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "shared").glob("*.npy")}
+    again = run_experiment(cfg, tmp_path / "second", progress=False, log=lambda *_: None)
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert (again / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
+    fresh = run_experiment(dataclasses.replace(cfg, cache=str(tmp_path / "other")), tmp_path / "again",
+                           progress=False, log=lambda *_: None)
+    assert (fresh / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
