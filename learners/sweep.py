@@ -22,6 +22,7 @@ filesystem on a cluster). Tune's own experiment state lives in ``OUT/.tune``.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 import sys
 from pathlib import Path
@@ -68,6 +69,7 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
     from edd_sim.data.generate import generate
 
     from .protocol import load_inputs, user_errors
+    from .runner import prepared_images
 
     data = sweep.data
     if sweep.generate is not None:
@@ -84,12 +86,37 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
     trials = [dataclasses.replace(t, config=dataclasses.replace(
         t.config, data=data, cache=str(Path(t.config.cache).resolve()) if t.config.cache else None))
         for t in sweep.trials]
+    read = set()
     for trial in trials:
         try:
-            load_inputs(trial.config)
+            df, _, detections = load_inputs(trial.config)
         except user_errors() as exc:
             raise SweepError(f"{sweep.path}: trial {trial.name}: {exc}") from None
+        cfg = trial.config
+        images = (cfg.cache, tuple(df["image_id"]), tuple(cfg.size), cfg.detections)
+        if cfg.cache and images not in read:  # read the images once here, not in every trial that starts at once
+            read.add(images)
+            prepared_images(cfg, df, detections, Path(cfg.cache))
     return trials
+
+
+def _builds(cfg) -> tuple:
+    """What the cached views and frozen-trunk outputs a trial builds depend on (beyond the data): trials of
+    one key share them when they share a cache folder."""
+    if not cfg.cache:
+        return (id(cfg),)  # its own RUN/cache: nothing shared
+    return (cfg.cache, cfg.strategy, cfg.arch, cfg.freeze_blocks, cfg.weights, cfg.seed, cfg.folds, cfg.val_fraction,
+            tuple(cfg.size), cfg.decoys, cfg.threads, cfg.device)
+
+
+def schedule(trials: list[Trial]) -> list[Trial]:
+    """The trials in the order Tune starts them: one of each group that shares views and trunk outputs, then the
+    next of each, and so on. Trials that start together then build different cache files, and a trial that
+    starts later finds its group's files written. Only the order changes (the results are keyed files)."""
+    groups: dict[tuple, list[Trial]] = {}
+    for trial in trials:
+        groups.setdefault(_builds(trial.config), []).append(trial)
+    return [t for batch in itertools.zip_longest(*groups.values()) for t in batch if t is not None]
 
 
 def check_resources(sweep: Sweep, ray) -> None:
@@ -137,9 +164,11 @@ def _tune(sweep: Sweep, out: Path, todo: list[Trial], runs: dict, progress: bool
     table = LiveTable([t.name for t in todo], enabled=progress)
     tuner = tune.Tuner(
         trainable,
-        param_space={"name": tune.grid_search([t.name for t in todo])},
+        param_space={"name": tune.grid_search([t.name for t in schedule(todo)])},
+        # reuse_actors: a trial that ends hands its worker process (torch and the project imported, the spec
+        # files' domains and the weights file checked) to the next trial instead of Ray starting a fresh one
         tune_config=tune.TuneConfig(trial_name_creator=lambda trial: trial.config["name"],
-                                    trial_dirname_creator=lambda trial: trial.config["name"]),
+                                    trial_dirname_creator=lambda trial: trial.config["name"], reuse_actors=True),
         run_config=tune.RunConfig(name=sweep.name, storage_path=str(out / ".tune"), verbose=0, callbacks=[tune_callback(table)],
                                   failure_config=tune.FailureConfig(max_failures=sweep.max_failures)),
     )

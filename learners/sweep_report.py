@@ -10,6 +10,7 @@ and the noise-free ceiling computed on the splits of each domain order in the gr
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -179,7 +180,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
 
     metrics = {t.name: json.loads((runs[t.name] / "metrics.json").read_text()) for t in done}
     summaries = {name: m["summary"] for name, m in metrics.items()}
-    tables: dict = {}  # the datasets the references are computed on, each read once
+    tables: dict = {}  # the datasets the references are computed on and the references, each made once
     first_of_order = {}
     for t in done:  # the floor (mean of the domains seen so far) depends on the order; the splits do not
         if t.config.regime != "joint":
@@ -213,7 +214,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
 def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None = None) -> pd.DataFrame | None:
     """Per finished trial, the fraction of the floor-to-ceiling gap closed (RMSE, PCC, CCC; mean and SD
     over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data).
-    ``metrics``: the trials' metrics.json already read; ``tables``: datasets already read (see
+    ``metrics``: the trials' metrics.json already read; ``tables``: datasets read and references made (see
     :func:`_references`)."""
     from .references import LABELS, gap_row
 
@@ -231,17 +232,22 @@ def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None
 
 def _references(run: Path, tables: dict) -> dict:
     """The floor and ceiling of ``run`` (:func:`learners.references.reference_summaries`), its dataset read
-    once per (data, robot) into ``tables``."""
+    once per (data, robot) into ``tables``; computed once per dataset, splits, order and regime kind (the
+    references depend on nothing else: trials of other methods or models on the same folds share them)."""
     from edd_sim.data.dataset import load_dataset
 
-    from .protocol import load_config
+    from .protocol import load_config, run_order
     from .references import reference_summaries
 
     cfg = load_config(run)
     key = (str(cfg.data), cfg.robot)
     if key not in tables:
         tables[key] = load_dataset(cfg.data, robot=cfg.robot)
-    return reference_summaries(run, ("floor", "ceiling"), tables[key])
+    same = ("references", *key, hashlib.sha256((run / "splits.csv").read_bytes()).hexdigest(),
+            tuple(run_order(run)), cfg.regime == "joint", cfg.mode)
+    if same not in tables:
+        tables[same] = reference_summaries(run, ("floor", "ceiling"), tables[key])
+    return tables[same]
 
 
 def headline(run: Path) -> dict:

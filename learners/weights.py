@@ -148,13 +148,21 @@ def dataset_scene_seeds(table) -> list[int]:
     return [int(s) for s in seeds if s is not None]
 
 
+_CHECKED: set[tuple] = set()  # (path, mtime, size) of the files that loaded
+
+
 def check_file(weights: str) -> Path | None:
-    """The file ``weights`` names, read and loaded into MobileNetV2 features to check it; None when
-    the encoders start from random weights (``none``, or ``imagenet`` without its file)."""
+    """The file ``weights`` names, read and loaded into MobileNetV2 features to check it (once per version
+    of the file in a process: a sweep checks every trial); None when the encoders start from random weights
+    (``none``, or ``imagenet`` without its file)."""
     path = resolve(weights)
     if path is None or not path.is_file():
         return None
-    features_state(path)
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _CHECKED:
+        features_state(path)
+        _CHECKED.add(key)
     return path
 
 

@@ -349,11 +349,25 @@ def spec_dirs() -> list[Path]:
     return [*dict.fromkeys(p for p in extra if p.resolve() != shipped.resolve()), shipped]
 
 
+_DECLARED: dict[tuple, str] = {}  # (path, mtime, size) -> the domain it declares
+
+
 def _declared_domain(path: Path) -> str:
+    """The ``domain`` of a spec file, parsed once per version of the file (a sweep's trials and checks ask
+    for every spec's domain each time they load a dataset: two dozen YAML files)."""
+    try:
+        st = Path(path).stat()
+        key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None  # read_yaml says what is wrong with it
+    if key in _DECLARED:
+        return _DECLARED[key]
     data = read_yaml(path) or {}
     domain = data.get("domain") if isinstance(data, dict) else None
     if domain is None:
         raise SpecError(f"{path}: field 'domain': is required")
+    if key is not None:
+        _DECLARED[key] = domain
     return domain
 
 

@@ -1,0 +1,107 @@
+"""A local Ray sweep of minute-long trials against the same runs one after another.
+
+    .venv/bin/python benchmarks/bench_sweep.py [--per-domain 200] [--trials 4] [--rounds 5] [--data DATASET]
+
+The trials are the demo's recipe (2 folds, up to 30 epochs per domain with patience 10, lr 0.0003, no
+minimum improvement, a 300-sample buffer, 128x72) from the shipped sim-pretrained encoder with all 19
+blocks frozen, on a small rendered dataset (Home, BigOffice-2, MeetingRoom; ``--per-domain`` scenes each,
+seed 11, rendered once before timing, or ``--data``): CL and FT of EDD (bbox) and of the single branch,
+then other seeds, ``--trials`` in all, sharing one cache folder as a sweep's trials do.
+
+- ``ray sweep``: one ``edd-sim sweep`` (:func:`learners.sweep.run_sweep`) on a local Ray of this machine's
+  CPUs, one CPU and one torch thread per trial: start Ray, check the trials, run them, write the results
+  (with the floor and ceiling) and stop Ray, all timed.
+- ``sequential``: the same runs with ``run_experiment`` (what ``edd-sim train`` calls) one after another in
+  this process, with torch threads = the cores, as a user would run them on this machine (no imports or
+  process start in its time: the stricter side).
+
+Each round starts both sides from an empty cache folder. Sides alternate within each round
+(:mod:`measure`); the headline is the median of the per-round speed ratios. The load average is printed:
+on a machine shared with other work the ratio is noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from measure import alternate, cores, readme_row  # noqa: E402
+
+DOMAINS = ["Home", "BigOffice-2", "MeetingRoom"]
+RECIPE = ("folds: 2, epochs: 30, patience: 10, lr: 0.0003, min_delta: 0.0, buffer: 300, size: 128x72, "
+          "weights: sim, freeze_blocks: 19, workers: 1")
+MODELS = ("{arch: dual, strategy: bbox}", "{arch: single, strategy: nodec}")
+
+
+def spec_text(data: Path, trials: int, cache: str) -> str:
+    """A spec of ``trials`` trials: regime x model, then again with the next seed, and so on."""
+    rows = (f"    - {{label: s{seed}-{regime}-{m}, regime: {regime}, seed: {seed}, {model[1:-1]}}}"
+            for seed in itertools.count(42) for regime in ("cl", "ft") for m, model in enumerate(MODELS))
+    return (f"name: bench\ndata: {data}\nfixed: {{domains: [{', '.join(DOMAINS)}], {RECIPE}, cache: {cache}}}\n"
+            "grid:\n  run:\n" + "\n".join(itertools.islice(rows, trials)) + "\nresources: {cpu: 1}\nmax_failures: 0\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--per-domain", type=int, default=200)
+    parser.add_argument("--trials", type=int, default=4)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--data", type=Path, help="a rendered dataset with the three domains (default: render one)")
+    args = parser.parse_args()
+
+    from edd_sim.data.generate import generate
+    from learners.protocol import RunConfig, run_experiment
+    from learners.sweep import run_sweep
+    from learners.sweep_spec import load_sweep
+
+    t0 = time.perf_counter()
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    data = args.data
+    if data is None:
+        data = tmp / "data"
+        generate(DOMAINS, args.per_domain, 11, data, workers=cores(), progress=False)
+    counter = itertools.count()
+
+    def fresh(side: str) -> tuple[Path, Path]:
+        out = tmp / f"{side}-{next(counter)}"
+        return out, out / "cache"
+
+    def ray_side():
+        out, cache = fresh("sweep")
+        spec = tmp / "spec.yaml"
+        spec.write_text(spec_text(data.resolve(), args.trials, str(cache)))
+        summary = run_sweep(load_sweep(spec), out, log=lambda *_: None, progress=False)
+        assert not summary["failed"], summary["failed"]
+        shutil.rmtree(out)
+
+    def sequential():
+        out, cache = fresh("sequential")
+        spec = tmp / "spec-seq.yaml"
+        spec.write_text(spec_text(data.resolve(), args.trials, str(cache)))
+        for trial in load_sweep(spec).trials:
+            cfg = RunConfig.from_dict({**trial.config.to_dict(), "threads": cores()})
+            run_experiment(cfg, out / trial.name, progress=False, log=lambda *_: None)
+        shutil.rmtree(out)
+
+    print(f"sweep: {args.trials} trials of the demo recipe on {len(DOMAINS)} x {args.per_domain} images "
+          f"(sim encoder, 19 frozen blocks), one CPU and torch thread each on a local Ray of {cores()} CPUs, "
+          f"vs one after another with {cores()} torch threads")
+    timings = alternate({"sequential": sequential, "ray sweep": ray_side}, rounds=args.rounds, warmup=False)
+    print(timings.report("ray sweep", "sequential", unit="trials/min", work=args.trials * 60))
+    print(f"benchmark took {time.perf_counter() - t0:.0f} s")
+    shutil.rmtree(tmp, ignore_errors=True)
+    readme_row("bench_sweep.py", f"a local Ray sweep of {args.trials} minute-long trials (demo recipe, sim encoder, "
+               "1 CPU each) vs the same runs one after another (threads = cores)",
+               f"ray / sequential {timings.headline('ray sweep', 'sequential')}; {timings.load_text()}")
+
+
+if __name__ == "__main__":
+    main()
