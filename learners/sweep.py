@@ -49,7 +49,9 @@ def _trainable(config: dict, trials: dict) -> None:
                        log=lambda line: tune.report({"log": str(line)[:200]}))
     finally:
         sys.argv = argv
-    tune.report({"log": "finished", **headline(out)})
+    import ray
+
+    tune.report({"log": "finished", "node": ray.get_runtime_context().get_node_id(), **headline(out)})
 
 
 def finished(run: Path, cfg) -> bool:

@@ -58,8 +58,14 @@ class LiveTable:
 
     def __init__(self, names: list[str], enabled: bool = True, stream=None):
         self.rows = {n: {"state": "pending", "message": "", "started": None, "elapsed": None} for n in names}
-        self.enabled, self.stream = enabled, stream or sys.stdout
+        # None: sys.stdout at each write (Tune pickles its callbacks, this table with them: a stdout replaced
+        # by a test's capture or a notebook may not pickle)
+        self.enabled, self._stream = enabled, stream
         self._live = None
+
+    @property
+    def stream(self):
+        return self._stream or sys.stdout
 
     # Tune's events (called in the driver)
     def on_trial_start(self, trial):

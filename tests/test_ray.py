@@ -1,11 +1,15 @@
 """Ray: ``generate --backend ray`` (the local backend's dataset byte for byte, retries, a killed driver)
-and ``edd-sim sweep`` (spec reading, trials as run folders, failures, skipping finished trials).
+and ``edd-sim sweep`` (spec reading, trials as run folders, failures, skipping finished trials, a worker
+reused by the next trial).
 
-Everything runs on a local Ray on this machine; a multi-node cluster is not tested here.
+Most tests run on a local Ray; one runs on a two-node cluster on this machine (``ray.cluster_utils.Cluster``:
+a head and a worker node, each its own raylet, object store and workers), loses its worker node mid-run and
+finishes. A cluster of several machines (or KubeRay) is not tested here.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import dataclasses
 import functools
@@ -316,3 +320,140 @@ def _read_csv(path: Path) -> list[dict]:
 
     with open(path) as f:
         return list(csv.DictReader(f))
+
+
+# ---------------------------------------------------------------- several nodes, reused workers
+def _tiny_sweep(tmp_path: Path, data: Path, regimes=("cl", "ft")) -> Path:
+    return _spec(tmp_path, f"""
+        name: t
+        data: {data}
+        fixed: {{domains: [Home, BigOffice-2], folds: 2, epochs: 1, size: 64x36, weights: none,
+                precise_bn: "off", workers: 1}}
+        grid:
+          regime: {list(regimes)}
+        resources: {{cpu: 1}}
+        max_failures: 0
+    """)
+
+
+def _trial_results(out: Path) -> dict[str, dict]:
+    """Each trial's last Tune result (``OUT/.tune/<sweep>/<trial>/result.json``)."""
+    return {p.parent.name: json.loads(p.read_text().splitlines()[-1]) for p in out.glob(".tune/*/*/result.json")}
+
+
+def _same_as_train(run: Path, tmp_path: Path) -> bool:
+    from learners.protocol import RunConfig, run_experiment
+
+    recorded = yaml.safe_load((run / "config.yaml").read_text())
+    again = tmp_path / f"train-{run.name}"
+    run_experiment(RunConfig.from_dict(recorded["config"]), again, progress=False, log=lambda *_: 0)
+    return (again / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
+
+
+@pytest.mark.slow
+@needs_ray
+def test_a_trial_on_a_reused_worker_is_the_train_run(tmp_path):
+    """Tune hands a finished trial's worker process to the next (reuse_actors): its run is still ``train``'s."""
+    from edd_sim.data.cluster import session
+    from learners.sweep import run_sweep
+
+    data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
+    out = tmp_path / "sweep"
+    with session(num_cpus=1):  # one trial at a time
+        summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data)), out, log=lambda *_: 0, progress=False)
+    assert not summary["failed"], summary["failed"]
+    results = _trial_results(out)
+    assert results["cl"]["pid"] == results["ft"]["pid"]  # the second trial ran in the first one's process
+    assert all(_same_as_train(out / "runs" / name, tmp_path) for name in ("cl", "ft"))
+
+
+def _record_node(nodes: str, hold: tuple[str, str] | None, domain: str, index: int, seed: int):
+    """Sample as generate does, recording the node that rendered each scene (``nodes/<scene>.<node id>``).
+    With ``hold`` = (marker, node id to spare): the first scene that starts on another node writes the marker
+    and waits there (for the test to remove that node)."""
+    import ray
+
+    from edd_sim.scene.sampling import sample_scene
+    from edd_sim.scene.spec import get_spec
+
+    node = ray.get_runtime_context().get_node_id()
+    Path(nodes, f"{domain}_{index}.{node}").touch()
+    if hold is not None and node != hold[1]:
+        with contextlib.suppress(FileExistsError):
+            with open(hold[0], "x") as f:
+                f.write(f"{domain}_{index}")
+            time.sleep(120)
+    spec = get_spec(domain)
+    return sample_scene(spec, seed), spec
+
+
+@pytest.mark.slow
+@needs_ray
+def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_a_lost_node(local_dataset, tmp_path):
+    import cloudpickle
+    import psutil
+
+    from edd_sim.data.cluster import import_ray
+    from edd_sim.data.generate import generate
+    from learners.sweep import run_sweep
+
+    ray = import_ray()  # loopback only, as a local Ray: this driver's node address is then 127.0.0.1 too
+    from ray.cluster_utils import Cluster
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not import tests/
+    loopback = {"node_ip_address": "127.0.0.1", "num_cpus": 1}
+    cluster = Cluster(initialize_head=True, head_node_args={**loopback, "include_dashboard": False},
+                      enable_token_auth=False)
+    try:
+        worker = cluster.add_node(**loopback)
+        cluster.wait_for_nodes()
+        head_id, worker_id = cluster.head_node.node_id, worker.node_id
+        listening = _listening({os.getpid(), *(p.pid for p in psutil.Process().children(recursive=True))})
+        assert listening and all(ipaddress.ip_address(a.rsplit(":", 1)[0].strip("[]").removeprefix("::ffff:"))
+                                 .is_loopback for a in listening), listening
+
+        def scenes(nodes: Path) -> dict[str, set[str]]:
+            found: dict[str, set[str]] = {}
+            for p in nodes.iterdir():
+                scene, node = p.name.split(".")
+                found.setdefault(scene, set()).add(node)
+            return found
+
+        # generate: the scenes' tasks on both nodes, the local backend's dataset byte for byte
+        nodes = tmp_path / "nodes"
+        nodes.mkdir()
+        generate(DOMAINS, 3, seed=4, out=tmp_path / "two-nodes", width=SIZE[0], height=SIZE[1], progress=False,
+                 backend="ray", address=cluster.address, scene_fn=functools.partial(_record_node, str(nodes), None))
+        assert set().union(*scenes(nodes).values()) == {head_id, worker_id}
+        assert _files(tmp_path / "two-nodes") == _files(local_dataset)
+
+        # a sweep of two one-CPU trials: one on each node, each the run `train` makes
+        data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
+        out = tmp_path / "sweep"
+        summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data)), out, address=cluster.address,
+                            log=lambda *_: 0, progress=False)
+        assert not summary["failed"], summary["failed"]
+        assert {r["node"] for r in _trial_results(out).values()} == {head_id, worker_id}
+        assert _same_as_train(out / "runs" / "ft", tmp_path)
+
+        # the worker node is lost while it renders a scene: Ray runs that task again on the head
+        nodes = tmp_path / "nodes-lost"
+        nodes.mkdir()
+        marker = tmp_path / "held"
+        job = functools.partial(generate, DOMAINS, 3, seed=4, out=tmp_path / "lost", width=SIZE[0], height=SIZE[1],
+                                progress=False, backend="ray", address=cluster.address,
+                                scene_fn=functools.partial(_record_node, str(nodes), (str(marker), head_id)))
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            done = pool.submit(job)
+            deadline = time.monotonic() + 120
+            while not marker.exists() and not done.done() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert marker.exists(), "no scene started on the worker node"
+            cluster.remove_node(worker)
+            done.result(timeout=300)
+        assert scenes(nodes)[marker.read_text()] == {head_id, worker_id}  # started on the worker, redone on the head
+        assert _files(tmp_path / "lost") == _files(local_dataset)
+        assert not list((tmp_path / "lost").rglob(".tmp"))
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
