@@ -1,6 +1,6 @@
 """Ray: ``generate --backend ray`` (the local backend's dataset byte for byte, retries, a killed driver)
 and ``edd-sim sweep`` (spec reading, trials as run folders, failures, skipping finished trials, a worker
-reused by the next trial).
+process reused by the next trial).
 
 Most tests run on a local Ray; one runs on a two-node cluster on this machine (``ray.cluster_utils.Cluster``:
 a head and a worker node, each its own raylet, object store and workers), loses its worker node mid-run and
@@ -323,7 +323,7 @@ def _read_csv(path: Path) -> list[dict]:
 
 
 # ---------------------------------------------------------------- several nodes, reused workers
-def _tiny_sweep(tmp_path: Path, data: Path, regimes=("cl", "ft")) -> Path:
+def _tiny_sweep(tmp_path: Path, data: Path, regimes) -> Path:
     return _spec(tmp_path, f"""
         name: t
         data: {data}
@@ -348,23 +348,6 @@ def _same_as_train(run: Path, tmp_path: Path) -> bool:
     again = tmp_path / f"train-{run.name}"
     run_experiment(RunConfig.from_dict(recorded["config"]), again, progress=False, log=lambda *_: 0)
     return (again / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
-
-
-@pytest.mark.slow
-@needs_ray
-def test_a_trial_on_a_reused_worker_is_the_train_run(tmp_path):
-    """Tune hands a finished trial's worker process to the next (reuse_actors): its run is still ``train``'s."""
-    from edd_sim.data.cluster import session
-    from learners.sweep import run_sweep
-
-    data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
-    out = tmp_path / "sweep"
-    with session(num_cpus=1):  # one trial at a time
-        summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data)), out, log=lambda *_: 0, progress=False)
-    assert not summary["failed"], summary["failed"]
-    results = _trial_results(out)
-    assert results["cl"]["pid"] == results["ft"]["pid"]  # the second trial ran in the first one's process
-    assert all(_same_as_train(out / "runs" / name, tmp_path) for name in ("cl", "ft"))
 
 
 def _record_node(nodes: str, hold: tuple[str, str] | None, domain: str, index: int, seed: int):
@@ -427,14 +410,17 @@ def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_a_lost
         assert set().union(*scenes(nodes).values()) == {head_id, worker_id}
         assert _files(tmp_path / "two-nodes") == _files(local_dataset)
 
-        # a sweep of two one-CPU trials: one on each node, each the run `train` makes
+        # a sweep of one-CPU trials: the first two at once, one on each node; the third in the process of
+        # whichever ended first (Tune's reuse_actors), and still the run `train` makes
         data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
         out = tmp_path / "sweep"
-        summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data)), out, address=cluster.address,
-                            log=lambda *_: 0, progress=False)
+        summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft", "joint"))), out,
+                            address=cluster.address, log=lambda *_: 0, progress=False)
         assert not summary["failed"], summary["failed"]
-        assert {r["node"] for r in _trial_results(out).values()} == {head_id, worker_id}
-        assert _same_as_train(out / "runs" / "ft", tmp_path)
+        results = _trial_results(out)
+        assert {results["cl"]["node"], results["ft"]["node"]} == {head_id, worker_id}
+        assert results["joint"]["pid"] in {results["cl"]["pid"], results["ft"]["pid"]}
+        assert _same_as_train(out / "runs" / "joint", tmp_path)
 
         # the worker node is lost while it renders a scene: Ray runs that task again on the head
         nodes = tmp_path / "nodes-lost"

@@ -1,7 +1,8 @@
 """Connecting to Ray: a local Ray on this machine (loopback only) or a running cluster.
 
-With no address, :func:`session` starts a local Ray with the given CPUs, no dashboard, and
-every server on the loopback interface: Ray picks the node's IP from the first outside route
+With no address, :func:`session` starts a new local Ray (never one it finds on the machine: Ray's
+``address="local"``) with the given CPUs, no dashboard, and every server on the loopback interface:
+Ray picks the node's IP from the first outside route
 on Linux and binds its gRPC servers (GCS, raylet, object manager, workers) to it; with
 ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` in the environment before Ray is imported, it uses
 127.0.0.1 as it does on macOS and Windows (a single-node Ray that nothing else can join).
@@ -92,7 +93,10 @@ def session(address: str | None = None, num_cpus: int | None = None):
     check_address(address)
     local = address is None
     try:
-        ray.init(address=address, num_cpus=num_cpus if local else None, include_dashboard=False if local else None,
+        # "local": always a new Ray of its own; with None, Ray would join a cluster it finds on this machine
+        # (RAY_ADDRESS, or the one a `ray start` or a test's ray.cluster_utils.Cluster last recorded in /tmp/ray)
+        ray.init(address="local" if local else address, num_cpus=num_cpus if local else None,
+                 include_dashboard=False if local else None,
                  log_to_driver=False, logging_level=logging.WARNING, configure_logging=True)
     except ConnectionError as exc:
         raise ClusterError(f"--address {address}: {exc}") from None
