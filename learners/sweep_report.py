@@ -11,6 +11,7 @@ data seeds gets the pooled tables and the claims' verdicts instead (:mod:`learne
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -58,8 +59,14 @@ class LiveTable:
 
     def __init__(self, names: list[str], enabled: bool = True, stream=None):
         self.rows = {n: {"state": "pending", "message": "", "started": None, "elapsed": None} for n in names}
-        self.enabled, self.stream = enabled, stream or sys.stdout
+        # None: sys.stdout at each write (Tune pickles its callbacks, this table with them: a stdout replaced
+        # by a test's capture or a notebook may not pickle)
+        self.enabled, self._stream = enabled, stream
         self._live = None
+
+    @property
+    def stream(self):
+        return self._stream or sys.stdout
 
     # Tune's events (called in the driver)
     def on_trial_start(self, trial):
@@ -182,7 +189,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
     if any(getattr(t, "seed", None) is not None for t in done):
         return _pooled_results(done, runs, metrics, out)
     summaries = {name: m["summary"] for name, m in metrics.items()}
-    tables: dict = {}  # the datasets the references are computed on, each read once
+    tables: dict = {}  # the datasets the references are computed on and the references, each made once
     first_of_order = {}
     for t in done:  # the floor (mean of the domains seen so far) depends on the order; the splits do not
         if t.config.regime != "joint":
@@ -233,7 +240,7 @@ def _pooled_results(done, runs: dict, metrics: dict, out: Path) -> dict:
 def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None = None) -> pd.DataFrame | None:
     """Per finished trial, the fraction of the floor-to-ceiling gap closed (RMSE, PCC, CCC; mean and SD
     over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data).
-    ``metrics``: the trials' metrics.json already read; ``tables``: datasets already read (see
+    ``metrics``: the trials' metrics.json already read; ``tables``: datasets read and references made (see
     :func:`_references`)."""
     from .references import LABELS, gap_row
 
@@ -251,17 +258,22 @@ def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None
 
 def _references(run: Path, tables: dict) -> dict:
     """The floor and ceiling of ``run`` (:func:`learners.references.reference_summaries`), its dataset read
-    once per (data, robot) into ``tables``."""
+    once per (data, robot) into ``tables``; computed once per dataset, splits, order and regime kind (the
+    references depend on nothing else: trials of other methods or models on the same folds share them)."""
     from edd_sim.data.dataset import load_dataset
 
-    from .protocol import load_config
+    from .protocol import load_config, run_order
     from .references import reference_summaries
 
     cfg = load_config(run)
     key = (str(cfg.data), cfg.robot)
     if key not in tables:
         tables[key] = load_dataset(cfg.data, robot=cfg.robot)
-    return reference_summaries(run, ("floor", "ceiling"), tables[key])
+    same = ("references", *key, hashlib.sha256((run / "splits.csv").read_bytes()).hexdigest(),
+            tuple(run_order(run)), cfg.regime == "joint", cfg.mode)
+    if same not in tables:
+        tables[same] = reference_summaries(run, ("floor", "ceiling"), tables[key])
+    return tables[same]
 
 
 def headline(run: Path) -> dict:
