@@ -1,0 +1,41 @@
+"""Fraction of the floor-to-ceiling RMSE gap that finished runs close, on the reference rows of one run.
+
+    python scripts/gap_closed.py REFERENCE_RUN RUN [RUN ...]
+
+The floor and ceiling come from REFERENCE_RUN's splits (``learners.references``): every RUN must have the
+same scenes, labels and folds (for instance the same seed rendered in another style). Each line also gives
+the RMSE difference from the first RUN with its 95 % t-interval over the folds (``learners.claims``; folds of
+one dataset, so not a replication).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from learners.claims import fold_differences, interval, interval_text  # noqa: E402
+from learners.references import LABELS, gap_row, gap_text, reference_summaries  # noqa: E402
+
+
+def main(argv: list[str]) -> None:
+    if len(argv) < 2:
+        print("usage: " + __doc__.split("\n\n")[1].strip(), file=sys.stderr)
+        raise SystemExit(2)
+    reference, runs = Path(argv[0]), [Path(r) for r in argv[1:]]
+    refs = reference_summaries(reference, tuple(LABELS))
+    floor, ceiling = refs[LABELS["floor"]], refs[LABELS["ceiling"]]
+    first = json.loads((runs[0] / "metrics.json").read_text())["summary"]
+    for run in runs:
+        metrics = json.loads((run / "metrics.json").read_text())
+        gap = gap_row(metrics, floor, ceiling)
+        diff = interval(fold_differences({0: metrics["summary"]}, {0: first}, "rmse"), -1)
+        print(f"{run}: RMSE {metrics['summary']['overall']['rmse']['mean']:.3f}, RMSE gap closed "
+              f"{gap_text(gap, 'rmse')}, CCC gap closed {gap_text(gap, 'ccc')}; RMSE minus {runs[0].name}'s "
+              f"{interval_text(diff)}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
