@@ -75,19 +75,14 @@ def better_sign(metric: str) -> int:
 
 
 def seed_means(by_seed: dict) -> dict:
-    """Per seed, the mean of its finite per-fold differences (seeds with none are left out)."""
-    out = {}
-    for seed, diffs in by_seed.items():
-        d = np.asarray([np.nan if x is None else x for x in diffs], float)
-        d = d[np.isfinite(d)]
-        if len(d):
-            out[seed] = float(d.mean())
-    return out
+    """Per seed, the mean of its per-fold differences (seeds with none are left out)."""
+    return {seed: float(np.mean(diffs)) for seed, diffs in by_seed.items() if len(diffs)}
 
 
 def interval(by_seed: dict, expected: int, level: float = LEVEL, power: float = POWER) -> dict:
     """The t-interval, verdict and minimum detectable difference of the paired per-fold differences
-    ``by_seed`` (seed -> the fold differences of that seed's dataset); see the module docstring.
+    ``by_seed`` (seed -> the finite fold differences of that seed's dataset, as :func:`fold_differences`
+    gives them); see the module docstring.
 
     Returns mean, low, high, sd (of the units), n, unit ("seed" or "fold"), df, mde, verdict and note."""
     from scipy import stats
@@ -96,8 +91,7 @@ def interval(by_seed: dict, expected: int, level: float = LEVEL, power: float = 
     if len(means) >= 2:
         units, unit, note = np.array(list(means.values())), "seed", ""
     else:
-        folds = [x for diffs in by_seed.values() for x in diffs if x is not None and math.isfinite(x)]
-        units, unit, note = np.asarray(folds, float), "fold", FOLDS_ONLY
+        units, unit, note = np.asarray([x for diffs in by_seed.values() for x in diffs], float), "fold", FOLDS_ONLY
     n = len(units)
     mean = float(units.mean()) if n else math.nan
     if n < 2:
@@ -121,8 +115,9 @@ def verdict(low: float, high: float, expected: int) -> str:
 
 
 def fold_differences(runs: dict, bases: dict, metric: str, group: str = "overall") -> dict:
-    """seed -> per-fold ``run - base`` of ``metric``; ``runs`` / ``bases``: seed -> a metrics.json's
-    ``summary`` part, both on the same folds of that seed's dataset (seeds in only one are skipped)."""
+    """seed -> the finite per-fold ``run - base`` of ``metric`` (a fold where either run has no value, a
+    constant prediction's PCC say, is left out); ``runs`` / ``bases``: seed -> a metrics.json's ``summary``
+    part, both on the same folds of that seed's dataset (seeds in only one are skipped)."""
     out = {}
     for seed in runs:
         if seed not in bases:
@@ -131,7 +126,8 @@ def fold_differences(runs: dict, bases: dict, metric: str, group: str = "overall
                 for s in (runs[seed], bases[seed]))
         if len(a) != len(b):
             raise ValueError(f"data seed {seed}: paired differences need the same folds ({len(a)} vs {len(b)})")
-        out[seed] = list(a - b)
+        d = a - b
+        out[seed] = [float(x) for x in d[np.isfinite(d)]]
     return out
 
 

@@ -61,6 +61,20 @@ def test_one_seed_falls_back_to_folds_and_says_so():
     assert math.isnan(single["low"]) and single["verdict"] == C.NO_DIFFERENCE and "one unit" in single["note"]
 
 
+def test_fold_differences_pair_folds_and_leave_out_folds_without_a_value():
+    def summary(folds):
+        return {"overall": {"pcc": {"folds": folds}}}
+
+    runs = {11: summary([0.5, None, 0.7]), 12: summary([0.4, 0.6, 0.8]), 13: summary([0.1])}
+    bases = {11: summary([0.4, 0.5, float("nan")]), 12: summary([0.5, 0.5, 0.5])}
+    diffs = C.fold_differences(runs, bases, "pcc")  # seed 13 has no base: left out
+    assert list(diffs) == [11, 12] and diffs[11] == [pytest.approx(0.1)]
+    assert diffs[12] == [pytest.approx(-0.1), pytest.approx(0.1), pytest.approx(0.3)]
+    assert C.seed_means(diffs) == {11: pytest.approx(0.1), 12: pytest.approx(0.1)}
+    with pytest.raises(ValueError, match="same folds"):
+        C.fold_differences({11: summary([0.1, 0.2])}, {11: summary([0.1])}, "pcc")
+
+
 # ---------------------------------------------------------------- the spec
 def test_claims_spec_is_the_demos_runs_and_the_methods_on_three_seeds():
     sweep = load_sweep("claims")
