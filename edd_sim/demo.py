@@ -196,20 +196,19 @@ def _train_one(run_cfg, folder: str) -> tuple[str, float]:
 
 def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
     """The six runs, one after another or ``train_workers`` at a time, sharing one cache folder. The
-    images are read once, here; runs that share views and trunk outputs (same strategy and architecture:
-    every order, regime and method) wait for the first of them, which builds them, so nothing is computed
-    twice."""
-    from learners.protocol import load_inputs, run_experiment, torch_threads
-    from learners.runner import prepared_images
+    images are read once, here; runs that share views and trunk outputs (``learners.runner.shared_builds``:
+    every order, regime and method of one strategy and architecture) wait for the first of them, which builds
+    them, so nothing is computed twice."""
+    from learners.protocol import load_inputs, run_experiment
+    from learners.runner import read_images_once, shared_builds
 
     detections = _real_detections(data, out, log) if cfg.data is not None else None
     configs = _run_configs(cfg, data, detections)
     for name, (arch, regime, strategy, order) in RUNS.items():
         log(f"    {name}: {arch}-branch, {regime}, {strategy}, order {order}")
-    first = next(iter(configs.values()))
-    with torch_threads(first.threads):
-        df, _, dets = load_inputs(first)
-        prepared_images(first, df, dets, Path(first.cache))
+    first = next(iter(configs.values()))  # the six runs read the same data, detections and size
+    df, _, dets = load_inputs(first)
+    read_images_once([(first, df, dets)])
     if cfg.train_workers <= 1:
         return {name: run_experiment(c, out / "runs" / name, progress=True, log=log) for name, c in configs.items()}
 
@@ -217,10 +216,10 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
 
     from edd_sim.data.scene_jobs import worker_pool
 
-    builders: dict[tuple, str] = {}  # (strategy, arch) -> the first run using those views and trunks
+    builders: dict[tuple, str] = {}  # shared views and trunks -> the first run using them
     waiting: dict[str, list[str]] = {}  # builder -> runs that wait for its views and trunk outputs
     for name, c in configs.items():
-        shared = (c.strategy, c.arch)
+        shared = shared_builds(c)
         builders.setdefault(shared, name)
         if builders[shared] != name:
             waiting.setdefault(builders[shared], []).append(name)

@@ -42,6 +42,29 @@ def prepared_images(cfg: RunConfig, df, detections, cache: Path, progress=None):
     return prepared, dataset_key(df, det_id, tuple(cfg.size))
 
 
+def read_images_once(inputs) -> None:
+    """Read and resize the images of several runs into their cache folders before any of them starts, once per
+    (cache, images, size, detections): runs that start together then find them there instead of each decoding
+    them. ``inputs``: (RunConfig, df, detections) per run, as :func:`load_inputs` gives them."""
+    read = set()
+    for cfg, df, detections in inputs:
+        key = (cfg.cache, tuple(df["image_id"]), tuple(cfg.size), cfg.detections)
+        if cfg.cache and key not in read:
+            read.add(key)
+            with torch_threads(cfg.threads):
+                prepared_images(cfg, df, detections, Path(cfg.cache))
+
+
+def shared_builds(cfg: RunConfig) -> tuple:
+    """What the cached views and frozen-trunk outputs a run builds depend on, beyond its data: runs with one key
+    and one cache folder share them (every order, regime and method of one decomposition and architecture), so
+    the first to start builds them and the others read them."""
+    if not cfg.cache:
+        return (id(cfg),)  # its own RUN/cache: nothing shared
+    return (cfg.cache, cfg.strategy, cfg.arch, cfg.freeze_blocks, cfg.weights, cfg.seed, cfg.folds, cfg.val_fraction,
+            tuple(cfg.size), cfg.decoys, cfg.threads, cfg.device)
+
+
 def cache_files(cfg: RunConfig, k: int, cache: Path) -> tuple[Path, Path]:
     """Fold ``k``'s views file and frozen-trunk file in ``cache``. Views drawn from a pool of the fold's
     training images (bbox decoys) are the fold's own; the others are the same for every fold, hence one file."""

@@ -72,7 +72,7 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
     from edd_sim.data.generate import generate
 
     from .protocol import load_inputs, user_errors
-    from .runner import prepared_images
+    from .runner import read_images_once
 
     data = sweep.data
     if sweep.generate is not None:
@@ -96,36 +96,26 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
         return {"data": data, "cache": str(Path(t.config.cache).resolve()) if t.config.cache else None}
 
     trials = [dataclasses.replace(t, config=dataclasses.replace(t.config, **inputs(t))) for t in sweep.trials]
-    read = set()
+    loaded = []
     for trial in trials:
         try:
             df, _, detections = load_inputs(trial.config)
         except user_errors() as exc:
             raise SweepError(f"{sweep.path}: trial {trial.name}: {exc}") from None
-        cfg = trial.config
-        images = (cfg.cache, tuple(df["image_id"]), tuple(cfg.size), cfg.detections)
-        if cfg.cache and images not in read:  # read the images once here, not in every trial that starts at once
-            read.add(images)
-            prepared_images(cfg, df, detections, Path(cfg.cache))
+        loaded.append((trial.config, df, detections))
+    read_images_once(loaded)  # here, not in every trial that starts at once
     return trials
-
-
-def _builds(cfg) -> tuple:
-    """What the cached views and frozen-trunk outputs a trial builds depend on (beyond the data): trials of
-    one key share them when they share a cache folder."""
-    if not cfg.cache:
-        return (id(cfg),)  # its own RUN/cache: nothing shared
-    return (cfg.cache, cfg.strategy, cfg.arch, cfg.freeze_blocks, cfg.weights, cfg.seed, cfg.folds, cfg.val_fraction,
-            tuple(cfg.size), cfg.decoys, cfg.threads, cfg.device)
 
 
 def schedule(trials: list[Trial]) -> list[Trial]:
     """The trials in the order Tune starts them: one of each group that shares views and trunk outputs, then the
     next of each, and so on. Trials that start together then build different cache files, and a trial that
     starts later finds its group's files written. Only the order changes (the results are keyed files)."""
+    from .runner import shared_builds
+
     groups: dict[tuple, list[Trial]] = {}
     for trial in trials:
-        groups.setdefault(_builds(trial.config), []).append(trial)
+        groups.setdefault(shared_builds(trial.config), []).append(trial)
     return [t for batch in itertools.zip_longest(*groups.values()) for t in batch if t is not None]
 
 

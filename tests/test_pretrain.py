@@ -244,12 +244,13 @@ def test_layout_targets_say_where_agents_are_relative_to_the_robot():
     assert layout_loss(predicted, target, seen).item() == pytest.approx(1.0)
 
 
-def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained):
+def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained, monkeypatch):
     """Silhouette views draw no decoys from the fold's training images: one views file and one trunk file
-    serve every fold; a second run on the shared cache computes neither again, and a run on an empty cache
-    predicts byte for byte the same."""
+    serve every fold; a second run on the shared cache computes neither again, and a run that builds its
+    views and trunk outputs anew for each fold (the per-fold files bbox uses) predicts byte for byte the same."""
     import dataclasses
 
+    from learners import runner
     from learners.protocol import RunConfig, run_experiment
 
     _, _, weights = pretrained
@@ -264,6 +265,14 @@ def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained
     again = run_experiment(cfg, tmp_path / "second", progress=False, log=lambda *_: None)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert (again / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
-    fresh = run_experiment(dataclasses.replace(cfg, cache=str(tmp_path / "other")), tmp_path / "again",
+
+    def per_fold(cfg, k, cache):  # every fold its own files, as for views drawn from the fold's pool
+        return cache / f"views-{cfg.strategy}-fold{k}.npy", cache / f"trunk-{cfg.strategy}-{cfg.arch}-fold{k}.npy"
+
+    monkeypatch.setattr(runner, "cache_files", per_fold)
+    fresh = run_experiment(dataclasses.replace(cfg, cache=str(tmp_path / "per-fold")), tmp_path / "again",
                            progress=False, log=lambda *_: None)
+    built = sorted(p.name for p in (tmp_path / "per-fold").glob("*.npy"))
+    assert built == ["trunk-silhouette-dual-fold0.npy", "trunk-silhouette-dual-fold1.npy",
+                     "views-silhouette-fold0.npy", "views-silhouette-fold1.npy"], built
     assert (fresh / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
