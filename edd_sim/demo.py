@@ -83,6 +83,8 @@ class DemoConfig:
 
 
 def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
+    from edd_sim.data.scene_jobs import shared_pool
+
     out = Path(cfg.out)
     written: dict[str, Path] = {}
     timings: dict[str, float] = {}
@@ -99,6 +101,13 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
         from learners.weights import check_file
 
         check_file(cfg.weights)
+    with shared_pool(cfg.workers):  # one set of worker processes for the rendering, the runs and the probe
+        _steps(cfg, out, written, step, log)
+    written["report"] = _report(cfg, out, written, timings)
+    return written
+
+
+def _steps(cfg: DemoConfig, out: Path, written: dict, step, log) -> None:
     log(f"[1/6] data -> {out / 'data'}")
     data = step("data", lambda: _data(cfg, out, written, log))
     log("[2/6] training " + ", ".join(RUNS))
@@ -113,16 +122,24 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
     written["probe"] = step("probe", lambda: _probe(cfg, runs["edd-cl"], out))
     log("[6/6] report and Rerun recording")
     written["recording"] = step("recording", lambda: _recording(runs["edd-cl"], out / "edd-cl.rrd", log))
-    written["report"] = _report(cfg, out, written, timings)
-    return written
 
 
 def _cpu_seconds() -> tuple[float, float]:
-    """User and system CPU seconds of this process and of its finished children (worker pools)."""
+    """User and system CPU seconds of this process, of its finished children and of the live ones (the shared
+    render pool's processes live through every step)."""
     import resource
 
+    import psutil
+
     own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + children.ru_utime, own.ru_stime + children.ru_stime
+    user, system = own.ru_utime + children.ru_utime, own.ru_stime + children.ru_stime
+    for child in psutil.Process().children(recursive=True):
+        try:
+            times = child.cpu_times()
+        except psutil.Error:  # ended meanwhile: counted in RUSAGE_CHILDREN once reaped
+            continue
+        user, system = user + times.user, system + times.system
+    return user, system
 
 
 # ---------------------------------------------------------------- steps

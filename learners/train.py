@@ -1,6 +1,6 @@
 """Training one step of a regime (a domain for CL/FT, all domains for joint) and prediction.
 
-Adam (lr 0.003, no weight decay), a linear schedule with 5 % warm-up over the
+Adam (lr 0.003, no weight decay; torch's fused kernel, :func:`adam`), a linear schedule with 5 % warm-up over the
 step's optimisation steps, grad-norm clipping at 1.0 (unscaled first under AMP),
 fp16 autocast + GradScaler on CUDA only, batch 32, up to 60 epochs with early
 stopping on the validation loss (patience 15, min delta 0.003) restoring the best
@@ -178,6 +178,19 @@ def default_hooks(replay: ReplayBuffer | None) -> LoopHooks:
     return hooks
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam without weight decay, as torch's fused kernel: one pass over each parameter per step, where the
+    default on the CPU (the for-loop implementation) runs a dozen elementwise ops per parameter. Same
+    algorithm; the float results differ from the for-loop's in the last bits, which training amplifies
+    (``benchmarks/bench_training.py`` measures the speed). Torch's default where the device has no fused
+    kernel."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, weight_decay=0.0, fused=True)
+    except RuntimeError:  # parameters on a device without the fused kernel
+        return torch.optim.Adam(params, lr=lr, weight_decay=0.0)
+
+
 def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, train_idx, val_idx,
                settings: TrainSettings, seed: int, device, replay: ReplayBuffer | None = None,
                on_epoch: Callable[[dict], None] | None = None, hooks=None) -> list[dict]:
@@ -195,7 +208,7 @@ def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, tra
     rng = np.random.default_rng(seed)
     per_epoch = hooks.epoch_size(len(train_idx))
     steps_per_epoch = math.ceil(per_epoch / settings.batch_size)
-    optimizer = torch.optim.Adam(hooks.parameters(model), lr=settings.lr, weight_decay=0.0)
+    optimizer = adam(hooks.parameters(model), settings.lr)
     trained = [p for group in optimizer.param_groups for p in group["params"]]
     schedule = linear_schedule(optimizer, settings.epochs * steps_per_epoch, settings.warmup)
     use_amp = settings.amp and device.type == "cuda"

@@ -67,15 +67,20 @@ def test_demo_on_real_data_layout(tmp_path):
 
 @pytest.mark.slow
 def test_parallel_demo_runs_equal_sequential_runs(tmp_path):
-    """The six runs trained two at a time (one process and one torch thread each) write the same predictions
-    byte for byte as the same runs one after another with one thread."""
+    """The six runs trained two at a time (one process and one torch thread each, in the demo's shared pool
+    that has rendered scenes before) write the same predictions byte for byte as the same runs one after
+    another with one thread."""
+    from edd_sim.data.generate import generate
+    from edd_sim.data.scene_jobs import shared_pool
     from edd_sim.demo import _train
 
     data = write_fixture_dataset(tmp_path / "data", PAPER_DOMAINS, 6, size=(64, 36), seed=3)
     runs = {}
     for workers in (1, 2):
         cfg = DemoConfig(out=tmp_path / f"w{workers}", **{**TINY, "threads": 1}, train_workers=workers)
-        runs[workers] = _train(cfg, data, cfg.out, log=lambda *a: None)
+        with shared_pool(workers):
+            generate(["Home"], 2, 0, tmp_path / f"rendered{workers}", 64, 36, workers=workers, progress=False)
+            runs[workers] = _train(cfg, data, cfg.out, log=lambda *a: None)
     assert list(runs[2]) == list(RUNS)
     for name in RUNS:
         assert (runs[2][name] / "predictions.csv").read_bytes() == (runs[1][name] / "predictions.csv").read_bytes(), name

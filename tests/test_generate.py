@@ -64,6 +64,21 @@ def test_same_seed_same_dataset_byte_for_byte(dataset: Path, tmp_path: Path):
     assert _files(tmp_path) == _files(dataset)
 
 
+def test_generate_calls_in_a_shared_pool_start_its_workers_once(dataset: Path, tmp_path: Path):
+    """Two generate calls in one shared_pool block render in the same two processes, and the dataset is the one a
+    single-process call makes."""
+    from edd_sim.data import scene_jobs
+
+    with scene_jobs.shared_pool(2):
+        assert scene_jobs.sharing(2) and not scene_jobs.sharing(3)
+        generate(DOMAINS[:1], 3, seed=5, out=tmp_path, workers=2, progress=False)
+        workers = set(scene_jobs._SHARED[2]._processes)
+        generate(DOMAINS[1:], 3, seed=5, out=tmp_path, workers=2, progress=False)
+        assert set(scene_jobs._SHARED[2]._processes) == workers and len(workers) == 2
+    assert not scene_jobs.sharing(2)
+    assert _files(tmp_path) == _files(dataset)
+
+
 def test_domains_differ_only_where_their_norms_say(dataset: Path):
     """The same scene judged with MeetingRoom's norms instead of Home's."""
     from edd_sim.data.info import norm_shift

@@ -102,11 +102,18 @@ def init_worker(workers: int, parent: int | None = None) -> None:
     os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
 
 
+_SHARED: dict[int, ProcessPoolExecutor] = {}  # workers -> the pool of an open shared_pool block
+
+
 @contextmanager
 def worker_pool(workers: int):
     """A pool of ``workers`` spawned render processes that die with this one and leave Ctrl-C
     to it; on any exception in the block (Ctrl-C, a failed task) queued tasks are cancelled and
-    the workers killed at once instead of finishing the queue."""
+    the workers killed at once instead of finishing the queue. Inside a :func:`shared_pool` block of
+    as many workers, that block's pool."""
+    if workers in _SHARED:
+        yield _SHARED[workers]
+        return
     pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
                                initargs=(workers, os.getpid()))
     try:
@@ -117,6 +124,28 @@ def worker_pool(workers: int):
             process.kill()
         raise
     pool.shutdown()
+
+
+@contextmanager
+def shared_pool(workers: int):
+    """Within the block every :func:`worker_pool` of ``workers`` processes is one pool, started once: a
+    process's start (imports, the SAPIEN renderer, its shaders) costs about 13 s of a 2-core machine, which
+    a probe's sets and pairs or a demo's steps would otherwise pay per generate call
+    (``benchmarks/bench_generate.py``). Its processes live, idle, until the block ends."""
+    if workers <= 1 or workers in _SHARED:
+        yield
+        return
+    with worker_pool(workers) as pool:
+        _SHARED[workers] = pool
+        try:
+            yield
+        finally:
+            del _SHARED[workers]
+
+
+def sharing(workers: int) -> bool:
+    """A :func:`shared_pool` of ``workers`` processes is open (a generate call then costs no process starts)."""
+    return workers in _SHARED
 
 
 def _renderer(width: int, height: int, style: str = DEFAULT_STYLE):

@@ -269,7 +269,10 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
     known = set(spec_files())
     width, height = size
     robot = cfg.robot or "Pepper"
-    with output_lock(out, "edd-sim probe"), torch_threads(threads):
+    from edd_sim.data.scene_jobs import shared_pool
+
+    # one pool of render processes for the baseline, every shifted set and the pairs
+    with output_lock(out, "edd-sim probe"), torch_threads(threads), shared_pool(workers):
         log(f"probe of {run} ({cfg.arch}-branch, {cfg.regime}, {cfg.strategy}; folds {pr.folds}) -> {out}")
         _training_means(pr, max(1, workers), log)
         if data_dir is not None:

@@ -173,7 +173,8 @@ def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> Run
     if per_domain:
         test = test.groupby(["fold", "domain"], sort=False).head(per_domain)
     test_fold = dict(zip(test["image_id"].astype(str), test["fold"].astype(int)))
-    missing = [i for i in test_fold if i not in set(df["image_id"])]
+    known = set(df["image_id"])
+    missing = [i for i in test_fold if i not in known]
     if missing:
         raise StressError(f"{run}: {len(missing)} of its test images are not in the dataset given "
                           f"({', '.join(missing[:3])}{' ...' if len(missing) > 3 else ''}); pass the dataset "
