@@ -1,0 +1,110 @@
+"""Benchmark: the demo's two per-step savings of issue 23, each against what it replaced, in alternating rounds.
+
+    .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2]
+
+1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
+   all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
+   replay of 300 samples, one torch thread as each of the demo's two parallel runs has) with the fused Adam
+   kernel that ``train_step`` now uses (:func:`learners.train.adam`) against torch's default Adam on the CPU
+   (the for-loop implementation, exactly what ``train_step`` built before), same samples, same seed.
+2. **A probe's renders**: its baseline and two shifted sets are three ``generate`` calls (``--scenes`` per
+   domain of two domains each, 2 workers), each of which used to start its own pool of render processes,
+   against the same three calls in one :func:`edd_sim.data.scene_jobs.shared_pool`. Each side renders into a
+   fresh folder every round.
+
+The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
+after is printed with each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from measure import alternate, readme_row  # noqa: E402
+
+
+def training(rounds: int, epochs: int) -> None:
+    import numpy as np
+    import torch
+
+    from learners import train
+    from learners.frozen import Tail
+    from learners.networks import build_model
+    from learners.replay import ReplayBuffer
+    from learners.train import TrainSettings, train_step
+
+    torch.set_num_threads(1)
+    n, n_val = 900, 300  # a domain's 600 images of a 2-fold demo split into train / val, and room for replay
+    gen = torch.Generator().manual_seed(0)
+    trunk = torch.randn(n + n_val + 300, 2, 1280, 1, 1, generator=gen)
+    targets = torch.rand(len(trunk), 9, generator=gen)
+    settings = TrainSettings(lr=0.0003, epochs=epochs, patience=epochs, min_delta=0.0)
+    start, _ = build_model("dual", weights="none")
+    default_adam = train.adam
+
+    def torch_default(params, lr):  # what train_step built before: torch picks the for-loop on the CPU
+        return torch.optim.Adam(params, lr=lr, weight_decay=0.0)
+
+    def side(make):
+        def run():
+            import copy
+
+            model = copy.deepcopy(start)
+            replay = ReplayBuffer(300)
+            replay.add_domain("prior", np.arange(n + n_val, len(trunk)), np.random.default_rng(0))
+            train.adam = make
+            try:
+                train_step(Tail(model, 19), trunk, targets, np.arange(n), np.arange(n, n + n_val), settings,
+                           seed=1, device="cpu", replay=replay)
+            finally:
+                train.adam = default_adam
+        return run
+
+    base, fused = "torch's default Adam", "fused Adam"
+    t = alternate({base: side(torch_default), fused: side(default_adam)}, rounds=rounds)
+    print(f"1. a demo tail's training: {epochs} epochs of {n} + {n} replayed samples, 1 torch thread")
+    print(t.report(fused, base))
+    readme_row("bench_demo_steps.py", "a demo run-fold's training (frozen trunk, 1 thread): fused Adam vs torch's "
+               "default (for-loop) Adam", f"{t.headline(fused, base)}; {t.load_text()}")
+
+
+def renders(rounds: int, scenes: int) -> None:
+    from edd_sim.data.generate import generate
+    from edd_sim.data.scene_jobs import shared_pool
+
+    counter = itertools.count()
+    sets = ["baseline", "dim", "nao"]
+    with tempfile.TemporaryDirectory() as tmp:
+        def three_calls():
+            folder = Path(tmp) / f"r{next(counter)}"
+            for name in sets:  # three datasets, as a probe's baseline and two shifted sets
+                generate(["Home", "Hallway"], scenes, 7, folder / name, workers=2, progress=False)
+
+        def shared():
+            with shared_pool(2):
+                three_calls()
+
+        t = alternate({"a pool per call": three_calls, "one shared pool": shared}, rounds=rounds)
+    print(f"2. a probe's renders: {len(sets)} generate calls of {scenes} scenes x 2 domains, 2 workers")
+    print(t.report("one shared pool", "a pool per call", unit="scenes/s", work=len(sets) * 2 * scenes))
+    readme_row("bench_demo_steps.py", "a probe's three render calls: one shared pool vs a pool started per call",
+               f"{t.headline('one shared pool', 'a pool per call')}; {t.load_text()}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--epochs", type=int, default=3)
+    parser.add_argument("--scenes", type=int, default=2, help="scenes per domain in each of the three sets")
+    args = parser.parse_args()
+    training(args.rounds, args.epochs)
+    renders(args.rounds, args.scenes)
+
+
+if __name__ == "__main__":
+    main()
