@@ -70,10 +70,12 @@ def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: 
     return torch.cat(out)
 
 
-def trunk_key(model: nn.Module, k: int, device, views_key: str) -> str:
+def trunk_key(model: nn.Module, k: int, device, views_key: str, threads: int | None = None) -> str:
     """What a fold's trunk outputs depend on: the views (their cache key), the first ``k`` blocks'
-    weights and statistics, and how they are computed (device type, torch threads)."""
-    h = hashlib.sha256(f"{views_key}|{k}|{torch.device(device).type}|{torch.get_num_threads()}".encode())
+    weights and statistics, and how they are computed (device type, torch threads: ``threads``, default
+    this process's)."""
+    threads = threads or torch.get_num_threads()
+    h = hashlib.sha256(f"{views_key}|{k}|{torch.device(device).type}|{threads}".encode())
     for encoder in model.encoders():
         for name, t in encoder.features[:k].state_dict().items():
             h.update(name.encode() + t.detach().cpu().contiguous().numpy().tobytes())
@@ -89,3 +91,21 @@ def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, 
     out = cached_npy(path, trunk_key(model, k, device, views_key),
                      lambda: trunk_outputs(model, views, k, device).cpu().numpy(), k=k)
     return torch.from_numpy(out).to(device)
+
+
+def stored_trunk_outputs(model: nn.Module, k: int, device, path: str | Path, views_key: str,
+                         threads: int | None = None):
+    """The trunk outputs :func:`cached_trunk_outputs` stored as ``path`` (a read-only memory map) when they are
+    those of these views and weights computed with ``threads`` torch threads (the run's); None otherwise.
+    Reads only: a probe of a finished run uses its cache without changing it."""
+    import json
+
+    import numpy as np
+
+    path = Path(path)
+    info = path.with_suffix(".json")
+    if not (path.is_file() and info.is_file()):
+        return None
+    if json.loads(info.read_text()).get("key") != trunk_key(model, k, device, views_key, threads):
+        return None
+    return np.load(path, mmap_mode="r")

@@ -242,3 +242,33 @@ def test_probe_end_to_end_through_the_cli(tmp_path: Path):
     key = ["set", "image_id"]
     merged = first[first["fold"] == 1].merge(second, on=key, suffixes=("", "_2"))
     assert len(merged) == len(second) and np.allclose(merged[PRED[0]], merged[PRED[0] + "_2"], atol=1e-5)
+
+
+def test_branch_means_from_a_frozen_runs_cache_equal_the_forward_pass(tmp_path: Path, monkeypatch):
+    """A run with every block frozen stored its trunk outputs; the probe's branch means read from them equal the
+    means of the whole network's features on the views (up to float rounding), and the cache is left as it was.
+    Without a matching cache the probe runs the network."""
+    import dataclasses
+
+    from tests.fixtures import write_fixture_dataset
+
+    from edd_sim.probe import run as probe
+    from learners.protocol import RunConfig, run_experiment
+
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=2)
+    cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1, weights="none",
+                    size=(36, 64), workers=1, threads=1, freeze_blocks=19, cache=str(tmp_path / "cache"))
+    run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").iterdir()}
+    forward = []
+    monkeypatch.setattr(probe, "feature_means", lambda *a, **k: forward.append(1) or feature_means(*a, **k))
+
+    stored = probe.load_probe_run(run)
+    assert probe._training_means(stored, 1, lambda *_: None) and forward == []  # both folds from the cache
+    computed = probe.load_probe_run(run)
+    computed.cfg = dataclasses.replace(computed.cfg, threads=2)  # the cache holds 1-thread outputs: not these
+    assert probe._training_means(computed, 1, lambda *_: None) and len(forward) == 2
+    for k in (0, 1):
+        for a, b in zip(stored.means[k], computed.means[k]):
+            assert torch.allclose(a, b, atol=1e-5, rtol=1e-5)
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").iterdir()} == stamps

@@ -139,7 +139,7 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
     from learners.protocol import ProtocolError, load_inputs, seed_of
 
     from edd_sim.data.dataset import DatasetError
-    from edd_sim.views.decomposition import DecompositionError, decompose, get_strategy, prepare_cached
+    from edd_sim.views.decomposition import DecompositionError, dataset_key, decompose, get_strategy, prepare_cached
 
     cfg = pr.cfg
     try:
@@ -163,11 +163,39 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
         if not len(idx):
             pr.notes.append(f"fold {k}: no training images found in splits.csv")
             return False
-        views = decompose(prepared, cfg.strategy, pr.pools.get(k) if uses_pool else None, cfg.decoys,
-                          seed_of(cfg.seed, "decoys"), indices=idx)
-        pr.means[k] = feature_means(pr.models[k], views, device=pr.device, amp=cfg.amp)
+        pools = pr.pools.get(k) if uses_pool else None
+        pr.means[k] = _stored_means(pr, k, prepared, pools, dataset_key(df, det_id, tuple(cfg.size)), idx)
+        if pr.means[k] is None:  # the whole network on each training image's views
+            views = decompose(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), indices=idx)
+            pr.means[k] = feature_means(pr.models[k], views, device=pr.device, amp=cfg.amp)
     pr.mean_source = "training images of each fold (splits.csv part train)"
     return True
+
+
+def _stored_means(pr: ProbeRun, k: int, prepared, pools, key: str, idx) -> list | None:
+    """Each branch's mean feature over the training images ``idx`` of fold ``k`` from the trunk outputs the run
+    stored in its cache (runs with every block frozen: their trunk outputs are pooled features), or None where
+    the cache does not hold those of these views and weights. The same numbers as :func:`feature_means` on the
+    views up to float rounding, without the network's forward pass over every training image."""
+    import torch
+
+    from learners.frozen import BLOCKS, stored_trunk_outputs
+    from learners.protocol import seed_of
+    from learners.runner import cache_files
+
+    from edd_sim.views.decomposition import views_key
+
+    cfg, model = pr.cfg, pr.models[k]
+    if cfg.freeze_blocks != BLOCKS or not cfg.cache or pr.device.type != "cpu":
+        return None
+    key = views_key(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), key)
+    trunk = stored_trunk_outputs(model, BLOCKS, pr.device, cache_files(cfg, k, Path(cfg.cache))[1], key,
+                                 cfg.threads or None)
+    if trunk is None:
+        return None
+    x = torch.from_numpy(np.ascontiguousarray(trunk[idx]))  # N x V x 1280 x 1 x 1: pooled
+    with torch.no_grad():
+        return [e.norm(torch.flatten(x[:, v], 1)).mean(0) for v, e in enumerate(model.encoders())]
 
 
 def _baseline_means(pr: ProbeRun, prepared, pools_for) -> None:
