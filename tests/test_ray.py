@@ -323,16 +323,16 @@ def _read_csv(path: Path) -> list[dict]:
 
 
 # ---------------------------------------------------------------- several nodes, reused workers
-def _tiny_sweep(tmp_path: Path, data: Path, regimes) -> Path:
+def _tiny_sweep(tmp_path: Path, data: Path, regimes, epochs: int = 1, max_failures: int = 0) -> Path:
     return _spec(tmp_path, f"""
         name: t
         data: {data}
-        fixed: {{domains: [Home, BigOffice-2], folds: 2, epochs: 1, size: 64x36, weights: none,
-                precise_bn: "off", workers: 1}}
+        fixed: {{domains: [Home, BigOffice-2], folds: 2, epochs: {epochs}, patience: {epochs}, size: 64x36,
+                weights: none, precise_bn: "off", workers: 1}}
         grid:
           regime: {list(regimes)}
         resources: {{cpu: 1}}
-        max_failures: 0
+        max_failures: {max_failures}
     """)
 
 
@@ -372,7 +372,7 @@ def _record_node(nodes: str, hold: tuple[str, str] | None, domain: str, index: i
 
 @pytest.mark.slow
 @needs_ray
-def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_a_lost_node(local_dataset, tmp_path):
+def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_lost_nodes(local_dataset, tmp_path):
     import cloudpickle
     import psutil
 
@@ -440,6 +440,27 @@ def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_a_lost
         assert scenes(nodes)[marker.read_text()] == {head_id, worker_id}  # started on the worker, redone on the head
         assert _files(tmp_path / "lost") == _files(local_dataset)
         assert not list((tmp_path / "lost").rglob(".tmp"))
+
+        # a new worker node is lost while it trains a trial: Tune runs the trial again on the head, where it
+        # resumes from the run folder's last finished domain, and the sweep ends as `train` would have
+        cluster.add_node(**loopback)
+        cluster.wait_for_nodes()
+        worker = next(n for n in cluster.worker_nodes)
+        out = tmp_path / "sweep-lost"
+        spec = load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft"), epochs=4, max_failures=1))
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            done = pool.submit(run_sweep, spec, out, address=cluster.address, log=lambda *_: 0, progress=False)
+            started = [out / "runs" / name / "config.yaml" for name in ("cl", "ft")]
+            deadline = time.monotonic() + 180
+            while not all(p.exists() for p in started) and not done.done() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert all(p.exists() for p in started), "the two trials did not start together (one on each node)"
+            cluster.remove_node(worker)
+            summary = done.result(timeout=600)
+        assert not summary["failed"], summary["failed"]
+        results = _trial_results(out)
+        assert {results["cl"]["node"], results["ft"]["node"]} == {head_id}  # both finished on the head
+        assert _same_as_train(out / "runs" / "cl", tmp_path) and _same_as_train(out / "runs" / "ft", tmp_path)
     finally:
         ray.shutdown()
         cluster.shutdown()
