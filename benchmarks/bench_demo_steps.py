@@ -69,7 +69,7 @@ def training(rounds: int, epochs: int) -> None:
     t = alternate({base: side(torch_default), fused: side(default_adam)}, rounds=rounds)
     print(f"1. a demo tail's training: {epochs} epochs of {n} + {n} replayed samples, 1 torch thread")
     print(t.report(fused, base))
-    readme_row("bench_demo_steps.py", "a demo run-fold's training (frozen trunk, 1 thread): fused Adam vs torch's "
+    readme_row("bench_demo_steps.py (Adam)", "a demo run-fold's training (frozen trunk, 1 thread): fused Adam vs torch's "
                "default (for-loop) Adam", f"{t.headline(fused, base)}; {t.load_text()}")
 
 
@@ -92,7 +92,7 @@ def renders(rounds: int, scenes: int) -> None:
         t = alternate({"a pool per call": three_calls, "one shared pool": shared}, rounds=rounds)
     print(f"2. a probe's renders: {len(sets)} generate calls of {scenes} scenes x 2 domains, 2 workers")
     print(t.report("one shared pool", "a pool per call", unit="scenes/s", work=len(sets) * 2 * scenes))
-    readme_row("bench_demo_steps.py", "a probe's three render calls: one shared pool vs a pool started per call",
+    readme_row("bench_demo_steps.py (pool)", "a probe's three render calls: one shared pool vs a pool started per call",
                f"{t.headline('one shared pool', 'a pool per call')}; {t.load_text()}")
 
 

@@ -5,7 +5,7 @@
 #   FORCE=1 benchmarks/run_all.sh          # run now whatever the load (the table says the load it ran under)
 #   ONLY="bench_viz bench_generate" benchmarks/run_all.sh
 #
-# Outputs: out/bench/logs/<benchmark>.log; README.md's block between <!-- benchmarks:begin/end -->.
+# Outputs: out/bench/logs/<benchmark>.log; docs/benchmarks.md's block between <!-- benchmarks:begin/end -->.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -41,4 +41,4 @@ done
 for name in $(cd benchmarks && ls bench_*.py | sed 's/\.py$//'); do
   [ -f "$LOGS/$name.log" ] && done_logs+=("$LOGS/$name.log")
 done
-[ ${#done_logs[@]} -gt 0 ] && "$PY" benchmarks/table.py "${done_logs[@]}" --readme README.md
+[ ${#done_logs[@]} -gt 0 ] && "$PY" benchmarks/table.py "${done_logs[@]}" --readme docs/benchmarks.md
