@@ -11,6 +11,10 @@
    domain of two domains each, 2 workers), each of which used to start its own pool of render processes,
    against the same three calls in one :func:`edd_sim.data.scene_jobs.shared_pool`. Each side renders into a
    fresh folder every round.
+3. **A textured scene's new part meshes** (``edd_sim.scene.surfaces.part_mesh``): the four arrays read back from
+   the mesh cache's ``parts/`` folder against parsing each GLB with trimesh and computing them (what
+   ``part_mesh`` did before), on the part meshes of ``--scenes-meshes`` textured scenes of the six paper
+   domains; the arrays are checked to be the same.
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
 after is printed with each.
@@ -96,14 +100,46 @@ def renders(rounds: int, scenes: int) -> None:
                f"{t.headline('one shared pool', 'a pool per call')}; {t.load_text()}")
 
 
+def part_meshes(rounds: int, scenes: int) -> None:
+    import numpy as np
+
+    from edd_sim.constants import PAPER_DOMAINS
+    from edd_sim.scene import surfaces
+    from edd_sim.scene.render import scene_items
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
+
+    paths = sorted({part.mesh for i in range(scenes) for d in PAPER_DOMAINS
+                    for item in scene_items(sample_scene(get_spec(d), scene_seed(5, d, i))) if item.box is None
+                    for part in item.parts if part.material})
+    stored = surfaces.part_mesh.__wrapped__  # the disk cache without this process's lru_cache
+    for path in paths:  # both sides' files in the page cache; the disk cache filled
+        assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(stored(path), surfaces._part_mesh(path)))
+    t = alternate({"parsed with trimesh": lambda: [surfaces._part_mesh(p) for p in paths],
+                   "from the disk cache": lambda: [stored(p) for p in paths]}, rounds=rounds)
+    print(f"3. part meshes with a material of {scenes} scenes per paper domain: {len(paths)} meshes")
+    print(t.report("from the disk cache", "parsed with trimesh", unit="meshes/s", work=len(paths)))
+    per = 1000 * (t.median("parsed with trimesh") - t.median("from the disk cache")) / (scenes * len(PAPER_DOMAINS))
+    print(f"saved per scene whose meshes are all new to the process: {per:.1f} ms")
+    readme_row("bench_demo_steps.py (meshes)", "a textured scene's part meshes: arrays from the disk cache vs the "
+               "GLB parsed with trimesh", f"{t.headline('from the disk cache', 'parsed with trimesh')}; "
+               f"{per:.0f} ms a scene; {t.load_text()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--scenes", type=int, default=2, help="scenes per domain in each of the three sets")
+    parser.add_argument("--scenes-meshes", type=int, default=4, help="scenes per domain whose part meshes are read")
+    parser.add_argument("--only", choices=["training", "renders", "meshes"], help="run one of the three")
     args = parser.parse_args()
-    training(args.rounds, args.epochs)
-    renders(args.rounds, args.scenes)
+    if args.only in (None, "training"):
+        training(args.rounds, args.epochs)
+    if args.only in (None, "renders"):
+        renders(args.rounds, args.scenes)
+    if args.only in (None, "meshes"):
+        part_meshes(args.rounds, args.scenes_meshes)
 
 
 if __name__ == "__main__":

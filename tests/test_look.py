@@ -233,3 +233,30 @@ def test_the_commands_refuse_an_unknown_style(tmp_path: Path):
         result = runner.invoke(app, [*command, "--style", "glossy"])
         assert result.exit_code == 2 and "--style 'glossy'" in result.output and "textured, flat" in result.output
     assert not (tmp_path / "g").exists() and not (tmp_path / "r").exists()
+
+
+def test_part_meshes_read_back_from_the_disk_cache_are_the_computed_ones(tmp_path, monkeypatch):
+    """part_mesh keeps its arrays in the mesh cache: a process that reads them back gets the arrays trimesh and
+    the crease normals give, byte for byte and of the same dtypes; a file that is not a whole array is computed
+    again."""
+    from edd_sim.scene import assets, surfaces
+
+    monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))  # meshes built and stored here, not in the user's cache
+    monkeypatch.setattr(assets, "_MEMORY", {})  # this process's mesh paths: of the user's cache
+    paths = sorted({part.mesh for item in scene_items(_config("Home", 1)) if item.box is None
+                    for part in item.parts if part.material})
+    assert paths and all(p.startswith(str(tmp_path)) for p in paths)
+    surfaces.part_mesh.cache_clear()
+    try:
+        first = {p: surfaces.part_mesh(p) for p in paths}  # computed, and stored
+        stored = sorted((tmp_path / "meshes" / "parts").glob("*.npy"))
+        assert len(stored) == len(paths)
+        surfaces.part_mesh.cache_clear()
+        stored[0].write_bytes(stored[0].read_bytes()[:40])  # a torn file
+        for p in paths:
+            again, computed = surfaces.part_mesh(p), surfaces._part_mesh(p)
+            for a, b, c in zip(again, computed, first[p]):
+                assert a.dtype == b.dtype == c.dtype and a.tobytes() == b.tobytes() == c.tobytes()
+                assert a.flags["C_CONTIGUOUS"]
+    finally:
+        surfaces.part_mesh.cache_clear()  # the other tests' meshes live in the user's cache

@@ -91,9 +91,40 @@ def box_mesh(centre, half) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     return local, tris, norms, box_uvs(local + np.asarray(centre, np.float32), norms)
 
 
+PART_MESH_VERSION = 1  # of what part_mesh computes from a GLB: bump it when the normals or the UVs change
+
+
 @lru_cache(maxsize=None)
 def part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A cached part mesh unwelded, with crease-angle normals and box-mapped UVs in metres (its local frame)."""
+    """A part mesh unwelded, with crease-angle normals and box-mapped UVs in metres (its local frame).
+
+    Cached in this process, and on disk in the mesh cache (``<cache>/meshes/parts``, keyed by the GLB's path,
+    size and mtime): most of a textured scene's people are new to a render process, and reading their arrays
+    back costs a fraction of parsing the GLB with trimesh (``benchmarks/bench_demo_steps.py``). The arrays are
+    the same either way, byte for byte."""
+    import hashlib
+    import os
+
+    from edd_sim.io import atomic_path
+    from edd_sim.resources import cache_dir
+
+    st = os.stat(path)
+    key = f"{os.path.realpath(path)}|{st.st_size}|{st.st_mtime_ns}|{PART_MESH_VERSION}"
+    stored = cache_dir() / "meshes" / "parts" / f"{hashlib.sha1(key.encode()).hexdigest()[:20]}.npy"
+    try:  # one float32 array per mesh: vertices, normals and UVs side by side (the triangles are 0, 1, 2, ...)
+        packed = np.load(stored)
+        verts, normals, uvs = (np.ascontiguousarray(packed[:, a:b]) for a, b in ((0, 3), (3, 6), (6, 8)))
+        return verts, np.arange(len(verts), dtype=np.uint32).reshape(-1, 3), normals, uvs
+    except (OSError, ValueError, EOFError):  # not there yet (or not a whole file): compute it
+        pass
+    verts, tris, normals, uvs = arrays = _part_mesh(path)
+    stored.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(stored, ".npy") as tmp:
+        np.save(tmp, np.concatenate([verts, normals, uvs], axis=1))
+    return arrays
+
+
+def _part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     import trimesh
 
     mesh = trimesh.load(path, force="mesh", process=False)
