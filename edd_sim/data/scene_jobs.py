@@ -131,7 +131,7 @@ def shared_pool(workers: int):
     """Within the block every :func:`worker_pool` of ``workers`` processes is one pool, started once: a
     process's start (imports, the SAPIEN renderer, its shaders) costs about 13 s of a 2-core machine, which
     a probe's sets and pairs or a demo's steps would otherwise pay per generate call
-    (``benchmarks/bench_generate.py``). Its processes live, idle, until the block ends."""
+    (``benchmarks/bench_demo_steps.py``). Its processes live, idle, until the block ends."""
     if workers <= 1 or workers in _SHARED:
         yield
         return
