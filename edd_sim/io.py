@@ -63,17 +63,27 @@ def atomic_write(path: Path | str, data: bytes) -> Path:
     return Path(path)
 
 
+def stored_npy(path: Path | str, key: str, mmap_mode: str | None = None) -> np.ndarray | None:
+    """The array :func:`cached_npy` stored as ``path`` if its ``path.json`` records ``key``; None otherwise.
+    Only reads (``mmap_mode="r"`` maps it read-only)."""
+    path = Path(path)
+    info = path.with_suffix(".json")
+    if path.is_file() and info.is_file() and json.loads(info.read_text()).get("key") == key:
+        return np.load(path, mmap_mode=mmap_mode)
+    return None
+
+
 def cached_npy(path: Path | str, key: str, make, **meta) -> np.ndarray:
     """The array stored as ``path`` (.npy) if its ``path.json`` records ``key``, else ``make()`` stored
     there (the array atomically, then the JSON with ``key`` and ``meta``)."""
     path = Path(path)
-    info = path.with_suffix(".json")
-    if path.exists() and info.exists() and json.loads(info.read_text()).get("key") == key:
-        return np.load(path)
+    stored = stored_npy(path, key)
+    if stored is not None:
+        return stored
     array = np.asarray(make())
     with atomic_path(path, ".npy") as tmp:
         np.save(tmp, array)
-    atomic_write(info, json.dumps({"key": key, **meta}).encode())
+    atomic_write(path.with_suffix(".json"), json.dumps({"key": key, **meta}).encode())
     return array
 
 

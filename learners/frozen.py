@@ -47,10 +47,13 @@ class Tail(nn.Module):
         self.norms = nn.ModuleList(e.norm for e in model.encoders())
         self.head = model.head
 
+    def features(self, trunk: torch.Tensor) -> list[torch.Tensor]:
+        """Each branch's LayerNorm features (N x 1280) from trunk outputs N x V x ..."""
+        return [norm(torch.flatten(pool(blocks(trunk[:, v])), 1))
+                for v, (blocks, pool, norm) in enumerate(zip(self.blocks, self.pools, self.norms))]
+
     def forward(self, trunk: torch.Tensor) -> torch.Tensor:
-        h = [norm(torch.flatten(pool(blocks(trunk[:, v])), 1))
-             for v, (blocks, pool, norm) in enumerate(zip(self.blocks, self.pools, self.norms))]
-        return self.head(torch.cat(h, 1))
+        return self.head(torch.cat(self.features(trunk), 1))
 
 
 @torch.no_grad()
@@ -98,14 +101,6 @@ def stored_trunk_outputs(model: nn.Module, k: int, device, path: str | Path, vie
     """The trunk outputs :func:`cached_trunk_outputs` stored as ``path`` (a read-only memory map) when they are
     those of these views and weights computed with ``threads`` torch threads (the run's); None otherwise.
     Reads only: a probe of a finished run uses its cache without changing it."""
-    import json
+    from edd_sim.io import stored_npy
 
-    import numpy as np
-
-    path = Path(path)
-    info = path.with_suffix(".json")
-    if not (path.is_file() and info.is_file()):
-        return None
-    if json.loads(info.read_text()).get("key") != trunk_key(model, k, device, views_key, threads):
-        return None
-    return np.load(path, mmap_mode="r")
+    return stored_npy(path, trunk_key(model, k, device, views_key, threads), mmap_mode="r")
