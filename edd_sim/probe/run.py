@@ -179,7 +179,7 @@ def _stored_means(pr: ProbeRun, k: int, prepared, pools, key: str, idx) -> list 
     views up to float rounding, without the network's forward pass over every training image."""
     import torch
 
-    from learners.frozen import BLOCKS, stored_trunk_outputs
+    from learners.frozen import BLOCKS, Tail, stored_trunk_outputs
     from learners.protocol import seed_of
     from learners.runner import cache_files
 
@@ -193,9 +193,9 @@ def _stored_means(pr: ProbeRun, k: int, prepared, pools, key: str, idx) -> list 
                                  cfg.threads or None)
     if trunk is None:
         return None
-    x = torch.from_numpy(np.ascontiguousarray(trunk[idx]))  # N x V x 1280 x 1 x 1: pooled
+    x = torch.from_numpy(np.ascontiguousarray(trunk[idx]))
     with torch.no_grad():
-        return [e.norm(torch.flatten(x[:, v], 1)).mean(0) for v, e in enumerate(model.encoders())]
+        return [f.mean(0) for f in Tail(model, BLOCKS).features(x)]
 
 
 def _baseline_means(pr: ProbeRun, prepared, pools_for) -> None:
