@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 from edd_sim.resources import assets_dir
@@ -140,11 +141,23 @@ def check_card(card: dict, weights: Path, domains, scene_seeds) -> None:
                            f"run's data (e.g. {seeds[0]}); pretrain with another --seed")
 
 
+_SEEDS: dict[str, tuple] = {}  # sidecar path -> (mtime_ns, size, its scene seed or None)
+
+
+def _sidecar_seed(path: str):
+    st = os.stat(path)
+    known = _SEEDS.get(path)
+    if known is None or known[:2] != (st.st_mtime_ns, st.st_size):
+        known = _SEEDS[path] = (st.st_mtime_ns, st.st_size, json.loads(Path(path).read_text()).get("seed"))
+    return known[2]
+
+
 def dataset_scene_seeds(table) -> list[int]:
-    """Scene seeds of a rendered dataset's images (from their sidecars); empty for real data."""
+    """Scene seeds of a rendered dataset's images (from their sidecars, each parsed once per version of the
+    file in a process: a sweep checks every trial's data); empty for real data."""
     if "scene_path" not in table:
         return []
-    seeds = (json.loads(Path(p).read_text()).get("seed") for p in table["scene_path"] if isinstance(p, str) and p)
+    seeds = (_sidecar_seed(p) for p in table["scene_path"] if isinstance(p, str) and p)
     return [int(s) for s in seeds if s is not None]
 
 

@@ -127,6 +127,27 @@ def test_card_overlap_and_mismatch_are_refused(pretrained, tmp_path):
         W.read_card(other)
 
 
+def test_scene_seeds_are_read_from_the_sidecars_and_follow_an_edit(tmp_path):
+    import os
+
+    import pandas as pd
+
+    paths = []
+    for i, seed in enumerate([5, None, 9]):
+        p = tmp_path / f"s{i}.json"
+        p.write_text(json.dumps({"config": {}, **({} if seed is None else {"seed": seed})}))
+        paths.append(str(p))
+    table = pd.DataFrame({"scene_path": paths + [None]})
+    assert W.dataset_scene_seeds(table) == [5, 9]
+    assert W.dataset_scene_seeds(table) == [5, 9]  # the second read is the remembered one
+    Path(paths[0]).write_text(json.dumps({"seed": 123456}))  # another size: parsed again
+    st = os.stat(paths[2])
+    Path(paths[2]).write_text(json.dumps({"seed": 8}))  # the same size: the new mtime tells
+    os.utime(paths[2], ns=(st.st_atime_ns, st.st_mtime_ns + 1))
+    assert W.dataset_scene_seeds(table) == [123456, 8]
+    assert W.dataset_scene_seeds(pd.DataFrame({"image_id": ["a"]})) == []
+
+
 def test_train_refuses_bad_weights_before_any_work(pretrained, tmp_path):
     """One line, exit 2, no run folder, for a corrupt file and for a card that overlaps the data."""
     from typer.testing import CliRunner
