@@ -1,6 +1,7 @@
-"""Benchmark: the demo's two per-step savings of issue 23, each against what it replaced, in alternating rounds.
+"""Benchmark: the demo's per-step savings of issue 23, each against what it replaced, in alternating rounds.
 
-    .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2]
+    .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2] [--images 256]
+                                                    [--only training|renders|meshes|trunk]
 
 1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
    all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
@@ -15,6 +16,11 @@
    the mesh cache's ``parts/`` folder against parsing each GLB with trimesh and computing them (what
    ``part_mesh`` did before), on the part meshes of ``--scenes-meshes`` textured scenes of the six paper
    domains; the arrays are checked to be the same.
+4. **A fold's frozen-trunk outputs** (:func:`learners.frozen.trunk_outputs`, all 19 blocks of both encoders of
+   a DualBranch from the shipped sim weights, ``--images`` views of 128x72, batch 64, one torch thread as
+   each of the demo's parallel runs has), with :class:`learners.networks.Normalise` handing the convolutions
+   channels-last tensors, against the same with NCHW tensors (what ``Normalise`` returned before); the outputs
+   are checked to agree to 1e-4.
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
 after is printed with each.
@@ -126,13 +132,47 @@ def part_meshes(rounds: int, scenes: int) -> None:
                f"{per:.0f} ms a scene; {t.load_text()}")
 
 
+def trunk(rounds: int, images: int) -> None:
+    import torch
+
+    from learners.frozen import BLOCKS, trunk_outputs
+    from learners.networks import Normalise, build_model
+
+    torch.set_num_threads(1)
+    model, _ = build_model("dual", weights="sim")
+    views = torch.randint(0, 256, (images, 2, 3, 72, 128), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    channels_last = Normalise.forward
+
+    def nchw(self, x):  # what Normalise returned before
+        return (x.float() - self.mean) / self.std
+
+    def side(forward):
+        def run():
+            Normalise.forward = forward
+            try:
+                return trunk_outputs(model, views, BLOCKS, "cpu")
+            finally:
+                Normalise.forward = channels_last
+        return run
+
+    a, b = side(nchw)(), side(channels_last)()
+    assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), float((a - b).abs().max())
+    t = alternate({"NCHW": side(nchw), "channels-last": side(channels_last)}, rounds=rounds)
+    print(f"4. frozen-trunk outputs of {images} two-view images at 128x72 (1 thread); largest difference "
+          f"{float((a - b).abs().max()):.1e}")
+    print(t.report("channels-last", "NCHW", unit="images/s", work=images))
+    readme_row("bench_demo_steps.py (trunk)", "a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): "
+               "channels-last vs NCHW tensors", f"{t.headline('channels-last', 'NCHW')}; {t.load_text()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--scenes", type=int, default=2, help="scenes per domain in each of the three sets")
     parser.add_argument("--scenes-meshes", type=int, default=4, help="scenes per domain whose part meshes are read")
-    parser.add_argument("--only", choices=["training", "renders", "meshes"], help="run one of the three")
+    parser.add_argument("--images", type=int, default=256, help="two-view images of the trunk benchmark")
+    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk"], help="run one of the four")
     args = parser.parse_args()
     if args.only in (None, "training"):
         training(args.rounds, args.epochs)
@@ -140,6 +180,8 @@ def main() -> None:
         renders(args.rounds, args.scenes)
     if args.only in (None, "meshes"):
         part_meshes(args.rounds, args.scenes_meshes)
+    if args.only in (None, "trunk"):
+        trunk(args.rounds, args.images)
 
 
 if __name__ == "__main__":

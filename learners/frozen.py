@@ -73,12 +73,15 @@ def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: 
     return torch.cat(out)
 
 
+TRUNK_VERSION = 2  # of how trunk_outputs computes: bump it when the numbers change (2: channels-last convolutions)
+
+
 def trunk_key(model: nn.Module, k: int, device, views_key: str, threads: int | None = None) -> str:
     """What a fold's trunk outputs depend on: the views (their cache key), the first ``k`` blocks'
     weights and statistics, and how they are computed (device type, torch threads: ``threads``, default
     this process's)."""
     threads = threads or torch.get_num_threads()
-    h = hashlib.sha256(f"{views_key}|{k}|{torch.device(device).type}|{threads}".encode())
+    h = hashlib.sha256(f"{views_key}|{k}|{torch.device(device).type}|{threads}|{TRUNK_VERSION}".encode())
     for encoder in model.encoders():
         for name, t in encoder.features[:k].state_dict().items():
             h.update(name.encode() + t.detach().cpu().contiguous().numpy().tobytes())

@@ -58,7 +58,10 @@ class Normalise(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1) * 255, persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return (x.float() - self.mean) / self.std
+        """Normalised float32 images in channels-last memory order: MobileNetV2's convolutions run ~1.3x
+        faster on the CPU on NHWC than on NCHW (``benchmarks/bench_demo_steps.py --only trunk``); the
+        values are the same, the convolutions' sums differ from NCHW's in the last bits."""
+        return ((x.float() - self.mean) / self.std).contiguous(memory_format=torch.channels_last)
 
 
 class DualBranch(nn.Module):
