@@ -15,10 +15,12 @@ between the trunk and the global average pool trains, so the trunk outputs are p
 at once (N x V x 1280 x 1 x 1: the tail's pool of a 1 x 1 map is that map), 12 times less
 to hold and gather at 128x72.
 
-:func:`cached_trunk_outputs` keeps a fold's trunk outputs on disk beside its views, keyed
-by the views, the frozen weights, K, the device type and the torch thread count, so runs
-that share a cache folder and views (``edd-sim demo``'s CL, FT and joint runs) compute
-them once.
+:func:`cached_trunk_outputs` keeps each view's trunk outputs on disk in the cache folder, one file
+per view named by what they depend on: the view's pixels, its encoder's frozen weights, K, the device
+type and the torch thread count. Runs that share a cache folder compute a view once, whichever run,
+fold or decomposition it comes from: ``edd-sim demo``'s CL, FT and joint runs share both views; the
+bbox social view (the agents on the mean colour) is the same in every fold, and it is the silhouette
+decomposition's social view too.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -48,8 +51,9 @@ class Tail(nn.Module):
         self.head = model.head
 
     def features(self, trunk: torch.Tensor) -> list[torch.Tensor]:
-        """Each branch's LayerNorm features (N x 1280) from trunk outputs N x V x ..."""
-        return [norm(torch.flatten(pool(blocks(trunk[:, v])), 1))
+        """Each branch's LayerNorm features (N x 1280) from trunk outputs N x V x ... (the remaining blocks run
+        on channels-last maps, as the whole model's do, whatever the layout the trunk outputs come in)."""
+        return [norm(torch.flatten(pool(blocks(trunk[:, v].contiguous(memory_format=torch.channels_last))), 1))
                 for v, (blocks, pool, norm) in enumerate(zip(self.blocks, self.pools, self.norms))]
 
     def forward(self, trunk: torch.Tensor) -> torch.Tensor:
@@ -57,53 +61,72 @@ class Tail(nn.Module):
 
 
 @torch.no_grad()
-def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: int = 64) -> torch.Tensor:
-    """The first ``k`` blocks of each encoder on its view, for every image: float32 N x V x C x h x w
-    (on ``device``; float32 so that the tail computes exactly what the whole model does). Eval mode:
-    the frozen blocks use their own BatchNorm statistics."""
+def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, batch: int = 64) -> torch.Tensor:
+    """The first ``k`` blocks of encoder ``v`` on its view (uint8 N x 3 x H x W) for every image: float32
+    N x C x h x w on ``device`` (float32 so that the tail computes exactly what the whole model does; pooled
+    at once when ``k`` is every block). Eval mode: the frozen blocks use their own BatchNorm statistics."""
     device = torch.device(device)
     model.eval()
+    encoder = model.encoders()[v]
     out = []
-    for lo in range(0, len(views), batch):
-        x = views[lo : lo + batch].to(device)
-        maps = [e.features[:k](model.normalise(x[:, v])) for v, e in enumerate(model.encoders())]
-        if k == BLOCKS:  # nothing trains before the pool: pool now (the same numbers the tail's pool gives)
-            maps = [e.pool(m) for m, e in zip(maps, model.encoders())]
-        out.append(torch.stack(maps, 1))
+    for lo in range(0, len(view), batch):
+        maps = encoder.features[:k](model.normalise(view[lo : lo + batch].to(device)))
+        out.append(encoder.pool(maps) if k == BLOCKS else maps)  # nothing trains before the pool at k = 19
     return torch.cat(out)
 
 
-TRUNK_VERSION = 2  # of how trunk_outputs computes: bump it when the numbers change (2: channels-last convolutions)
+def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: int = 64) -> torch.Tensor:
+    """:func:`view_trunk` of every encoder on its view: float32 N x V x C x h x w."""
+    return torch.stack([view_trunk(model, v, views[:, v], k, device, batch) for v in range(len(model.encoders()))], 1)
 
 
-def trunk_key(model: nn.Module, k: int, device, views_key: str, threads: int | None = None) -> str:
-    """What a fold's trunk outputs depend on: the views (their cache key), the first ``k`` blocks'
-    weights and statistics, and how they are computed (device type, torch threads: ``threads``, default
-    this process's)."""
+TRUNK_VERSION = 3  # of how the trunk is computed and keyed: bump it when the numbers change
+# (2: channels-last convolutions; 3: one file per view, keyed by its pixels)
+
+
+def view_trunk_key(model: nn.Module, v: int, view, k: int, device, threads: int | None = None) -> str:
+    """What encoder ``v``'s trunk outputs on ``view`` depend on: the view's pixels, the encoder's first ``k``
+    blocks' weights and statistics, and how they are computed (device type, torch threads: ``threads``,
+    default this process's)."""
     threads = threads or torch.get_num_threads()
-    h = hashlib.sha256(f"{views_key}|{k}|{torch.device(device).type}|{threads}|{TRUNK_VERSION}".encode())
-    for encoder in model.encoders():
-        for name, t in encoder.features[:k].state_dict().items():
-            h.update(name.encode() + t.detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()[:16]
+    pixels = np.ascontiguousarray(view.cpu().numpy() if isinstance(view, torch.Tensor) else view)
+    h = hashlib.sha256(f"{pixels.shape}|{pixels.dtype}|{k}|{torch.device(device).type}|{threads}|"
+                       f"{TRUNK_VERSION}".encode())
+    h.update(memoryview(pixels).cast("B"))
+    for name, t in model.encoders()[v].features[:k].state_dict().items():
+        h.update(name.encode() + t.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:20]
 
 
-def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, path: str | Path,
-                         views_key: str) -> torch.Tensor:
-    """:func:`trunk_outputs`, stored as ``path`` (.npy) + ``path.json`` (its :func:`trunk_key`) and reused
-    while the key matches (on ``device``)."""
+def trunk_file(cache: str | Path, k: int, key: str) -> Path:
+    return Path(cache) / f"trunk-k{k}-{key}.npy"
+
+
+def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, cache: str | Path) -> torch.Tensor:
+    """:func:`trunk_outputs`, each view's stored in ``cache`` as :func:`trunk_file` (+ its .json) and reused
+    by any run that shows the same encoder weights the same pixels (on ``device``)."""
     from edd_sim.io import cached_npy
 
-    out = cached_npy(path, trunk_key(model, k, device, views_key),
-                     lambda: trunk_outputs(model, views, k, device).cpu().numpy(), k=k)
-    return torch.from_numpy(out).to(device)
+    out = []
+    for v in range(len(model.encoders())):
+        key = view_trunk_key(model, v, views[:, v], k, device)
+        out.append(cached_npy(trunk_file(cache, k, key), key,
+                              lambda v=v: np.ascontiguousarray(view_trunk(model, v, views[:, v], k, device).cpu().numpy()),
+                              k=k))
+    return torch.from_numpy(np.stack(out, 1)).to(device)
 
 
-def stored_trunk_outputs(model: nn.Module, k: int, device, path: str | Path, views_key: str,
-                         threads: int | None = None):
-    """The trunk outputs :func:`cached_trunk_outputs` stored as ``path`` (a read-only memory map) when they are
-    those of these views and weights computed with ``threads`` torch threads (the run's); None otherwise.
-    Reads only: a probe of a finished run uses its cache without changing it."""
+def stored_trunk_outputs(model: nn.Module, k: int, device, cache: str | Path, views, threads: int | None = None):
+    """The trunk outputs N x V x ... that :func:`cached_trunk_outputs` stored in ``cache`` for ``views``
+    (uint8 N x V x 3 x H x W) computed with ``threads`` torch threads (the run's); None where a view's are not
+    there. Reads only: a probe of a finished run uses its cache without changing it."""
     from edd_sim.io import stored_npy
 
-    return stored_npy(path, trunk_key(model, k, device, views_key, threads), mmap_mode="r")
+    out = []
+    for v in range(len(model.encoders())):
+        key = view_trunk_key(model, v, views[:, v], k, device, threads)
+        stored = stored_npy(trunk_file(cache, k, key), key, mmap_mode="r")
+        if stored is None:
+            return None
+        out.append(stored)
+    return np.stack(out, 1)

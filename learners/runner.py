@@ -65,24 +65,24 @@ def shared_builds(cfg: RunConfig) -> tuple:
             tuple(cfg.size), cfg.decoys, cfg.threads, cfg.device)
 
 
-def cache_files(cfg: RunConfig, k: int, cache: Path) -> tuple[Path, Path]:
-    """Fold ``k``'s views file and frozen-trunk file in ``cache``. Views drawn from a pool of the fold's
-    training images (bbox decoys) are the fold's own; the others are the same for every fold, hence one file."""
+def views_file(cfg: RunConfig, k: int, cache: Path) -> Path:
+    """Fold ``k``'s views file in ``cache``. Views drawn from a pool of the fold's training images (bbox
+    decoys) are the fold's own; the others are the same for every fold, hence one file. (The trunk outputs
+    are kept per view, by its pixels: :func:`learners.frozen.cached_trunk_outputs`.)"""
     from edd_sim.views.decomposition import get_strategy
 
     fold = f"-fold{k}" if get_strategy(cfg.strategy).uses_pool else ""
-    return (cache / f"views-{cfg.strategy}{fold}.npy",
-            cache / f"trunk-{cfg.strategy}-{cfg.arch}{fold}-k{cfg.freeze_blocks}.npy")
+    return cache / f"views-{cfg.strategy}{fold}.npy"
 
 
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
-    """The fold's views (the bbox pool from the fold's training images), the pools and the views' cache key."""
+    """The fold's views (the bbox pool from the fold's training images) and the pools."""
     from edd_sim.views.decomposition import box_pools, cached_views, get_strategy
 
     pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
-    views, views_key = cached_views(prepared, cfg.strategy, cache_files(cfg, k, cache)[0], pools, cfg.decoys,
-                                    seed_of(cfg.seed, "decoys"), key=key)
-    return views, pools, views_key
+    views, _ = cached_views(prepared, cfg.strategy, views_file(cfg, k, cache), pools, cfg.decoys,
+                            seed_of(cfg.seed, "decoys"), key=key)
+    return views, pools
 
 
 def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,
@@ -179,7 +179,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
             history, done = state["history"], state["step"]
         if done == len(steps) - 1 and (fdir / "R.csv").exists():
             continue
-        views, pools, views_key = _prepare_views(cfg, parts, k, cache, prepared, pkey)
+        views, pools = _prepare_views(cfg, parts, k, cache, prepared, pkey)
         if pools is not None:
             save_pools(fdir / "pools.npz", pools)
         if device.type == "cuda":
@@ -188,7 +188,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
             targets_d = targets
         model.to(device)
         method = fold_method(cfg, model, views, targets_d, df, device, settings,
-                             trunk_cache=(cache_files(cfg, k, cache)[1], views_key))
+                             trunk_cache=cache)
         if state is not None:
             method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
         test = parts["test"]
@@ -300,8 +300,8 @@ def run_steps(cfg: RunConfig, order: list[str]) -> tuple[list[list[str]], list[s
 
 def fold_method(cfg: RunConfig, model, views, targets, df, device, settings, trunk_cache=None):
     """The run's method, started on a fold: with ``--freeze-blocks`` it trains the tail on the
-    frozen blocks' outputs (computed once per fold; with ``trunk_cache`` = (path, views key) kept
-    there for other runs of the same views), otherwise the whole model on the views."""
+    frozen blocks' outputs (computed once per fold; with ``trunk_cache``, a cache folder, kept there
+    for other runs and folds of the same views), otherwise the whole model on the views."""
     from .methods import FoldContext
 
     k = cfg.freeze_blocks
@@ -313,7 +313,7 @@ def fold_method(cfg: RunConfig, model, views, targets, df, device, settings, tru
         return trunk_outputs(m, v, k, device) if k else v
 
     if k and trunk_cache is not None:
-        inputs = cached_trunk_outputs(model, views, k, device, *trunk_cache)
+        inputs = cached_trunk_outputs(model, views, k, device, trunk_cache)
     else:
         inputs = to_inputs(views, model)
     method = cfg.build_method()

@@ -28,7 +28,7 @@ from edd_sim.constants import ACTIONS  # noqa: E402
 from learners.networks import build_model  # noqa: E402
 from learners.protocol import load_config, load_inputs  # noqa: E402
 from learners.references import geometry_features, with_domain  # noqa: E402
-from learners.runner import cache_files  # noqa: E402
+from learners.runner import views_file  # noqa: E402
 from learners.weights import features_state, resolve  # noqa: E402
 
 DEPTHS = (14, 19)
@@ -96,7 +96,7 @@ def main() -> None:
     for encoder in model.encoders():
         encoder.features.load_state_dict(state)
     model.eval()
-    views = torch.from_numpy(np.array(np.load(cache_files(cfg, args.fold, Path(cfg.cache or Path(args.run) / "cache"))[0],
+    views = torch.from_numpy(np.array(np.load(views_file(cfg, args.fold, Path(cfg.cache or Path(args.run) / "cache")),
                                               mmap_mode="r")))
     floor = float(np.sqrt(((y[test] - y[train].mean(0)) ** 2).mean()))
     ceiling = noise_free_rmse(df, y, test)

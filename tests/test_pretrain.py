@@ -209,14 +209,16 @@ def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_pa
     final = preds[preds["step"] == 1].sort_values(["fold", "image_id"])
     np.testing.assert_allclose(again[M.PRED].to_numpy(), final[M.PRED].to_numpy(), atol=1e-6)
 
-    # a second run on the same views reuses the fold's trunk outputs from the shared cache: same predictions
-    trunk = run / "cache" / f"trunk-{cfg.strategy}-{cfg.arch}-fold0-k{k}.npy"
-    stamp = trunk.stat().st_mtime_ns
-    if k == 19:  # pooled at once: N x V x 1280 x 1 x 1
-        assert np.load(trunk, mmap_mode="r").shape[2:] == (1280, 1, 1)
+    # a second run on the same views reuses the folds' trunk outputs from the shared cache: same predictions
+    trunks = sorted((run / "cache").glob(f"trunk-k{k}-*.npy"))
+    assert len(trunks) == 3  # one file per view: bbox's social view is the same in both folds
+    stamps = [t.stat().st_mtime_ns for t in trunks]
+    if k == 19:  # pooled at once: N x 1280 x 1 x 1 per view
+        assert np.load(trunks[0], mmap_mode="r").shape[1:] == (1280, 1, 1)
     shared = run_experiment(dataclasses.replace(cfg, cache=str(run / "cache")), tmp_path / "shared",
                             progress=False, log=lambda *_: None)
-    assert trunk.stat().st_mtime_ns == stamp
+    assert [t.stat().st_mtime_ns for t in trunks] == stamps
+    assert sorted((run / "cache").glob(f"trunk-k{k}-*.npy")) == trunks
     assert (shared / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
 
 
@@ -266,9 +268,10 @@ def test_layout_targets_say_where_agents_are_relative_to_the_robot():
 
 
 def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained, monkeypatch):
-    """Silhouette views draw no decoys from the fold's training images: one views file and one trunk file
-    serve every fold; a second run on the shared cache computes neither again, and a run that builds its
-    views and trunk outputs anew for each fold (the per-fold files bbox uses) predicts byte for byte the same."""
+    """Silhouette views draw no decoys from the fold's training images: one views file serves every fold, and
+    each view's trunk outputs are kept once, by its pixels; a second run on the shared cache computes nothing
+    again, a run that builds its views anew for each fold (the per-fold files bbox uses) predicts byte for byte
+    the same, and a bbox run reuses the silhouette run's social view (the same pixels) in both folds."""
     import dataclasses
 
     from learners import runner
@@ -280,20 +283,29 @@ def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained
                     weights=str(weights), size=(36, 64), workers=1, threads=1, freeze_blocks=19,
                     strategy="silhouette", cache=str(tmp_path / "shared"))
     run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
-    cached = sorted(p.name for p in (tmp_path / "shared").glob("*.npy"))
-    assert cached == ["trunk-silhouette-dual-k19.npy", "views-silhouette.npy"], cached
-    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "shared").glob("*.npy")}
+    shared = tmp_path / "shared"
+    cached = sorted(p.name for p in shared.glob("*.npy"))
+    assert len(cached) == 3 and cached[2] == "views-silhouette.npy", cached
+    assert all(name.startswith("trunk-k19-") for name in cached[:2])
+    stamps = {p: p.stat().st_mtime_ns for p in shared.glob("*.npy")}
     again = run_experiment(cfg, tmp_path / "second", progress=False, log=lambda *_: None)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert (again / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
 
-    def per_fold(cfg, k, cache):  # every fold its own files, as for views drawn from the fold's pool
-        return cache / f"views-{cfg.strategy}-fold{k}.npy", cache / f"trunk-{cfg.strategy}-{cfg.arch}-fold{k}.npy"
+    def per_fold(cfg, k, cache):  # every fold its own views file, as for views drawn from the fold's pool
+        return cache / f"views-{cfg.strategy}-fold{k}.npy"
 
-    monkeypatch.setattr(runner, "cache_files", per_fold)
-    fresh = run_experiment(dataclasses.replace(cfg, cache=str(tmp_path / "per-fold")), tmp_path / "again",
-                           progress=False, log=lambda *_: None)
+    with monkeypatch.context() as patch:
+        patch.setattr(runner, "views_file", per_fold)
+        fresh = run_experiment(dataclasses.replace(cfg, cache=str(tmp_path / "per-fold")), tmp_path / "again",
+                               progress=False, log=lambda *_: None)
     built = sorted(p.name for p in (tmp_path / "per-fold").glob("*.npy"))
-    assert built == ["trunk-silhouette-dual-fold0.npy", "trunk-silhouette-dual-fold1.npy",
-                     "views-silhouette-fold0.npy", "views-silhouette-fold1.npy"], built
+    assert built == sorted(cached[:2] + ["views-silhouette-fold0.npy", "views-silhouette-fold1.npy"]), built
     assert (fresh / "predictions.csv").read_bytes() == (run / "predictions.csv").read_bytes()
+
+    bbox = run_experiment(dataclasses.replace(cfg, strategy="bbox"), tmp_path / "bbox", progress=False,
+                          log=lambda *_: None)
+    new = sorted(p.name for p in shared.glob("trunk-*.npy") if p not in stamps)
+    assert len(new) == 2, new  # the environmental view of each fold; the social view was there
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert (bbox / "predictions.csv").exists()

@@ -173,24 +173,26 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
 
 
 def _stored_means(pr: ProbeRun, k: int, prepared, pools, key: str, idx) -> list | None:
-    """Each branch's mean feature over the training images ``idx`` of fold ``k`` from the trunk outputs the run
-    stored in its cache (runs with every block frozen: their trunk outputs are pooled features), or None where
-    the cache does not hold those of these views and weights. The same numbers as :func:`feature_means` on the
-    views up to float rounding, without the network's forward pass over every training image."""
+    """Each branch's mean feature over the training images ``idx`` of fold ``k`` from the views and trunk outputs
+    the run stored in its cache (runs with every block frozen: their trunk outputs are pooled features), or None
+    where the cache does not hold those of these views and weights. The same numbers as :func:`feature_means` on
+    the views up to float rounding, without the network's forward pass over every training image."""
     import torch
 
     from learners.frozen import BLOCKS, Tail, stored_trunk_outputs
     from learners.protocol import seed_of
-    from learners.runner import cache_files
+    from learners.runner import views_file
 
+    from edd_sim.io import stored_npy
     from edd_sim.views.decomposition import views_key
 
     cfg, model = pr.cfg, pr.models[k]
     if cfg.freeze_blocks != BLOCKS or not cfg.cache or pr.device.type != "cpu":
         return None
     key = views_key(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), key)
-    trunk = stored_trunk_outputs(model, BLOCKS, pr.device, cache_files(cfg, k, Path(cfg.cache))[1], key,
-                                 cfg.threads or None)
+    views = stored_npy(views_file(cfg, k, Path(cfg.cache)), key, mmap_mode="r")
+    trunk = None if views is None else stored_trunk_outputs(model, BLOCKS, pr.device, cfg.cache, views,
+                                                            cfg.threads or None)
     if trunk is None:
         return None
     x = torch.from_numpy(np.ascontiguousarray(trunk[idx]))
