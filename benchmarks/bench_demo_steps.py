@@ -1,7 +1,7 @@
 """Benchmark: the demo's per-step savings of issue 23, each against what it replaced, in alternating rounds.
 
     .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2] [--images 256]
-                                                    [--only training|renders|meshes|trunk]
+                                                    [--only training|renders|meshes|trunk|plain]
 
 1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
    all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
@@ -21,6 +21,11 @@
    each of the demo's parallel runs has), with :class:`learners.networks.Normalise` handing the convolutions
    channels-last tensors, against the same with NCHW tensors (what ``Normalise`` returned before); the outputs
    are checked to agree to 1e-4.
+5. **A textured scene's plain parts** (those drawn in one colour; ``textured_body`` in
+   :mod:`edd_sim.scene.render`): SAPIEN render shapes made from the arrays the process built the meshes from
+   (:func:`edd_sim.scene.surfaces.plain_mesh`) against SAPIEN importing each GLB file, as before. The meshes
+   are those of ``--scenes-meshes`` fresh scenes per paper domain; the file side imports fresh copies each
+   round (SAPIEN keeps what it imported by file name, and a render process meets most people once).
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
 after is printed with each.
@@ -165,6 +170,52 @@ def trunk(rounds: int, images: int) -> None:
                "channels-last vs NCHW tensors", f"{t.headline('channels-last', 'NCHW')}; {t.load_text()}")
 
 
+def plain_parts(rounds: int, scenes: int) -> None:
+    import shutil
+
+    import sapien
+
+    from edd_sim.constants import PAPER_DOMAINS
+    from edd_sim.scene.render import scene_items
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
+    from edd_sim.scene import assets
+    from edd_sim.scene.surfaces import plain_mesh
+
+    assets.BUILT_KEEP = 1 << 20  # keep every built mesh for the rounds (a render uses its own at once)
+    parts = [part for i in range(scenes) for d in PAPER_DOMAINS
+             for item in scene_items(sample_scene(get_spec(d), scene_seed(6, d, i))) if item.box is None
+             for part in item.parts if not part.material and plain_mesh(part.mesh) is not None]
+    material = sapien.render.RenderMaterial(base_color=[0.5, 0.5, 0.5, 1.0])
+    copies = Path(tempfile.mkdtemp(prefix="bench-plain-"))
+    fresh = []  # one set of copies per call, made before timing: new names, so that SAPIEN imports them anew
+    for r in range(rounds + 1):  # + the warm-up call
+        (copies / str(r)).mkdir()
+        fresh.append([shutil.copy(p.mesh, copies / str(r) / f"{n}.glb") for n, p in enumerate(parts)])
+
+    def from_files():
+        paths = fresh.pop()
+        return [sapien.render.RenderShapeTriangleMesh(str(path), [p.scale] * 3, material) for path, p in zip(paths, parts)]
+
+    def from_arrays():
+        shapes = []
+        for p in parts:
+            shape = sapien.render.RenderShapeTriangleMesh(*plain_mesh(p.mesh), material)
+            shape.set_scale([p.scale] * 3)
+            shapes.append(shape)
+        return shapes
+
+    t = alternate({"SAPIEN imports the GLB": from_files, "from the built arrays": from_arrays}, rounds=rounds)
+    shutil.rmtree(copies, ignore_errors=True)
+    print(f"5. plain parts of {scenes} fresh scenes per paper domain: {len(parts)} meshes")
+    print(t.report("from the built arrays", "SAPIEN imports the GLB", unit="meshes/s", work=len(parts)))
+    per = 1000 * (t.median("SAPIEN imports the GLB") - t.median("from the built arrays")) / (scenes * len(PAPER_DOMAINS))
+    print(f"saved per scene: {per:.1f} ms")
+    readme_row("bench_demo_steps.py (plain)", "a textured scene's plain parts: SAPIEN shapes from the built arrays vs "
+               "SAPIEN importing each GLB", f"{t.headline('from the built arrays', 'SAPIEN imports the GLB')}; "
+               f"{per:.0f} ms a scene; {t.load_text()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
@@ -172,7 +223,7 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=2, help="scenes per domain in each of the three sets")
     parser.add_argument("--scenes-meshes", type=int, default=4, help="scenes per domain whose part meshes are read")
     parser.add_argument("--images", type=int, default=256, help="two-view images of the trunk benchmark")
-    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk"], help="run one of the four")
+    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain"], help="run one of the five")
     args = parser.parse_args()
     if args.only in (None, "training"):
         training(args.rounds, args.epochs)
@@ -182,6 +233,8 @@ def main() -> None:
         part_meshes(args.rounds, args.scenes_meshes)
     if args.only in (None, "trunk"):
         trunk(args.rounds, args.images)
+    if args.only in (None, "plain"):
+        plain_parts(args.rounds, args.scenes_meshes)
 
 
 if __name__ == "__main__":

@@ -260,3 +260,38 @@ def test_part_meshes_read_back_from_the_disk_cache_are_the_computed_ones(tmp_pat
                 assert a.flags["C_CONTIGUOUS"]
     finally:
         surfaces.part_mesh.cache_clear()  # the other tests' meshes live in the user's cache
+
+
+def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, monkeypatch):
+    """A render process hands SAPIEN the arrays of the meshes it has just built instead of importing their GLB
+    files: part_mesh gives the same arrays byte for byte, and the frames of fresh scenes are those of the files
+    (the same masks and depth; colours within one level where a few pixels round differently)."""
+    from edd_sim.scene import assets, surfaces
+
+    monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))  # every mesh new: built in this process
+    monkeypatch.setattr(assets, "_MEMORY", {})
+    surfaces.part_mesh.cache_clear()
+    try:
+        configs = [sample_scene(get_spec(d), scene_seed(77, d, 0)) for d in ("Home", "MeetingRoom", "Hallway")]
+        items = [item for c in configs for item in scene_items(c) if item.box is None]
+        built = {p.mesh for item in items for p in item.parts}
+        assert all(assets.built_mesh(p) is not None for p in built)
+        for path in sorted(built)[:40]:
+            a = surfaces._part_mesh(path)
+            with monkeypatch.context() as patch:
+                patch.setattr(assets, "_BUILT", {})  # parse the file instead
+                b = surfaces._part_mesh(path)
+                assert surfaces.plain_mesh(path) is None
+            assert all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b))
+        renderer = Renderer(W, H, style="textured")
+        arrays = [renderer.draw(c, renderer.build(c), dense=True) for c in configs]
+        with monkeypatch.context() as patch:
+            patch.setattr(surfaces, "plain_mesh", lambda path: None)  # every plain part imported from its file
+            files = [renderer.draw(c, renderer.build(c), dense=True) for c in configs]
+    finally:
+        surfaces.part_mesh.cache_clear()
+    for a, f in zip(arrays, files):
+        assert np.array_equal(a.instances, f.instances) and np.array_equal(a.semantic, f.semantic)
+        assert np.allclose(a.depth, f.depth, atol=1e-4)
+        diff = np.abs(a.rgb.astype(int) - f.rgb.astype(int))
+        assert diff.max() <= 1 and (diff > 0).mean() < 1e-3, (diff.max(), (diff > 0).mean())

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -145,6 +146,22 @@ def furniture_parts(item: Furniture) -> list[Part]:
 # In memory: key -> {colour role: GLB path}; on disk: the GLBs and a small index
 # per key, so that a new process reuses them without rebuilding.
 _MEMORY: dict[str, dict[str, str]] = {}
+# The meshes this process built lately, as their GLB holds them (float32 vertices, faces): a render takes
+# them from here instead of parsing the file it has just written. Bounded: most people are new each scene.
+_BUILT: OrderedDict[str, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+BUILT_KEEP = 512
+
+
+def built_mesh(path: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(float32 vertices V x 3, int64 faces F x 3) of the GLB ``path`` if this process built it lately: the
+    arrays the file holds, without reading it; None otherwise."""
+    return _BUILT.get(str(path))
+
+
+def _remember(path: str, mesh: trimesh.Trimesh) -> None:
+    _BUILT[path] = (np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int64))
+    while len(_BUILT) > BUILT_KEEP:
+        _BUILT.popitem(last=False)
 
 
 def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
@@ -163,6 +180,7 @@ def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
             path = folder / f"{digest}-{n}.glb"
             atomic_write(path, mesh.export(file_type="glb"))
             paths[role] = str(path)
+            _remember(str(path), mesh)
         atomic_write(index, json.dumps(paths).encode())
     _MEMORY[digest] = paths
     return paths

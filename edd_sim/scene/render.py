@@ -154,7 +154,8 @@ def textured_body(sapien, item: Item, config: SceneConfig, materials, plain):
     procedural materials of ``materials`` (:class:`edd_sim.scene.surfaces.Materials`); parts that
     name no material get ``plain(color, roughness)``, as in the flat look. Shared by the
     stand-alone renderer and the gym envs."""
-    from edd_sim.scene.surfaces import box_mesh, floor_material, item_offset, part_mesh, variant_of, wall_material
+    from edd_sim.scene.surfaces import (box_mesh, floor_material, item_offset, part_mesh, plain_mesh, variant_of,
+                                        wall_material)
     from edd_sim.scene.textures import MATERIALS
 
     render = sapien.render
@@ -175,7 +176,12 @@ def textured_body(sapien, item: Item, config: SceneConfig, materials, plain):
                   for p in item.parts]
     for shape in shapes:
         if isinstance(shape, Part):  # no material named: the plain colour, as in the flat look
-            body.attach(render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3, plain(shape.color, shape.roughness)))
+            arrays = plain_mesh(shape.mesh)  # this process's new meshes: their arrays, not the file again
+            mesh = (render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3, plain(shape.color, shape.roughness))
+                    if arrays is None else render.RenderShapeTriangleMesh(*arrays, plain(shape.color, shape.roughness)))
+            if arrays is not None:
+                mesh.set_scale([shape.scale] * 3)
+            body.attach(mesh)
             continue
         verts, tris, normals, uvs, material, color, _ = shape
         uvs = uvs / np.float32(MATERIALS[material].tile) + offset

@@ -124,10 +124,43 @@ def part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     return arrays
 
 
-def _part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _glb_mesh(path: str):
+    """The GLB ``path`` as trimesh loads it (unprocessed), from the arrays this process built it from when it
+    still has them (:func:`edd_sim.scene.assets.built_mesh`: the same numbers, without parsing the file)."""
     import trimesh
 
-    mesh = trimesh.load(path, force="mesh", process=False)
+    from edd_sim.scene.assets import built_mesh
+
+    built = built_mesh(path)
+    if built is None:
+        return trimesh.load(path, force="mesh", process=False)
+    return trimesh.Trimesh(built[0].astype(np.float64), built[1], process=False)
+
+
+def plain_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """A plain part's (vertices, triangles, normals, zero UVs) as SAPIEN's own import of the GLB gives them,
+    when this process built the mesh lately (None otherwise: load the file). SAPIEN's importer gives each
+    vertex the normal of the last triangle that uses it; so does this, in float32 as it does, so that the
+    look is that of the file (``tests/test_look.py``) at a fraction of the cost of importing it."""
+    from edd_sim.scene.assets import built_mesh
+
+    built = built_mesh(path)
+    if built is None:
+        return None
+    verts, faces = built
+    a, b, c = (verts[faces[:, i]] for i in range(3))
+    face_n = np.cross(b - a, c - a)
+    face_n /= np.linalg.norm(face_n, axis=1, keepdims=True).astype(np.float32) + np.float32(1e-30)
+    normals = np.zeros_like(verts)
+    last = np.full(len(verts), -1, np.int64)  # the last triangle that uses each vertex
+    np.maximum.at(last, faces.ravel(), np.repeat(np.arange(len(faces)), 3))
+    used = last >= 0
+    normals[used] = face_n[last[used]]
+    return verts, faces.astype(np.uint32), normals, np.zeros((len(verts), 2), np.float32)
+
+
+def _part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    mesh = _glb_mesh(path)
     faces = np.asarray(mesh.faces)
     verts = np.asarray(mesh.vertices, np.float32)[faces].reshape(-1, 3)
     face_n = np.repeat(np.asarray(mesh.face_normals, np.float32), 3, axis=0)
