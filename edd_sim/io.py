@@ -25,12 +25,14 @@ TEMP_DIR = ".tmp"  # temporaries live in DIR/.tmp/, where no loader pattern (DIR
 
 
 @contextmanager
-def atomic_path(path: Path | str, suffix: str = ""):
+def atomic_path(path: Path | str, suffix: str = "", tidy: bool = True):
     """Yield a temporary path in ``path``'s folder's ``.tmp/``; on success it is renamed onto
     ``path``, on failure removed. A kill in between leaves the temporary in ``.tmp/``, which
     the loaders never read and the next run of the command sweeps
     (:func:`edd_sim.guard.sweep_temporaries`). ``suffix`` (default: ``path``'s) keeps writers
-    that add an extension (numpy) happy."""
+    that add an extension (numpy) happy. ``tidy=False`` leaves the empty ``.tmp/`` for the next write
+    (the mesh and texture caches, written dozens of times a scene: removing and making the folder again
+    doubles the cost of a small write)."""
     path = Path(path)
     tmp_dir = path.parent / TEMP_DIR
     for attempt in range(TEMP_ATTEMPTS):
@@ -53,12 +55,13 @@ def atomic_path(path: Path | str, suffix: str = ""):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        with suppress(OSError):
-            os.rmdir(tmp_dir)  # only when empty: finished writes leave no .tmp/ behind
+        if tidy:
+            with suppress(OSError):
+                os.rmdir(tmp_dir)  # only when empty: finished writes leave no .tmp/ behind
 
 
-def atomic_write(path: Path | str, data: bytes) -> Path:
-    with atomic_path(path) as tmp:
+def atomic_write(path: Path | str, data: bytes, tidy: bool = True) -> Path:
+    with atomic_path(path, tidy=tidy) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 

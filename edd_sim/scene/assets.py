@@ -178,10 +178,10 @@ def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
         for n, (role, meshes) in enumerate(build().items()):
             mesh = trimesh.util.concatenate(meshes)
             path = folder / f"{digest}-{n}.glb"
-            atomic_write(path, mesh.export(file_type="glb"))
+            atomic_write(path, mesh.export(file_type="glb"), tidy=False)
             paths[role] = str(path)
             _remember(str(path), mesh)
-        atomic_write(index, json.dumps(paths).encode())
+        atomic_write(index, json.dumps(paths).encode(), tidy=False)
     _MEMORY[digest] = paths
     return paths
 

@@ -119,7 +119,7 @@ def part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
         pass
     verts, tris, normals, uvs = arrays = _part_mesh(path)
     stored.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(stored, ".npy") as tmp:
+    with atomic_path(stored, ".npy", tidy=False) as tmp:
         np.save(tmp, np.concatenate([verts, normals, uvs], axis=1))
     return arrays
 

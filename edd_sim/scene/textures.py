@@ -303,7 +303,7 @@ def texture_path(material: str, color: RGB, variant: int = 0, size: int | None =
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         _, data = cv2.imencode(".png", make_texture(material, color, variant, size)[..., ::-1])
-        atomic_write(path, data.tobytes())
+        atomic_write(path, data.tobytes(), tidy=False)
     return path
 
 
