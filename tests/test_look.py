@@ -263,9 +263,10 @@ def test_part_meshes_read_back_from_the_disk_cache_are_the_computed_ones(tmp_pat
 
 
 def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, monkeypatch):
-    """A render process hands SAPIEN the arrays of the meshes it has just built instead of importing their GLB
-    files: part_mesh gives the same arrays byte for byte, and the frames of fresh scenes are those of the files
-    (the same masks and depth; colours within one level where a few pixels round differently)."""
+    """A render process hands SAPIEN the arrays of the meshes (kept in memory when it built them, beside the GLB
+    for the others) instead of importing their GLB files: part_mesh gives the same arrays byte for byte, and the
+    frames of fresh scenes are those of the files (the same masks and depth; colours within one level where a
+    few pixels round differently). A GLB without its arrays file (an older cache's) is given one."""
     from edd_sim.scene import assets, surfaces
 
     monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))  # every mesh new: built in this process
@@ -278,9 +279,18 @@ def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, 
         assert all(assets.built_mesh(p) is not None for p in built)
         for path in sorted(built)[:40]:
             a = surfaces._part_mesh(path)
+            memory = assets.built_mesh(path)
             with monkeypatch.context() as patch:
-                patch.setattr(assets, "_BUILT", {})  # parse the file instead
-                b = surfaces._part_mesh(path)
+                patch.setattr(assets, "_BUILT", assets.OrderedDict())  # another process: the arrays file
+                disk = assets.built_mesh(path)
+                assert all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(memory, disk))
+                patch.setattr(assets, "_BUILT", assets.OrderedDict())
+                assets.arrays_file(path).unlink()  # a GLB alone, as an older cache holds it
+                healed = assets.built_mesh(path)
+                assert assets.arrays_file(path).is_file()
+                assert all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(memory, healed))
+                patch.setattr(assets, "built_mesh", lambda p: None)
+                b = surfaces._part_mesh(path)  # parsed from the file
                 assert surfaces.plain_mesh(path) is None
             assert all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b))
         renderer = Renderer(W, H, style="textured")

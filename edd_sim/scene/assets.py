@@ -23,7 +23,7 @@ import numpy as np
 import trimesh
 import yaml
 
-from edd_sim.io import atomic_write
+from edd_sim.io import atomic_path, atomic_write
 from edd_sim.resources import assets_dir, cache_dir
 from edd_sim.scene.figures import MODEL_VERSION, Look, draw_look, person, person_colors, pet, pet_colors
 from edd_sim.scene.scene_config import RGB, Agent, Furniture
@@ -146,22 +146,55 @@ def furniture_parts(item: Furniture) -> list[Part]:
 # In memory: key -> {colour role: GLB path}; on disk: the GLBs and a small index
 # per key, so that a new process reuses them without rebuilding.
 _MEMORY: dict[str, dict[str, str]] = {}
-# The meshes this process built lately, as their GLB holds them (float32 vertices, faces): a render takes
-# them from here instead of parsing the file it has just written. Bounded: most people are new each scene.
+# The arrays each GLB holds (float32 vertices, faces), kept beside it as ``<mesh>.arrays.npy`` and, for the
+# meshes this process built lately, in memory: a render hands them to SAPIEN instead of importing the file
+# (``benchmarks/bench_demo_steps.py --only plain``). Bounded: most people are new each scene.
 _BUILT: OrderedDict[str, tuple[np.ndarray, np.ndarray]] = OrderedDict()
 BUILT_KEEP = 512
 
 
+def arrays_file(path: str | Path) -> Path:
+    return Path(path).with_suffix(".arrays.npy")
+
+
 def built_mesh(path: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """(float32 vertices V x 3, int64 faces F x 3) of the GLB ``path`` if this process built it lately: the
-    arrays the file holds, without reading it; None otherwise."""
-    return _BUILT.get(str(path))
+    """(float32 vertices V x 3, int64 faces F x 3) of the mesh cache's GLB ``path``, exactly the arrays the
+    file holds: from memory if this process built it lately, else from its arrays file. A GLB without one
+    (made before they were kept) is parsed once and given one; None where ``path`` is no readable GLB."""
+    path = str(path)
+    if path in _BUILT:
+        return _BUILT[path]
+    try:
+        with open(arrays_file(path), "rb") as f:
+            return _remember(path, np.load(f), np.load(f))
+    except (OSError, ValueError, EOFError):
+        pass
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except (OSError, ValueError):
+        return None
+    _write_arrays(Path(path), mesh)
+    return _BUILT[path]
 
 
-def _remember(path: str, mesh: trimesh.Trimesh) -> None:
-    _BUILT[path] = (np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int64))
+def _remember(path: str, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    _BUILT[path] = arrays = (np.asarray(vertices, np.float32), np.asarray(faces, np.int64))
     while len(_BUILT) > BUILT_KEEP:
         _BUILT.popitem(last=False)
+    return arrays
+
+
+def _write_arrays(path: Path, mesh: trimesh.Trimesh) -> None:
+    vertices, faces = _remember(str(path), mesh.vertices, mesh.faces)
+    with atomic_path(arrays_file(path), ".npy", tidy=False) as tmp, open(tmp, "wb") as f:
+        np.save(f, vertices)
+        np.save(f, faces)
+
+
+def _write_mesh(path: Path, mesh: trimesh.Trimesh) -> None:
+    """The GLB, and its arrays beside it (written first: a GLB is never newer than its arrays)."""
+    _write_arrays(path, mesh)
+    atomic_write(path, mesh.export(file_type="glb"), tidy=False)
 
 
 def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
@@ -178,9 +211,8 @@ def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
         for n, (role, meshes) in enumerate(build().items()):
             mesh = trimesh.util.concatenate(meshes)
             path = folder / f"{digest}-{n}.glb"
-            atomic_write(path, mesh.export(file_type="glb"), tidy=False)
+            _write_mesh(path, mesh)
             paths[role] = str(path)
-            _remember(str(path), mesh)
         atomic_write(index, json.dumps(paths).encode(), tidy=False)
     _MEMORY[digest] = paths
     return paths

@@ -125,8 +125,8 @@ def part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 
 def _glb_mesh(path: str):
-    """The GLB ``path`` as trimesh loads it (unprocessed), from the arrays this process built it from when it
-    still has them (:func:`edd_sim.scene.assets.built_mesh`: the same numbers, without parsing the file)."""
+    """The GLB ``path`` as trimesh loads it (unprocessed), from the arrays kept with it where there are some
+    (:func:`edd_sim.scene.assets.built_mesh`: the same numbers, without parsing the file)."""
     import trimesh
 
     from edd_sim.scene.assets import built_mesh
@@ -139,7 +139,8 @@ def _glb_mesh(path: str):
 
 def plain_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """A plain part's (vertices, triangles, normals, zero UVs) as SAPIEN's own import of the GLB gives them,
-    when this process built the mesh lately (None otherwise: load the file). SAPIEN's importer gives each
+    from the arrays kept with it (:func:`edd_sim.scene.assets.built_mesh`; None where there are none: import
+    the file). SAPIEN's importer gives each
     vertex the normal of the last triangle that uses it; so does this, in float32 as it does, so that the
     look is that of the file (``tests/test_look.py``) at a fraction of the cost of importing it."""
     from edd_sim.scene.assets import built_mesh
