@@ -115,7 +115,7 @@ def part_meshes(rounds: int, scenes: int) -> None:
     import numpy as np
 
     from edd_sim.constants import PAPER_DOMAINS
-    from edd_sim.scene import surfaces
+    from edd_sim.scene import assets, surfaces
     from edd_sim.scene.render import scene_items
     from edd_sim.scene.sampling import sample_scene, scene_seed
     from edd_sim.scene.spec import get_spec
@@ -126,15 +126,30 @@ def part_meshes(rounds: int, scenes: int) -> None:
     stored = surfaces.part_mesh.__wrapped__  # the disk cache without this process's lru_cache
     for path in paths:  # both sides' files in the page cache; the disk cache filled
         assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(stored(path), surfaces._part_mesh(path)))
-    t = alternate({"parsed with trimesh": lambda: [surfaces._part_mesh(p) for p in paths],
-                   "from the disk cache": lambda: [stored(p) for p in paths]}, rounds=rounds)
-    print(f"3. part meshes with a material of {scenes} scenes per paper domain: {len(paths)} meshes")
-    print(t.report("from the disk cache", "parsed with trimesh", unit="meshes/s", work=len(paths)))
-    per = 1000 * (t.median("parsed with trimesh") - t.median("from the disk cache")) / (scenes * len(PAPER_DOMAINS))
-    print(f"saved per scene whose meshes are all new to the process: {per:.1f} ms")
-    readme_row("bench_demo_steps.py (meshes)", "a textured scene's part meshes: arrays from the disk cache vs the "
-               "GLB parsed with trimesh", f"{t.headline('from the disk cache', 'parsed with trimesh')}; "
-               f"{per:.0f} ms a scene; {t.load_text()}")
+    def parsed():  # what part_mesh did before: trimesh parses the GLB (not the arrays kept beside it)
+        built = assets.built_mesh
+        assets.built_mesh = lambda path: None
+        try:
+            return [surfaces._part_mesh(p) for p in paths]
+        finally:
+            assets.built_mesh = built
+
+    t = alternate({"parsed with trimesh": parsed, "from the disk cache": lambda: [stored(p) for p in paths]},
+                  rounds=rounds)
+    _mesh_report(t, "from the disk cache", "parsed with trimesh", len(paths), scenes * len(PAPER_DOMAINS),
+                 f"3. part meshes with a material of {scenes} scenes per paper domain", "meshes",
+                 "a textured scene's part meshes: arrays from the disk cache vs the GLB parsed with trimesh",
+                 " whose meshes are all new to the process")
+
+
+def _mesh_report(t, new: str, old: str, meshes: int, scenes: int, title: str, row: str, what: str,
+                 note: str = "") -> None:
+    """A mesh benchmark's report: the timings, what it saves per scene, and its README row."""
+    print(f"{title}: {meshes} meshes")
+    print(t.report(new, old, unit="meshes/s", work=meshes))
+    per = 1000 * (t.median(old) - t.median(new)) / scenes
+    print(f"saved per scene{note}: {per:.1f} ms")
+    readme_row(f"bench_demo_steps.py ({row})", what, f"{t.headline(new, old)}; {per:.0f} ms a scene; {t.load_text()}")
 
 
 def trunk(rounds: int, images: int) -> None:
@@ -207,13 +222,9 @@ def plain_parts(rounds: int, scenes: int) -> None:
 
     t = alternate({"SAPIEN imports the GLB": from_files, "from the built arrays": from_arrays}, rounds=rounds)
     shutil.rmtree(copies, ignore_errors=True)
-    print(f"5. plain parts of {scenes} fresh scenes per paper domain: {len(parts)} meshes")
-    print(t.report("from the built arrays", "SAPIEN imports the GLB", unit="meshes/s", work=len(parts)))
-    per = 1000 * (t.median("SAPIEN imports the GLB") - t.median("from the built arrays")) / (scenes * len(PAPER_DOMAINS))
-    print(f"saved per scene: {per:.1f} ms")
-    readme_row("bench_demo_steps.py (plain)", "a textured scene's plain parts: SAPIEN shapes from the built arrays vs "
-               "SAPIEN importing each GLB", f"{t.headline('from the built arrays', 'SAPIEN imports the GLB')}; "
-               f"{per:.0f} ms a scene; {t.load_text()}")
+    _mesh_report(t, "from the built arrays", "SAPIEN imports the GLB", len(parts), scenes * len(PAPER_DOMAINS),
+                 f"5. plain parts of {scenes} fresh scenes per paper domain", "plain",
+                 "a textured scene's plain parts: SAPIEN shapes from the built arrays vs SAPIEN importing each GLB")
 
 
 def main() -> None:
