@@ -79,6 +79,31 @@ def test_generate_calls_in_a_shared_pool_start_its_workers_once(dataset: Path, t
     assert _files(tmp_path) == _files(dataset)
 
 
+def _fail_in_worker(x: int) -> int:
+    raise RuntimeError(f"task {x} failed")
+
+
+def test_a_failed_task_in_a_shared_pool_ends_its_workers(tmp_path: Path):
+    """A task that fails in a shared pool's worker reaches the caller, and the block's end kills the pool's
+    processes at once, the busy one too (before, they lived on: a demo whose probe failed hung at exit)."""
+    import time
+
+    from edd_sim.data import scene_jobs
+
+    with pytest.raises(RuntimeError, match="task 1 failed"):
+        with scene_jobs.shared_pool(2):
+            with scene_jobs.worker_pool(2) as pool:
+                busy = pool.submit(time.sleep, 120)
+                failed = pool.submit(_fail_in_worker, 1)
+                processes = list(pool._processes.values())
+                failed.result()
+    assert len(processes) == 2 and not busy.done()  # still sleeping when the block ended
+    for process in processes:
+        process.join(timeout=10)
+        assert not process.is_alive()
+    assert not scene_jobs.sharing(2)
+
+
 def test_domains_differ_only_where_their_norms_say(dataset: Path):
     """The same scene judged with MeetingRoom's norms instead of Home's."""
     from edd_sim.data.info import norm_shift

@@ -305,3 +305,21 @@ def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, 
         assert np.allclose(a.depth, f.depth, atol=1e-4)
         diff = np.abs(a.rgb.astype(int) - f.rgb.astype(int))
         assert diff.max() <= 1 and (diff > 0).mean() < 1e-3, (diff.max(), (diff > 0).mean())
+
+
+def test_an_empty_plain_part_is_imported_from_its_file_and_renders(tmp_path, monkeypatch):
+    """NAO's robot has no parts of its "dark" colour: an empty mesh, which SAPIEN takes only from its file."""
+    from edd_sim.scene import assets, surfaces
+
+    monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))
+    monkeypatch.setattr(assets, "_MEMORY", {})
+    meshes = assets._cached_parts(("robot", assets.MODEL_VERSION, "nao", 0.58), lambda: assets.ROBOT_MODELS["nao"](0.58))
+    assert len(assets.built_mesh(meshes["dark"])[1]) == 0 and surfaces.plain_mesh(meshes["dark"]) is None
+    assert surfaces.plain_mesh(meshes["white"]) is not None
+    config = _config("Home")
+    robot = next(i for i, a in enumerate(config.agents) if a.kind == "robot")
+    config = dataclasses.replace(config, agents=tuple(dataclasses.replace(a, model="nao") if i == robot else a
+                                                     for i, a in enumerate(config.agents)))
+    frame = Renderer(W, H, style="textured").render(config)
+    assert frame.rgb.std() > 0
+

@@ -119,8 +119,9 @@ def worker_pool(workers: int):
     try:
         yield pool
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public way before 3.14
+        processes = list((getattr(pool, "_processes", None) or {}).values())  # no public way before 3.14;
+        pool.shutdown(wait=False, cancel_futures=True)  # and shutdown forgets them
+        for process in processes:
             process.kill()
         raise
     pool.shutdown()

@@ -146,7 +146,7 @@ def plain_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     from edd_sim.scene.assets import built_mesh
 
     built = built_mesh(path)
-    if built is None:
+    if built is None or not len(built[1]):  # an empty mesh (NAO has no dark parts): SAPIEN's file import takes it
         return None
     verts, faces = built
     a, b, c = (verts[faces[:, i]] for i in range(3))
