@@ -98,10 +98,26 @@ def test_a_failed_task_in_a_shared_pool_ends_its_workers(tmp_path: Path):
                 processes = list(pool._processes.values())
                 failed.result()
     assert len(processes) == 2 and not busy.done()  # still sleeping when the block ended
-    for process in processes:
-        process.join(timeout=10)
-        assert not process.is_alive()
+    assert all(_ends_within(process.pid, 10) for process in processes)
     assert not scene_jobs.sharing(2)
+
+
+def _ends_within(pid: int, seconds: float) -> bool:
+    """The process is gone or a zombie within ``seconds`` (the pool's own thread may reap it first, so
+    ``Process.is_alive`` cannot tell)."""
+    import time
+
+    import psutil
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+                return True
+        except psutil.NoSuchProcess:
+            return True
+        time.sleep(0.1)
+    return False
 
 
 def test_domains_differ_only_where_their_norms_say(dataset: Path):
