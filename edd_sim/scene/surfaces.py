@@ -137,12 +137,16 @@ def _glb_mesh(path: str):
     return trimesh.Trimesh(built[0].astype(np.float64), built[1], process=False)
 
 
+@lru_cache(maxsize=8192)
 def plain_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """A plain part's (vertices, triangles, normals, zero UVs) as SAPIEN's own import of the GLB gives them,
     from the arrays kept with it (:func:`edd_sim.scene.assets.built_mesh`; None where there are none: import
     the file). SAPIEN's importer gives each
     vertex the normal of the last triangle that uses it; so does this, in float32 as it does, so that the
-    look is that of the file (``tests/test_look.py``) at a fraction of the cost of importing it."""
+    look is that of the file (``tests/test_look.py``) at a fraction of the cost of importing it.
+
+    Cached in this process (read-only arrays): a render process meets most plain parts again, furniture in
+    every scene and about half of the people's (8,427 different ones among 20,204 in 600 demo scenes)."""
     from edd_sim.scene.assets import built_mesh
 
     built = built_mesh(path)
@@ -157,7 +161,10 @@ def plain_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     np.maximum.at(last, faces.ravel(), np.repeat(np.arange(len(faces)), 3))
     used = last >= 0
     normals[used] = face_n[last[used]]
-    return verts, faces.astype(np.uint32), normals, np.zeros((len(verts), 2), np.float32)
+    arrays = (verts, faces.astype(np.uint32), normals, np.zeros((len(verts), 2), np.float32))
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 def _part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
