@@ -1,7 +1,7 @@
 """Benchmark: the demo's per-step savings of issue 23, each against what it replaced, in alternating rounds.
 
     .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2] [--images 256]
-                                                    [--only training|renders|meshes|trunk|plain]
+                                                    [--only training|renders|meshes|trunk|plain|folded|build]
 
 1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
    all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
@@ -26,6 +26,15 @@
    (:func:`edd_sim.scene.surfaces.plain_mesh`) against SAPIEN importing each GLB file, as before. The meshes
    are those of ``--scenes-meshes`` fresh scenes per paper domain; the file side imports fresh copies each
    round (SAPIEN keeps what it imported by file name, and a render process meets most people once).
+
+6. **Folded BatchNorms** (:func:`learners.networks.inference_copy`): a fold's frozen-trunk outputs as in 4
+   (channels-last both sides) with every BatchNorm folded into its convolution, as ``view_trunk`` and
+   ``predict`` now run them, against the convolutions and BatchNorms run one after the other (before); the
+   outputs are checked to agree to 1e-4.
+7. **A render process's scene builds** (``Renderer.build`` of the textured look, ``--scenes-build`` scenes
+   per paper domain, one process): with :func:`edd_sim.scene.surfaces.plain_mesh` cached in the process
+   against computing each plain part's arrays again at every use (before; the built arrays themselves stay
+   cached either way). Each side builds the same scenes, after a warm-up pass over them.
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
 after is printed with each.
@@ -185,6 +194,69 @@ def trunk(rounds: int, images: int) -> None:
                "channels-last vs NCHW tensors", f"{t.headline('channels-last', 'NCHW')}; {t.load_text()}")
 
 
+def folded(rounds: int, images: int) -> None:
+    import torch
+
+    from learners import networks
+    from learners.frozen import BLOCKS, trunk_outputs
+    from learners.networks import build_model
+
+    torch.set_num_threads(1)
+    model, _ = build_model("dual", weights="sim")
+    views = torch.randint(0, 256, (images, 2, 3, 72, 128), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    fold = networks.inference_copy
+
+    def side(copy):
+        def run():
+            networks.inference_copy = copy
+            try:
+                return trunk_outputs(model, views, BLOCKS, "cpu")
+            finally:
+                networks.inference_copy = fold
+        return run
+
+    separate = side(lambda module: module.eval())  # before: each convolution, then its BatchNorm
+    a, b = separate(), side(fold)()
+    assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), float((a - b).abs().max())
+    t = alternate({"BatchNorms apart": separate, "BatchNorms folded": side(fold)}, rounds=rounds)
+    print(f"6. frozen-trunk outputs of {images} two-view images at 128x72 (1 thread, channels-last); largest "
+          f"difference {float((a - b).abs().max()):.1e}")
+    print(t.report("BatchNorms folded", "BatchNorms apart", unit="images/s", work=images))
+    readme_row("bench_demo_steps.py (folded)", "a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): "
+               "BatchNorms folded into the convolutions vs run apart",
+               f"{t.headline('BatchNorms folded', 'BatchNorms apart')}; {t.load_text()}")
+
+
+def scene_builds(rounds: int, scenes: int) -> None:
+    from edd_sim.constants import PAPER_DOMAINS
+    from edd_sim.scene import surfaces
+    from edd_sim.scene.render import Renderer, scene_items
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
+
+    configs = [sample_scene(get_spec(d), scene_seed(7, d, i)) for i in range(scenes) for d in PAPER_DOMAINS]
+    renderer = Renderer(256, 144)
+    cached = surfaces.plain_mesh
+
+    def side(plain):
+        def run():
+            surfaces.plain_mesh = plain
+            try:
+                for config in configs:
+                    renderer.build(config)
+            finally:
+                surfaces.plain_mesh = cached
+        return run
+
+    side(cached)()  # every mesh built or read once, as in a render process that has met them
+    t = alternate({"computed at each use": side(cached.__wrapped__), "cached in the process": side(cached)},
+                  rounds=rounds)
+    plain = sum(1 for c in configs for item in scene_items(c) if item.box is None for p in item.parts if not p.material)
+    _mesh_report(t, "cached in the process", "computed at each use", plain,
+                 len(configs), f"7. scene builds of {scenes} scenes per paper domain", "build",
+                 "a render process's textured scene builds: plain parts cached in the process vs computed at each use")
+
+
 def plain_parts(rounds: int, scenes: int) -> None:
     import shutil
 
@@ -234,7 +306,9 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=2, help="scenes per domain in each of the three sets")
     parser.add_argument("--scenes-meshes", type=int, default=4, help="scenes per domain whose part meshes are read")
     parser.add_argument("--images", type=int, default=256, help="two-view images of the trunk benchmark")
-    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain"], help="run one of the five")
+    parser.add_argument("--scenes-build", type=int, default=10, help="scenes per domain of the scene-build benchmark")
+    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain", "folded", "build"],
+                        help="run one of the seven")
     args = parser.parse_args()
     if args.only in (None, "training"):
         training(args.rounds, args.epochs)
@@ -246,6 +320,10 @@ def main() -> None:
         trunk(args.rounds, args.images)
     if args.only in (None, "plain"):
         plain_parts(args.rounds, args.scenes_meshes)
+    if args.only in (None, "folded"):
+        folded(args.rounds, args.images)
+    if args.only in (None, "build"):
+        scene_builds(args.rounds, args.scenes_build)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ fixed for a fold, so they are computed **once per fold** (:func:`trunk_outputs`,
 mode: the frozen blocks keep their pretrained BatchNorm statistics) and training runs
 the rest of each encoder and the head (:class:`Tail`) on the cached tensors. The model
 itself is unchanged: saved, evaluated, stress-tested and probed as any other (trunk and
-tail compute exactly what the whole network computes).
+tail compute what the whole network's :func:`learners.train.predict` computes, both with the
+BatchNorms folded into the convolutions: :func:`learners.networks.inference_copy`).
 
 K counts ``mobilenet_v2().features`` blocks: 0 fine-tunes everything (the paper), 19
 freezes every convolution (only LayerNorm and the head train). With K = 19 nothing
@@ -65,12 +66,15 @@ def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, bat
     """The first ``k`` blocks of encoder ``v`` on its view (uint8 N x 3 x H x W) for every image: float32
     N x C x h x w on ``device`` (float32 so that the tail computes exactly what the whole model does; pooled
     at once when ``k`` is every block). Eval mode: the frozen blocks use their own BatchNorm statistics."""
+    from .networks import inference_copy
+
     device = torch.device(device)
     model.eval()
     encoder = model.encoders()[v]
+    trunk = inference_copy(encoder.features[:k])  # BatchNorms folded into the convolutions, as predict() runs them
     out = []
     for lo in range(0, len(view), batch):
-        maps = encoder.features[:k](model.normalise(view[lo : lo + batch].to(device)))
+        maps = trunk(model.normalise(view[lo : lo + batch].to(device)))
         out.append(encoder.pool(maps) if k == BLOCKS else maps)  # nothing trains before the pool at k = 19
     return torch.cat(out)
 
@@ -80,8 +84,8 @@ def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: 
     return torch.stack([view_trunk(model, v, views[:, v], k, device, batch) for v in range(len(model.encoders()))], 1)
 
 
-TRUNK_VERSION = 3  # of how the trunk is computed and keyed: bump it when the numbers change
-# (2: channels-last convolutions; 3: one file per view, keyed by its pixels)
+TRUNK_VERSION = 4  # of how the trunk is computed and keyed: bump it when the numbers change
+# (2: channels-last convolutions; 3: one file per view, keyed by its pixels; 4: BatchNorms folded)
 
 
 def view_trunk_key(model: nn.Module, v: int, view, k: int, device, threads: int | None = None) -> str:

@@ -11,6 +11,7 @@ the network scales them to [0, 1] and normalises with the ImageNet mean and std.
 
 from __future__ import annotations
 
+import copy
 import sys
 from pathlib import Path
 
@@ -62,6 +63,26 @@ class Normalise(nn.Module):
         faster on the CPU on NHWC than on NCHW (``benchmarks/bench_demo_steps.py --only trunk``); the
         values are the same, the convolutions' sums differ from NCHW's in the last bits."""
         return ((x.float() - self.mean) / self.std).contiguous(memory_format=torch.channels_last)
+
+
+def inference_copy(module: nn.Module) -> nn.Module:
+    """``module`` for inference (eval mode, no gradients): a copy with each Conv2d that a BatchNorm2d follows
+    in a Sequential (every MobileNetV2 convolution) folded into one convolution by torch's
+    ``fuse_conv_bn_eval``, which saves the normalisation's pass over every activation map: MobileNetV2's
+    forward runs ~1.5x faster on the CPU (``benchmarks/bench_demo_steps.py --only trunk``), outputs within a
+    few 1e-6 of the module's. ``module`` itself (in eval mode) where there is nothing to fold."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    def pairs(m: nn.Module) -> list[tuple[nn.Sequential, int]]:
+        return [(seq, i) for seq in m.modules() if isinstance(seq, nn.Sequential) for i in range(len(seq) - 1)
+                if isinstance(seq[i], nn.Conv2d) and isinstance(seq[i + 1], nn.BatchNorm2d)]
+
+    if not pairs(module):
+        return module.eval()
+    fused = copy.deepcopy(module).eval()
+    for seq, i in pairs(fused):
+        seq[i], seq[i + 1] = fuse_conv_bn_eval(seq[i], seq[i + 1]), nn.Identity()
+    return fused
 
 
 class DualBranch(nn.Module):

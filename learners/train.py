@@ -84,9 +84,13 @@ def _autocast(device: torch.device, amp: bool):
 
 @torch.no_grad()
 def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int = 128, amp: bool = True) -> np.ndarray:
-    """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64."""
+    """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64 (its convolutions with
+    their BatchNorms folded in: :func:`learners.networks.inference_copy`)."""
+    from .networks import inference_copy
+
     device = torch.device(device)
     model.eval()
+    model = inference_copy(model)
     idx = torch.as_tensor(np.asarray(idx, np.int64))
     out = []
     for lo in range(0, len(idx), batch):
