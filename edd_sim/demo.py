@@ -114,7 +114,7 @@ def _steps(cfg: DemoConfig, out: Path, written: dict, step, log) -> None:
     runs = step("train", lambda: _train(cfg, data, out, log))
     written.update({f"run {name}": path for name, path in runs.items()})
     log("[3/6] results table")
-    written["results"] = step("results", lambda: _results(runs, out))
+    written["results"] = step("results", lambda: _results(runs, out, cfg.workers))
     log(f"[4/6] stress test of edd-cl vs edd-sil-cl: {', '.join(cfg.corruptions)} at severities {cfg.severities} "
         f"({cfg.stress_per_domain} test images per domain and fold)")
     written["stress"] = step("stress", lambda: _stress(cfg, [runs["edd-cl"], runs["edd-sil-cl"]], data, out))
@@ -270,7 +270,7 @@ def _real_detections(data: Path, out: Path, log) -> Path:
     return segment_dataset(data, source, out=out / f"detections-{source}.npz", robot="Pepper")
 
 
-def _results(runs: dict[str, Path], out: Path) -> Path:
+def _results(runs: dict[str, Path], out: Path, workers: int = 1) -> Path:
     """The paper-style table (one row per run, then the reference rows: no-image floor, noise-free
     ceiling, perception oracle, mask geometry) and the fraction of the floor-to-ceiling gap each run
     closes, as markdown and CSV."""
@@ -285,7 +285,7 @@ def _results(runs: dict[str, Path], out: Path) -> Path:
 
     summaries = {name: json.loads((run / "metrics.json").read_text()) for name, run in runs.items()}
     first = next(iter(runs.values()))  # every run shares the data, seed and folds, hence the splits
-    refs = reference_summaries(first, tuple(LABELS))
+    refs = reference_summaries(first, tuple(LABELS), workers=workers)  # the two learned ones side by side
     frame = M.paper_table({label: s["summary"] for label, s in {**summaries, **refs}.items()})
     write_csv(out / "results.csv", frame)
     text = markdown_table(frame.columns, frame.to_numpy()) + "\n"

@@ -250,6 +250,7 @@ def _learned(make: Callable[[pd.DataFrame], np.ndarray], needs: str):
     return reference
 
 
+LEARNED = ("oracle", "geometry")  # the references that train EDD's head (seconds each)
 REFERENCES: dict[str, Callable[[Path, pd.DataFrame], pd.DataFrame | None]] = {
     "floor": _floor,
     "ceiling": _ceiling,
@@ -274,29 +275,62 @@ def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None
     return REFERENCES[name](run, table)
 
 
-def reference_summaries(run: str | Path, names=("floor", "ceiling"), table: pd.DataFrame | None = None) -> dict:
+def reference_summaries(run: str | Path, names=("floor", "ceiling"), table: pd.DataFrame | None = None,
+                        workers: int = 1) -> dict:
     """label -> :func:`learners.metrics.summarise` result of each applicable reference, cached in
-    ``RUN/references/<name>.csv`` (the learned ones take a while)."""
+    ``RUN/references/<name>.csv`` (the learned ones take a while: with ``workers`` > 1 those missing are
+    trained side by side in worker processes, one torch thread each)."""
     from edd_sim.data.dataset import load_dataset
 
     from .protocol import load_config, run_order, write_csv
 
     run = Path(run)
     cfg, order = load_config(run), run_order(run)
+    learned = [name for name in names if name in LEARNED and not _stored(run, name)]
+    if workers > 1 and len(learned) > 1:
+        from edd_sim.data.scene_jobs import worker_pool
+
+        with worker_pool(workers) as pool:
+            list(pool.map(_store_reference, [str(run)] * len(learned), learned))
     if table is None:
         table = load_dataset(cfg.data, robot=cfg.robot)
     out = {}
     for name in names:
-        path = run / "references" / f"{name}.csv"
-        if path.exists() and path.stat().st_mtime >= (run / "predictions.csv").stat().st_mtime:
-            predictions = pd.read_csv(path)
+        if _stored(run, name):
+            predictions = pd.read_csv(_reference_file(run, name))
         else:
             predictions = reference_predictions(run, name, table)
             if predictions is None:
                 continue
-            write_csv(path, predictions)
+            write_csv(_reference_file(run, name), predictions)
         out[LABELS[name]] = M.summarise(predictions, order, cfg.mode)
     return out
+
+
+def _reference_file(run: Path, name: str) -> Path:
+    return run / "references" / f"{name}.csv"
+
+
+def _stored(run: Path, name: str) -> bool:
+    """Reference ``name`` of ``run`` is in its cache file, written after the run's predictions."""
+    path = _reference_file(run, name)
+    return path.exists() and path.stat().st_mtime >= (run / "predictions.csv").stat().st_mtime
+
+
+def _store_reference(run: str, name: str) -> None:
+    """Reference ``name`` of ``run`` into its cache file, on one torch thread (in a worker process)."""
+    import torch
+
+    from .protocol import write_csv
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        predictions = reference_predictions(run, name)
+        if predictions is not None:
+            write_csv(_reference_file(Path(run), name), predictions)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def fraction_of_gap(value: float, floor: float, ceiling: float) -> float:

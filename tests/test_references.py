@@ -153,3 +153,31 @@ def test_sweep_gap_table_is_each_folds_fraction_of_its_own_gap(rendered, tmp_pat
     res = CliRunner().invoke(app, ["train", str(rendered), "--min-delta", "-1", "--out", str(tmp_path / "bad")])
     assert res.exit_code == 2 and "--min-delta must be a finite number >= 0" in res.output
     assert not (tmp_path / "bad").exists()
+
+
+def test_learned_references_in_worker_processes_equal_those_trained_here(rendered, tmp_path):
+    """``workers=2`` trains the two learned references side by side, one torch thread each: the same
+    predictions, byte for byte, as training them here on one thread."""
+    import shutil
+
+    import torch
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+
+    run = tmp_path / "run"
+    res = CliRunner().invoke(app, ["train", str(rendered), "--domains", "Home,BigOffice-2", "--folds", "2",
+                                   "--epochs", "1", "--weights", "none", "--size", "32x18", "--workers", "1",
+                                   "--threads", "1", "--quiet", "--out", str(run)])
+    assert res.exit_code == 0, res.output
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        R.reference_summaries(run, R.LEARNED)
+    finally:
+        torch.set_num_threads(threads)
+    stored = {name: (run / "references" / f"{name}.csv").read_bytes() for name in R.LEARNED}
+    shutil.rmtree(run / "references")
+    pooled = R.reference_summaries(run, R.LEARNED, workers=2)
+    assert {name: (run / "references" / f"{name}.csv").read_bytes() for name in R.LEARNED} == stored
+    assert set(pooled) == {R.LABELS[name] for name in R.LEARNED}
