@@ -70,12 +70,12 @@ def test_generate_calls_in_a_shared_pool_start_its_workers_once(dataset: Path, t
     from edd_sim.data import scene_jobs
 
     with scene_jobs.shared_pool(2):
-        assert scene_jobs.sharing(2) and not scene_jobs.sharing(3)
+        assert scene_jobs.pool_size(1, 2) == 2 and scene_jobs.pool_size(1, 3) == 1  # the open pool's size
         generate(DOMAINS[:1], 3, seed=5, out=tmp_path, workers=2, progress=False)
         workers = set(scene_jobs._SHARED[2]._processes)
         generate(DOMAINS[1:], 3, seed=5, out=tmp_path, workers=2, progress=False)
         assert set(scene_jobs._SHARED[2]._processes) == workers and len(workers) == 2
-    assert not scene_jobs.sharing(2)
+    assert scene_jobs.pool_size(1, 2) == 1 and scene_jobs.pool_size(16, 2) == 2
     assert _files(tmp_path) == _files(dataset)
 
 
@@ -99,7 +99,7 @@ def test_a_failed_task_in_a_shared_pool_ends_its_workers(tmp_path: Path):
                 failed.result()
     assert len(processes) == 2 and not busy.done()  # still sleeping when the block ended
     assert all(_ends_within(process.pid, 10) for process in processes)
-    assert not scene_jobs.sharing(2)
+    assert 2 not in scene_jobs._SHARED
 
 
 def _ends_within(pid: int, seconds: float) -> bool:

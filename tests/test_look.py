@@ -267,6 +267,8 @@ def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, 
     for the others) instead of importing their GLB files: part_mesh gives the same arrays byte for byte, and the
     frames of fresh scenes are those of the files (the same masks and depth; colours within one level where a
     few pixels round differently). A GLB without its arrays file (an older cache's) is given one."""
+    import trimesh
+
     from edd_sim.scene import assets, surfaces
 
     monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))  # every mesh new: built in this process
@@ -289,9 +291,10 @@ def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, 
                 healed = assets.built_mesh(path)
                 assert assets.arrays_file(path).is_file()
                 assert all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(memory, healed))
+                patch.setattr(surfaces, "_glb_mesh", lambda p: trimesh.load(p, force="mesh", process=False))
+                b = surfaces._part_mesh(path)  # the GLB parsed, as before its arrays were kept
                 patch.setattr(assets, "built_mesh", lambda p: None)
-                b = surfaces._part_mesh(path)  # parsed from the file
-                assert surfaces.plain_mesh(path) is None
+                assert surfaces.plain_mesh.__wrapped__(path) is None  # no arrays: SAPIEN imports the file
             assert all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b))
         renderer = Renderer(W, H, style="textured")
         arrays = [renderer.draw(c, renderer.build(c), dense=True) for c in configs]

@@ -144,9 +144,11 @@ def shared_pool(workers: int):
             del _SHARED[workers]
 
 
-def sharing(workers: int) -> bool:
-    """A :func:`shared_pool` of ``workers`` processes is open (a generate call then costs no process starts)."""
-    return workers in _SHARED
+def pool_size(scenes: int, workers: int) -> int:
+    """The render processes worth using for ``scenes`` scenes given ``workers``: all of them where a
+    :func:`shared_pool` of ``workers`` is open (they are started already) or there are at least 8 scenes
+    per worker (a worker's start, about 13 s here, then pays off); else 1, this process."""
+    return workers if workers in _SHARED or scenes >= 8 * workers else 1
 
 
 def _renderer(width: int, height: int, style: str = DEFAULT_STYLE):

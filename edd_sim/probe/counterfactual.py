@@ -324,7 +324,7 @@ def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, h
     import json
 
     from edd_sim.data.generate import generate
-    from edd_sim.data.scene_jobs import sharing
+    from edd_sim.data.scene_jobs import pool_size
     from edd_sim.io import write_json
 
     out = Path(out)
@@ -345,10 +345,9 @@ def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, h
                 records[i][f"root_{side}"] = f"{kind}/{side}"
                 ids.append(i)
             for domain, ids in by_domain.items():
-                # one generate call per (kind, side, domain): starting a worker pool (and its shader compiles)
-                # pays off only for larger groups, unless a shared pool is running already
-                pool = workers if len(ids) >= 8 * workers or sharing(workers) else 1
-                generate([domain], len(ids), dataset_seed, out / kind / side, width, height, pool, robot, progress,
+                # one generate call per (kind, side, domain)
+                generate([domain], len(ids), dataset_seed, out / kind / side, width, height,
+                         pool_size(len(ids), workers), robot, progress,
                          scene_fn=partial(_pair_scene, table={k: v for k, v in table.items() if k[0] == domain}))
     write_json(out / "pairs.json", {"pairs": records, "size": [width, height], "robot": robot})
     return out

@@ -176,10 +176,11 @@ def textured_body(sapien, item: Item, config: SceneConfig, materials, plain):
                   for p in item.parts]
     for shape in shapes:
         if isinstance(shape, Part):  # no material named: the plain colour, as in the flat look
-            arrays = plain_mesh(shape.mesh)  # this process's new meshes: their arrays, not the file again
-            mesh = (render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3, plain(shape.color, shape.roughness))
-                    if arrays is None else render.RenderShapeTriangleMesh(*arrays, plain(shape.color, shape.roughness)))
-            if arrays is not None:
+            arrays, material = plain_mesh(shape.mesh), plain(shape.color, shape.roughness)
+            if arrays is None:  # an empty mesh: SAPIEN's import of the file takes it
+                mesh = render.RenderShapeTriangleMesh(shape.mesh, [shape.scale] * 3, material)
+            else:  # the mesh's arrays, not the file again
+                mesh = render.RenderShapeTriangleMesh(*arrays, material)
                 mesh.set_scale([shape.scale] * 3)
             body.attach(mesh)
             continue

@@ -16,6 +16,7 @@ import math
 import zlib
 from collections import OrderedDict
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -125,15 +126,15 @@ def part_mesh(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 
 def _glb_mesh(path: str):
-    """The GLB ``path`` as trimesh loads it (unprocessed), from the arrays kept with it where there are some
-    (:func:`edd_sim.scene.assets.built_mesh`: the same numbers, without parsing the file)."""
+    """The GLB ``path`` as trimesh loads it (unprocessed), from :func:`edd_sim.scene.assets.built_mesh`
+    (the arrays kept with it, or the file parsed once)."""
     import trimesh
 
     from edd_sim.scene.assets import built_mesh
 
     built = built_mesh(path)
     if built is None:
-        return trimesh.load(path, force="mesh", process=False)
+        raise OSError(f"{path}: not a readable mesh; delete the mesh cache ({Path(path).parent}) to rebuild it")
     return trimesh.Trimesh(built[0].astype(np.float64), built[1], process=False)
 
 
