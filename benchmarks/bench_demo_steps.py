@@ -1,7 +1,7 @@
 """Benchmark: the demo's per-step savings of issue 23, each against what it replaced, in alternating rounds.
 
     .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2] [--images 256]
-                                                    [--only training|renders|meshes|trunk|plain|folded|build]
+                                                    [--only training|renders|meshes|trunk|plain|folded|build|labels]
 
 1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
    all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
@@ -35,6 +35,11 @@
    per paper domain, one process): with :func:`edd_sim.scene.surfaces.plain_mesh` cached in the process
    against computing each plain part's arrays again at every use (before; the built arrays themselves stay
    cached either way). Each side builds the same scenes, after a warm-up pass over them.
+
+8. **A scene's expected scores** (:func:`edd_sim.labels.norm_model.expected_scores`, ``--scenes-build`` scenes
+   per paper domain): the raw features as one float row (:func:`edd_sim.labels.norm_model.raw_inputs`) against
+   a one-row pandas frame encoded column by column (before: ``raw_table`` and ``encode_table``, written out
+   here as they were); the scores are checked to be the same, byte for byte.
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
 after is printed with each.
@@ -257,6 +262,58 @@ def scene_builds(rounds: int, scenes: int) -> None:
                  "a render process's textured scene builds: plain parts cached in the process vs computed at each use")
 
 
+def labels(rounds: int, scenes: int) -> None:
+    import numpy as np
+
+    from edd_sim.constants import ACTIONS, PAPER_DOMAINS
+    from edd_sim.labels import norm_model as N
+    from edd_sim.labels.features import ABSENT_DIRECTION, ABSENT_DISTANCE, scene_features, scene_terms
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
+
+    model = N.default_model()
+    scenes_ = [(sample_scene(get_spec(d), scene_seed(8, d, i)), get_spec(d)) for i in range(scenes) for d in PAPER_DOMAINS]
+
+    def encode_table(table):  # before: one pandas column per encoded feature
+        columns = []
+        for name in model.encoded_features:
+            base, _, part = name.partition("|")
+            x = table[base].to_numpy(dtype=float)
+            if part == "present":
+                columns.append((x < (ABSENT_DISTANCE if N.is_distance(base) else ABSENT_DIRECTION)).astype(float))
+            elif part == "m/7":
+                columns.append(np.where(x < ABSENT_DISTANCE, np.clip(x, 0.0, 7.0) / 7.0, 1.0))
+            elif part in ("sin", "cos"):
+                trig = np.sin if part == "sin" else np.cos
+                columns.append(np.where(x < ABSENT_DIRECTION, trig(np.deg2rad(x)), 0.0))
+            else:
+                lo, hi = model.ranges[base]
+                columns.append(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
+        return np.stack(columns, axis=1)
+
+    def pandas_scores(config, spec):  # before: expected_scores through a one-row frame
+        raw = scene_features(config)
+        table = N.raw_table(raw)
+        circle, arrow = encode_table(table), encode_table(table.assign(**{"Robot work radius": 0.0}))
+        is_arrow = np.array([N.SCENE_TYPE[a] == "arrow" for a in ACTIONS])
+        pred = np.clip(np.where(is_arrow, arrow @ model.coefs.T, circle @ model.coefs.T) + model.intercepts,
+                       N.SCORE_MIN, N.SCORE_MAX)
+        return N.apply_modifiers(pred[0], raw, scene_terms(config), spec.norms)
+
+    def side(score):
+        return lambda: np.stack([score(c, s) for c, s in scenes_])
+
+    assert side(pandas_scores)().tobytes() == side(model.expected_scores)().tobytes()
+    t = alternate({"one-row pandas frame": side(pandas_scores), "one float row": side(model.expected_scores)},
+                  rounds=rounds)
+    print(f"8. expected scores of {len(scenes_)} scenes (the same bytes either way)")
+    print(t.report("one float row", "one-row pandas frame", unit="scenes/s", work=len(scenes_)))
+    per = 1000 * (t.median("one-row pandas frame") - t.median("one float row")) / len(scenes_)
+    print(f"saved per scene: {per:.1f} ms")
+    readme_row("bench_demo_steps.py (labels)", "a scene's expected scores: one float row vs a one-row pandas frame",
+               f"{t.headline('one float row', 'one-row pandas frame')}; {per:.0f} ms a scene; {t.load_text()}")
+
+
 def plain_parts(rounds: int, scenes: int) -> None:
     import shutil
 
@@ -306,9 +363,10 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=2, help="scenes per domain in each of the three sets")
     parser.add_argument("--scenes-meshes", type=int, default=4, help="scenes per domain whose part meshes are read")
     parser.add_argument("--images", type=int, default=256, help="two-view images of the trunk benchmark")
-    parser.add_argument("--scenes-build", type=int, default=10, help="scenes per domain of the scene-build benchmark")
-    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain", "folded", "build"],
-                        help="run one of the seven")
+    parser.add_argument("--scenes-build", type=int, default=10,
+                        help="scenes per domain of the scene-build and labels benchmarks")
+    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain", "folded", "build",
+                                           "labels"], help="run one of the eight")
     args = parser.parse_args()
     if args.only in (None, "training"):
         training(args.rounds, args.epochs)
@@ -324,6 +382,8 @@ def main() -> None:
         folded(args.rounds, args.images)
     if args.only in (None, "build"):
         scene_builds(args.rounds, args.scenes_build)
+    if args.only in (None, "labels"):
+        labels(args.rounds, args.scenes_build)
 
 
 if __name__ == "__main__":

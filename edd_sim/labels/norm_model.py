@@ -61,6 +61,7 @@ MANNERSDB_ACTIONS: dict[str, str] = dict(zip(ACTIONS, (
 SCENE_TYPE: dict[str, str] = {a: ("arrow" if a == "Starting a conversation" else "circle") for a in ACTIONS}
 # Raw columns the model reads (the scene-type flags are not model inputs).
 MODEL_INPUTS: tuple[str, ...] = tuple(f for f in MANNERSDB_FEATURES if f not in ("Using circle", "Using arrow"))
+INPUT_COLUMN: dict[str, int] = {f: i for i, f in enumerate(MODEL_INPUTS)}
 
 
 def norms_dir() -> Path:
@@ -125,22 +126,23 @@ class NormModel:
         return cls(names, np.array(intercepts), np.array(coefs), ranges, np.array(sds), str(reencoded))
 
     # ------------------------------------------------------------ encoding
-    def encode_table(self, table: pd.DataFrame, extrapolate: bool = False) -> np.ndarray:
-        """Encode validated raw features (rows = scenes) into the (n, n_encoded) model matrix."""
+    def encode_inputs(self, x: np.ndarray, extrapolate: bool = False) -> np.ndarray:
+        """Encode raw inputs (n, len(MODEL_INPUTS)), columns in MODEL_INPUTS order (:func:`raw_inputs`), into
+        the (n, n_encoded) model matrix."""
         columns = []
         for name in self.encoded_features:
             base, _, part = name.partition("|")
-            x = table[base].to_numpy(dtype=float)
+            v = x[:, INPUT_COLUMN[base]]
             if part == "present":
-                columns.append((x < (ABSENT_DISTANCE if is_distance(base) else ABSENT_DIRECTION)).astype(float))
+                columns.append((v < (ABSENT_DISTANCE if is_distance(base) else ABSENT_DIRECTION)).astype(float))
             elif part == "m/7":
-                columns.append(np.where(x < ABSENT_DISTANCE, np.clip(x, 0.0, 7.0) / 7.0, 1.0))
+                columns.append(np.where(v < ABSENT_DISTANCE, np.clip(v, 0.0, 7.0) / 7.0, 1.0))
             elif part in ("sin", "cos"):
                 trig = np.sin if part == "sin" else np.cos
-                columns.append(np.where(x < ABSENT_DIRECTION, trig(np.deg2rad(x)), 0.0))
+                columns.append(np.where(v < ABSENT_DIRECTION, trig(np.deg2rad(v)), 0.0))
             elif part == "":
                 lo, hi = self.ranges[base]
-                v = (x - lo) / (hi - lo)
+                v = (v - lo) / (hi - lo)
                 columns.append(v if extrapolate else np.clip(v, 0.0, 1.0))
             else:
                 raise NormModelError(f"{self.source}: unknown encoding {name!r}")
@@ -148,7 +150,7 @@ class NormModel:
 
     def encode(self, raw: Mapping[str, float], extrapolate: bool = False) -> dict[str, float]:
         """Encoded features of one scene's raw features, keyed by encoded feature name."""
-        row = self.encode_table(raw_table(raw), extrapolate)[0]
+        row = self.encode_inputs(raw_inputs(raw), extrapolate)[0]
         return dict(zip(self.encoded_features, row.tolist()))
 
     # ------------------------------------------------------------ prediction
@@ -158,9 +160,11 @@ class NormModel:
         The circle models score the first eight actions with the row's own work
         radius; the arrow model scores Starting a conversation with work radius 0.
         """
-        table = raw_table(raw_features)
-        circle = self.encode_table(table, extrapolate)
-        arrow = self.encode_table(table.assign(**{"Robot work radius": 0.0}), extrapolate)
+        x = raw_inputs(raw_features)
+        circle = self.encode_inputs(x, extrapolate)
+        x = x.copy()
+        x[:, INPUT_COLUMN["Robot work radius"]] = 0.0
+        arrow = self.encode_inputs(x, extrapolate)
         is_arrow = np.array([SCENE_TYPE[a] == "arrow" for a in ACTIONS])
         pred = np.where(is_arrow, arrow @ self.coefs.T, circle @ self.coefs.T) + self.intercepts
         return np.clip(pred, SCORE_MIN, SCORE_MAX)
@@ -204,6 +208,25 @@ class NormModel:
                 values = np.where(x > 0.5, hi, values)
             raw[name] = values
         return raw
+
+
+def raw_inputs(raw: Mapping[str, float] | pd.DataFrame) -> np.ndarray:
+    """The model's raw inputs as a float matrix (n, len(MODEL_INPUTS)), columns in MODEL_INPUTS order, from
+    one scene's dict (one row, without pandas: a rendered scene is labelled this way) or a table
+    (:func:`raw_table`, which checks it); names missing, non-numeric and missing values as it does."""
+    if not isinstance(raw, Mapping):
+        return raw_table(raw).to_numpy(float)
+    missing = [f for f in MODEL_INPUTS if f not in raw]
+    if missing:
+        raise NormModelError(f"missing MannersDB feature columns: {', '.join(repr(m) for m in missing)}")
+    try:
+        x = np.array([[float(raw[f]) for f in MODEL_INPUTS]])
+    except (TypeError, ValueError) as exc:
+        raise NormModelError(f"MannersDB feature columns must be numeric: {exc}") from None
+    bad = [f for f, v in zip(MODEL_INPUTS, x[0]) if math.isnan(v)]
+    if bad:
+        raise NormModelError(f"MannersDB feature columns with missing values: {', '.join(repr(b) for b in bad)}")
+    return x
 
 
 def raw_table(raw: Mapping[str, float] | pd.DataFrame) -> pd.DataFrame:
@@ -301,6 +324,7 @@ __all__ = [
     "expected_scores",
     "label_table",
     "predict_raw",
+    "raw_inputs",
     "raw_table",
 ]
 
