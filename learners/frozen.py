@@ -106,17 +106,23 @@ def trunk_file(cache: str | Path, k: int, key: str) -> Path:
     return Path(cache) / f"trunk-k{k}-{key}.npy"
 
 
-def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, cache: str | Path) -> torch.Tensor:
-    """:func:`trunk_outputs`, each view's stored in ``cache`` as :func:`trunk_file` (+ its .json) and reused
-    by any run that shows the same encoder weights the same pixels (on ``device``)."""
+def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, cache: str | Path | dict) -> torch.Tensor:
+    """:func:`trunk_outputs`, each view's kept in ``cache`` and reused for any model that shows the same frozen
+    encoder weights the same pixels (on ``device``). ``cache`` is a folder (a :func:`trunk_file` + .json per view,
+    shared by runs and processes) or a dict (this process only: the stress test's runs share a setting's views)."""
     from edd_sim.io import cached_npy
 
     out = []
     for v in range(len(model.encoders())):
         key = view_trunk_key(model, v, views[:, v], k, device)
-        out.append(cached_npy(trunk_file(cache, k, key), key,
-                              lambda v=v: np.ascontiguousarray(view_trunk(model, v, views[:, v], k, device).cpu().numpy()),
-                              k=k))
+
+        def compute(v=v):
+            return np.ascontiguousarray(view_trunk(model, v, views[:, v], k, device).cpu().numpy())
+
+        if isinstance(cache, dict):
+            out.append(cache[key] if key in cache else cache.setdefault(key, compute()))
+        else:
+            out.append(cached_npy(trunk_file(cache, k, key), key, compute, k=k))
     return torch.from_numpy(np.stack(out, 1)).to(device)
 
 

@@ -24,7 +24,7 @@ Run folder::
     cache/prepared-<key>.npz    images + reduced detections at the training size
     cache/views-<strategy>-fold<k>.npy  the fold's views (uint8 N x V x 3 x H x W) + .json key; one file
                                         (no -fold<k>) for strategies without a decoy pool
-    cache/trunk-<strategy>-<arch>-fold<k>-k<K>.npy  frozen-trunk outputs (--freeze-blocks K) + .json key
+    cache/trunk-k<K>-<key>.npy                    frozen-trunk outputs of one view (--freeze-blocks K) + .json key
 
 Rows stay in the dataset's order whatever the training order, so runs that differ only in their order
 (or method, regime, recipe) have the same folds and can share one ``--cache`` folder: every file there is

@@ -288,3 +288,38 @@ def test_stress_end_to_end_on_a_rendered_dataset(tmp_path):
     bad = CliRunner().invoke(app, ["stress", str(run), "--per-domain", "0", "--out", str(tmp_path / "bad")])
     assert bad.exit_code == 2 and "--per-domain must be an integer of at least 1" in bad.output
     assert not (tmp_path / "bad").exists()
+
+
+def test_runs_with_frozen_blocks_share_the_views_they_are_both_shown(tmp_path, monkeypatch):
+    """Two runs whose frozen blocks are the same (both from one initialisation) compute the social view that
+    bbox and silhouette share once per setting and fold, and predict what their whole networks predict."""
+    from learners import frozen
+    from learners import metrics as M
+
+    from edd_sim.data.generate import generate
+    from edd_sim.io import read_rgb
+    from edd_sim.segmentation.sources import source_from_spec
+    from edd_sim.views.decomposition import resize_image
+
+    data = tmp_path / "data"
+    generate(["Home", "Hallway"], 6, 0, data, width=128, height=72, progress=False)
+    train = ["train", data, "--domains", "Home,Hallway", "--folds", "2", "--epochs", "1", "--weights", "none",
+             "--freeze-blocks", "19", "--size", "64x36", "--threads", "1", "--workers", "1", "--quiet"]
+    _invoke([*train, "--strategy", "bbox", "--out", tmp_path / "bbox"])
+    _invoke([*train, "--strategy", "silhouette", "--out", tmp_path / "sil"])
+    df = load_dataset(data)
+    states = [S._load_run(tmp_path / name, df) for name in ("bbox", "sil")]
+    rows = states[0].rows
+    assert rows["image_id"].tolist() == states[1].rows["image_id"].tolist()  # the same folds
+    gt = S.Setting("gt")
+    reduced, _, _ = S.detect_all(rows, [gt], {"gt": source_from_spec("gt")}, {(36, 64)}, 0, progress=False)
+    images = np.stack([resize_image(read_rgb(p), (36, 64)).transpose(2, 0, 1) for p in rows["image_path"]])
+    computed = []
+    real = frozen.view_trunk
+    monkeypatch.setattr(frozen, "view_trunk", lambda *a, **k: computed.append(1) or real(*a, **k))
+    trunks: dict = {}
+    for state in states:
+        shared = S.predict_setting(state, images, reduced[gt][(36, 64)], trunks)
+        whole = S.predict_setting(state, images, reduced[gt][(36, 64)])  # every view through the whole network
+        np.testing.assert_allclose(shared[M.PRED].to_numpy(), whole[M.PRED].to_numpy(), atol=1e-5)
+    assert len(computed) == 2 * 3  # per fold: bbox's two views, then silhouette's environmental view only

@@ -294,8 +294,12 @@ def _prepared(images: np.ndarray, rows: pd.DataFrame, reduced: list):
         first=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), robot=np.stack([r[2] for r in reduced]))
 
 
-def predict_setting(state: RunState, images: np.ndarray, reduced: list) -> pd.DataFrame:
-    """Every test image of the run predicted by its test fold's model, decomposed from ``reduced``."""
+def predict_setting(state: RunState, images: np.ndarray, reduced: list, trunks: dict | None = None) -> pd.DataFrame:
+    """Every test image of the run predicted by its test fold's model, decomposed from ``reduced``. A run with
+    frozen blocks (``--freeze-blocks``) keeps each view's frozen-trunk outputs in ``trunks`` and takes those
+    already there: the runs of one setting share a fold's images and, from the same initial weights, their
+    frozen blocks, so a view they share (the bbox and silhouette social views) is computed once."""
+    from learners.frozen import Tail, cached_trunk_outputs
     from learners.protocol import prediction_frame, seed_of
     from learners.train import predict
 
@@ -316,7 +320,11 @@ def predict_setting(state: RunState, images: np.ndarray, reduced: list) -> pd.Da
                 own = box_pools(prepared, np.arange(len(prepared)))
             pools = {**own, **state.pools[k]}
         views = decompose(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), indices=idx)
-        pred = predict(model, views, np.arange(len(idx)), state.device, amp=cfg.amp)
+        if cfg.freeze_blocks and trunks is not None:
+            trunk = cached_trunk_outputs(model, views, cfg.freeze_blocks, state.device, trunks)
+            pred = predict(Tail(model, cfg.freeze_blocks), trunk, np.arange(len(idx)), state.device, amp=cfg.amp)
+        else:
+            pred = predict(model, views, np.arange(len(idx)), state.device, amp=cfg.amp)
         step, through = state.steps[k]
         frames.append(prediction_frame(k, step, through, state.rows.iloc[idx].reset_index(drop=True), pred))
     return pd.concat(frames, ignore_index=True)
@@ -390,27 +398,30 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
         images[size] = np.stack([resize_image(read_rgb(p), size).transpose(2, 0, 1) for p in union["image_path"]])
     reference = Setting("gt") if "gt" in built and Setting("gt") in settings else Setting(base if kinds else
                                                                                           settings[0].source)
-    records, predictions = [], []
+    records = []
     from tqdm import tqdm
 
     bar = tqdm(total=len(states) * len(settings), desc="predicting", unit="setting", disable=not progress,
                leave=False)
+    fold_values = {state.label: {} for state in states}
+    predictions = {state.label: [] for state in states}
+    for s in settings:
+        trunks: dict = {}  # this setting's frozen-trunk outputs, one per view shown (predict_setting)
+        for state in states:
+            cfg = state.cfg
+            sel = np.array([pos[i] for i in state.rows["image_id"]])
+            size = tuple(cfg.size)
+            with torch_threads(threads if threads is not None else cfg.threads):
+                pred = predict_setting(state, images[size][sel], [reduced[s][size][i] for i in sel], trunks)
+            fold_values[state.label][s] = fold_scores(pred, cfg.mode)
+            predictions[state.label].append(pred.assign(run=state.label, source=s.source, corruption=s.corruption,
+                                                        severity=s.severity))
+            bar.update(1)
     for state in states:
         cfg = state.cfg
-        sel = np.array([pos[i] for i in state.rows["image_id"]])
-        size = tuple(cfg.size)
-        fold_values = {}
-        with torch_threads(threads if threads is not None else cfg.threads):
-            for s in settings:
-                red = [reduced[s][size][i] for i in sel]
-                pred = predict_setting(state, images[size][sel], red)
-                fold_values[s] = fold_scores(pred, cfg.mode)
-                predictions.append(pred.assign(run=state.label, source=s.source, corruption=s.corruption,
-                                               severity=s.severity))
-                bar.update(1)
-        ref = fold_values[reference]
+        ref = fold_values[state.label][reference]
         for s in settings:
-            fv = fold_values[s]
+            fv = fold_values[state.label][s]
             rec = {"run": state.label, "run_path": str(state.path), "strategy": cfg.strategy, "arch": cfg.arch,
                    "regime": cfg.regime, "source": s.source, "corruption": s.corruption, "severity": s.severity,
                    "setting": s.label, "n_images": len(state.rows), "folds": len(fv), **stats[s]}
@@ -430,7 +441,7 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
     table = pd.DataFrame(records)
     mce = mce_table(table, base, levels, kinds, [s.label for s in states])
     qual = quality_table(quality, settings) if quality is not None else pd.DataFrame()
-    preds = pd.concat(predictions, ignore_index=True)
+    preds = pd.concat([p for state in states for p in predictions[state.label]], ignore_index=True)  # run by run
     meta = {"runs": [str(s.path) for s in states], "labels": [s.label for s in states], "data": str(data),
             "sources": {n: src.describe() for n, src in built.items()}, "base": base, "corruptions": kinds,
             "severities": levels, "seed": seed, "reference": reference.label, "images": len(union),
