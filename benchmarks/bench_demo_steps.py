@@ -1,7 +1,7 @@
 """Benchmark: the demo's per-step savings of issue 23, each against what it replaced, in alternating rounds.
 
     .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2] [--images 256]
-                                                    [--only training|renders|meshes|trunk|plain|folded|build|labels]
+                                                    [--only training|renders|meshes|trunk|plain|folded|build|labels|batch]
 
 1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
    all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
@@ -40,6 +40,10 @@
    per paper domain): the raw features as one float row (:func:`edd_sim.labels.norm_model.raw_inputs`) against
    a one-row pandas frame encoded column by column (before: ``raw_table`` and ``encode_table``, written out
    here as they were); the scores are checked to be the same, byte for byte.
+
+9. **The inference batch on the CPU** (:func:`learners.networks.inference_batch`): a fold's frozen-trunk
+   outputs as in 6 (BatchNorms folded both sides) in batches of 32 images against 64 (before); the outputs are
+   checked to agree to 1e-4.
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and
 after is printed with each.
@@ -232,6 +236,30 @@ def folded(rounds: int, images: int) -> None:
                f"{t.headline('BatchNorms folded', 'BatchNorms apart')}; {t.load_text()}")
 
 
+def batch(rounds: int, images: int) -> None:
+    import torch
+
+    from learners.frozen import BLOCKS, trunk_outputs
+    from learners.networks import build_model, inference_batch
+
+    torch.set_num_threads(1)
+    model, _ = build_model("dual", weights="sim")
+    views = torch.randint(0, 256, (images, 2, 3, 72, 128), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+
+    def side(size):
+        return lambda: trunk_outputs(model, views, BLOCKS, "cpu", batch=size)
+
+    new = inference_batch("cpu")
+    a, b = side(64)(), side(new)()
+    assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), float((a - b).abs().max())
+    t = alternate({"batch 64": side(64), f"batch {new}": side(new)}, rounds=rounds)
+    print(f"9. frozen-trunk outputs of {images} two-view images at 128x72 (1 thread); largest difference "
+          f"{float((a - b).abs().max()):.1e}")
+    print(t.report(f"batch {new}", "batch 64", unit="images/s", work=images))
+    readme_row("bench_demo_steps.py (batch)", f"a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): "
+               f"batches of {new} vs 64 images", f"{t.headline(f'batch {new}', 'batch 64')}; {t.load_text()}")
+
+
 def scene_builds(rounds: int, scenes: int) -> None:
     from edd_sim.constants import PAPER_DOMAINS
     from edd_sim.scene import surfaces
@@ -366,7 +394,7 @@ def main() -> None:
     parser.add_argument("--scenes-build", type=int, default=10,
                         help="scenes per domain of the scene-build and labels benchmarks")
     parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain", "folded", "build",
-                                           "labels"], help="run one of the eight")
+                                           "labels", "batch"], help="run one of the nine")
     args = parser.parse_args()
     if args.only in (None, "training"):
         training(args.rounds, args.epochs)
@@ -384,6 +412,8 @@ def main() -> None:
         scene_builds(args.rounds, args.scenes_build)
     if args.only in (None, "labels"):
         labels(args.rounds, args.scenes_build)
+    if args.only in (None, "batch"):
+        batch(args.rounds, args.images)
 
 
 if __name__ == "__main__":

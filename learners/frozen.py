@@ -62,13 +62,14 @@ class Tail(nn.Module):
 
 
 @torch.no_grad()
-def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, batch: int = 64) -> torch.Tensor:
+def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, batch: int | None = None) -> torch.Tensor:
     """The first ``k`` blocks of encoder ``v`` on its view (uint8 N x 3 x H x W) for every image: float32
     N x C x h x w on ``device`` (float32 so that the tail computes exactly what the whole model does; pooled
     at once when ``k`` is every block). Eval mode: the frozen blocks use their own BatchNorm statistics."""
-    from .networks import inference_copy
+    from .networks import inference_batch, inference_copy
 
     device = torch.device(device)
+    batch = batch or inference_batch(device)
     model.eval()
     encoder = model.encoders()[v]
     trunk = inference_copy(encoder.features[:k])  # BatchNorms folded into the convolutions, as predict() runs them
@@ -79,13 +80,13 @@ def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, bat
     return torch.cat(out)
 
 
-def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: int = 64) -> torch.Tensor:
+def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: int | None = None) -> torch.Tensor:
     """:func:`view_trunk` of every encoder on its view: float32 N x V x C x h x w."""
     return torch.stack([view_trunk(model, v, views[:, v], k, device, batch) for v in range(len(model.encoders()))], 1)
 
 
-TRUNK_VERSION = 4  # of how the trunk is computed and keyed: bump it when the numbers change
-# (2: channels-last convolutions; 3: one file per view, keyed by its pixels; 4: BatchNorms folded)
+TRUNK_VERSION = 5  # of how the trunk is computed and keyed: bump it when the numbers change
+# (2: channels-last convolutions; 3: one file per view, keyed by its pixels; 4: BatchNorms folded; 5: batch 32)
 
 
 def view_trunk_key(model: nn.Module, v: int, view, k: int, device, threads: int | None = None) -> str:

@@ -85,6 +85,13 @@ def inference_copy(module: nn.Module) -> nn.Module:
     return fused
 
 
+def inference_batch(device) -> int:
+    """Images per forward pass in inference: 32 on the CPU, where a larger batch's MobileNetV2 activations
+    outgrow the caches (a fold's trunk outputs at 64 were 1.28x slower: ``benchmarks/bench_demo_steps.py
+    --only batch``), 256 on a GPU."""
+    return 32 if torch.device(device).type == "cpu" else 256
+
+
 class DualBranch(nn.Module):
     """Social encoder on view 0, environmental encoder on view 1, head on [h_S || h_E]."""
 

@@ -83,12 +83,13 @@ def _autocast(device: torch.device, amp: bool):
 
 
 @torch.no_grad()
-def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int = 128, amp: bool = True) -> np.ndarray:
+def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | None = None, amp: bool = True) -> np.ndarray:
     """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64 (its convolutions with
     their BatchNorms folded in: :func:`learners.networks.inference_copy`)."""
-    from .networks import inference_copy
+    from .networks import inference_batch, inference_copy
 
     device = torch.device(device)
+    batch = batch or inference_batch(device)
     model.eval()
     model = inference_copy(model)
     idx = torch.as_tensor(np.asarray(idx, np.int64))
@@ -100,7 +101,7 @@ def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int = 128
     return torch.cat(out).double().numpy() if out else np.zeros((0, 9))
 
 
-def val_loss(model, views, targets, idx, device, batch: int = 128, amp: bool = True) -> float:
+def val_loss(model, views, targets, idx, device, batch: int | None = None, amp: bool = True) -> float:
     pred = predict(model, views, idx, device, batch, amp)
     true = targets[torch.as_tensor(np.asarray(idx, np.int64), device=targets.device)].cpu().numpy()
     return float(np.mean((pred - true) ** 2))
