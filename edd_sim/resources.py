@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -26,6 +27,12 @@ def assets_dir() -> Path:
 
 def cache_dir() -> Path:
     """Built meshes and other derived files (``EDD_SIM_CACHE`` or ~/.cache/edd-sim)."""
-    path = Path(os.environ.get("EDD_SIM_CACHE", Path.home() / ".cache" / "edd-sim"))
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return _made(os.environ.get("EDD_SIM_CACHE") or str(Path.home() / ".cache" / "edd-sim"))
+
+
+@lru_cache(maxsize=16)
+def _made(path: str) -> Path:
+    """``path``, made once per process (a render process asks for the cache a dozen times a scene)."""
+    folder = Path(path)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder

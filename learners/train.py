@@ -83,15 +83,18 @@ def _autocast(device: torch.device, amp: bool):
 
 
 @torch.no_grad()
-def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | None = None, amp: bool = True) -> np.ndarray:
-    """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64 (its convolutions with
-    their BatchNorms folded in: :func:`learners.networks.inference_copy`)."""
+def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | None = None, amp: bool = True,
+            fold: bool = True) -> np.ndarray:
+    """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64, with ``fold`` its
+    convolutions' BatchNorms folded in (:func:`learners.networks.inference_copy`: a copy of the model, about
+    0.2 s for a DualBranch here, which a dataset's predictions repay and an epoch's validation does not)."""
     from .networks import inference_batch, inference_copy
 
     device = torch.device(device)
     batch = batch or inference_batch(device)
     model.eval()
-    model = inference_copy(model)
+    if fold:
+        model = inference_copy(model)
     idx = torch.as_tensor(np.asarray(idx, np.int64))
     out = []
     for lo in range(0, len(idx), batch):
@@ -102,7 +105,7 @@ def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | Non
 
 
 def val_loss(model, views, targets, idx, device, batch: int | None = None, amp: bool = True) -> float:
-    pred = predict(model, views, idx, device, batch, amp)
+    pred = predict(model, views, idx, device, batch, amp, fold=False)  # every epoch: not worth a copy
     true = targets[torch.as_tensor(np.asarray(idx, np.int64), device=targets.device)].cpu().numpy()
     return float(np.mean((pred - true) ** 2))
 

@@ -36,6 +36,7 @@ class RunScorer:
     def __init__(self, run: str, fold: int = 0):
         from pathlib import Path
 
+        from learners.networks import inference_copy
         from learners.protocol import ProtocolError, load_config, load_fold_model, load_pools
 
         self.run = Path(run)
@@ -45,7 +46,8 @@ class RunScorer:
             self.cfg = load_config(self.run)
             if not 0 <= fold < self.cfg.folds:
                 raise ScorerError(f"model run {run}: fold {fold} does not exist; allowed: 0-{self.cfg.folds - 1}")
-            self.model, _ = load_fold_model(self.run, fold, self.cfg, "cpu")
+            model, _ = load_fold_model(self.run, fold, self.cfg, "cpu")
+            self.model = inference_copy(model)  # BatchNorms folded once: every frame is predicted alone
         except (ProtocolError, RuntimeError, KeyError, OSError) as exc:
             raise ScorerError(f"model run {run}: cannot be loaded ({str(exc).splitlines()[0]})") from None
         pools = self.run / "folds" / f"fold{fold}" / "pools.npz"
@@ -67,7 +69,7 @@ class RunScorer:
                                 domain=config.domain, image_id=f"{config.domain}_{config.seed}",
                                 size=tuple(self.cfg.size), m=self.cfg.decoys, seed=seed_of(self.cfg.seed, "decoys"))
         batch = torch.from_numpy(np.ascontiguousarray(views.transpose(0, 3, 1, 2)))[None]
-        pred01 = predict(self.model, batch, [0], "cpu", amp=False)[0]
+        pred01 = predict(self.model, batch, [0], "cpu", amp=False, fold=False)[0]  # folded already
         return 1 + 4 * pred01
 
 
