@@ -170,94 +170,87 @@ def _mesh_report(t, new: str, old: str, meshes: int, scenes: int, title: str, ro
     readme_row(f"bench_demo_steps.py ({row})", what, f"{t.headline(new, old)}; {per:.0f} ms a scene; {t.load_text()}")
 
 
-def trunk(rounds: int, images: int) -> None:
+def _trunk_inputs(images: int):
+    """The shipped sim encoder's DualBranch and ``images`` random two-view images at 128x72, one torch thread."""
     import torch
 
-    from learners.frozen import BLOCKS, trunk_outputs
-    from learners.networks import Normalise, build_model
-
-    torch.set_num_threads(1)
-    model, _ = build_model("dual", weights="sim")
-    views = torch.randint(0, 256, (images, 2, 3, 72, 128), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
-    channels_last = Normalise.forward
-
-    def nchw(self, x):  # what Normalise returned before
-        return (x.float() - self.mean) / self.std
-
-    def side(forward):
-        def run():
-            Normalise.forward = forward
-            try:
-                return trunk_outputs(model, views, BLOCKS, "cpu")
-            finally:
-                Normalise.forward = channels_last
-        return run
-
-    a, b = side(nchw)(), side(channels_last)()
-    assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), float((a - b).abs().max())
-    t = alternate({"NCHW": side(nchw), "channels-last": side(channels_last)}, rounds=rounds)
-    print(f"4. frozen-trunk outputs of {images} two-view images at 128x72 (1 thread); largest difference "
-          f"{float((a - b).abs().max()):.1e}")
-    print(t.report("channels-last", "NCHW", unit="images/s", work=images))
-    readme_row("bench_demo_steps.py (trunk)", "a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): "
-               "channels-last vs NCHW tensors", f"{t.headline('channels-last', 'NCHW')}; {t.load_text()}")
-
-
-def folded(rounds: int, images: int) -> None:
-    import torch
-
-    from learners import networks
-    from learners.frozen import BLOCKS, trunk_outputs
     from learners.networks import build_model
 
     torch.set_num_threads(1)
     model, _ = build_model("dual", weights="sim")
     views = torch.randint(0, 256, (images, 2, 3, 72, 128), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
-    fold = networks.inference_copy
+    return model, views
 
-    def side(copy):
-        def run():
-            networks.inference_copy = copy
-            try:
-                return trunk_outputs(model, views, BLOCKS, "cpu")
-            finally:
-                networks.inference_copy = fold
-        return run
 
-    separate = side(lambda module: module.eval())  # before: each convolution, then its BatchNorm
-    a, b = separate(), side(fold)()
+def _compare_trunks(sides: dict, old: str, new: str, rounds: int, images: int, title: str, row: str, what: str) -> None:
+    """Two ways of a fold's frozen-trunk outputs (``sides``: name -> a call), checked to agree to 1e-4, timed in
+    alternating rounds and reported."""
+    import torch
+
+    a, b = sides[old](), sides[new]()
     assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), float((a - b).abs().max())
-    t = alternate({"BatchNorms apart": separate, "BatchNorms folded": side(fold)}, rounds=rounds)
-    print(f"6. frozen-trunk outputs of {images} two-view images at 128x72 (1 thread, channels-last); largest "
-          f"difference {float((a - b).abs().max()):.1e}")
-    print(t.report("BatchNorms folded", "BatchNorms apart", unit="images/s", work=images))
-    readme_row("bench_demo_steps.py (folded)", "a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): "
-               "BatchNorms folded into the convolutions vs run apart",
-               f"{t.headline('BatchNorms folded', 'BatchNorms apart')}; {t.load_text()}")
+    t = alternate(sides, rounds=rounds)
+    print(f"{title}: frozen-trunk outputs of {images} two-view images at 128x72 (1 thread); largest difference "
+          f"{float((a - b).abs().max()):.1e}")
+    print(t.report(new, old, unit="images/s", work=images))
+    readme_row(f"bench_demo_steps.py ({row})", f"a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): {what}",
+               f"{t.headline(new, old)}; {t.load_text()}")
+
+
+def _patched(owner, name: str, value, call):
+    """``call`` run with ``owner.name`` set to ``value`` (put back after)."""
+    def run():
+        kept = getattr(owner, name)
+        setattr(owner, name, value)
+        try:
+            return call()
+        finally:
+            setattr(owner, name, kept)
+    return run
+
+
+def trunk(rounds: int, images: int) -> None:
+    from learners.frozen import BLOCKS, trunk_outputs
+    from learners.networks import Normalise
+
+    model, views = _trunk_inputs(images)
+
+    def nchw(self, x):  # what Normalise returned before
+        return (x.float() - self.mean) / self.std
+
+    def outputs():
+        return trunk_outputs(model, views, BLOCKS, "cpu")
+
+    _compare_trunks({"NCHW": _patched(Normalise, "forward", nchw, outputs), "channels-last": outputs}, "NCHW",
+                    "channels-last", rounds, images, "4", "trunk", "channels-last vs NCHW tensors")
+
+
+def folded(rounds: int, images: int) -> None:
+    from learners import frozen
+    from learners.frozen import BLOCKS, trunk_outputs
+
+    model, views = _trunk_inputs(images)
+
+    def outputs():
+        return trunk_outputs(model, views, BLOCKS, "cpu")
+
+    apart = _patched(frozen, "_folded_blocks", lambda encoder, k: encoder.features[:k].eval(), outputs)  # before
+    _compare_trunks({"BatchNorms apart": apart, "BatchNorms folded": outputs}, "BatchNorms apart", "BatchNorms folded",
+                    rounds, images, "6", "folded", "BatchNorms folded into the convolutions vs run apart")
 
 
 def batch(rounds: int, images: int) -> None:
-    import torch
-
     from learners.frozen import BLOCKS, trunk_outputs
-    from learners.networks import build_model, inference_batch
+    from learners.networks import inference_batch
 
-    torch.set_num_threads(1)
-    model, _ = build_model("dual", weights="sim")
-    views = torch.randint(0, 256, (images, 2, 3, 72, 128), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    model, views = _trunk_inputs(images)
+    new = inference_batch("cpu")
 
     def side(size):
         return lambda: trunk_outputs(model, views, BLOCKS, "cpu", batch=size)
 
-    new = inference_batch("cpu")
-    a, b = side(64)(), side(new)()
-    assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), float((a - b).abs().max())
-    t = alternate({"batch 64": side(64), f"batch {new}": side(new)}, rounds=rounds)
-    print(f"9. frozen-trunk outputs of {images} two-view images at 128x72 (1 thread); largest difference "
-          f"{float((a - b).abs().max()):.1e}")
-    print(t.report(f"batch {new}", "batch 64", unit="images/s", work=images))
-    readme_row("bench_demo_steps.py (batch)", f"a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): "
-               f"batches of {new} vs 64 images", f"{t.headline(f'batch {new}', 'batch 64')}; {t.load_text()}")
+    _compare_trunks({"batch 64": side(64), f"batch {new}": side(new)}, "batch 64", f"batch {new}", rounds, images,
+                    "9", "batch", f"batches of {new} vs 64 images")
 
 
 def scene_builds(rounds: int, scenes: int) -> None:
@@ -393,27 +386,20 @@ def main() -> None:
     parser.add_argument("--images", type=int, default=256, help="two-view images of the trunk benchmark")
     parser.add_argument("--scenes-build", type=int, default=10,
                         help="scenes per domain of the scene-build and labels benchmarks")
-    parser.add_argument("--only", choices=["training", "renders", "meshes", "trunk", "plain", "folded", "build",
-                                           "labels", "batch"], help="run one of the nine")
+    benches = {"training": lambda: training(args.rounds, args.epochs),
+               "renders": lambda: renders(args.rounds, args.scenes),
+               "meshes": lambda: part_meshes(args.rounds, args.scenes_meshes),
+               "trunk": lambda: trunk(args.rounds, args.images),
+               "plain": lambda: plain_parts(args.rounds, args.scenes_meshes),
+               "folded": lambda: folded(args.rounds, args.images),
+               "build": lambda: scene_builds(args.rounds, args.scenes_build),
+               "labels": lambda: labels(args.rounds, args.scenes_build),
+               "batch": lambda: batch(args.rounds, args.images)}
+    parser.add_argument("--only", choices=list(benches), help="run one of them")
     args = parser.parse_args()
-    if args.only in (None, "training"):
-        training(args.rounds, args.epochs)
-    if args.only in (None, "renders"):
-        renders(args.rounds, args.scenes)
-    if args.only in (None, "meshes"):
-        part_meshes(args.rounds, args.scenes_meshes)
-    if args.only in (None, "trunk"):
-        trunk(args.rounds, args.images)
-    if args.only in (None, "plain"):
-        plain_parts(args.rounds, args.scenes_meshes)
-    if args.only in (None, "folded"):
-        folded(args.rounds, args.images)
-    if args.only in (None, "build"):
-        scene_builds(args.rounds, args.scenes_build)
-    if args.only in (None, "labels"):
-        labels(args.rounds, args.scenes_build)
-    if args.only in (None, "batch"):
-        batch(args.rounds, args.images)
+    for name, bench in benches.items():
+        if args.only in (None, name):
+            bench()
 
 
 if __name__ == "__main__":
