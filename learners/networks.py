@@ -11,6 +11,7 @@ the network scales them to [0, 1] and normalises with the ImageNet mean and std.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import sys
 from pathlib import Path
@@ -65,24 +66,47 @@ class Normalise(nn.Module):
         return ((x.float() - self.mean) / self.std).contiguous(memory_format=torch.channels_last)
 
 
-def inference_copy(module: nn.Module) -> nn.Module:
-    """``module`` for inference (eval mode, no gradients): a copy with each Conv2d that a BatchNorm2d follows
-    in a Sequential (every MobileNetV2 convolution) folded into one convolution by torch's
-    ``fuse_conv_bn_eval``, which saves the normalisation's pass over every activation map: MobileNetV2's
-    forward runs ~1.5x faster on the CPU (``benchmarks/bench_demo_steps.py --only trunk``), outputs within a
-    few 1e-6 of the module's. ``module`` itself (in eval mode) where there is nothing to fold."""
+def _conv_bn_pairs(module: nn.Module) -> list[tuple[nn.Sequential, int]]:
+    """(Sequential, i) of each Conv2d at ``i`` that a BatchNorm2d follows (every MobileNetV2 convolution)."""
+    return [(seq, i) for seq in module.modules() if isinstance(seq, nn.Sequential) for i in range(len(seq) - 1)
+            if isinstance(seq[i], nn.Conv2d) and isinstance(seq[i + 1], nn.BatchNorm2d)]
+
+
+def _fold_pairs(pairs: list[tuple[nn.Sequential, int]]) -> None:
     from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-    def pairs(m: nn.Module) -> list[tuple[nn.Sequential, int]]:
-        return [(seq, i) for seq in m.modules() if isinstance(seq, nn.Sequential) for i in range(len(seq) - 1)
-                if isinstance(seq[i], nn.Conv2d) and isinstance(seq[i + 1], nn.BatchNorm2d)]
-
-    if not pairs(module):
-        return module.eval()
-    fused = copy.deepcopy(module).eval()
-    for seq, i in pairs(fused):
+    for seq, i in pairs:
         seq[i], seq[i + 1] = fuse_conv_bn_eval(seq[i], seq[i + 1]), nn.Identity()
-    return fused
+
+
+@contextlib.contextmanager
+def batchnorms_folded(module: nn.Module):
+    """``module`` in eval mode with each BatchNorm2d that follows a Conv2d in a Sequential (every MobileNetV2
+    convolution) folded into that convolution by torch's ``fuse_conv_bn_eval``, for inference inside the
+    block; its own modules are put back after. Folding saves the normalisation's pass over every activation
+    map: MobileNetV2's forward runs ~1.5x faster on the CPU (``benchmarks/bench_demo_steps.py --only
+    folded``), outputs within a few 1e-6 of the module's. It copies the convolutions only (tens of ms for a
+    DualBranch here), not the module."""
+    module.eval()
+    pairs = _conv_bn_pairs(module)
+    kept = [(seq, i, seq[i], seq[i + 1]) for seq, i in pairs]
+    try:
+        _fold_pairs(pairs)
+        yield module
+    finally:
+        for seq, i, conv, bn in kept:
+            seq[i], seq[i + 1] = conv, bn
+
+
+def inference_copy(module: nn.Module) -> nn.Module:
+    """A copy of ``module`` kept for inference, with the BatchNorms folded as :func:`batchnorms_folded` folds
+    them (for a module used again and again: a run's frozen blocks, the env's scorer); ``module`` itself (in
+    eval mode) where there is nothing to fold."""
+    if not _conv_bn_pairs(module):
+        return module.eval()
+    folded = copy.deepcopy(module).eval()
+    _fold_pairs(_conv_bn_pairs(folded))
+    return folded
 
 
 def inference_batch(device) -> int:

@@ -86,21 +86,20 @@ def _autocast(device: torch.device, amp: bool):
 def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | None = None, amp: bool = True,
             fold: bool = True) -> np.ndarray:
     """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64, with ``fold`` its
-    convolutions' BatchNorms folded in (:func:`learners.networks.inference_copy`: a copy of the model, about
-    0.2 s for a DualBranch here, which a dataset's predictions repay and an epoch's validation does not)."""
-    from .networks import inference_batch, inference_copy
+    convolutions' BatchNorms folded in (:func:`learners.networks.batchnorms_folded`: tens of ms for a
+    DualBranch, which a dataset's predictions repay and an epoch's validation does not)."""
+    from .networks import batchnorms_folded, inference_batch
 
     device = torch.device(device)
     batch = batch or inference_batch(device)
     model.eval()
-    if fold:
-        model = inference_copy(model)
     idx = torch.as_tensor(np.asarray(idx, np.int64))
     out = []
-    for lo in range(0, len(idx), batch):
-        x = views[idx[lo : lo + batch].to(views.device)].to(device, non_blocking=True)
-        with _autocast(device, amp):
-            out.append(model(x).float().cpu())
+    with batchnorms_folded(model) if fold else contextlib.nullcontext(model) as net:
+        for lo in range(0, len(idx), batch):
+            x = views[idx[lo : lo + batch].to(views.device)].to(device, non_blocking=True)
+            with _autocast(device, amp):
+                out.append(net(x).float().cpu())
     return torch.cat(out).double().numpy() if out else np.zeros((0, 9))
 
 
