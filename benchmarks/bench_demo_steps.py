@@ -27,7 +27,7 @@
    are those of ``--scenes-meshes`` fresh scenes per paper domain; the file side imports fresh copies each
    round (SAPIEN keeps what it imported by file name, and a render process meets most people once).
 
-6. **Folded BatchNorms** (:func:`learners.networks.inference_copy`): a fold's frozen-trunk outputs as in 4
+6. **Folded BatchNorms** (:func:`learners.networks.batchnorms_folded`): a fold's frozen-trunk outputs as in 4
    (channels-last both sides) with every BatchNorm folded into its convolution, as ``view_trunk`` and
    ``predict`` now run them, against the convolutions and BatchNorms run one after the other (before); the
    outputs are checked to agree to 1e-4.
@@ -52,6 +52,7 @@ after is printed with each.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import sys
 import tempfile
@@ -226,7 +227,7 @@ def trunk(rounds: int, images: int) -> None:
 
 
 def folded(rounds: int, images: int) -> None:
-    from learners import frozen
+    from learners import networks
     from learners.frozen import BLOCKS, trunk_outputs
 
     model, views = _trunk_inputs(images)
@@ -234,7 +235,7 @@ def folded(rounds: int, images: int) -> None:
     def outputs():
         return trunk_outputs(model, views, BLOCKS, "cpu")
 
-    apart = _patched(frozen, "_folded_blocks", lambda encoder, k: encoder.features[:k].eval(), outputs)  # before
+    apart = _patched(networks, "batchnorms_folded", contextlib.nullcontext, outputs)  # before: run as they are
     _compare_trunks({"BatchNorms apart": apart, "BatchNorms folded": outputs}, "BatchNorms apart", "BatchNorms folded",
                     rounds, images, "6", "folded", "BatchNorms folded into the convolutions vs run apart")
 

@@ -8,7 +8,7 @@ mode: the frozen blocks keep their pretrained BatchNorm statistics) and training
 the rest of each encoder and the head (:class:`Tail`) on the cached tensors. The model
 itself is unchanged: saved, evaluated, stress-tested and probed as any other (trunk and
 tail compute what the whole network's :func:`learners.train.predict` computes, both with the
-BatchNorms folded into the convolutions: :func:`learners.networks.inference_copy`).
+BatchNorms folded into the convolutions: :func:`learners.networks.batchnorms_folded`).
 
 K counts ``mobilenet_v2().features`` blocks: 0 fine-tunes everything (the paper), 19
 freezes every convolution (only LayerNorm and the head train). With K = 19 nothing
@@ -27,7 +27,6 @@ decomposition's social view too.
 from __future__ import annotations
 
 import hashlib
-import weakref
 from pathlib import Path
 
 import numpy as np
@@ -67,34 +66,18 @@ def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, bat
     """The first ``k`` blocks of encoder ``v`` on its view (uint8 N x 3 x H x W) for every image: float32
     N x C x h x w on ``device`` (float32 so that the tail computes exactly what the whole model does; pooled
     at once when ``k`` is every block). Eval mode: the frozen blocks use their own BatchNorm statistics."""
-    from .networks import inference_batch
+    from .networks import batchnorms_folded, inference_batch
 
     device = torch.device(device)
     batch = batch or inference_batch(device)
     model.eval()
     encoder = model.encoders()[v]
-    trunk = _folded_blocks(encoder, k)
     out = []
-    for lo in range(0, len(view), batch):
-        maps = trunk(model.normalise(view[lo : lo + batch].to(device)))
-        out.append(encoder.pool(maps) if k == BLOCKS else maps)  # nothing trains before the pool at k = 19
+    with batchnorms_folded(encoder.features[:k]) as trunk:  # as predict() runs them
+        for lo in range(0, len(view), batch):
+            maps = trunk(model.normalise(view[lo : lo + batch].to(device)))
+            out.append(encoder.pool(maps) if k == BLOCKS else maps)  # nothing trains before the pool at k = 19
     return torch.cat(out)
-
-
-_FOLDED: "weakref.WeakKeyDictionary[nn.Module, dict]" = weakref.WeakKeyDictionary()
-
-
-def _folded_blocks(encoder: nn.Module, k: int) -> nn.Module:
-    """``encoder``'s first ``k`` blocks with their BatchNorms folded into the convolutions, as predict() runs
-    them (:func:`learners.networks.inference_copy`), made once per encoder and ``k`` while its weights and
-    statistics stay as they are (the frozen blocks always do; the stress test asks for every setting)."""
-    from .networks import inference_copy
-
-    versions = tuple(t._version for t in encoder.features[:k].state_dict(keep_vars=True).values())
-    made = _FOLDED.setdefault(encoder, {})
-    if k not in made or made[k][0] != versions:
-        made[k] = (versions, inference_copy(encoder.features[:k]))
-    return made[k][1]
 
 
 def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: int | None = None) -> torch.Tensor:

@@ -103,10 +103,9 @@ def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | Non
     return torch.cat(out).double().numpy() if out else np.zeros((0, 9))
 
 
-def val_loss(model, views, targets, idx, device, batch: int = 128, amp: bool = True) -> float:
-    """Every epoch: no folding (not worth its copies), 128 a batch (a frozen run validates its head on
-    trunk outputs, where batches of 32 cost a tail-training step ~5 % more)."""
-    pred = predict(model, views, idx, device, batch, amp, fold=False)
+def val_loss(model, views, targets, idx, device, amp: bool = True) -> float:
+    """The validation MSE, every epoch: :func:`predict` without folding (not worth its copies)."""
+    pred = predict(model, views, idx, device, amp=amp, fold=False)
     true = targets[torch.as_tensor(np.asarray(idx, np.int64), device=targets.device)].cpu().numpy()
     return float(np.mean((pred - true) ** 2))
 
