@@ -262,6 +262,18 @@ def test_part_meshes_read_back_from_the_disk_cache_are_the_computed_ones(tmp_pat
         surfaces.part_mesh.cache_clear()  # the other tests' meshes live in the user's cache
 
 
+def test_mesh_paths_follow_the_cache_folder_within_a_process(tmp_path, monkeypatch):
+    """The meshes this process built are remembered per cache folder: after ``EDD_SIM_CACHE`` changes (or the
+    folder is deleted), a scene's parts are files in the new folder, not paths into the old one."""
+    paths = {}
+    for name in ("first", "second"):
+        monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path / name))
+        paths[name] = {part.mesh for item in scene_items(_config("Home", 1)) if item.box is None
+                       for part in item.parts}
+        assert paths[name] and all(p.startswith(str(tmp_path / name)) and Path(p).exists() for p in paths[name])
+    assert {Path(p).name for p in paths["first"]} == {Path(p).name for p in paths["second"]}
+
+
 def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, monkeypatch):
     """A render process hands SAPIEN the arrays of the meshes (kept in memory when it built them, beside the GLB
     for the others) instead of importing their GLB files: part_mesh gives the same arrays byte for byte, and the

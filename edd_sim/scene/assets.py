@@ -143,9 +143,9 @@ def furniture_parts(item: Furniture) -> list[Part]:
 
 # ---------------------------------------------------------------- mesh cache
 # Geometry is cached by a key that leaves colours out: colours are materials.
-# In memory: key -> {colour role: GLB path}; on disk: the GLBs and a small index
+# In memory: (folder, key) -> {colour role: GLB path}; on disk: the GLBs and a small index
 # per key, so that a new process reuses them without rebuilding.
-_MEMORY: dict[str, dict[str, str]] = {}
+_MEMORY: dict[tuple[Path, str], dict[str, str]] = {}  # (mesh folder, digest) -> role -> GLB path
 # The arrays each GLB holds (float32 vertices, faces), kept beside it as ``<mesh>.arrays.npy`` and, for the
 # meshes this process built lately, in memory: a render hands them to SAPIEN instead of importing the file
 # (``benchmarks/bench_demo_steps.py --only plain``). Bounded: most people are new each scene.
@@ -199,9 +199,9 @@ def _write_mesh(path: Path, mesh: trimesh.Trimesh) -> None:
 
 def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
     digest = hashlib.sha1(repr(key).encode()).hexdigest()[:20]
-    if digest in _MEMORY:
-        return _MEMORY[digest]
     folder = cache_dir() / "meshes"
+    if (folder, digest) in _MEMORY:
+        return _MEMORY[folder, digest]
     index = folder / f"{digest}.json"
     if index.exists():
         paths = json.loads(index.read_text())
@@ -214,7 +214,7 @@ def _cached_parts(key: tuple, build: Callable[[], Pieces]) -> dict[str, str]:
             _write_mesh(path, mesh)
             paths[role] = str(path)
         atomic_write(index, json.dumps(paths).encode(), tidy=False)
-    _MEMORY[digest] = paths
+    _MEMORY[folder, digest] = paths
     return paths
 
 
