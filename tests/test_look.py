@@ -239,10 +239,9 @@ def test_part_meshes_read_back_from_the_disk_cache_are_the_computed_ones(tmp_pat
     """part_mesh keeps its arrays in the mesh cache: a process that reads them back gets the arrays trimesh and
     the crease normals give, byte for byte and of the same dtypes; a file that is not a whole array is computed
     again."""
-    from edd_sim.scene import assets, surfaces
+    from edd_sim.scene import surfaces
 
     monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))  # meshes built and stored here, not in the user's cache
-    monkeypatch.setattr(assets, "_MEMORY", {})  # this process's mesh paths: of the user's cache
     paths = sorted({part.mesh for item in scene_items(_config("Home", 1)) if item.box is None
                     for part in item.parts if part.material})
     assert paths and all(p.startswith(str(tmp_path)) for p in paths)
@@ -263,8 +262,9 @@ def test_part_meshes_read_back_from_the_disk_cache_are_the_computed_ones(tmp_pat
 
 
 def test_mesh_paths_follow_the_cache_folder_within_a_process(tmp_path, monkeypatch):
-    """The meshes this process built are remembered per cache folder: after ``EDD_SIM_CACHE`` changes (or the
-    folder is deleted), a scene's parts are files in the new folder, not paths into the old one."""
+    """The meshes this process built are remembered per cache folder: after ``EDD_SIM_CACHE`` changes, a scene's
+    parts are files in the new folder, not paths into the old one (the other tests of the mesh cache rely on it:
+    each gives a fresh folder and expects its meshes built there)."""
     paths = {}
     for name in ("first", "second"):
         monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path / name))
@@ -284,7 +284,6 @@ def test_plain_parts_from_the_built_arrays_look_as_the_imported_files(tmp_path, 
     from edd_sim.scene import assets, surfaces
 
     monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))  # every mesh new: built in this process
-    monkeypatch.setattr(assets, "_MEMORY", {})
     surfaces.part_mesh.cache_clear()
     try:
         configs = [sample_scene(get_spec(d), scene_seed(77, d, 0)) for d in ("Home", "MeetingRoom", "Hallway")]
@@ -327,7 +326,6 @@ def test_an_empty_plain_part_is_imported_from_its_file_and_renders(tmp_path, mon
     from edd_sim.scene import assets, surfaces
 
     monkeypatch.setenv("EDD_SIM_CACHE", str(tmp_path))
-    monkeypatch.setattr(assets, "_MEMORY", {})
     meshes = assets._cached_parts(("robot", assets.MODEL_VERSION, "nao", 0.58), lambda: assets.ROBOT_MODELS["nao"](0.58))
     assert len(assets.built_mesh(meshes["dark"])[1]) == 0 and surfaces.plain_mesh(meshes["dark"]) is None
     assert surfaces.plain_mesh(meshes["white"]) is not None
