@@ -4,7 +4,7 @@ VENV ?= .venv
 OUT ?= out/demo
 DATA ?=
 
-.PHONY: setup demo test docs bench clean
+.PHONY: setup demo test docs bench figures clean
 
 setup:
 	@bash scripts/setup.sh
@@ -21,6 +21,11 @@ docs: setup
 
 bench: setup
 	PY=$(VENV)/bin/python benchmarks/run_all.sh
+
+# Which recorded figures are stale (their code changed since) and what refreshes each; the pages re-rendered.
+figures: setup
+	$(VENV)/bin/python scripts/figures.py status
+	$(VENV)/bin/python scripts/figures.py render
 
 clean:
 	rm -rf out .pytest_cache

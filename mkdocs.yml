@@ -3,6 +3,10 @@ site_description: Simulation-in-the-loop scenes and evaluation for EDD, the dual
 docs_dir: docs
 site_dir: out/site
 strict: true
+hooks:
+  - scripts/mkdocs_hooks.py
+exclude_docs: |
+  results/
 theme:
   name: material
   features: [navigation.sections, content.code.copy]

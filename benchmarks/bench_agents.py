@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import load, readme_row  # noqa: E402
+from measure import load, record  # noqa: E402
 
 import edd_sim.scene.assets as assets  # noqa: E402
 import edd_sim.scene.render as render  # noqa: E402
@@ -74,7 +74,7 @@ def main() -> None:
             f"{median['new']:.1f} ms (these) per frame; new / old {statistics.median(ratios):.2f} "
             f"(min {min(ratios):.2f}, max {max(ratios):.2f}); load {load_before:.2f}->{load():.2f}")
     print(text)
-    readme_row("bench_agents.py", "draw time with these agent models vs another version's, same scenes", text)
+    record("bench_agents.py", "draw time with these agent models vs another version's, same scenes", text)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ import torch
 from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 from edd_sim.constants import MU_RGB  # noqa: E402
 from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
@@ -189,13 +189,13 @@ def main() -> None:
     peak = peak_memory_mib()
     print(f"\npeak memory of this process (VmHWM): {peak:.0f} MiB")
 
-    readme_row("bench_decompose_fullres.py", f"{w}×{h} image + Detections → both bbox views at 256×144, "
+    record("bench_decompose_fullres.py", f"{w}×{h} image + Detections → both bbox views at 256×144, "
                "this project vs the paper's routine (as its code: uint8 masks by cv2.rectangle, np.maximum unions, "
                "float fill, PIL bilinear) on the same inputs",
                f"decode excluded: {excl}; PNG decode included: {incl}; {excl_load}; peak {peak:.0f} MiB")
-    readme_row("bench_decompose_fullres.py (threads)", f"`decompose` of a ready 256×144 batch ({len(one)} images), "
+    record("bench_decompose_fullres.py (threads)", f"`decompose` of a ready 256×144 batch ({len(one)} images), "
                "torch 1 vs 2 threads", f"{threads}; {t3.load_text()}")
-    readme_row("bench_decompose_fullres.py (decode)", "PNG decode: full vs `cv2.IMREAD_REDUCED_COLOR_2`",
+    record("bench_decompose_fullres.py (decode)", "PNG decode: full vs `cv2.IMREAD_REDUCED_COLOR_2`",
                f"reduced / full speed {t5.headline('reduced 2', 'full')}: OpenCV decodes the whole PNG, then "
                f"resizes (and its pixels differ), so it is not used; {t5.load_text()}")
 

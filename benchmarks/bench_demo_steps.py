@@ -59,7 +59,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, readme_row  # noqa: E402
+from measure import alternate, record  # noqa: E402
 
 
 def training(rounds: int, epochs: int) -> None:
@@ -103,7 +103,7 @@ def training(rounds: int, epochs: int) -> None:
     t = alternate({base: side(torch_default), fused: side(default_adam)}, rounds=rounds)
     print(f"1. a demo tail's training: {epochs} epochs of {n} + {n} replayed samples, 1 torch thread")
     print(t.report(fused, base))
-    readme_row("bench_demo_steps.py (Adam)", "a demo run-fold's training (frozen trunk, 1 thread): fused Adam vs torch's "
+    record("bench_demo_steps.py (Adam)", "a demo run-fold's training (frozen trunk, 1 thread): fused Adam vs torch's "
                "default (for-loop) Adam", f"{t.headline(fused, base)}; {t.load_text()}")
 
 
@@ -126,7 +126,7 @@ def renders(rounds: int, scenes: int) -> None:
         t = alternate({"a pool per call": three_calls, "one shared pool": shared}, rounds=rounds)
     print(f"2. a probe's renders: {len(sets)} generate calls of {scenes} scenes x 2 domains, 2 workers")
     print(t.report("one shared pool", "a pool per call", unit="scenes/s", work=len(sets) * 2 * scenes))
-    readme_row("bench_demo_steps.py (pool)", "a probe's three render calls: one shared pool vs a pool started per call",
+    record("bench_demo_steps.py (pool)", "a probe's three render calls: one shared pool vs a pool started per call",
                f"{t.headline('one shared pool', 'a pool per call')}; {t.load_text()}")
 
 
@@ -168,7 +168,7 @@ def _mesh_report(t, new: str, old: str, meshes: int, scenes: int, title: str, ro
     print(t.report(new, old, unit="meshes/s", work=meshes))
     per = 1000 * (t.median(old) - t.median(new)) / scenes
     print(f"saved per scene{note}: {per:.1f} ms")
-    readme_row(f"bench_demo_steps.py ({row})", what, f"{t.headline(new, old)}; {per:.0f} ms a scene; {t.load_text()}")
+    record(f"bench_demo_steps.py ({row})", what, f"{t.headline(new, old)}; {per:.0f} ms a scene; {t.load_text()}")
 
 
 def _trunk_inputs(images: int):
@@ -194,7 +194,7 @@ def _compare_trunks(sides: dict, old: str, new: str, rounds: int, images: int, t
     print(f"{title}: frozen-trunk outputs of {images} two-view images at 128x72 (1 thread); largest difference "
           f"{float((a - b).abs().max()):.1e}")
     print(t.report(new, old, unit="images/s", work=images))
-    readme_row(f"bench_demo_steps.py ({row})", f"a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): {what}",
+    record(f"bench_demo_steps.py ({row})", f"a fold's frozen-trunk outputs (19 blocks, 2 views, 1 thread): {what}",
                f"{t.headline(new, old)}; {t.load_text()}")
 
 
@@ -332,7 +332,7 @@ def labels(rounds: int, scenes: int) -> None:
     print(t.report("one float row", "one-row pandas frame", unit="scenes/s", work=len(scenes_)))
     per = 1000 * (t.median("one-row pandas frame") - t.median("one float row")) / len(scenes_)
     print(f"saved per scene: {per:.1f} ms")
-    readme_row("bench_demo_steps.py (labels)", "a scene's expected scores: one float row vs a one-row pandas frame",
+    record("bench_demo_steps.py (labels)", "a scene's expected scores: one float row vs a one-row pandas frame",
                f"{t.headline('one float row', 'one-row pandas frame')}; {per:.0f} ms a scene; {t.load_text()}")
 
 

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, readme_row  # noqa: E402
+from measure import alternate, record  # noqa: E402
 
 from edd_sim.scene.render import parse_size  # noqa: E402
 from edd_sim.sim.social_env import BATCHED_ID, ENV_ID  # noqa: E402
@@ -100,7 +100,7 @@ def main() -> None:
     for env in envs.values():
         env.close()
     rates = ", ".join(f"{name} {work[name] / np.median(secs):.0f}" for name, secs in timings.seconds.items())
-    readme_row("bench_env.py", "`EDDSocialWalk-v1` env-steps per second: without vs with rendering"
+    record("bench_env.py", "`EDDSocialWalk-v1` env-steps per second: without vs with rendering"
                + (", 1 env vs N in N processes" if len(names) > 2 else ""),
                f"{rates} env-steps/s; {names[1]} / {names[0]} speed {timings.headline(names[1], names[0])}; "
                f"{timings.load_text()}")

@@ -23,7 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from fixtures import write_fixture_dataset  # noqa: E402
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 from edd_sim.constants import ACTIONS  # noqa: E402
 from edd_sim.data.dataset import load_dataset  # noqa: E402
@@ -80,7 +80,7 @@ def main() -> None:
     print(timings.summary(unit="img/s", work=samples))
     for side in list(sides)[1:]:
         print(timings.ratio(side, "fine-tune all (paper)"))
-    readme_row("bench_frozen.py", "one CL step with the first K blocks frozen (their outputs computed once, counted "
+    record("bench_frozen.py", "one CL step with the first K blocks frozen (their outputs computed once, counted "
                "in the time) vs fine-tuning everything",
                ", ".join(f"K = {side.split()[1]}: {timings.headline(side, 'fine-tune all (paper)', 1)}"
                          for side in list(sides)[1:])

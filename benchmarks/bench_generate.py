@@ -29,7 +29,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from multiprocessing import get_context  # noqa: E402
@@ -140,7 +140,7 @@ def main() -> None:
     print(t.ratio("CPU loop, 2 processes", "CPU loop, 1 process") + " (this machine's ceiling for 2 processes)")
     print(f"peak memory (VmHWM): this process {main_peak:.0f} MiB (render-only + 1-worker pipeline); workers "
           + ", ".join(f"{v:.0f}" for v in peaks.values()) + " MiB each (aim < 1536)")
-    readme_row("bench_generate.py", "whole pipeline (sample, build, render, annotate, write) vs render-only; "
+    record("bench_generate.py", "whole pipeline (sample, build, render, annotate, write) vs render-only; "
                "1 vs 2 workers",
                f"pipeline {statistics.median(share):.0%} of render-only (min {min(share):.0%}, max {max(share):.0%}); "
                f"2 workers {t.headline('pipeline, 2 workers', 'pipeline, 1 worker')} one "

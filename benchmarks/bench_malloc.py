@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import load, load_warning, readme_row  # noqa: E402
+from measure import load, load_warning, record  # noqa: E402
 
 SETTING = ["--order", "default", "--folds", "2", "--epochs", "1", "--weights", "sim", "--freeze-blocks", "19",
            "--size", "128x72", "--quiet"]
@@ -76,7 +76,7 @@ def main() -> None:
     if load_warning(end_load):
         print(load_warning(end_load))
     shutil.rmtree(work, ignore_errors=True)
-    readme_row("bench_malloc.py", f"`train` building its frozen-trunk cache ({args.per_domain} images per domain, "
+    record("bench_malloc.py", f"`train` building its frozen-trunk cache ({args.per_domain} images per domain, "
                f"{args.threads} torch thread(s)): glibc's default malloc vs `keep_freed_memory`",
                f"speed {headline}; sys {statistics.median(r['sys'] for r in results['glibc default']):.1f} → "
                f"{statistics.median(r['sys'] for r in results['keep_freed_memory']):.1f} s; predictions identical: "

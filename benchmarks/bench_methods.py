@@ -26,7 +26,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from fixtures import write_fixture_dataset  # noqa: E402
-from measure import alternate, readme_row  # noqa: E402
+from measure import alternate, record  # noqa: E402
 
 from edd_sim.constants import ACTIONS  # noqa: E402
 from edd_sim.data.dataset import load_dataset  # noqa: E402
@@ -91,7 +91,7 @@ def main() -> None:
     print(timings.summary())
     for m in names[1:]:
         print(timings.ratio(m, "er"))
-    readme_row("bench_methods.py", "training time of each method relative to ER (speed ratio, > 1 faster)",
+    record("bench_methods.py", "training time of each method relative to ER (speed ratio, > 1 faster)",
                "; ".join(f"{m} {timings.headline(m, 'er')}" for m in names[1:]) + f"; {timings.load_text()}")
 
 

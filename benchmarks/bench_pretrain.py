@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 from edd_sim.scene.render import semantic_classes  # noqa: E402
 from learners.pretrain import PretrainConfig, build_corpus, class_weights, dense_loss, dense_net, load_corpus  # noqa: E402
@@ -74,7 +74,7 @@ def main() -> None:
           f"torch threads")
     print(timings.report("pretraining step", "bare encoder loop", unit="views/s", work=len(views)))
     rate = {k: len(views) / timings.median(k) for k in timings.seconds}
-    readme_row("bench_pretrain.py", "one pass of sim pretraining (encoder + FPN decoder, class and depth losses, "
+    record("bench_pretrain.py", "one pass of sim pretraining (encoder + FPN decoder, class and depth losses, "
                "clipping, one-cycle schedule) vs a bare forward+backward+Adam loop of the same encoder on the same views",
                f"{timings.headline('pretraining step', 'bare encoder loop')} the bare loop's speed "
                f"({rate['pretraining step']:.1f} vs {rate['bare encoder loop']:.1f} views/s at {w}×{h}, "

@@ -30,7 +30,7 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 DOMAINS = ["Home", "BigOffice-2", "MeetingRoom"]
 
@@ -148,7 +148,7 @@ def main() -> None:
     if not args.skip_sweep:
         measured.append(bench_sweep(args.trials, args.rounds))
     print(f"benchmark took {time.perf_counter() - t0:.0f} s")
-    readme_row("bench_ray.py", "generate --backend ray vs --workers 2 (end to end, start-up); a sweep of tiny trials "
+    record("bench_ray.py", "generate --backend ray vs --workers 2 (end to end, start-up); a sweep of tiny trials "
                "on a local Ray vs one after another", "; ".join(measured))
 
 

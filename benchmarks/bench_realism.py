@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import load, readme_row  # noqa: E402
+from measure import load, record  # noqa: E402
 
 from edd_sim.constants import PAPER_DOMAINS  # noqa: E402
 from edd_sim.probe.realism import compare, parse_detectors  # noqa: E402
@@ -66,7 +66,7 @@ def main() -> None:
     print(f"texture inside surfaces: {texture:.2f}x the real frames' (aim >= 0.6); mean saturation "
           f"{saturation:+.0%} from theirs (aim within 30 %); {seconds / len(images):.2f} s per image "
           f"(statistics and detectors {args.detectors})")
-    readme_row("bench_realism.py", "rendered frames' image statistics vs real frames (six paper domains)",
+    record("bench_realism.py", "rendered frames' image statistics vs real frames (six paper domains)",
                f"texture {rendered['texture'].mean():.2f} vs {real['texture']:.2f} ({texture:.2f}x); saturation "
                f"{rendered['saturation'].mean():.0f} vs {real['saturation']:.0f} ({saturation:+.0%}); spectrum slope "
                f"{rendered['spectrum_slope'].mean():.2f} vs {real['spectrum_slope']:.2f}; {len(images)} images, "

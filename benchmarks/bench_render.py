@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import Timings, alternate, load, peak_memory_mib, readme_row  # noqa: E402
+from measure import Timings, alternate, load, peak_memory_mib, record  # noqa: E402
 
 from edd_sim.scene.render import Renderer  # noqa: E402
 from edd_sim.scene.sampling import sample_scene, scene_seed  # noqa: E402
@@ -103,7 +103,7 @@ def main() -> None:
         return
     if args.only != "build":
         looks = [styles(256, 144, args.per_domain, args.rounds), styles(1920, 1080, args.large_per_domain, args.rounds)]
-        readme_row("bench_render.py", "textured vs flat look, build + draw per frame, 256×144 and 1920×1080",
+        record("bench_render.py", "textured vs flat look, build + draw per frame, 256×144 and 1920×1080",
                    "; ".join(f"{r['size']}: textured / flat time {statistics.median(r['cost']):.2f} (min "
                              f"{min(r['cost']):.2f}, max {max(r['cost']):.2f}), {r['t'].load_text()}" for r in looks))
     if args.only == "styles":
@@ -114,7 +114,7 @@ def main() -> None:
     measured = "; ".join(
         f"{r['size']}: build {r['build']:.1f} ms vs render {r['render']:.1f} ms per frame (build/render "
         f"{statistics.median(r['share']):.2f}, min {min(r['share']):.2f}, max {max(r['share']):.2f})" for r in rows)
-    readme_row("bench_render.py", "building a new scene vs rendering it, per frame, 256×144 and 1920×1080",
+    record("bench_render.py", "building a new scene vs rendering it, per frame, 256×144 and 1920×1080",
                f"{measured}; peak {peak / 1024:.1f} GiB; {rows[0]['t'].load_text()}, {rows[1]['t'].load_text()}")
 
 

@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, readme_row  # noqa: E402
+from measure import alternate, record  # noqa: E402
 
 from edd_sim.scene.frame import Detections
 from edd_sim.segmentation import CORRUPTIONS, SourceContext, corrupt, make_source
@@ -122,7 +122,7 @@ def main() -> None:
         print(f"{name:<14}{1e3 * tc.median(name) / args.n:>10.2f}")
     cost = {name: 1e3 * tc.median(name) / args.n for name in CORRUPTIONS}
     cheap, dear = min(cost, key=cost.get), max(cost, key=cost.get)
-    readme_row("bench_segmentation.py", "Detections per second of each source vs `gt` (same rounds); cost of each "
+    record("bench_segmentation.py", "Detections per second of each source vs `gt` (same rounds); cost of each "
                f"corruption at severity {args.severity}",
                f"{', '.join(rows)} per {h}×{w} image; corruptions {cost[cheap]:.2f} ms ({cheap}) to "
                f"{cost[dear]:.2f} ms ({dear}); {t.load_text()}")

@@ -35,7 +35,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from measure import alternate, cores, readme_row  # noqa: E402
+from measure import alternate, cores, record  # noqa: E402
 
 DOMAINS = ["Home", "BigOffice-2", "MeetingRoom"]
 RECIPE = ("epochs: 30, patience: 10, lr: 0.0003, min_delta: 0.0, buffer: 300, size: 128x72, "
@@ -107,7 +107,7 @@ def main() -> None:
     print(timings.report("ray sweep", "sequential", unit="trials/min", work=args.trials * 60))
     print(f"benchmark took {time.perf_counter() - t0:.0f} s")
     shutil.rmtree(tmp, ignore_errors=True)
-    readme_row("bench_sweep.py", f"a local Ray sweep of {args.trials} trials (demo recipe, {args.folds} folds, sim encoder, 1 CPU each, "
+    record("bench_sweep.py", f"a local Ray sweep of {args.trials} trials (demo recipe, {args.folds} folds, sim encoder, 1 CPU each, "
                f"{args.per_domain} images per domain) vs the same runs one after another "
                f"({args.sequential_threads} torch threads)",
                f"ray / sequential {timings.headline('ray sweep', 'sequential')}; {timings.load_text()}")

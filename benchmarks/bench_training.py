@@ -32,7 +32,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fixtures import write_fixture_dataset  # noqa: E402
-from measure import Timings, alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import Timings, alternate, peak_memory_mib, record  # noqa: E402
 
 from edd_sim.constants import ACTIONS  # noqa: E402
 from edd_sim.data.dataset import load_dataset  # noqa: E402
@@ -163,7 +163,7 @@ def main() -> None:
     if device.type == "cuda":
         print(f", CUDA max allocated {torch.cuda.max_memory_allocated() / 2 ** 20:.0f} MiB", end="")
     print()
-    readme_row("bench_training.py", "`train_step` (cached views, 1:1 replay, schedule, clipping, early-stopping "
+    record("bench_training.py", "`train_step` (cached views, 1:1 replay, schedule, clipping, early-stopping "
                "bookkeeping) vs a bare forward+backward+Adam loop of the same network, same rounds; decomposition "
                "from ready masks",
                f"pipeline / bare loop speed {trained.headline('pipeline', 'bare loop')}, with PreciseBN "

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 DOMAINS = ("Home", "BigOffice-2", "BigOffice-3", "Hallway", "MeetingRoom", "SmallOffice")
 
@@ -137,7 +137,7 @@ def main() -> None:
     print(f"first logged image (fresh imports): {log_first:.2f} s (aim < 2 s); first frame: {render_first:.2f} s")
     print(f"recording: {sizes[-1] / 1e6:.1f} MB ({sizes[-1] / n / 1e3:.0f} KB/image); "
           f"peak memory {peak_memory_mib():.0f} MiB")
-    readme_row("bench_viz.py", f"logging {n} images ({w}×{h}) to an .rrd vs rendering them",
+    record("bench_viz.py", f"logging {n} images ({w}×{h}) to an .rrd vs rendering them",
                f"logging / rendering {share} in steady state ({1e3 * timings.median('log') / n:.1f} vs "
                f"{1e3 * timings.median('render') / n:.1f} ms per image; logging CPU {cpu_ms:.1f} ms per image, all threads; "
                f"{sizes[-1] / n / 1e3:.0f} KB per image); "

@@ -1,9 +1,9 @@
 """One way to time two sides of a benchmark: alternating rounds, the median of per-round ratios.
 
-    from measure import alternate, peak_memory_mib, readme_row
+    from measure import alternate, peak_memory_mib, record
     result = alternate({"baseline": fn_a, "candidate": fn_b}, rounds=5)
     print(result.report("candidate", "baseline", unit="img/s", work=n_images))
-    readme_row("bench_x.py", "what it compares", f"{result.headline('candidate', 'baseline')}; {result.load_text()}")
+    record("bench_x.py", "what it compares", f"{result.headline('candidate', 'baseline')}; {result.load_text()}")
 
 Each round runs every side once, in an order that alternates between rounds, so drift
 on a shared machine enters both sides alike. The headline is the median over rounds of
@@ -13,21 +13,28 @@ is printed, with a warning when the machine was busier than its cores.
 
 Memory is each process's own peak resident size (``VmHWM`` of ``/proc/PID/status``, read
 by the process itself before it exits, or by its parent while it lives), not
-``ru_maxrss``, which a forked worker inherits from its parent. ``readme_row`` prints one
-line that ``benchmarks/table.py`` turns into the README's benchmark table.
+``ru_maxrss``, which a forked worker inherits from its parent. ``record`` writes the benchmark's row
+into its results file ``docs/results/bench/<name>.json`` (:mod:`edd_sim.results`: the command, commit,
+machine, load, and a digest of the benchmark and of every project module it imported), from which
+``docs/benchmarks.md`` renders its table (``scripts/figures.py render``).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the checkout's edd_sim, run from anywhere
 
 
 MIN_ROUNDS = 5
-ROW_TAG = "README-ROW"
+STARTED_LOAD = os.getloadavg()[0]  # the load when the benchmark started (measure is imported first)
 
 
 def load() -> float:
@@ -61,9 +68,27 @@ def load_warning(load_avg: float) -> str | None:
     return None
 
 
-def readme_row(benchmark: str, compares: str, measured: str) -> None:
-    """Print the benchmark's row of the README table (collected by ``benchmarks/table.py``)."""
-    print(f"{ROW_TAG} | `{benchmark}` | {compares} | {measured} |", flush=True)
+def record(benchmark: str, compares: str, measured: str, results_dir: Path | None = None) -> Path:
+    """Write the benchmark's row to ``docs/results/bench/<benchmark>.json`` and print it.
+
+    ``benchmark`` is the script's file name, with the part in parentheses for a second row of one script
+    (``"bench_x.py (threads)"``). The code the row depends on is the script and every module of the project
+    it has imported by now; the load is the load when the script started and now. ``results_dir`` (default
+    ``docs/results``) is where the file goes.
+    """
+    from edd_sim import results
+
+    name = "bench/" + re.sub(r"[^\w.-]+", "-", benchmark.removesuffix(".py").replace(".py (", "-")).strip("-")
+    code = [Path(sys.argv[0]).resolve().relative_to(results.ROOT).as_posix(), *results.loaded_code()]
+    recorder = results.Recorder(name, tuple(sorted(set(code))), results.command_line(), results.command_line(),
+                                round(STARTED_LOAD, 2))
+    row = results.table(["benchmark", "what it compares", "measured"], [[f"`{benchmark}`", compares, measured]])
+    path = recorder.write(results.path_of(name, results_dir or results.RESULTS_DIR), {"row": row})
+    print(f"{benchmark} | {compares} | {measured}\n-> {path}", flush=True)
+    warning = load_warning(max(STARTED_LOAD, load()))
+    if warning:
+        print(warning, flush=True)
+    return path
 
 
 @dataclass

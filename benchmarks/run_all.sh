@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Run every benchmark once an idle machine allows, keep each one's output, and regenerate the README's table.
+# Run every benchmark once an idle machine allows, keep each one's output, and render docs/benchmarks.md's table.
 #
 #   benchmarks/run_all.sh                  # wait (up to WAIT_S, default 1800 s) for load < MAX_LOAD (0.7)
 #   FORCE=1 benchmarks/run_all.sh          # run now whatever the load (the table says the load it ran under)
 #   ONLY="bench_viz bench_generate" benchmarks/run_all.sh
 #
-# Outputs: out/bench/logs/<benchmark>.log; docs/benchmarks.md's block between <!-- benchmarks:begin/end -->.
+# Outputs: out/bench/logs/<benchmark>.log; each benchmark's results file docs/results/bench/*.json; the pages
+# rendered from them (scripts/figures.py render).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -27,7 +28,6 @@ wait_idle() {
 }
 
 names=${ONLY:-$(cd benchmarks && ls bench_*.py | sed 's/\.py$//')}
-done_logs=()
 for name in $names; do
   wait_idle "$name" || continue
   echo "== $name (load $(load1))"
@@ -38,7 +38,4 @@ for name in $names; do
     rm -f "$LOGS/$name.log.tmp"
   fi
 done
-for name in $(cd benchmarks && ls bench_*.py | sed 's/\.py$//'); do
-  [ -f "$LOGS/$name.log" ] && done_logs+=("$LOGS/$name.log")
-done
-[ ${#done_logs[@]} -gt 0 ] && "$PY" benchmarks/table.py "${done_logs[@]}" --readme docs/benchmarks.md
+"$PY" scripts/figures.py render

@@ -82,10 +82,15 @@ class DemoConfig:
     pairs: int = 6
 
 
-def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
+def run_demo(cfg: DemoConfig, log=print, command: str | None = None) -> dict[str, Path]:
+    """Run the demo into ``cfg.out``; ``command`` is what the results file names as its producer."""
+    from edd_sim import demo_results, results
     from edd_sim.data.scene_jobs import shared_pool
 
     out = Path(cfg.out)
+    recorder = results.start("demo", code=demo_results.CODE, command=command,
+                             refresh=f"make demo && python scripts/figures.py record demo {out}/results.json")
+    reused = [name for name in ("data", "runs") if (out / name).exists()]
     written: dict[str, Path] = {}
     timings: dict[str, float] = {}
 
@@ -104,6 +109,8 @@ def run_demo(cfg: DemoConfig, log=print) -> dict[str, Path]:
     with shared_pool(cfg.workers):  # one set of worker processes for the rendering, the runs and the probe
         _steps(cfg, out, written, step, log)
     written["report"] = _report(cfg, out, written, timings)
+    setting = _setting(cfg) + (f"; reused from an earlier run in OUT: {', '.join(reused)}" if reused else "")
+    written["results.json"] = demo_results.write(recorder, out, timings, setting)
     return written
 
 
@@ -363,21 +370,24 @@ def _recording(run: Path, path: Path, log) -> Path:
     return path
 
 
+def _setting(cfg: DemoConfig) -> str:
+    weights = _weights(cfg)
+    data = f"real datasets at {cfg.data}" if cfg.data else f"{cfg.per_domain} rendered images per paper domain (seed {cfg.seed})"
+    return (f"{data}; {cfg.folds} folds, up to {cfg.epochs} epochs per domain (patience {cfg.patience}, min delta "
+            f"{cfg.min_delta}), lr {cfg.lr}, replay buffer {cfg.buffer}, training at {cfg.train_size[1]}x"
+            f"{cfg.train_size[0]}, {cfg.freeze_blocks} blocks frozen, encoders from "
+            f"{INIT_NAMES.get(weights, weights)} weights")
+
+
 def _report(cfg: DemoConfig, out: Path, written: dict[str, Path], timings: dict[str, float]) -> Path:
     from edd_sim.io import atomic_write
-
-    weights = _weights(cfg)
 
     def rel(path: Path) -> str:
         return str(Path(path).resolve().relative_to(out.resolve())) if str(Path(path).resolve()).startswith(
             str(out.resolve())) else str(path)
 
     lines = [
-        "# edd-sim demo report", "",
-        f"Data: {'real datasets at ' + str(cfg.data) if cfg.data else f'{cfg.per_domain} rendered images per paper domain'}; "
-        f"{cfg.folds} folds, up to {cfg.epochs} epochs per domain (patience {cfg.patience}, min delta "
-        f"{cfg.min_delta}), lr {cfg.lr}, replay buffer {cfg.buffer}, training at "
-        f"{cfg.train_size[1]}x{cfg.train_size[0]}, encoders from {INIT_NAMES.get(weights, weights)} weights.", "",
+        "# edd-sim demo report", "", f"Data: {_setting(cfg)}.", "",
         "## Results (mean (SD) over folds; RMSE and BWT lower is better)", "",
         Path(written["results"]).read_text(), "",
         f"- stress test: [{rel(written['stress'])}]({rel(written['stress'])})",

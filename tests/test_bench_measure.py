@@ -1,4 +1,4 @@
-"""benchmarks/measure.py and table.py: per-round ratios, own peak memory, the README table (issue 14)."""
+"""benchmarks/measure.py: per-round ratios, each process's own peak memory, the row written to a results file."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 import measure  # noqa: E402
-import table  # noqa: E402
 
 
 def test_headline_is_the_median_of_per_round_ratios():
@@ -50,15 +49,20 @@ def test_load_warning_only_beyond_the_cores():
     assert "WARNING" in measure.load_warning(measure.cores() + 0.5)
 
 
-def test_table_replaces_rows_in_place_and_keeps_the_others(tmp_path, capsys):
-    readme = tmp_path / "README.md"
-    readme.write_text("# x\n\n<!-- benchmarks:begin -->\nold\n\n| benchmark | what | measured |\n| --- | --- | --- |\n"
-                      "| `a.py` | A | 1 |\n| `b.py` | B | 2 |\n<!-- benchmarks:end -->\n\n## after\n")
-    log = tmp_path / "b.log"
-    measure.readme_row("b.py", "B", "3")
-    measure.readme_row("c.py", "C", "4")
-    log.write_text("noise\n" + capsys.readouterr().out)
-    assert table.replace_in(readme, table.rows([log]), "machine") == 3
-    text = readme.read_text()
-    assert text.index("| `a.py` | A | 1 |") < text.index("| `b.py` | B | 3 |") < text.index("| `c.py` | C | 4 |")
-    assert "| `b.py` | B | 2 |" not in text and text.endswith("<!-- benchmarks:end -->\n\n## after\n")
+def test_record_writes_the_row_with_its_provenance(tmp_path, monkeypatch):
+    """A benchmark's row lands in its results file with the command, the machine, the load and the code it used;
+    the docs render it as a table row under its provenance line."""
+    from edd_sim import results
+
+    monkeypatch.setattr(sys, "argv", [str(Path(measure.__file__).parent / "bench_viz.py"), "--rounds", "5"])
+    path = measure.record("bench_viz.py (threads)", "A vs B", "1.50× (min 1.20, max 1.70) over 5 rounds",
+                          results_dir=tmp_path)
+    assert path == tmp_path / "bench" / "bench_viz-threads.json"
+    data = results.read("bench/bench_viz-threads", tmp_path)
+    assert data["command"] == "python benchmarks/bench_viz.py --rounds 5"
+    assert data["machine"]["cores"] == measure.cores() and data["load"]["before"] >= 0
+    assert "benchmarks/bench_viz.py" in data["code"]["paths"] and "benchmarks/measure.py" in data["code"]["paths"]
+    assert not results.stale(data)
+    text = results.render_table("bench/*:row", tmp_path)
+    assert "| `bench_viz.py (threads)` | A vs B | 1.50× (min 1.20, max 1.70) over 5 rounds |" in text
+    assert "python benchmarks/bench_viz.py --rounds 5" in text

@@ -1,0 +1,82 @@
+"""The documentation's figures come from results files (edd_sim/results.py): every marked block of README.md and
+docs/*.md is what its file renders, every file it names exists and carries its provenance, benchmark rows were
+measured on a machine that was not busier than its cores, and a figure whose code changed is seen as stale."""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+from edd_sim import results
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+sys.path.insert(0, str(ROOT / "scripts"))
+import figures  # noqa: E402
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_block_is_what_its_results_file_renders(page):
+    text = page.read_text()
+    assert results.render_page(text) == text, (
+        f"{page.name}: a figure block differs from its results file: run `python scripts/figures.py render`")
+
+
+def test_every_results_file_has_its_provenance_and_is_shown():
+    assert results.names(), "docs/results/ holds no results file"
+    shown = {ref.rsplit(":", 1)[0] for page in PAGES for ref in results.references(page.read_text())}
+    for name in results.names():
+        data = results.read(name)  # validates the required fields
+        assert data["name"] == name
+        assert data["commit"] and re.fullmatch(r"[0-9a-f]{40}", data["commit"]), name
+        assert data["machine"]["cpu"] and data["machine"]["cores"] >= 1, name
+        assert any(Path(name).match(s) for s in shown), f"{name}: shown on no page"
+
+
+def test_benchmark_rows_were_measured_at_most_at_the_cores_load():
+    for name in results.names():
+        if name.startswith("bench/"):
+            data = results.read(name)
+            busiest = max(data["load"]["before"], data["load"]["after"])
+            assert busiest <= data["machine"]["cores"], f"{name}: measured at load {busiest}"
+
+
+def test_a_figure_whose_code_changed_is_stale(tmp_path):
+    rec = results.start("x", code=["edd_sim/results.py"], command="python make_x.py")
+    data = rec.record({"t": results.table(["a", "b"], [[1, "2.0"]])}, {"v": "0.48"})
+    assert not results.stale(data)
+    assert results.stale({**data, "code": {**data["code"], "digest": "0" * 64}})
+    assert results.stale({**data, "code": {"paths": ["edd_sim/no_such_module.py"], "digest": data["code"]["digest"]}})
+    (tmp_path / "x.json").write_text(json.dumps({**data, "code": {**data["code"], "digest": "0" * 64}}))
+    page = "a\n<!-- figure x:t -->\nold\n<!-- /figure -->\nb <!-- value x:v -->0.4<!-- /value --> c\n"
+    fresh = results.render_page(page, tmp_path)
+    assert "| a | b |\n|---|---|\n| 1 | 2.0 |" in fresh and "<!-- value x:v -->0.48<!-- /value -->" in fresh
+    assert "older version" not in fresh and "python make_x.py" in fresh
+    assert "From an older version" in results.render_page(page, tmp_path, mark_stale=True)
+    assert results.render_page(fresh, tmp_path) == fresh  # rendering is idempotent
+
+
+def test_a_block_naming_what_does_not_exist_is_one_clear_error(tmp_path):
+    with pytest.raises(results.ResultsError, match="no such results file"):
+        results.render_page("<!-- figure nothing:t -->\n<!-- /figure -->", tmp_path)
+    rec = results.start("x", code=["edd_sim/results.py"], command="c")
+    rec.write(tmp_path / "x.json", {"t": results.table(["a"], [[1]])})
+    with pytest.raises(results.ResultsError, match="has no table 'u'.*it has: t"):
+        results.render_page("<!-- figure x:u -->\n<!-- /figure -->", tmp_path)
+    with pytest.raises(results.ResultsError, match="has no value 'w'"):
+        results.render_page("<!-- value x:w -->1<!-- /value -->", tmp_path)
+    with pytest.raises(results.ResultsError, match="2 cells under 1 columns"):
+        results.table(["a"], [[1, 2]])
+
+
+def test_record_copies_a_commands_results_file_and_refuses_a_mismatched_name(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path / "results")
+    rec = results.start("demo", code=["edd_sim/results.py"], command="edd-sim demo --out o")
+    source = rec.write(tmp_path / "results.json", {"t": results.table(["a"], [[1]])})
+    assert figures.record("probe", source) == 2
+    assert figures.record("demo", source) == 0
+    assert results.read("demo", tmp_path / "results")["command"] == "edd-sim demo --out o"
