@@ -3,6 +3,7 @@
 VENV ?= .venv
 OUT ?= out/demo
 DATA ?=
+SEED ?=
 
 .PHONY: setup demo test docs bench figures clean
 
@@ -10,7 +11,7 @@ setup:
 	@bash scripts/setup.sh
 
 demo: setup
-	$(VENV)/bin/edd-sim demo --out $(OUT) $(if $(DATA),--data $(DATA),)
+	$(VENV)/bin/edd-sim demo --out $(OUT) $(if $(DATA),--data $(DATA),) $(if $(SEED),--seed $(SEED),)
 
 test: setup
 	$(VENV)/bin/python -m pytest -q

@@ -323,7 +323,7 @@ def claims_table(summaries: dict[str, dict]):
     over datasets)."""
     import pandas as pd
 
-    from learners.claims import fold_differences, interval, interval_text, unit_text
+    from learners.claims import against_paper, fold_differences, interval, interval_text, unit_text
 
     rows = []
     for c in CLAIMS:
@@ -333,9 +333,11 @@ def claims_table(summaries: dict[str, dict]):
         row = interval(fold_differences({0: run}, {0: base}, c.metric), c.expected)
         rows.append([c.text, c.run, c.metric.upper(), f"{run['overall'][c.metric]['mean']:.3f}",
                      f"{base['overall'][c.metric]['mean']:.3f}", interval_text(row), f"{row['mde']:.3f}",
-                     unit_text(row), row["verdict"]])
+                     unit_text(row), row["verdict"], "--" if c.paper is None else f"{c.paper:+.2f}",
+                     against_paper(row, c.paper)])
     return pd.DataFrame(rows, columns=["claim", "run", "metric", "run value", "edd-cl value",
-                                       "difference [95 % interval]", "detectable", "unit", "verdict"])
+                                       "difference [95 % interval]", "detectable", "unit", "verdict",
+                                       "paper (real data)", "against the paper"])
 
 
 def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:

@@ -81,7 +81,8 @@ def write(recorder: results.Recorder, out: Path, timings: dict[str, dict], setti
     if (out / "claims.csv").exists():
         claims = pd.read_csv(out / "claims.csv")
         tables["claims"] = _frame_table(claims, ["claim", "run", "metric", "run value", "edd-cl value",
-                                                 "difference [95 % interval]", "detectable", "verdict"])
+                                                 "difference [95 % interval]", "detectable", "verdict",
+                                                 "paper (real data)", "against the paper"])
     mce = out / "stress" / "details" / "mce.csv"
     if mce.exists():
         tables["stress"] = _stress_table(pd.read_csv(mce))

@@ -41,21 +41,24 @@ LOWER_IS_BETTER = {"rmse": True, "bwt": True, "pcc": False, "ccc": False}
 
 @dataclass(frozen=True)
 class Claim:
-    """``run - base`` on ``metric`` (overall group) is expected to have the sign ``expected`` (+1 / -1)."""
+    """``run - base`` on ``metric`` (overall group) is expected to have the sign ``expected`` (+1 / -1);
+    ``paper`` is the same difference in the paper's real-data tables (mean over its 5 folds), where it has one."""
     run: str
     text: str
     metric: str
     expected: int
     base: str = "edd-cl"
+    paper: float | None = None
 
 
-# The paper's claims tested by the demo's six runs (edd_sim/demo.py RUNS), each against edd-cl.
+# The paper's claims tested by the demo's six runs (edd_sim/demo.py RUNS), each against edd-cl, with the paper's
+# own difference on MannersDB+/OfficeDB: its ablation tables (dual/single x CL/FT/joint, decompositions, orders).
 CLAIMS = (
-    Claim("edd-ft", "CL vs FT: replay reduces forgetting (BWT)", "bwt", +1),
-    Claim("edd-joint", "joint training is the upper bound (RMSE)", "rmse", -1),
-    Claim("single-cl", "dual vs single branch (RMSE)", "rmse", +1),
-    Claim("edd-sil-cl", "bbox vs silhouette decomposition (RMSE)", "rmse", +1),
-    Claim("edd-cl-cup", "order: Default vs Complexity-up (RMSE)", "rmse", +1),
+    Claim("edd-ft", "CL vs FT: replay reduces forgetting (BWT)", "bwt", +1, paper=0.08 - 0.02),
+    Claim("edd-joint", "joint training is the upper bound (RMSE)", "rmse", -1, paper=0.76 - 0.78),
+    Claim("single-cl", "dual vs single branch (RMSE)", "rmse", +1, paper=0.79 - 0.78),
+    Claim("edd-sil-cl", "bbox vs silhouette decomposition (RMSE)", "rmse", +1, paper=0.82 - 0.78),
+    Claim("edd-cl-cup", "order: Default vs Complexity-up (RMSE)", "rmse", +1, paper=0.80 - 0.78),
 )
 METHODS = {"derpp": "DER++", "ewc": "EWC", "lwf": "LwF", "duca": "DUCA", "darepp": "DARE++", "fedlgr": "FedLGR"}
 # The paper's Table III: EDD (ER here) beats every baseline; each method against edd-cl on RMSE and BWT.
@@ -112,6 +115,20 @@ def verdict(low: float, high: float, expected: int) -> str:
         return NO_DIFFERENCE
     sign = +1 if low > 0 else -1 if high < 0 else 0
     return NO_DIFFERENCE if sign == 0 else "holds" if sign == expected else "reversed"
+
+
+def against_paper(row: dict, paper: float | None) -> str:
+    """How an interval (:func:`interval`) compares with the paper's difference: *agrees* (the same sign and the
+    paper's value inside the interval), *no difference detected* (the interval covers 0 otherwise), *same sign*
+    or *opposite* (the interval is on one side of 0); ``--`` where the paper has no such figure."""
+    if paper is None or not (math.isfinite(row["low"]) and math.isfinite(row["high"])):
+        return "--"
+    inside = row["low"] <= paper <= row["high"]
+    if inside and np.sign(row["mean"]) == np.sign(paper):
+        return "agrees"
+    if row["low"] <= 0 <= row["high"]:
+        return "no difference detected"
+    return "same sign" if np.sign(row["mean"]) == np.sign(paper) else "opposite"
 
 
 def fold_differences(runs: dict, bases: dict, metric: str, group: str = "overall") -> dict:

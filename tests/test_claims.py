@@ -76,6 +76,17 @@ def test_fold_differences_pair_folds_and_leave_out_folds_without_a_value():
 
 
 # ---------------------------------------------------------------- the spec
+def test_against_the_paper_compares_the_interval_with_the_papers_difference():
+    row = {"mean": 0.03, "low": 0.01, "high": 0.05}
+    assert C.against_paper(row, 0.04) == "agrees"
+    assert C.against_paper(row, 0.10) == "same sign"
+    assert C.against_paper({"mean": -0.03, "low": -0.05, "high": -0.01}, 0.04) == "opposite"
+    assert C.against_paper({"mean": -0.002, "low": -0.010, "high": 0.006}, 0.04) == "no difference detected"
+    assert C.against_paper(row, None) == "--" and C.against_paper({**row, "low": float("nan")}, 0.04) == "--"
+    assert {c.run: round(c.paper, 2) for c in C.CLAIMS} == {"edd-ft": 0.06, "edd-joint": -0.02, "single-cl": 0.01,
+                                                         "edd-sil-cl": 0.04, "edd-cl-cup": 0.02}
+
+
 def test_claims_spec_is_the_demos_runs_and_the_methods_on_three_seeds():
     sweep = load_sweep("claims")
     assert sweep.seeds == (11, 12, 13) and len(sweep.trials) == 14 * 3

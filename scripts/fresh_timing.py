@@ -1,0 +1,62 @@
+"""docs/results/fresh-timing.json from what scripts/fresh_timing.sh measured (run by it; not by hand)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+from edd_sim import results
+
+
+def minutes(seconds: float) -> str:
+    return f"{int(seconds // 60)} min {seconds % 60:.0f} s"
+
+
+def slowest(log: str) -> list[list[str]]:
+    """pytest's ``--durations`` lines: seconds, phase, test."""
+    found = re.findall(r"^(\d+\.\d+)s (call|setup|teardown)\s+(\S+)$", log, re.M)
+    return [[f"{float(s):.1f}", phase, f"`{test}`"] for s, phase, test in found]
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    for name in ("--setup", "--demo", "--test", "--load-before"):
+        p.add_argument(name, type=float, required=True)
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--demo-results", type=Path, required=True)
+    p.add_argument("--test-log", type=Path, required=True)
+    p.add_argument("--commit", required=True)
+    a = p.parse_args()
+    head, dirty = results.commit()
+    if head != a.commit or dirty:
+        print(f"the checkout is at {head[:7]}{' with changes' if dirty else ''}, the clone timed {a.commit[:7]}: "
+              "its code digest would not be the timed code's", file=sys.stderr)
+        return 2
+    demo = json.loads(a.demo_results.read_text())
+    rows = [["`make setup` (a new virtual environment)", minutes(a.setup)],
+            [f"`make demo SEED={a.seed}` (empty mesh cache and output folder)", minutes(a.demo)]]
+    values = {"setup": minutes(a.setup), "demo": minutes(a.demo), "demo_minutes": f"{a.demo / 60:.1f}",
+              "seed": str(a.seed)}
+    tables = {"steps": None, "demo-steps": demo["tables"]["timings"]}
+    if a.test >= 0:
+        log = a.test_log.read_text()
+        summary = re.findall(r"^=+ (.*(?:passed|failed).*) in [\d.]+s.*=+$", log, re.M)
+        rows.append(["`make test`", minutes(a.test)])
+        values.update(test=minutes(a.test), test_minutes=f"{a.test / 60:.1f}",
+                      tests=summary[-1] if summary else "(no pytest summary line)")
+        tables["durations"] = results.table(["seconds", "phase", "test"], slowest(log))
+    tables["steps"] = results.table(["step", "wall"], rows)
+    recorder = results.Recorder("fresh-timing", ("edd_sim", "learners", "viz", "scenes", "assets", "tests",
+                                                 "pyproject.toml", "constraints.txt", "scripts/setup.sh", "Makefile"),
+                                f"scripts/fresh_timing.sh (SEED={a.seed})", "scripts/fresh_timing.sh",
+                                a.load_before)
+    path = recorder.write(results.path_of("fresh-timing"), tables, values)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
