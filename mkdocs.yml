@@ -6,6 +6,19 @@ strict: true
 theme:
   name: material
   features: [navigation.sections, content.code.copy]
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            show_root_heading: true
+            show_root_full_path: false
+            show_source: false
+            show_signature_annotations: true
+            heading_level: 3
 markdown_extensions:
   - tables
   - admonition
@@ -43,3 +56,4 @@ nav:
       - Reliability: reliability.md
       - Benchmarks: benchmarks.md
       - Known limits: limits.md
+  - Python API: api.md

@@ -35,13 +35,14 @@ import threading
 from pathlib import Path
 
 from edd_sim.io import TEMP_DIR
+from edd_sim.errors import EddSimError
 
 LOCK_NAME = ".edd-sim.lock"
 ROBOT_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9-]{0,63}$")  # no "_": IMAGE_ID is <Robot>_<Domain>_<ref>
 COMPONENT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,199}$")  # one plain path component
 
 
-class GuardError(ValueError):
+class GuardError(EddSimError):
     """A refused output (locked, not writable, holding something else) or an unsafe name."""
 
 

@@ -43,6 +43,7 @@ from edd_sim.constants import MU_RGB, PAPER_DOMAINS
 from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES
 
 from .layout import NAMES as LAYOUT_NAMES
+from edd_sim.errors import EddSimError
 
 EXTRA_DOMAINS = ("Kitchen", "Cafe", "Classroom", "Library", "HospitalWard", "Lobby")
 CHUNK = 100  # scenes per corpus file
@@ -51,7 +52,7 @@ IGNORE = 255
 CARD_VERSION = 1
 
 
-class PretrainError(ValueError):
+class PretrainError(EddSimError):
     """Bad pretraining input, raised before any work."""
 
 

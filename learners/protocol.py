@@ -59,16 +59,59 @@ from edd_sim.io import atomic_path
 from . import metrics as M
 from .frozen import BLOCKS
 from .train import TrainSettings
+from edd_sim.errors import EddSimError
 
 REGIMES = ("cl", "ft", "joint")
 
 
-class ProtocolError(ValueError):
+class ProtocolError(EddSimError):
     """Bad run input, raised before any training starts."""
 
 
 @dataclass(frozen=True)
 class RunConfig:
+    """Everything a training run depends on (``edd-sim train``'s options); frozen, saved as config.yaml.
+
+    Attributes:
+        data: The dataset root (real or rendered; :func:`edd_sim.load_dataset`).
+        regime: ``cl`` (replay), ``ft`` (no replay) or ``joint`` (all domains at once).
+        arch: ``dual`` (EDD's two branches) or ``single``.
+        strategy: The decomposition: ``bbox``, ``silhouette``, ``closeup`` or ``nodec``.
+        order: A named domain order of ``scenes/sequences.yaml`` (ignored when ``domains`` is given).
+        domains: An explicit domain order.
+        folds: Cross-validation folds.
+        epochs: Maximum epochs per domain.
+        weights: The encoders' start: ``imagenet``, ``none``, ``sim`` (the shipped sim-pretrained
+            encoder) or the path of an encoder file.
+        detections: A Detections file to decompose with; None uses the ground-truth masks of
+            rendered data.
+        robot: Keep one robot's images (the paper: ``Pepper``); None keeps all.
+        batch_size: Batch size.
+        lr: Adam learning rate.
+        warmup: Fraction of each domain's steps spent warming the learning rate up.
+        clip: Gradient-norm clip.
+        patience: Early-stopping patience (epochs).
+        min_delta: The least drop of the validation loss (on the [0, 1] scale) that counts.
+        amp: Mixed precision on CUDA.
+        buffer: Replay buffer size (``cl``).
+        decoys: Decoy boxes per image (``bbox``).
+        val_fraction: Fraction of each training domain held out for early stopping.
+        size: Training resolution (height, width).
+        seed: Seed of the splits, the initialisation and the decoys.
+        device: ``auto``, ``cpu`` or ``cuda[:N]``.
+        workers: Threads reading images.
+        threads: torch CPU threads (0: torch's default).
+        cache: Folder for prepared images and views (None: ``RUN/cache``).
+        mode: PCC/CCC computed per ``image`` (across actions) or per ``action``.
+        precise_bn: Recompute BatchNorm statistics before each validation: ``auto`` (when the
+            encoders start from random weights), ``on`` or ``off``.
+        per_domain: Train on the first N images of each domain (0: all).
+        freeze_blocks: MobileNetV2 blocks kept at their initial weights (0: none, as the paper).
+        method: A continual-learning method (``edd-sim methods``); None takes the regime's
+            (``cl``: er, ``ft``: ft, ``joint``: joint). A method sets the regime it belongs to.
+        method_options: The method's options (``--opt KEY=VALUE``).
+    """
+
     data: str
     regime: str = "cl"
     arch: str = "dual"

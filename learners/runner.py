@@ -13,6 +13,7 @@ import json
 import os
 import platform
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -85,15 +86,29 @@ def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: st
     return views, pools
 
 
-def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,
+def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log: Callable[[str], None] = print,
                    stop_after: int | None = None, overwrite: bool = False) -> Path | None:
-    """Train and evaluate ``cfg`` into the run folder ``out`` (resuming what is already there).
+    """Train and evaluate a run config into a run folder, resuming what is already there.
 
-    Every input is checked before anything is written; ``out`` is locked against a
-    second writer, and a run there made from other data or settings (its fingerprint,
-    :mod:`learners.fingerprint`) is refused unless ``overwrite`` (which empties ``out``
-    first). ``stop_after`` ends the call after that many newly trained steps, as an
-    interruption would (for tests of resuming); it then returns None.
+    Every input is checked before anything is written, and ``out`` is locked against a second
+    writer.
+
+    Args:
+        cfg: What to train and how (:class:`RunConfig`).
+        out: The run folder: config.yaml, splits, checkpoints, predictions, metrics.
+        progress: Show progress bars.
+        log: Called with each line of progress and each warning.
+        stop_after: End after this many newly trained steps, as an interruption would (for
+            tests of resuming); the call then returns None.
+        overwrite: Empty ``out`` first. Without it a run there made from other data or settings
+            (its fingerprint, :mod:`learners.fingerprint`) is refused.
+
+    Returns:
+        ``out`` once the run is complete (None after ``stop_after``).
+
+    Raises:
+        ProtocolError: Bad settings, or ``out`` holds another run.
+        DamagedFileError: A file of the run read back on resuming is truncated or unreadable.
     """
     out = Path(out)
     with torch_threads(cfg.threads):

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+from edd_sim.errors import EddSimError
 
 TOP_KEYS = ("name", "data", "fixed", "grid", "resources", "max_failures")
 GENERATE_KEYS = ("domains", "per_domain", "seed", "seeds", "size", "robot")
@@ -53,7 +54,7 @@ NOT_IN_GRID = ("data",)  # comes from the spec's data section
 NAME_OK = re.compile(r"[^A-Za-z0-9.+-]+")
 
 
-class SweepError(ValueError):
+class SweepError(EddSimError):
     """A bad sweep spec or a trial that cannot run; raised before any trial starts."""
 
 

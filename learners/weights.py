@@ -25,12 +25,13 @@ import os
 from pathlib import Path
 
 from edd_sim.resources import assets_dir
+from edd_sim.errors import EddSimError
 
 IMAGENET_FILE = "mobilenet_v2-b0353104.pth"  # torchvision MobileNet_V2_Weights.IMAGENET1K_V1
 SHIPPED = {"sim": "weights/sim-mobilenetv2-72x128.pt"}  # short name -> file under assets/
 
 
-class WeightsError(ValueError):
+class WeightsError(EddSimError):
     """An unusable ``--weights`` value, raised before any training."""
 
 

@@ -175,6 +175,18 @@ def test_run_recording_holds_curves_r_metrics_and_predictions(run_dir, table, tm
     assert any(n.startswith("R mean over folds (rows: trained through, columns: evaluated on") for n in names)
 
 
+def test_record_run_writes_what_view_save_writes(run_dir, tmp_path):
+    from edd_sim import record_run
+    from viz.rerun_blueprint import read_recording
+
+    path = record_run(run_dir, tmp_path / "api" / "run.rrd", log=lambda line: None)
+    rec, saved = read_recording(path), _save([run_dir], tmp_path, "cli.rrd")
+    assert rec.rows == saved.rows and rec.static == saved.static
+    assert sorted(rec.views) == sorted(saved.views)
+    few = read_recording(record_run(run_dir, tmp_path / "few.rrd", limit=1, images=True))
+    assert few.rows["/scores/pred"] == 1
+
+
 def test_score_charts_name_the_actions_and_keep_the_1_to_5_scale(data, tmp_path):
     from edd_sim.constants import ACTIONS
     from viz.charts import ACTION_SHORT, SCORE_TOP, actions_markdown

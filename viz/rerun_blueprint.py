@@ -6,11 +6,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from .rerun_log import APP_ID, _rr, entity_part, view_names
-from .rerun_run import RunFiles
+from .rerun_run import RunFiles, log_run, read_run
 
 
 # ---------------------------------------------------------------- blueprints
@@ -102,6 +103,37 @@ def run_blueprint(run: RunFiles, images: bool = True, sources=()):
 def new_recording(recording_id: str | None = None):
     """A recording stream of the ``edd-sim`` application (not the global one)."""
     return _rr().RecordingStream(APP_ID, recording_id=recording_id)
+
+
+def record_run(run: str | Path, rrd: str | Path, *, images: bool = True, limit: int | None = None,
+               log: Callable[[str], None] = print) -> Path:
+    """Write a run folder as a Rerun recording with its blueprint (what ``edd-sim view RUN --save`` does).
+
+    Args:
+        run: A run folder written by ``edd-sim train`` or :func:`edd_sim.run_experiment`.
+        rrd: The recording to write (``.rrd``); it appears only once complete.
+        images: Also log the run's test images with true and predicted scores, where the run's
+            dataset can be read.
+        limit: Log only the first N test images (None: all).
+        log: Called with a line for each note (images that cannot be shown).
+
+    Returns:
+        The path of the recording (open it with ``rerun PATH``).
+    """
+    from edd_sim.io import atomic_path
+
+    files = read_run(run)
+    data = files.config.get("data")
+    images = images and bool(data) and Path(data).exists() and files.predictions is not None
+    sources = ["run"] if images and files.config.get("detections") else []
+    rrd = Path(rrd)
+    rrd.parent.mkdir(parents=True, exist_ok=True)
+    rec = new_recording()
+    with atomic_path(rrd) as partial:
+        rec.save(partial, default_blueprint=run_blueprint(files, images=images, sources=sources))
+        log_run(files, rec, images=images, limit=limit, log=log)
+        rec.disconnect()
+    return rrd
 
 
 # ---------------------------------------------------------------- reading a recording back

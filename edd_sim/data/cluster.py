@@ -24,13 +24,14 @@ import ipaddress
 import logging
 import os
 import socket
+from edd_sim.errors import EddSimError
 
 LOCAL_ONLY = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray's single-node mode, loopback only
 CONNECT_TIMEOUT_S = 5.0
 INSTALL = 'pip install -e ".[ray]"'
 
 
-class ClusterError(ValueError):
+class ClusterError(EddSimError):
     """Ray missing, an unreachable address, a local Ray that would listen beyond this machine, or work that
     Ray could not finish (a task that failed, a worker lost more often than retries allow): one line."""
 

@@ -35,12 +35,14 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from edd_sim.constants import ACTIONS, PAPER_DOMAINS, SCORE_MAX, SCORE_MIN
+from edd_sim.errors import EddSimError
 
 DOMAIN_ID = re.compile(r"^[A-Z][A-Za-z0-9]*(-[A-Za-z0-9]+)*$")
 REF = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+ -]*$")  # one path component once ".." is excluded
@@ -51,7 +53,7 @@ COLUMNS = ("image_id", "image_path", "robot", "domain", "ref", *ACTIONS, "n_rate
            "collection")
 
 
-class DatasetError(ValueError):
+class DatasetError(EddSimError):
     """Bad dataset input; the message names the file (and CSV line) and what is wrong."""
 
 
@@ -226,14 +228,23 @@ def _folder_rows(folder: Path, known: set[str], robot: str | None, wanted) -> pd
     return out.rename_axis("image_id").reset_index()
 
 
-def load_dataset(root: str | Path, robot: str | None = None, domains=None) -> pd.DataFrame:
-    """All annotated images under ``root`` as one row per image (raters averaged).
+def load_dataset(root: str | Path, robot: str | None = None, domains: str | Sequence[str] | None = None) -> pd.DataFrame:
+    """All annotated images under a dataset root as one row per image (raters averaged).
 
-    Columns: image_id, image_path, robot, domain, ref, the nine ACTIONS (mean score
-    1-5), n_raters, mask_path, scene_path (None where absent), collection. ``robot``
-    keeps one embodiment (case-insensitive; the paper uses ``Pepper``); ``domains``
-    keeps those domains and fails if one has no images. Rows are sorted by domain
-    (paper order first), robot and ref.
+    Real (MannersDB+, OfficeDB) and rendered datasets are read alike.
+
+    Args:
+        root: The dataset root (``ROOT/<COLLECTION>/<Robot>/Annotations/*.csv``).
+        robot: Keep one embodiment (case-insensitive; the paper uses ``Pepper``); None keeps all.
+        domains: A domain id or a list of them to keep; each must have images. None keeps all.
+
+    Returns:
+        One row per image, sorted by domain (paper order first), robot and ref. Columns:
+        image_id, image_path, robot, domain, ref, the nine actions (mean score 1-5), n_raters,
+        mask_path, scene_path (None where absent), collection.
+
+    Raises:
+        DatasetError: No such folder, no annotations, or an image id annotated twice.
     """
     root = Path(root)
     if not root.is_dir():

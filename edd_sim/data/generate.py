@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Callable
 from concurrent.futures import as_completed
 from datetime import datetime, timezone
 from pathlib import Path
@@ -193,22 +194,39 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
 
 
 def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
-             workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn=None, backend: str = "local",
+             workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn: Callable | None = None, backend: str = "local",
              address: str | None = None, n_raters: int = N_RATERS, style: str = DEFAULT_STYLE) -> Path:
-    """Write (or complete) a rendered dataset; returns the collection folder.
+    """Write (or complete) a rendered dataset in the real datasets' layout.
 
-    ``style`` is the look (``textured``, the default, or ``flat``: the frames of edd-sim before
-    textures, so that an old dataset can be made again); the manifest records it and a folder
-    of the other look is refused. Labels do not depend on it.
+    Scenes already in ``out`` are kept, so calling it again after an interruption finishes the
+    job; the dataset is the same whatever the number of workers or the backend.
 
-    ``backend="ray"`` runs the scenes as Ray tasks (:mod:`edd_sim.data.ray_backend`) on the cluster at
-    ``address`` or, without one, on a local Ray of ``workers`` CPUs; the dataset is the same byte for byte.
+    Args:
+        domains: Domain ids or paths of spec files, in order.
+        per_domain: Scenes per domain.
+        seed: The dataset's base seed (each scene's seed derives from it, the domain and the index).
+        out: The dataset root; the images go to ``out/<collection>/<robot>/Images``.
+        width: Image width in pixels.
+        height: Image height in pixels.
+        workers: Processes rendering in parallel (local backend) or CPUs of a local Ray.
+        robot: The robot's name in the layout (``Pepper``, ``NAO``, ...).
+        progress: Show a progress bar.
+        scene_fn: ``scene_fn(domain, index, scene_seed) -> (SceneConfig, DomainSpec)`` in place of
+            sampling (shifted sets, counterfactual pairs); see :class:`Job`.
+        backend: ``local`` (a process pool) or ``ray`` (Ray tasks, :mod:`edd_sim.data.ray_backend`).
+        address: The Ray cluster to use with ``backend="ray"``; None starts a local Ray.
+        n_raters: Simulated raters that answer for each image (:mod:`edd_sim.labels.raters`).
+        style: The look: ``textured`` (the default) or ``flat``. The manifest records it and a
+            folder of the other look is refused; labels do not depend on it.
 
-    ``scene_fn(domain, index, scene_seed) -> (SceneConfig, DomainSpec)`` replaces sampling
-    (shifted sets, counterfactual pairs); see :class:`Job`. ``n_raters`` simulated raters answer for
-    each image (:mod:`edd_sim.labels.raters`). Bad input, a folder of
-    another dataset and a folder another process is writing raise GenerateError /
-    SpecError / GuardError before anything is written."""
+    Returns:
+        The collection folder (``out/<collection>``).
+
+    Raises:
+        GenerateError: Bad input or a folder holding another dataset (before anything is written).
+        SpecError: An unknown domain or a spec that does not parse.
+        GuardError: Another process is writing into ``out``.
+    """
     domains = list(domains)
     check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address, style)
     if isinstance(n_raters, bool) or not isinstance(n_raters, int) or n_raters < 1:

@@ -24,6 +24,7 @@ from edd_sim.guard import die_with_parent
 from edd_sim.io import atomic_write, encode_png, json_bytes
 from edd_sim.scene.surfaces import DEFAULT_STYLE
 from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed, stage_rng
+from edd_sim.errors import EddSimError
 
 COLLECTION = "Rendered"
 N_RATERS = 3
@@ -213,7 +214,7 @@ def instance_table(frame) -> dict[str, dict]:
             for k, v in frame.table.items()}
 
 
-class GenerateError(ValueError):
+class GenerateError(EddSimError):
     """Bad generate input or a folder that holds another dataset; raised before any scene is rendered."""
 
 

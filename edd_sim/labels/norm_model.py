@@ -44,6 +44,7 @@ from edd_sim.labels.features import ABSENT_DIRECTION, ABSENT_DISTANCE, scene_fea
 from edd_sim.resources import assets_dir
 from edd_sim.scene.scene_config import SceneConfig
 from edd_sim.scene.spec import DomainSpec, Norms
+from edd_sim.errors import EddSimError
 
 # Real CSV column -> the action's name in MannersDB and the fitted model files.
 MANNERSDB_ACTIONS: dict[str, str] = dict(zip(ACTIONS, (
@@ -83,7 +84,7 @@ def is_absent(feature: str, value: float) -> bool:
     return (is_distance(feature) and value >= ABSENT_DISTANCE) or (is_direction(feature) and value >= ABSENT_DIRECTION)
 
 
-class NormModelError(ValueError):
+class NormModelError(EddSimError):
     """Bad model files or bad feature input; the message names what is wrong."""
 
 

@@ -43,6 +43,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from edd_sim.constants import ACTIONS, SCORE_MAX, SCORE_MIN
+from edd_sim.errors import EddSimError
 
 # Datasets whose manifest names no rater model were made with the rounded Gaussian raters
 # (``round(clip(expected + bias + noise, 1, 5))``) of edd-sim 0.1.0 before issue 28.
@@ -50,7 +51,7 @@ LEGACY_VERSION = "gaussian-round-1"
 N_LEVELS = SCORE_MAX - SCORE_MIN + 1
 
 
-class RaterModelError(ValueError):
+class RaterModelError(EddSimError):
     """A bad rater model file; the message names the file and the field."""
 
 

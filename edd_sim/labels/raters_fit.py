@@ -36,6 +36,7 @@ from scipy.special import ndtr
 from edd_sim.constants import ACTIONS
 from edd_sim.io import write_json
 from edd_sim.labels.raters import N_LEVELS, RaterModel, raters_file
+from edd_sim.errors import EddSimError
 
 MODEL_NAME = "ordinal-probit-1"
 COMBINED = "Cleaning (Picking up stuff) / Starting conversation"  # MannersDB's 8th action, by scene type
@@ -43,7 +44,7 @@ TOLERANCE = 0.05  # the figures' tolerance in the issue; the objective's unit
 DEFAULT_ANSWERS = Path(__file__).resolve().parents[3] / "shared" / "norms" / "mannersdb-answers.json"
 
 
-class FitError(ValueError):
+class FitError(EddSimError):
     """Unusable input to the fit; the message names the file and the entry."""
 
 

@@ -39,6 +39,7 @@ from shapely.geometry import Point
 from edd_sim.constants import ACTIONS
 from edd_sim.scene.scene_config import Agent, SceneConfig
 from edd_sim.scene.spec import DomainSpec, get_spec
+from edd_sim.errors import EddSimError
 
 KINDS = ("environment", "social")
 PLACE_ATTEMPTS = 400
@@ -47,7 +48,7 @@ TRIM_RADII = (6.0, 4.0, 3.0, 2.0, 0.0)  # metres; 0 keeps the robot alone
 SEATED = ("sitting", "lying")
 
 
-class CounterfactualError(RuntimeError):
+class CounterfactualError(EddSimError, RuntimeError):
     pass
 
 

@@ -37,6 +37,7 @@ from typing import Callable, Iterable
 import cv2
 import numpy as np
 import pandas as pd
+from edd_sim.errors import EddSimError
 
 EDGE_THRESHOLD = 12.0  # grey levels per pixel (Sobel magnitude / 8) that make an edge strong
 FOUND_IOU = 0.3
@@ -49,7 +50,7 @@ BOX_COLUMNS = ("image", "x1", "y1", "x2", "y2")
 BOX_KINDS = ("adult", "child", "dog", "cat", "robot")
 
 
-class RealismError(ValueError):
+class RealismError(EddSimError):
     """Bad input to ``edd-sim realism``: the message names the file or option and what is allowed."""
 
 

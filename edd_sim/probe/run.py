@@ -266,17 +266,39 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
               workers: int = 1, threads: int = 0, folds: str = "all", device: str | None = None,
               rrd: bool = True, rrd_images: int = 2, progress: bool = True, log: Callable[[str], None] = print
               ) -> dict[str, Path]:
-    """Probe the finished run ``run``; returns ``{name: path}`` of everything written.
+    """Probe a finished run on rendered shifts and counterfactual pairs.
 
-    ``shifts``: ``"dim:3,camera-low:1,3"`` or a list of such strings or of (name, severity)
-    tuples; ``per_shift``: scenes per domain in each (shift, severity) set and in the baseline;
-    ``seed``: the probe's scene seed (default: the training data's manifest seed + 1 for
-    rendered runs, 1 otherwise, so that the baseline is not the training scenes); ``pairs``:
-    counterfactual pairs per kind (0: none; with ``data_dir`` a ``pairs.json`` found there is used
-    instead of rendering); ``domains``: default the run's order (those with
-    a spec in ``scenes/``); ``data_dir``: read rendered sets instead (module docstring);
-    ``size``: render WIDTH, HEIGHT; ``folds``: ``all`` (each fold's final model) or ``last``;
-    ``rrd_images``: images per domain of each set in ``probe.rrd`` (0: no recording).
+    An unshifted baseline and each (shift, severity) set are rendered and predicted by the
+    run's final models; the report compares each set with the baseline.
+
+    Args:
+        run: A finished run folder (``edd-sim train``).
+        shifts: ``"dim:3,camera-low:1,3"``, or a list of such strings or of (name, severity)
+            tuples (``edd-sim shifts`` lists the names).
+        per_shift: Scenes per domain in each set and in the baseline.
+        seed: The probe's scene seed (None: the training data's manifest seed + 1 for rendered
+            runs, 1 otherwise, so that the baseline is not the training scenes).
+        out: The output folder (None: ``RUN/probe``).
+        pairs: Counterfactual pairs per kind (0: none; with ``data_dir``, a ``pairs.json`` found
+            there is used instead of rendering).
+        domains: The domains to render (None: those of the run's order that have a spec).
+        data_dir: Read sets rendered earlier (``edd-sim generate`` of shifted sets) instead of
+            rendering them.
+        size: Render size (width, height).
+        workers: Rendering processes.
+        threads: torch CPU threads (0: torch's default).
+        folds: ``all`` (each fold's final model) or ``last``.
+        device: ``auto``, ``cpu`` or ``cuda[:N]`` (None: the run's).
+        rrd: Also write ``probe.rrd``, a Rerun recording of the sets.
+        rrd_images: Images per domain of each set in ``probe.rrd``.
+        progress: Show progress bars.
+        log: Called with each line of progress.
+
+    Returns:
+        ``{name: path}`` of everything written (``summary``: the report in Markdown, ...).
+
+    Raises:
+        ProbeError: A bad option, an unfinished run, or a domain without a spec.
     """
     import pandas as pd
 

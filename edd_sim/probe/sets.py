@@ -16,12 +16,13 @@ import numpy as np
 
 from edd_sim.constants import ACTIONS
 from edd_sim.probe.metrics import BASELINE, PRED, TRUE
+from edd_sim.errors import EddSimError
 
 if TYPE_CHECKING:
     import pandas as pd
 
 
-class ProbeError(ValueError):
+class ProbeError(EddSimError):
     """Bad probe input (unknown shift, bad severity, missing run files), raised before rendering."""
 
 

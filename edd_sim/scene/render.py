@@ -344,7 +344,18 @@ class Renderer:
 
 
 def render(config: SceneConfig, width: int = 256, height: int = 144, style: str = DEFAULT_STYLE) -> Frame:
-    """Render one scene with a fresh renderer (use :class:`Renderer` for many)."""
+    """Render one scene with a fresh SAPIEN renderer (use :class:`Renderer` for many scenes).
+
+    Args:
+        config: The scene (:func:`edd_sim.sample_scene`).
+        width: Image width in pixels.
+        height: Image height in pixels.
+        style: The look: ``textured`` (the default) or ``flat`` (untextured colours).
+
+    Returns:
+        A :class:`Frame`: ``rgb`` (uint8 H x W x 3), ``instances`` (int32 H x W; 0 is the
+        environment, k > 0 the k-th social agent) and the table of instances.
+    """
     return Renderer(width, height, style=style).render(config)
 
 

@@ -22,6 +22,7 @@ from edd_sim.scene.assets import furniture_recipes
 from edd_sim.scene.render import walls_beside, kelvin_to_rgb, project
 from edd_sim.scene.scene_config import Agent, Camera, Furniture, Group, Light, Lighting, Room, SceneConfig
 from edd_sim.scene.spec import DomainSpec, FurnitureRule, load_palettes
+from edd_sim.errors import EddSimError
 
 ROBOT_RADIUS = 0.3
 AGENT_RADIUS = {"adult": 0.24, "child": 0.18, "dog": 0.32, "cat": 0.2, "robot": ROBOT_RADIUS}
@@ -449,7 +450,7 @@ def sample_lighting(spec: DomainSpec, room: Room, seed: int) -> Lighting:
 
 
 # ---------------------------------------------------------------- the whole scene
-class SamplingError(RuntimeError):
+class SamplingError(EddSimError, RuntimeError):
     pass
 
 
@@ -462,7 +463,18 @@ def retry_seed(seed: int, attempt: int) -> int:
 
 
 def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
-    """The SceneConfig of ``spec`` for ``seed`` (the same seed gives the same config)."""
+    """Draw one scene of a domain: room, camera, furniture, people, robot, lighting.
+
+    Args:
+        spec: The domain's spec (:func:`edd_sim.get_spec`).
+        seed: The scene's seed; the same spec and seed give the same config.
+
+    Returns:
+        A frozen, JSON-serialisable :class:`SceneConfig`.
+
+    Raises:
+        SamplingError: The spec leaves the robot no free place in view of the camera.
+    """
     room = sample_room(spec, stage_rng(seed, "room"))
     camera = sample_camera(spec, room, stage_rng(seed, "camera"))
     layout = Layout(room)

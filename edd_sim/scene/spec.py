@@ -19,6 +19,7 @@ import yaml
 
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.resources import assets_dir, scenes_dir
+from edd_sim.errors import EddSimError
 
 PLACEMENTS = ("wall", "corner", "center", "anywhere", "cluster", "front", "around", "row", "floor")
 FLOOR_MATERIALS = ("wood", "carpet", "tiles", "concrete")
@@ -27,7 +28,7 @@ DOMAIN_ID = re.compile(r"^[A-Z][A-Za-z0-9]*(-[A-Za-z0-9]+)*$")
 SCENE_TERMS = ("seated people", "people per 10 m2", "people near robot", "meeting")
 
 
-class SpecError(ValueError):
+class SpecError(EddSimError):
     """A malformed spec: the message names the file, the field and what is allowed."""
 
 
@@ -446,6 +447,19 @@ def changed_fields(old, new, prefix: str = "") -> list[str]:
 
 @lru_cache(maxsize=None)
 def get_spec(domain: str) -> DomainSpec:
+    """The parsed, checked spec of a domain (cached: the same object for the same name).
+
+    Args:
+        domain: A domain id with a spec file (``Home``, ``SmallOffice``, ... ; ``edd-sim domains``
+            lists them, with the folders of ``--specs`` / ``EDD_SIM_SCENES`` included).
+
+    Returns:
+        The frozen :class:`DomainSpec` the sampler draws scenes from.
+
+    Raises:
+        SpecError: An unknown domain, or a spec file that does not parse (the message names the
+            file and field).
+    """
     files = spec_files()
     if domain not in files:
         where = ", ".join(str(d) for d in spec_dirs())

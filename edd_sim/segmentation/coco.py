@@ -43,13 +43,14 @@ from pycocotools import mask as coco_mask
 from edd_sim.constants import DETECTION_CLASSES
 from edd_sim.scene.frame import Detections, boxes_from_masks
 from edd_sim.segmentation.base import Source, SourceContext, box_masks, check_rgb, make_detections, register_source
+from edd_sim.errors import EddSimError
 
 CATEGORY_IDS = {"human": 1, "robot": 2, "dog": 3, "cat": 4}  # what --export-coco writes
 PRESETS = {"coco": {1: "human", 17: "cat", 18: "dog"}}  # COCO 2017: person, cat, dog (it has no robot)
 NAMES = {"human": "human", "person": "human", "robot": "robot", "dog": "dog", "cat": "cat"}  # used without a mapping
 
 
-class CocoError(ValueError):
+class CocoError(EddSimError):
     """A COCO file or category mapping that cannot be used; the message names it and what is wrong."""
 
 

@@ -29,9 +29,10 @@ from pathlib import Path
 
 from edd_sim.scene.frame import Detections
 from edd_sim.segmentation.base import Source, SourceContext
+from edd_sim.errors import EddSimError
 
 
-class SegmentError(ValueError):
+class SegmentError(EddSimError):
     """Bad input to ``segment``; the message names the file and what is wrong."""
 
 

@@ -59,7 +59,7 @@ Output folder (``RUN/stress`` by default; with several runs each run gets its ow
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,13 +71,14 @@ from learners.metrics import mean_sd
 from edd_sim.scene.frame import Detections
 from edd_sim.segmentation.base import Source, SourceContext
 from edd_sim.segmentation.stress_settings import MODEL_METRICS, NONE, Setting
+from edd_sim.errors import EddSimError
 
 DEFAULT_SOURCES = ("gt", "hog", "mediapipe")
 QUALITY_COLUMNS = ("pq", "sq", "rq", "pq_env", "miou", "n_gt", "n_pred", "matched", "misclassified", "merged",
                    "split", "mislocated", "missed", "spurious")
 
 
-class StressError(ValueError):
+class StressError(EddSimError):
     """Bad input to ``stress``; the message names the run or file and what is wrong."""
 
 
@@ -345,11 +346,39 @@ def fold_scores(pred: pd.DataFrame, mode: str) -> dict[int, dict]:
 def stress(runs: list[str | Path], data: str | Path | None = None, sources: str | list | None = None,
            corruptions: str | list = "all", severities: str | list = "1-5", base: str = "gt", seed: int = 0,
            out: str | Path | None = None, threads: int | None = None, progress: bool = True,
-           log=print, per_domain: int | None = None) -> dict[str, Path]:
-    """Stress-test trained runs; returns the folders written (``run label -> folder``, ``compare``).
+           log: Callable[[str], None] = print, per_domain: int | None = None) -> dict[str, Path]:
+    """Stress-test trained runs under segmentation sources and corrupted masks.
 
-    ``per_domain`` keeps the first N test images of each domain in each fold (in the order of the
-    run's splits.csv, i.e. of the dataset): a quicker run on a subset every run shares."""
+    Each run's final models predict its test images with the views decomposed from each
+    source's detections; the table, curves and summary of each run, and a comparison of all,
+    are written.
+
+    Args:
+        runs: Run folders (``edd-sim train``), at least one.
+        data: The dataset to read (None: the first run's).
+        sources: Segmentation sources, a list or a comma-separated string (``edd-sim sources``;
+            None: the default sources).
+        corruptions: Corruptions of the ``base`` source's masks (``edd-sim corruptions``), a
+            list, a comma-separated string, ``all`` or ``none``.
+        severities: Corruption severities, a list or a string such as ``1-5`` or ``1,3,5``.
+        base: The source whose masks are corrupted.
+        seed: Seed of the corruptions.
+        out: The output folder: of the run when there is one, of the comparison when there are
+            several (each run's own results then go to ``RUN/stress``). None: ``RUN/stress`` for
+            one run, a ``stress-A-vs-B`` folder beside the first run for the comparison.
+        threads: torch CPU threads (None: torch's default).
+        progress: Show progress bars.
+        log: Called with each line of progress.
+        per_domain: Keep the first N test images of each domain in each fold (in the order of the
+            run's splits.csv): a quicker run on a subset every run shares. None keeps all.
+
+    Returns:
+        The folders written, each holding ``summary.md``, the tables and the curves: one per run
+        label, and ``compare`` when there are several runs.
+
+    Raises:
+        StressError: No run, a bad option, or runs that cannot be compared.
+    """
     from learners.protocol import load_config, torch_threads
 
     from edd_sim.data.dataset import load_dataset

@@ -15,9 +15,10 @@ import numpy as np
 
 from edd_sim.constants import ACTIONS
 from edd_sim.scene.scene_config import SceneConfig
+from edd_sim.errors import EddSimError
 
 
-class ScorerError(ValueError):
+class ScorerError(EddSimError):
     """A trained run that cannot score frames; the message names the run and what is wrong."""
 
 

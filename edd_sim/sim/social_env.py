@@ -77,6 +77,7 @@ from edd_sim.scene.render import Item, yaw_quaternion
 from edd_sim.scene.sampling import SamplingError, sample_scene
 from edd_sim.scene.scene_config import SceneConfig
 from edd_sim.scene.spec import SpecError, get_spec
+from edd_sim.errors import EddSimError
 
 ENV_ID = "EDDSocialWalk-v1"
 BATCHED_ID = "EDDSocialWalkBatched-v1"
@@ -87,7 +88,7 @@ MAX_INSTANCE = 255  # more agents than any spec allows
 RESAMPLE_ATTEMPTS = 10
 
 
-class SocialEnvError(ValueError):
+class SocialEnvError(EddSimError):
     """Bad input to the walking env: the message names what is wrong and what is allowed."""
 
 

@@ -38,12 +38,13 @@ from edd_sim.views.area import any_area, resize_area
 from edd_sim.io import atomic_path
 from edd_sim.constants import MU_RGB
 from edd_sim.scene.frame import Detections
+from edd_sim.errors import EddSimError
 
 SIZE = (144, 256)  # training resolution (H, W)
 DECOYS = 10
 
 
-class DecompositionError(ValueError):
+class DecompositionError(EddSimError):
     """Missing or unusable detections; the message names the image."""
 
 

@@ -25,9 +25,10 @@ import torch
 from torch import nn
 
 from ..train import LoopHooks, predict, train_step
+from edd_sim.errors import EddSimError
 
 
-class MethodError(ValueError):
+class MethodError(EddSimError):
     """A bad method name or option (the protocol reports it as a ProtocolError)."""
 
 
