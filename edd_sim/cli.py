@@ -12,6 +12,8 @@ from pathlib import Path
 
 import typer
 
+from edd_sim.errors import USER_ERRORS, EddSimError
+
 app = typer.Typer(
     name="edd-sim",
     help="Scene generator and evaluator for EDD: render social scenes in SAPIEN, label them, "
@@ -78,7 +80,7 @@ def render(
     """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
     from edd_sim.quicklook import render_scenes
     from edd_sim.scene.render import Renderer, parse_size
-    from edd_sim.scene.spec import SpecError, get_spec, resolve_domain
+    from edd_sim.scene.spec import get_spec, resolve_domain
     from edd_sim.scene.surfaces import check_style
 
     try:
@@ -86,7 +88,7 @@ def render(
         width, height = parse_size(size)
         renderer = Renderer(width, height, style=check_style(style))
         written = render_scenes(spec, n, seed, out, width, height, renderer=renderer)
-    except (SpecError, ValueError) as exc:
+    except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")
 
@@ -113,7 +115,7 @@ def generate(
     from edd_sim.data.generate import generate as run
     from edd_sim.guard import interruptible
     from edd_sim.scene.render import parse_size
-    from edd_sim.scene.spec import SpecError, resolve_domains
+    from edd_sim.scene.spec import resolve_domains
 
     try:
         width, height = parse_size(size)
@@ -121,7 +123,7 @@ def generate(
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection = run(chosen, per_domain, seed, out, width, height, workers, robot, backend=backend,
                              address=address, n_raters=raters, style=style)
-    except (SpecError, ValueError) as exc:
+    except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")
 
@@ -190,18 +192,12 @@ def demo(
     from edd_sim.demo import run_demo
     from edd_sim.guard import interruptible
 
-    from learners.cli import _errors
-
-    from edd_sim.data.generate import GenerateError
-    from edd_sim.probe.sets import ProbeError
-    from edd_sim.scene.spec import SpecError
-
     try:
         with interruptible(f"finished steps are kept in {out}: run the same command again to resume"):
             written = run_demo(_DemoConfig(out=out, per_domain=per_domain, seed=seed, workers=workers, data=data,
                                            folds=folds, epochs=epochs, weights=weights,
                                            train_workers=train_workers), log=typer.echo)
-    except (*_errors(), GenerateError, ProbeError, SpecError) as exc:
+    except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo("\nwritten:")
     for name, path in written.items():
@@ -231,25 +227,33 @@ for _name, _command in {
 
 
 def _one_line_os_errors(command):
-    """A full disk, a quota, a read-only filesystem or a refused permission ends any command in one line
-    (exit 2), the output folder named when the OS does not name the file."""
+    """A user error (:class:`edd_sim.errors.EddSimError`), a full disk, a quota, a read-only filesystem or a
+    refused permission ends any command in one line (exit 2), the output folder named when the OS does not
+    name the file."""
     @functools.wraps(command)
     def run(*args, **kwargs):
         from edd_sim.guard import os_error_message
 
         try:
             return command(*args, **kwargs)
+        except EddSimError as exc:
+            _close_bars()
+            _fail(str(exc))
         except OSError as exc:
             message = os_error_message(exc, kwargs.get("out"))
             if message is None:
                 raise
-            from tqdm import tqdm
-
-            for bar in list(getattr(tqdm, "_instances", ())):  # a progress bar ends its line first
-                bar.close()
+            _close_bars()
             _fail(message)
 
     return run
+
+
+def _close_bars() -> None:
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", ())):  # a progress bar ends its line first
+        bar.close()
 
 
 for _info in app.registered_commands:

@@ -51,3 +51,15 @@ def damaged(path: object, what: str, fix: str) -> DamagedFileError:
     """
     first = " ".join(str(what).split())[:200]
     return DamagedFileError(f"{path}: damaged or truncated file ({first}); {fix}")
+
+
+class MissingPackageError(EddSimError, ImportError, RuntimeError):
+    """An optional package or weight file that a chosen feature needs is not installed.
+
+    Also an ``ImportError`` and a ``RuntimeError``, the two kinds callers caught before."""
+
+
+USER_ERRORS = (EddSimError, FileNotFoundError, NotADirectoryError, IsADirectoryError)
+"""What the commands report in one line with exit code 2: user errors, and a path given that is missing or of
+the wrong kind (the OS's message names it). Other OS errors go to :func:`edd_sim.guard.os_error_message`: a
+full disk or a refused permission is one line too, anything else stays a traceback."""

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import tempfile
+import zipfile
+from collections.abc import Callable
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any, Sequence
 
 import cv2
 import numpy as np
+
+from edd_sim.errors import EddSimError, damaged
 
 
 def _file_mode() -> int:
@@ -134,3 +139,20 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
+
+
+def read_back(path: str | Path, read: Callable[[Path], Any], fix: str) -> Any:
+    """``read(path)`` of a file an earlier step wrote, or one line naming the file when it is damaged.
+
+    A truncated or corrupt file makes its reader fail in the reader's own way (torch's zip reader, pickle,
+    pandas, numpy); all of those become :class:`edd_sim.errors.DamagedFileError` with ``fix`` (what to do),
+    so a resumed command says which file to set aside. A missing file and other OS errors pass unchanged.
+    """
+    path = Path(path)
+    try:
+        return read(path)
+    except EddSimError:
+        raise
+    except (RuntimeError, EOFError, ValueError, KeyError, TypeError, pickle.UnpicklingError,
+            zipfile.BadZipFile) as exc:
+        raise damaged(path, exc, fix) from None

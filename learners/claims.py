@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from edd_sim.errors import EddSimError
 
 LEVEL, POWER = 0.95, 0.80
 NO_DIFFERENCE = "no difference detected at this power"
@@ -125,7 +126,7 @@ def fold_differences(runs: dict, bases: dict, metric: str, group: str = "overall
         a, b = (np.array([np.nan if x is None else x for x in s[group][metric]["folds"]], float)
                 for s in (runs[seed], bases[seed]))
         if len(a) != len(b):
-            raise ValueError(f"data seed {seed}: paired differences need the same folds ({len(a)} vs {len(b)})")
+            raise EddSimError(f"data seed {seed}: paired differences need the same folds ({len(a)} vs {len(b)})")
         d = a - b
         out[seed] = [float(x) for x in d[np.isfinite(d)]]
     return out

@@ -12,6 +12,7 @@ from typing import Optional
 import typer
 
 from learners.pretrain import EXTRA_DOMAINS  # numpy only: the CLI stays quick
+from edd_sim.errors import USER_ERRORS, EddSimError, damaged
 
 
 def _fail(exc: Exception) -> None:
@@ -24,16 +25,14 @@ def _size(text: str) -> tuple[int, int]:
 
     try:
         w, h = parse_size(text)
-    except ValueError as exc:
-        _fail(ValueError(f"--{exc}"))
+    except EddSimError as exc:
+        _fail(EddSimError(f"--{exc}"))
     return h, w
 
 
 def _errors() -> tuple:
-    """The user errors that train and evaluate report in one line (:func:`learners.protocol.user_errors`)."""
-    from learners.protocol import user_errors
-
-    return user_errors()
+    """The errors the commands report in one line (:data:`edd_sim.errors.USER_ERRORS`)."""
+    return USER_ERRORS
 
 
 def train(
@@ -89,13 +88,13 @@ def train(
         from learners.methods import REGIME_METHOD
 
         if REGIME_METHOD.get(regime) != method:
-            _fail(ValueError(f"--regime {regime} and --method {method} disagree; pass one of them (--regime "
+            _fail(EddSimError(f"--regime {regime} and --method {method} disagree; pass one of them (--regime "
                              f"{regime} is --method {REGIME_METHOD.get(regime, '?')})"))
     options = {}
     for item in opt:
         key, eq, value = item.partition("=")
         if not eq or not key.strip():
-            _fail(ValueError(f"--opt {item!r}: expected KEY=VALUE"))
+            _fail(EddSimError(f"--opt {item!r}: expected KEY=VALUE"))
         options[key.strip()] = value.strip()
     cfg = RunConfig(
         data=str(data), regime=regime or "cl", method=method, method_options=options, arch=arch, strategy=strategy or ("nodec" if arch == "single" else "bbox"),
@@ -149,11 +148,11 @@ def table(
     from learners.references import REFERENCES
 
     if layout not in ("paper", "comparison"):
-        _fail(ValueError(f"--layout {layout!r}: expected paper or comparison"))
+        _fail(EddSimError(f"--layout {layout!r}: expected paper or comparison"))
     names = [] if references.strip() == "none" else [r.strip() for r in references.split(",") if r.strip()]
     unknown = [r for r in names if r not in REFERENCES]
     if unknown:
-        _fail(ValueError(f"--references {references}: unknown {', '.join(unknown)}; allowed: "
+        _fail(EddSimError(f"--references {references}: unknown {', '.join(unknown)}; allowed: "
                          f"{', '.join(REFERENCES)} or none"))
     rows = []
     for run in runs:
@@ -162,8 +161,10 @@ def table(
             _fail(FileNotFoundError(f"{path}: missing (run `edd-sim evaluate {run}` or finish training)"))
         try:
             rows.append((_label(run), json.loads(path.read_text())))
-        except (*_errors(), json.JSONDecodeError) as exc:
-            _fail(exc if not isinstance(exc, json.JSONDecodeError) else ValueError(f"{path}: not JSON ({exc})"))
+        except json.JSONDecodeError as exc:
+            _fail(damaged(path, exc, f"run `edd-sim evaluate {run}` to write it again"))
+        except _errors() as exc:
+            _fail(exc)
     if names:
         from learners.references import reference_summaries
 
@@ -175,7 +176,7 @@ def table(
     if versus:
         try:
             paired, intervals = _versus(runs, dict(zip(runs, (summary for _, summary in rows))), versus)
-        except (*_errors(), ValueError) as exc:
+        except _errors() as exc:
             _fail(exc)
         rows += paired
     frame = _print_rows(rows, layout)
@@ -200,7 +201,7 @@ def _versus(runs: list[Path], summaries: dict, versus: list[Path]):
             raise FileNotFoundError(f"--versus {base}: no metrics.json (not a finished run)")
         seed = data_seed(base)
         if seed in bases:
-            raise ValueError(f"--versus {base}: {bases[seed][0]} is on the same data seed ({seed}); give one "
+            raise EddSimError(f"--versus {base}: {bases[seed][0]} is on the same data seed ({seed}); give one "
                              "--versus run per data seed")
         bases[seed] = (base, json.loads((base / "metrics.json").read_text())["summary"])
     skip = {b.resolve() for b in versus}
@@ -210,7 +211,7 @@ def _versus(runs: list[Path], summaries: dict, versus: list[Path]):
             continue
         seed = data_seed(run)
         if seed not in bases:
-            raise ValueError(f"--versus: no run on the data seed of {run} ({seed}); give one --versus run per seed")
+            raise EddSimError(f"--versus: no run on the data seed of {run} ({seed}); give one --versus run per seed")
         base, base_summary = bases[seed]
         summary = summaries[run]["summary"]
         paired.append((f"{run.name} - {base.name} (paired)", {"summary": paired_difference(summary, base_summary)}))
@@ -304,7 +305,7 @@ def pretrain(
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Pretrain the MobileNetV2 encoder on rendered scenes (per-pixel classes and depth), ImageNet's stand-in."""
-    from learners.pretrain import PretrainConfig, PretrainError
+    from learners.pretrain import PretrainConfig
     from learners.pretrain import pretrain as run
 
     from edd_sim.scene.spec import SpecError, resolve_domains
@@ -323,7 +324,7 @@ def pretrain(
         with interruptible(f"the rendered corpus and finished epochs are kept in {out}: run the same command "
                            "again to resume"):
             run(cfg, out, progress=not quiet)
-    except (PretrainError, *_errors()) as exc:
+    except _errors() as exc:
         _fail(exc)
 
 
@@ -379,8 +380,6 @@ def sweep_command(
     quiet: bool = typer.Option(False, help="No progress output."),
 ) -> None:
     """Run a grid of train runs (orders, regimes, architectures, strategies, seeds, ...) as Ray Tune trials."""
-    from edd_sim.data.cluster import ClusterError
-    from edd_sim.data.generate import GenerateError
     from edd_sim.guard import interruptible
 
     from .sweep import run_sweep
@@ -400,7 +399,7 @@ def sweep_command(
     try:
         with interruptible(f"finished trials are kept in {out}: run the same command again to go on"):
             summary = run_sweep(sweep, out, address, log=typer.echo, progress=not quiet)
-    except (*_errors(), SweepError, GenerateError, ClusterError) as exc:
+    except _errors() as exc:
         _fail(exc)
     if summary["failed"]:
         raise typer.Exit(1)

@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from edd_sim.constants import ACTIONS
+from edd_sim.errors import EddSimError
 
 PRED = [f"pred:{a}" for a in ACTIONS]
 TRUE = [f"true:{a}" for a in ACTIONS]
@@ -59,7 +60,7 @@ def rmse(pred: np.ndarray, true: np.ndarray) -> float:
 def domain_scores(df: pd.DataFrame, mode: str = "image") -> pd.DataFrame:
     """Per domain (index, first-appearance order): rmse, pcc, ccc, n for one evaluation point."""
     if mode not in ("image", "action"):
-        raise ValueError(f"mode must be 'image' or 'action', got {mode!r}")
+        raise EddSimError(f"mode must be 'image' or 'action', got {mode!r}")
     rows = {}
     for domain, part in df.groupby("domain", sort=False):
         p, t = part[PRED].to_numpy(float), part[TRUE].to_numpy(float)
@@ -190,6 +191,6 @@ def paired_difference(summary: dict, base: dict) -> dict:
             a = np.array([np.nan if x is None else x for x in v["folds"]], float)
             b = np.array([np.nan if x is None else x for x in base[group][metric]["folds"]], float)
             if len(a) != len(b):
-                raise ValueError(f"paired difference needs the same folds: {len(a)} vs {len(b)}")
+                raise EddSimError(f"paired difference needs the same folds: {len(a)} vs {len(b)}")
             out[group][metric] = _mean_sd(list(a - b))
     return out

@@ -530,11 +530,3 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def user_errors() -> tuple:
-    """The errors that mean bad user input (reported in one line by the commands), not a bug."""
-    from edd_sim.data.dataset import DatasetError
-    from edd_sim.guard import GuardError
-    from edd_sim.views.decomposition import DecompositionError
-    from learners.weights import WeightsError
-
-    return ProtocolError, DatasetError, DecompositionError, GuardError, WeightsError, FileNotFoundError

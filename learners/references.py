@@ -37,6 +37,7 @@ import pandas as pd
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 
 from . import metrics as M
+from edd_sim.errors import EddSimError
 
 LABELS = {
     "floor": "train mean (no image)",
@@ -267,7 +268,7 @@ def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None
     from .protocol import load_config
 
     if name not in REFERENCES:
-        raise ValueError(f"unknown reference {name!r}; allowed: {', '.join(REFERENCES)}")
+        raise EddSimError(f"unknown reference {name!r}; allowed: {', '.join(REFERENCES)}")
     run = Path(run)
     if table is None:
         cfg = load_config(run)

@@ -25,6 +25,7 @@ How a domain comes to its quota is the buffer's ``refill`` (:data:`REFILLS`):
 from __future__ import annotations
 
 import numpy as np
+from edd_sim.errors import EddSimError
 
 SIZE = 60
 REFILLS = ("kept", "full")
@@ -47,7 +48,7 @@ def even_split(n: int, k: int) -> list[int]:
 class ReplayBuffer:
     def __init__(self, size: int = SIZE, refill: str = "kept"):
         if refill not in REFILLS:
-            raise ValueError(f"replay buffer: refill {refill!r}; expected {' or '.join(REFILLS)}")
+            raise EddSimError(f"replay buffer: refill {refill!r}; expected {' or '.join(REFILLS)}")
         self.size, self.refill = size, refill
         self.stored: dict[str, np.ndarray] = {}  # domain -> sample indices, insertion order = arrival order
         self.pools: dict[str, np.ndarray] = {}  # refill "full": domain -> its whole training set

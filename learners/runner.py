@@ -23,6 +23,7 @@ import yaml
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import image_warnings
 from edd_sim.guard import clear_output, output_lock
+from edd_sim.io import read_back
 
 from . import metrics as M
 from .fingerprint import resume_changes, run_fingerprint
@@ -134,11 +135,23 @@ def _resume_check(out: Path, cfg: RunConfig, df, fingerprint: dict, log) -> dict
     return recorded["resolved"].get("weights")
 
 
+def _checkpoint(state) -> dict:
+    """A loaded checkpoint, checked to hold what resuming reads."""
+    if not isinstance(state, dict) or not {"model", "history", "step"} <= set(state):
+        raise ValueError("not a checkpoint of this run: expected model, history and step")
+    return state
+
+
+def _redo_fold(fdir: Path, k: int) -> str:
+    return f"move {fdir} aside and run the same command again: fold {k} is trained again"
+
+
 def _check_splits(path: Path, splits: pd.DataFrame) -> None:
     """A resumed run must keep its splits (runs from before the scikit-learn splits cannot resume)."""
     if not path.exists():
         return
-    old = pd.read_csv(path, dtype={"image_id": str})
+    old = read_back(path, lambda p: pd.read_csv(p, dtype={"image_id": str}),
+                    "start afresh with --overwrite (or use another --out): the run's folds are recorded there")
     key = ["fold", "part", "image_id"]
     same = len(old) == len(splits) and (old[key].sort_values(key).to_numpy()
                                         == splits.astype({"image_id": str})[key].sort_values(key).to_numpy()).all()
@@ -189,7 +202,9 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         settings = cfg.settings(random_encoders=not weights_info["loaded"])
         history, done, state = [], -1, None
         if ckpt_path.exists():
-            state = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+            state = read_back(ckpt_path, lambda p: _checkpoint(torch.load(p, map_location="cpu", weights_only=True)),
+                              f"move it aside and run the same command again: fold {k} is trained again from "
+                              "its start")
             model.load_state_dict(state["model"])
             history, done = state["history"], state["step"]
         if done == len(steps) - 1 and (fdir / "R.csv").exists():
@@ -243,7 +258,8 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
                 log(f"stopped after {trained} step(s) as asked; run again with the same --out to resume")
                 return None
         write_csv(fdir / "history.csv", pd.DataFrame(history))
-        fold_pred = pd.concat([pd.read_csv(fdir / f"predictions-step{s}.csv") for s in range(len(steps))])
+        fold_pred = pd.concat([read_back(fdir / f"predictions-step{s}.csv", pd.read_csv, _redo_fold(fdir, k))
+                               for s in range(len(steps))])
         write_csv(fdir / "R.csv", M.r_matrix(fold_pred, order).rename_axis("trained_through").reset_index())
     return finish_run(out, cfg, order, log)
 
@@ -288,8 +304,9 @@ def finish_run(out: Path, cfg: RunConfig, order: list[str], log=print) -> Path:
     preds, hist = [], []
     for k in range(cfg.folds):
         fdir = out / "folds" / f"fold{k}"
-        preds += [pd.read_csv(fdir / f"predictions-step{s}.csv") for s in range(steps)]
-        hist.append(pd.read_csv(fdir / "history.csv"))
+        preds += [read_back(fdir / f"predictions-step{s}.csv", pd.read_csv, _redo_fold(fdir, k))
+                  for s in range(steps)]
+        hist.append(read_back(fdir / "history.csv", pd.read_csv, _redo_fold(fdir, k)))
     predictions = pd.concat(preds, ignore_index=True)
     write_csv(out / "predictions.csv", predictions)
     write_csv(out / "history.csv", pd.concat(hist, ignore_index=True))

@@ -71,7 +71,9 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
     absolute data path. SweepError on the first bad trial."""
     from edd_sim.data.generate import generate
 
-    from .protocol import load_inputs, user_errors
+    from edd_sim.errors import USER_ERRORS
+
+    from .protocol import load_inputs
     from .runner import read_images_once
 
     data = sweep.data
@@ -100,7 +102,7 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
     for trial in trials:
         try:
             df, _, detections = load_inputs(trial.config)
-        except user_errors() as exc:
+        except USER_ERRORS as exc:
             raise SweepError(f"{sweep.path}: trial {trial.name}: {exc}") from None
         loaded.append((trial.config, df, detections))
     read_images_once(loaded)  # here, not in every trial that starts at once

@@ -124,6 +124,33 @@ def test_a_resume_on_other_data_settings_or_threads_is_refused(tmp_path):
     assert not (run / "predictions.csv").exists() and (run / "folds" / "fold0" / "checkpoint.pt").exists()
 
 
+def test_a_damaged_checkpoint_on_resume_is_named_and_can_be_set_aside(tmp_path, data):
+    """A truncated checkpoint.pt makes the resumed train fail in one line naming it; moved aside, the same
+    command trains that fold again and finishes."""
+    run = tmp_path / "run"
+    args = ["train", data, *TRAIN, "--out", run]
+    res = runner.invoke(app, [str(a) for a in [*args, "--stop-after", "1"]])
+    assert res.exit_code == 0, res.output
+    ckpt = run / "folds" / "fold0" / "checkpoint.pt"
+    ckpt.write_bytes(ckpt.read_bytes()[: ckpt.stat().st_size // 2])
+    fails(args, str(ckpt), "damaged or truncated file", "move it aside", "fold 0 is trained again")
+    ckpt.rename(tmp_path / "set-aside.pt")
+    res = runner.invoke(app, [str(a) for a in args])
+    assert res.exit_code == 0, res.output
+    assert (run / "metrics.json").exists() and ckpt.exists()
+
+
+def test_a_damaged_prediction_file_on_resume_is_named(tmp_path, data):
+    run = tmp_path / "run"
+    args = ["train", data, *TRAIN, "--out", run]
+    res = runner.invoke(app, [str(a) for a in args])
+    assert res.exit_code == 0, res.output
+    history = run / "folds" / "fold1" / "history.csv"
+    history.write_bytes(b"")
+    (run / "predictions.csv").unlink()
+    fails(args, str(history), "damaged or truncated file", f"move {history.parent} aside")
+
+
 def test_a_resume_with_other_folds_is_refused(tmp_path, data):
     """A run folder whose splits.csv holds other folds (e.g. from before the scikit-learn splits) cannot resume."""
     run = tmp_path / "run"

@@ -134,6 +134,8 @@ def view(
     from edd_sim.data.dataset import DatasetError, load_dataset
     from edd_sim.data.detections_io import load_detections
 
+    from edd_sim.errors import USER_ERRORS
+
     from .rerun_blueprint import dataset_blueprint, new_recording, run_blueprint
     from .rerun_run import is_run, read_run
 
@@ -143,14 +145,14 @@ def view(
     for path in detections or []:
         try:
             mapping = load_detections(path)
-        except (OSError, ValueError) as exc:
+        except USER_ERRORS as exc:
             _fail(f"--detections {path}: {exc}")
         dets[str(mapping.meta.get("source") or path.stem)] = mapping
     run = table = None
     if is_run(target):
         try:
             run = read_run(target)
-        except (OSError, ValueError) as exc:
+        except USER_ERRORS as exc:
             _fail(f"{target}: {exc}")
         if strategy and strategy != run.config.get("strategy"):
             typer.echo(f"note: --strategy {strategy} ignored: a run's views use its own strategy "

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .rerun_log import APP_ID, _rr, entity_part, view_names
 from .rerun_run import RunFiles, log_run, read_run
+from edd_sim.errors import EddSimError
 
 
 # ---------------------------------------------------------------- blueprints
@@ -159,7 +160,7 @@ def read_recording(path: str | Path) -> RecordingSummary:
     reader = RrdReader(str(path))
     recordings = reader.recordings()
     if not recordings:
-        raise ValueError(f"{path}: no recording in the file")
+        raise EddSimError(f"{path}: no recording in the file")
     rows: dict[str, int] = {}
     static: set[str] = set()
     timelines: dict[str, set[str]] = {}

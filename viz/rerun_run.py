@@ -19,6 +19,7 @@ import pandas as pd
 
 from .charts import r_heatmap
 from .rerun_log import DOMAIN_COLORS, ViewSettings, _rr, entity_part, kind_context, log_dataset
+from edd_sim.errors import EddSimError
 
 
 # ---------------------------------------------------------------- runs
@@ -204,7 +205,7 @@ def log_robustness(rec, table: pd.DataFrame, metrics: list[str] | None = None) -
     keys = {"source", "corruption", "severity"}
     missing = keys - set(table.columns)
     if missing:
-        raise ValueError(f"robustness table lacks columns {sorted(missing)}; has {list(table.columns)}")
+        raise EddSimError(f"robustness table lacks columns {sorted(missing)}; has {list(table.columns)}")
     metrics = metrics or [c for c in table.columns if c not in keys and not c.endswith("_sd")
                           and pd.api.types.is_numeric_dtype(table[c])]
     n = 0

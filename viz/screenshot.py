@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from edd_sim.errors import EddSimError
 
 
 def _free_port() -> int:
@@ -79,7 +80,7 @@ def screenshot(rrd: str | Path, out: str | Path, *, size: tuple[int, int] = (160
             if sequence is None:
                 lines = {t.name: t for r in state.recordings for t in r.timelines}
                 if timeline not in lines:
-                    raise ValueError(f"{rrd}: no timeline {timeline!r}; has {sorted(lines)}")
+                    raise EddSimError(f"{rrd}: no timeline {timeline!r}; has {sorted(lines)}")
                 sequence = int(lines[timeline].end)
             client.set_time(timeline, sequence=int(sequence), play_state="paused")
         time.sleep(settle)

@@ -41,6 +41,7 @@ from pycocotools import mask as coco_mask
 
 from edd_sim.scene.frame import Detections
 from edd_sim.io import atomic_path
+from edd_sim.errors import EddSimError
 
 FORMAT, VERSION = "edd-sim-detections", 2
 READABLE_VERSIONS = (1, 2)
@@ -139,7 +140,7 @@ def rle_decode(runs: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     values = np.arange(len(runs)) % 2 == 1
     flat = np.repeat(values, runs.astype(np.int64))
     if flat.size != shape[0] * shape[1]:
-        raise ValueError(f"run lengths sum to {flat.size}, expected {shape[0]}x{shape[1]}")
+        raise EddSimError(f"run lengths sum to {flat.size}, expected {shape[0]}x{shape[1]}")
     return flat.reshape(shape)
 
 
@@ -153,7 +154,7 @@ def save_detections(path: str | Path, detections: Mapping[str, Detections], meta
     """Write ``{image_id: Detections}`` with the source's ``meta`` (JSON-serialisable) atomically."""
     path = Path(path)
     if "source" not in meta:
-        raise ValueError("save_detections: meta must name the 'source' that produced the detections")
+        raise EddSimError("save_detections: meta must name the 'source' that produced the detections")
     ids = list(detections)
     first, classes, boxes, scores, strings, shape = [0], [], [], [], [], []
     for image_id in ids:
@@ -223,31 +224,31 @@ class DetectionsFile(Mapping):
     def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.is_file():
-            raise ValueError(f"{self.path}: no such file")
+            raise EddSimError(f"{self.path}: no such file")
         with open(self.path, "rb") as f:
             magic = f.read(4)
         if magic != b"PK\x03\x04":  # an .npz is a zip archive; anything else is another kind of file
             kind = "an empty file" if not magic else ("a .npy array" if magic == b"\x93NUM" else
                                                       "a text or other file")
-            raise ValueError(f"{self.path}: not a Detections file: expected the .npz archive that `edd-sim segment` "
+            raise EddSimError(f"{self.path}: not a Detections file: expected the .npz archive that `edd-sim segment` "
                              f"or `edd-sim segment --from-coco` writes, found {kind}")
         try:  # a truncated file fails in zipfile, numpy or json: all of them mean the same here
             with np.load(self.path, allow_pickle=False) as data:
                 header = json.loads(bytes(data["format"]).decode())
                 arrays = {k: data[k] for k in data.files if k != "format"}
         except Exception as exc:  # noqa: BLE001
-            raise ValueError(f"{self.path}: not a Detections file (empty, truncated or corrupt: "
+            raise EddSimError(f"{self.path}: not a Detections file (empty, truncated or corrupt: "
                              f"{type(exc).__name__}: {exc})") from None
         if (not isinstance(header, dict) or header.get("format") != FORMAT
                 or header.get("version") not in READABLE_VERSIONS):
             found = header if not isinstance(header, dict) else f"{header.get('format')} v{header.get('version')}"
-            raise ValueError(f"{self.path}: not a {FORMAT} v{'/'.join(map(str, READABLE_VERSIONS))} file "
+            raise EddSimError(f"{self.path}: not a {FORMAT} v{'/'.join(map(str, READABLE_VERSIONS))} file "
                              f"(found {found})")
         self.version: int = int(header["version"])
         self.meta: dict = header.get("meta") if isinstance(header.get("meta"), dict) else {}
         problem = _check_arrays(arrays, self.version)
         if problem:
-            raise ValueError(f"{self.path}: corrupt Detections file: {problem}")
+            raise EddSimError(f"{self.path}: corrupt Detections file: {problem}")
         self._a = arrays
         self._index = {str(k): i for i, k in enumerate(self._a["image_ids"])}
 

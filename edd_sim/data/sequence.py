@@ -15,6 +15,7 @@ from typing import Optional, Sequence
 
 import typer
 import yaml
+from edd_sim.errors import EddSimError
 
 SEQUENCE_FILE = "sequence.yaml"
 ORDER_NAME = "sequence"
@@ -26,20 +27,20 @@ def choose_domains(domains: Sequence[str] | None = None, sample: int | None = No
     from edd_sim.scene.spec import get_spec, spec_files
 
     if (domains is None) == (sample is None):
-        raise ValueError("give either domains (--domains A,B,...) or a number to sample (--sample K), not both")
+        raise EddSimError("give either domains (--domains A,B,...) or a number to sample (--sample K), not both")
     known = list(spec_files())
     if domains is not None:
         chosen = [d.strip() for d in domains if d.strip()]
         if not chosen:
-            raise ValueError("--domains: no domain given")
+            raise EddSimError("--domains: no domain given")
         repeated = sorted({d for d in chosen if chosen.count(d) > 1})
         if repeated:
-            raise ValueError(f"--domains: {', '.join(repeated)} given twice; a sequence visits each domain once")
+            raise EddSimError(f"--domains: {', '.join(repeated)} given twice; a sequence visits each domain once")
         for domain in chosen:
             get_spec(domain)  # unknown domains name the known ones
         return chosen
     if not 1 <= sample <= len(known):
-        raise ValueError(f"--sample must be 1-{len(known)} (the domains with a spec: {', '.join(known)}), got {sample}")
+        raise EddSimError(f"--sample must be 1-{len(known)} (the domains with a spec: {', '.join(known)}), got {sample}")
     order = stage_rng(seed, "sequence").permutation(len(known))[:sample]
     return [known[int(i)] for i in order]
 
@@ -110,7 +111,8 @@ def sequence_command(
     """Generate a whole new domain sequence (given or sampled domains) and print the train command."""
     from edd_sim.guard import interruptible
     from edd_sim.scene.render import parse_size
-    from edd_sim.scene.spec import SpecError, resolve_domains
+    from edd_sim.errors import USER_ERRORS
+    from edd_sim.scene.spec import resolve_domains
 
     try:
         width, height = parse_size(size)
@@ -118,7 +120,7 @@ def sequence_command(
         typer.echo(f"sequence: {' -> '.join(chosen)}")
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection, path = make_sequence(chosen, per_domain, seed, out, width, height, workers, robot)
-    except (SpecError, ValueError) as exc:
+    except USER_ERRORS as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2)
     typer.echo(f"dataset: {collection}\norder: {path}\nnext: {train_command(out, chosen)}")

@@ -27,6 +27,7 @@ import numpy as np
 
 from edd_sim.constants import ACTIONS, SCORE_MIN
 from edd_sim.labels.raters import N_LEVELS, RaterModel, default_model, raters_file
+from edd_sim.errors import EddSimError
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +73,7 @@ def within_sd(ratings: np.ndarray) -> np.ndarray:
     """(n_images, 9) sample SD (ddof=1) of each image's raters, from ratings (n_images, n_raters, 9)."""
     ratings = np.asarray(ratings, float)
     if ratings.ndim != 3 or ratings.shape[1] < 2:
-        raise ValueError(f"ratings must be (images, raters >= 2, {len(ACTIONS)}), got {ratings.shape}")
+        raise EddSimError(f"ratings must be (images, raters >= 2, {len(ACTIONS)}), got {ratings.shape}")
     return ratings.std(axis=1, ddof=1)
 
 

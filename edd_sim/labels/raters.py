@@ -130,9 +130,9 @@ class RaterModel:
         """Integer ratings (n_raters, 9) in 1..5 of one scene's norm scores (9,), drawn with ``rng``."""
         mu = _scores(scores)
         if mu.shape != (len(ACTIONS),):
-            raise ValueError(f"scores must have shape ({len(ACTIONS)},), got {mu.shape}")
+            raise RaterModelError(f"scores must have shape ({len(ACTIONS)},), got {mu.shape}")
         if not isinstance(n_raters, (int, np.integer)) or n_raters < 1:
-            raise ValueError(f"n_raters must be an integer of at least 1, got {n_raters!r}")
+            raise RaterModelError(f"n_raters must be an integer of at least 1, got {n_raters!r}")
         leniency = rng.normal(0.0, self.leniency_sd, size=(n_raters, 1))
         noise = rng.normal(0.0, 1.0, size=(n_raters, len(ACTIONS))) * self.noise_sd
         latent = mu + leniency + noise
@@ -142,7 +142,7 @@ class RaterModel:
 def _scores(scores) -> np.ndarray:
     mu = np.asarray(scores, dtype=float)
     if mu.shape[-1:] != (len(ACTIONS),):
-        raise ValueError(f"scores must end in {len(ACTIONS)} actions, got shape {mu.shape}")
+        raise RaterModelError(f"scores must end in {len(ACTIONS)} actions, got shape {mu.shape}")
     return mu
 
 

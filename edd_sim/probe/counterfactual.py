@@ -288,7 +288,7 @@ def pairs(domains: Sequence[str], n: int, seed: int, kinds: Sequence[str] = KIND
 
     unknown = [k for k in kinds if k not in KINDS]
     if unknown or not domains or n < 1:
-        raise ValueError(f"pairs: need domains, n >= 1 and kinds from {', '.join(KINDS)}; got "
+        raise EddSimError(f"pairs: need domains, n >= 1 and kinds from {', '.join(KINDS)}; got "
                          f"domains={list(domains)}, n={n}, kinds={list(kinds)}")
     pool = list(targets) if targets else (list(domains) if len(set(domains)) > 1 else list(spec_files()))
     rng = stage_rng(seed, "counterfactual-targets")

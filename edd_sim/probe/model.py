@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from edd_sim.constants import ACTIONS
+from edd_sim.errors import EddSimError
 
 if TYPE_CHECKING:
     import torch
@@ -54,7 +55,7 @@ def feature_means(model, views, batch: int = 64, device="cpu", amp: bool = True)
             sums = part if sums is None else [s + p for s, p in zip(sums, part)]
             n += len(x)
     if not n:
-        raise ValueError("feature_means: no images")
+        raise EddSimError("feature_means: no images")
     return [s / n for s in sums]
 
 

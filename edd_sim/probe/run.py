@@ -450,11 +450,9 @@ def probe_command(
     """Probe a trained run on rendered shifts: metrics per shift beside the unshifted baseline.
 
     Also counterfactual consistency, branch attribution and the sim-to-real gap; writes a report folder."""
-    from edd_sim.probe.counterfactual import CounterfactualError
-    from edd_sim.data.dataset import DatasetError
-    from edd_sim.views.decomposition import DecompositionError
+    from edd_sim.errors import USER_ERRORS
     from edd_sim.scene.render import parse_size
-    from edd_sim.scene.spec import SpecError, resolve_domains
+    from edd_sim.scene.spec import resolve_domains
 
     from edd_sim.guard import interruptible
 
@@ -467,8 +465,7 @@ def probe_command(
                                 data_dir=data_dir, size=(width, height), workers=workers, threads=threads,
                                 folds=folds, device=device, rrd_images=rrd_images, progress=not quiet,
                                 log=typer.echo)
-    except (ProbeError, SpecError, DatasetError, DecompositionError, CounterfactualError, FileNotFoundError,
-            ValueError) as exc:
+    except USER_ERRORS as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2)
     typer.echo("\nwritten:")

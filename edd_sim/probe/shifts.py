@@ -465,11 +465,11 @@ def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n:
 
         previous = json.loads(marker.read_text())
         if previous != record:
-            raise ValueError(f"{marker}: this folder holds shift {previous.get('shift')!r} at severity "
+            raise ShiftError(f"{marker}: this folder holds shift {previous.get('shift')!r} at severity "
                              f"{previous.get('severity')!r} of {previous.get('domains')}; use another folder for "
                              f"{shift.name!r} at {severity} of {list(domains)}")
     elif (marker.parent / "manifest.json").exists():
-        raise ValueError(f"{marker.parent}: holds an unshifted dataset; use another folder for shift {shift.name!r}")
+        raise ShiftError(f"{marker.parent}: holds an unshifted dataset; use another folder for shift {shift.name!r}")
     target = shifted_domains(domains, shift, severity)
     scene_fn = None if severity == 0 or shift.level in ("render",) or shift.kind == "domain" else \
         partial(_job_scene, shift=shift, severity=severity)

@@ -27,6 +27,7 @@ from edd_sim.io import atomic_path, atomic_write
 from edd_sim.resources import assets_dir, cache_dir
 from edd_sim.scene.figures import MODEL_VERSION, Look, draw_look, person, person_colors, pet, pet_colors
 from edd_sim.scene.scene_config import RGB, Agent, Furniture
+from edd_sim.errors import EddSimError
 
 Pieces = dict[str, list[trimesh.Trimesh]]  # colour role -> meshes
 
@@ -72,7 +73,7 @@ def furniture_recipes() -> dict[str, Recipe]:
                 wall=bool(entry.get("wall", False)),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: recipe {kind!r}: malformed ({exc!r})") from None
+            raise EddSimError(f"{path}: recipe {kind!r}: malformed ({exc!r})") from None
         recipes[kind] = replace(recipes[kind], materials=_recipe_materials(path, kind, entry))
     return recipes
 
@@ -85,14 +86,14 @@ def _recipe_materials(path: Path, kind: str, entry: dict) -> tuple[tuple[str, st
     given = entry.get("materials") or {}
     roles = {part.get("color", "main") for part in entry["parts"]}
     if not isinstance(given, dict):
-        raise ValueError(f"{path}: recipe {kind!r}: field 'materials': expected a mapping of colour role to "
+        raise EddSimError(f"{path}: recipe {kind!r}: field 'materials': expected a mapping of colour role to "
                          f"material; allowed materials: {', '.join(MATERIALS)}")
     for role, material in given.items():
         if role not in roles:
-            raise ValueError(f"{path}: recipe {kind!r}: field 'materials.{role}': no part has this colour role; "
+            raise EddSimError(f"{path}: recipe {kind!r}: field 'materials.{role}': no part has this colour role; "
                              f"allowed: {', '.join(sorted(roles))}")
         if material not in MATERIALS:
-            raise ValueError(f"{path}: recipe {kind!r}: field 'materials.{role}': unknown material {material!r}; "
+            raise EddSimError(f"{path}: recipe {kind!r}: field 'materials.{role}': unknown material {material!r}; "
                              f"allowed: {', '.join(MATERIALS)}")
     return tuple((str(role), str(material)) for role, material in given.items())
 
@@ -119,7 +120,7 @@ def _recipe_piece(part: dict, sx: float, sy: float, sz: float) -> trimesh.Trimes
         mesh = trimesh.creation.icosphere(subdivisions=2, radius=r * min(sx, sy))
         mesh.apply_translation([cx * sx, cy * sy, cz * sz])
         return mesh
-    raise ValueError(f"recipe part {part!r}: expected one of box, cyl, sphere")
+    raise EddSimError(f"recipe part {part!r}: expected one of box, cyl, sphere")
 
 
 def furniture_parts(item: Furniture) -> list[Part]:

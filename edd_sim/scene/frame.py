@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from edd_sim.constants import DETECTION_CLASSES, KIND_TO_CLASS
+from edd_sim.errors import EddSimError
 
 
 @dataclass(frozen=True)
@@ -54,13 +55,13 @@ class Detections:
     def __post_init__(self) -> None:
         n = len(self.classes)
         if self.boxes.shape != (n, 4) or self.masks.ndim != 3 or len(self.masks) != n or self.scores.shape != (n,):
-            raise ValueError(
+            raise EddSimError(
                 f"Detections: inconsistent shapes for {n} classes: boxes {self.boxes.shape}, "
                 f"masks {self.masks.shape}, scores {self.scores.shape}"
             )
         unknown = set(self.classes) - set(DETECTION_CLASSES)
         if unknown:
-            raise ValueError(f"Detections: unknown classes {sorted(unknown)}; allowed: {DETECTION_CLASSES}")
+            raise EddSimError(f"Detections: unknown classes {sorted(unknown)}; allowed: {DETECTION_CLASSES}")
 
     def __len__(self) -> int:
         return len(self.classes)

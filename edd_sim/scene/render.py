@@ -21,6 +21,7 @@ from edd_sim.scene.frame import Frame, InstanceInfo
 from edd_sim.scene.scene_config import Camera, SceneConfig
 from edd_sim.scene.surfaces import DEFAULT_STYLE, check_style
 from edd_sim.scene.figures import agent_look
+from edd_sim.errors import EddSimError
 
 FLOOR_ROUGHNESS = {"wood": 0.55, "carpet": 0.95, "tiles": 0.3, "concrete": 0.8}
 WALL_THICKNESS = 0.1
@@ -32,9 +33,9 @@ def parse_size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"size {text!r}: expected WIDTHxHEIGHT, e.g. 256x144") from None
+        raise EddSimError(f"size {text!r}: expected WIDTHxHEIGHT, e.g. 256x144") from None
     if not (16 <= width <= 3840 and 16 <= height <= 2160):
-        raise ValueError(f"size {text!r}: width must be 16-3840 and height 16-2160 pixels")
+        raise EddSimError(f"size {text!r}: width must be 16-3840 and height 16-2160 pixels")
     return width, height
 
 

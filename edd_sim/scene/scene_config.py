@@ -14,6 +14,7 @@ import dataclasses
 import json
 from dataclasses import dataclass
 from typing import Any
+from edd_sim.errors import EddSimError
 
 RGB = tuple[float, float, float]
 
@@ -132,7 +133,7 @@ def _build(cls: type, data: Any) -> Any:
     kwargs = {}
     for name, value in data.items():
         if name not in hints:
-            raise ValueError(f"{cls.__name__}: unknown field {name!r}")
+            raise EddSimError(f"{cls.__name__}: unknown field {name!r}")
         kwargs[name] = _convert(_FIELD_TYPES.get((cls, name)), value)
     return cls(**kwargs)
 

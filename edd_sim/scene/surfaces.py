@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from edd_sim.scene.textures import FLOOR_TEXTURES, MATERIALS, VARIANTS, WALL_TEXTURE, load_texture
+from edd_sim.errors import EddSimError
 
 STYLES = ("textured", "flat")
 DEFAULT_STYLE = "textured"
@@ -35,7 +36,7 @@ LAMP_CONE = (math.radians(70), math.radians(150))  # inner, outer full angles
 
 def check_style(style: str) -> str:
     if style not in STYLES:
-        raise ValueError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
+        raise EddSimError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
     return style
 
 

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from edd_sim.scene.frame import Detections, Frame, boxes_from_masks
+from edd_sim.errors import EddSimError
 
 
 @dataclass(frozen=True)
@@ -79,14 +80,14 @@ def available_sources() -> list[str]:
 def make_source(name: str, **settings) -> Source:
     """Build a registered source by name with its settings."""
     if name not in SOURCES:
-        raise ValueError(f"unknown segmentation source {name!r}; known: {', '.join(available_sources())}")
+        raise EddSimError(f"unknown segmentation source {name!r}; known: {', '.join(available_sources())}")
     return SOURCES[name](**settings)
 
 
 def check_rgb(rgb: np.ndarray, who: str) -> None:
     if not (isinstance(rgb, np.ndarray) and rgb.dtype == np.uint8 and rgb.ndim == 3 and rgb.shape[2] == 3):
         got = f"{rgb.dtype} {rgb.shape}" if isinstance(rgb, np.ndarray) else type(rgb).__name__
-        raise ValueError(f"{who}: expected an RGB image uint8 HxWx3, got {got}")
+        raise EddSimError(f"{who}: expected an RGB image uint8 HxWx3, got {got}")
 
 
 # --- mask and box helpers shared by sources, corruptions and quality ----------------------------

@@ -11,6 +11,8 @@ from typing import List, Optional
 
 import typer
 
+from edd_sim.errors import USER_ERRORS, EddSimError
+
 
 def _fail(exc: Exception) -> None:
     typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
@@ -59,26 +61,25 @@ def segment(
     stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N images (tests of resuming)."),
 ) -> None:
     """Run a segmentation source (optionally corrupted) over a dataset and cache its Detections in one file."""
-    from edd_sim.data.dataset import DatasetError
     from edd_sim.guard import interruptible
-    from edd_sim.segmentation.segment import SegmentError, segment_dataset
+    from edd_sim.segmentation.segment import segment_dataset
 
     settings = _settings(setting)
     if source == "coco":
         if results is None:
-            _fail(ValueError("--source coco: give the COCO results file: edd-sim segment DATA --source coco "
+            _fail(EddSimError("--source coco: give the COCO results file: edd-sim segment DATA --source coco "
                              "RESULTS.json --out DETS.npz"))
         settings.update(path=str(results), categories=categories, images=str(coco_images) if coco_images else None)
     elif results is not None or categories is not None or coco_images is not None:
         given = "a second argument" if results is not None else "--categories" if categories else "--coco-images"
-        _fail(ValueError(f"{given} is only for --source coco (a COCO results file), not --source {source}"))
+        _fail(EddSimError(f"{given} is only for --source coco (a COCO results file), not --source {source}"))
     try:
         with interruptible(f"finished chunks are kept beside {out}: run the same command again to resume"):
             segment_dataset(data, source, corrupt or [], seed, out, robot=robot,
                             domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
                             settings=settings, chunk=chunk, overwrite=overwrite, progress=not quiet,
                             stop_after=stop_after, export_coco=export_coco, log=typer.echo)
-    except (SegmentError, DatasetError, ImportError, FileNotFoundError, ValueError, TypeError) as exc:
+    except USER_ERRORS as exc:
         _fail(exc)
 
 
@@ -101,11 +102,6 @@ def stress(
     quiet: bool = typer.Option(False, help="No progress bars."),
 ) -> None:
     """Evaluate trained runs with their test images decomposed from each source and corruption level."""
-    from learners.protocol import ProtocolError
-
-    from edd_sim.data.dataset import DatasetError
-    from edd_sim.views.decomposition import DecompositionError
-    from edd_sim.segmentation.stress import StressError
     from edd_sim.segmentation.stress import stress as run
 
     from edd_sim.guard import interruptible
@@ -114,8 +110,7 @@ def stress(
         with interruptible("stress writes its results at the end, so nothing was written: run it again"):
             written = run(runs, data, sources, corruptions, severities, base, seed, out, threads,
                           progress=not quiet, log=typer.echo, per_domain=per_domain)
-    except (StressError, ProtocolError, DatasetError, DecompositionError, ImportError, FileNotFoundError,
-            ValueError) as exc:
+    except USER_ERRORS as exc:
         _fail(exc)
     for label, folder in written.items():
         typer.echo(f"  {label}: {folder / 'summary.md'}")

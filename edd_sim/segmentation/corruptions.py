@@ -43,6 +43,7 @@ import numpy as np
 
 from edd_sim.scene.frame import Detections, boxes_from_masks
 from edd_sim.segmentation.base import Source, SourceContext, make_detections, make_source
+from edd_sim.errors import EddSimError
 
 REF_HEIGHT = 144
 MAX_SEVERITY = 5
@@ -101,16 +102,16 @@ def parse_corruption(text: str | CorruptionSpec) -> CorruptionSpec:
         known = ", ".join(CORRUPTIONS)
         name, sep, sev = str(text).strip().partition(":")
         if not sep:
-            raise ValueError(f"corruption {text!r} must be KIND:SEVERITY, e.g. 'missed:3'; kinds: {known}")
+            raise EddSimError(f"corruption {text!r} must be KIND:SEVERITY, e.g. 'missed:3'; kinds: {known}")
         try:
             severity = int(sev)
         except ValueError:
-            raise ValueError(f"corruption {text!r}: severity {sev!r} must be an integer 0-{MAX_SEVERITY}") from None
+            raise EddSimError(f"corruption {text!r}: severity {sev!r} must be an integer 0-{MAX_SEVERITY}") from None
         spec = CorruptionSpec(name.strip(), severity)
     if spec.name not in CORRUPTIONS:
-        raise ValueError(f"corruption {str(spec)!r}: unknown kind {spec.name!r}; kinds: {', '.join(CORRUPTIONS)}")
+        raise EddSimError(f"corruption {str(spec)!r}: unknown kind {spec.name!r}; kinds: {', '.join(CORRUPTIONS)}")
     if not 0 <= spec.severity <= MAX_SEVERITY:
-        raise ValueError(f"corruption {str(spec)!r}: severity {spec.severity} must be 0-{MAX_SEVERITY}")
+        raise EddSimError(f"corruption {str(spec)!r}: severity {spec.severity} must be 0-{MAX_SEVERITY}")
     return spec
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from edd_sim.scene.frame import Detections
 from edd_sim.segmentation.base import (Source, SourceContext, box_masks, check_rgb, make_detections, mask_iou_matrix, nms,
                    register_source)
+from edd_sim.errors import MissingPackageError
 
 # The paper's prompts, in order: autodistill's class_id is the index of the prompt here.
 PAPER_PROMPTS: dict[str, str] = {"human . child . person": "human", "robot": "robot", "dog": "dog"}
@@ -133,7 +134,7 @@ class GroundedSAMSource(Source):
         self.threshold, self.text_threshold, self.nms_iou = float(threshold), float(text_threshold), float(nms_iou)
         problem = grounded_sam_requirements()
         if problem:
-            raise RuntimeError(problem)
+            raise MissingPackageError(problem)
         from autodistill.detection import CaptionOntology
         from autodistill_grounded_sam import GroundedSAM
 

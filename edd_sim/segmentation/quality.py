@@ -33,6 +33,7 @@ import numpy as np
 from edd_sim.constants import DETECTION_CLASSES
 from edd_sim.scene.frame import Detections
 from edd_sim.segmentation.base import mask_overlaps
+from edd_sim.errors import EddSimError
 
 ENVIRONMENT = 0
 CLASS_IDS = {c: i + 1 for i, c in enumerate(DETECTION_CLASSES)}  # things; 0 = environment (stuff)
@@ -136,7 +137,7 @@ def pq_states(gt: Detections, pred: Detections, backend: str = "torchmetrics") -
         return np.stack([metric.iou_sum.double().numpy(), metric.true_positives.double().numpy(),
                          metric.false_positives.double().numpy(), metric.false_negatives.double().numpy()])
     if backend != "numpy":
-        raise ValueError(f"panoptic quality backend {backend!r}: use 'torchmetrics' or 'numpy'")
+        raise EddSimError(f"panoptic quality backend {backend!r}: use 'torchmetrics' or 'numpy'")
     k = max(len(gt), len(pred)) + 1
     p_map, g_map = panoptic_map(pred), panoptic_map(gt)
     p = (p_map[..., 0] * k + p_map[..., 1]).ravel()
@@ -171,7 +172,7 @@ class QualityAccumulator:
 
     def add(self, domain: str, gt: Detections, pred: Detections) -> None:
         if gt.shape != pred.shape:
-            raise ValueError(f"mask quality, domain {domain!r}: prediction {pred.shape} vs ground truth {gt.shape}")
+            raise EddSimError(f"mask quality, domain {domain!r}: prediction {pred.shape} vs ground truth {gt.shape}")
         self._pq[domain] = self._pq.get(domain, 0) + pq_states(gt, pred, self.backend)
         counts, ious = error_counts(gt, pred, self.iou_threshold)
         for c, row in counts.items():

@@ -11,6 +11,7 @@ import numpy as np
 
 from edd_sim.scene.frame import Detections
 from edd_sim.segmentation.base import Source, SourceContext, box_iou_matrix, box_masks, check_rgb, make_detections, nms, register_source
+from edd_sim.errors import EddSimError, MissingPackageError
 
 MEDIAPIPE_INSTALL = (
     "pip install --no-deps mediapipe==0.10.21 'protobuf>=4.25.3,<5' 'flatbuffers>=2.0' absl-py attrs "
@@ -35,13 +36,13 @@ class GTSource(Source):
 
     def __call__(self, rgb: np.ndarray, context: SourceContext | None = None) -> Detections:
         if context is None or context.instances is None or context.kinds is None:
-            raise ValueError(
+            raise EddSimError(
                 "the 'gt' segmentation source needs the ground-truth instance map and kinds "
                 "(rendered data's Masks/ and Scenes/ sidecars); real images have none: "
                 "use 'mediapipe', 'hog' or 'grounded-sam' for them"
             )
         if rgb is not None and rgb.shape[:2] != context.instances.shape:
-            raise ValueError(
+            raise EddSimError(
                 f"gt source, image {context.image_id!r}: instance map {context.instances.shape} "
                 f"does not match the image {rgb.shape[:2]}"
             )
@@ -60,7 +61,7 @@ class DetectionsFileSource(Source):
         from edd_sim.data.detections_io import load_detections
 
         if not path:
-            raise ValueError("the 'detections' source needs a Detections file: path=DETS.npz")
+            raise EddSimError("the 'detections' source needs a Detections file: path=DETS.npz")
         self._file = load_detections(path)
         self.path = str(self._file.path.resolve())
 
@@ -70,7 +71,7 @@ class DetectionsFileSource(Source):
     def __call__(self, rgb: np.ndarray, context: SourceContext | None = None) -> Detections:
         image_id = context.image_id if context is not None else ""
         if image_id not in self._file:
-            raise ValueError(f"{self.path}: no detections for image {image_id!r} (made from another dataset?)")
+            raise EddSimError(f"{self.path}: no detections for image {image_id!r} (made from another dataset?)")
         return self._file[image_id]
 
 
@@ -160,7 +161,7 @@ class MediapipeSource(Source):
             import mediapipe as mp
             solutions = mp.solutions.selfie_segmentation
         except (ImportError, AttributeError) as exc:
-            raise ImportError(
+            raise MissingPackageError(
                 f"the 'mediapipe' segmentation source needs mediapipe==0.10.21 ({exc}); install it with: "
                 f"{MEDIAPIPE_INSTALL}"
             ) from exc

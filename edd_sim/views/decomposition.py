@@ -288,7 +288,7 @@ def register_strategy(name: str, n_views: int, uses_pool: bool = False):
 
 def get_strategy(name: str) -> Strategy:
     if name not in STRATEGIES:
-        raise ValueError(f"unknown decomposition strategy {name!r}; allowed: {', '.join(STRATEGIES)}")
+        raise DecompositionError(f"unknown decomposition strategy {name!r}; allowed: {', '.join(STRATEGIES)}")
     return STRATEGIES[name]
 
 

@@ -27,6 +27,7 @@ from ..replay import REFILLS, ReplayBuffer, domain_mix
 from ..train import ReplayHooks
 from . import register
 from .base import Method, Option
+from edd_sim.errors import EddSimError
 
 MIXES = ("epoch", "domain")
 
@@ -92,5 +93,5 @@ class ER(ReplayHooks, Method):
     def load_state_dict(self, state) -> None:
         self.replay = ReplayBuffer.from_state(state["buffer"])
         if self.replay.refill != self.opts["refill"]:
-            raise ValueError(f"ER: the checkpoint's buffer refills {self.replay.refill!r}, the run asks for "
+            raise EddSimError(f"ER: the checkpoint's buffer refills {self.replay.refill!r}, the run asks for "
                              f"{self.opts['refill']!r}")
