@@ -22,7 +22,7 @@ from torch import nn
 from edd_sim.constants import ACTIONS, IMAGENET_MEAN, IMAGENET_STD
 
 from .weights import IMAGENET_FILE, features_state, imagenet_path, init_kind, read_card, resolve
-from edd_sim.errors import EddSimError
+from edd_sim.errors import EddSimError, unknown
 
 FEATURES = 1280
 HEAD = (512, 256, 128)
@@ -195,6 +195,6 @@ def load_encoder_weights(model: nn.Module, weights: str = "imagenet") -> dict:
 
 def build_model(arch: str = "dual", weights: str = "imagenet") -> tuple[nn.Module, dict]:
     if arch not in ARCHS:
-        raise EddSimError(f"unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
+        raise EddSimError(unknown("architecture", arch, ARCHS))
     model = ARCHS[arch]()
     return model, load_encoder_weights(model, weights)

@@ -37,7 +37,7 @@ import pandas as pd
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 
 from . import metrics as M
-from edd_sim.errors import EddSimError
+from edd_sim.errors import EddSimError, unknown
 
 LABELS = {
     "floor": "train mean (no image)",
@@ -268,7 +268,7 @@ def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None
     from .protocol import load_config
 
     if name not in REFERENCES:
-        raise EddSimError(f"unknown reference {name!r}; allowed: {', '.join(REFERENCES)}")
+        raise EddSimError(unknown("reference", name, REFERENCES))
     run = Path(run)
     if table is None:
         cfg = load_config(run)

@@ -73,3 +73,14 @@ def test_every_user_error_class_derives_from_eddsimerror():
                     if builtin and not bases - builtin and node.name != "EddSimError":
                         bad.append(f"{path.relative_to(ROOT)}: {node.name}({', '.join(sorted(bases))})")
     assert not bad, "error classes not derived from EddSimError:\n" + "\n".join(bad)
+
+
+def test_one_wording_for_an_unknown_name():
+    from edd_sim.errors import unknown
+    from edd_sim.views.decomposition import DecompositionError, get_strategy
+
+    assert unknown("method", "x", ["er", "ft"]) == "unknown method 'x'; allowed: er, ft"
+    assert unknown("domain", "Y", ("Home",), "or a spec file") == "unknown domain 'Y'; allowed: Home (or a spec file)"
+    with pytest.raises(edd_sim.EddSimError, match=r"^unknown decomposition strategy 'x'; allowed: bbox, ") as err:
+        get_strategy("x")
+    assert isinstance(err.value, DecompositionError)

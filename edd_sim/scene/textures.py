@@ -25,7 +25,7 @@ import numpy as np
 
 from edd_sim.io import atomic_write
 from edd_sim.resources import cache_dir
-from edd_sim.errors import EddSimError
+from edd_sim.errors import EddSimError, unknown
 
 TEXTURE_VERSION = 2
 SIZE = 512  # texels per side of every texture
@@ -290,7 +290,7 @@ def _seed(material: str, color: RGB, variant: int) -> np.random.Generator:
 def make_texture(material: str, color: RGB, variant: int = 0, size: int | None = None) -> np.ndarray:
     """The texture of ``material`` in ``color`` as HxWx3 uint8 sRGB (the same arguments give the same texels)."""
     if material not in MATERIALS:
-        raise EddSimError(f"unknown material {material!r}; allowed: {', '.join(MATERIALS)}")
+        raise EddSimError(unknown("material", material, MATERIALS))
     size = size or MATERIALS[material].size
     image = MATERIALS[material].make(_seed(material, color, variant), tuple(float(c) for c in color), size)
     return np.clip(image * 255 + 0.5, 0, 255).astype(np.uint8)

@@ -38,7 +38,7 @@ from edd_sim.views.area import any_area, resize_area
 from edd_sim.io import atomic_path
 from edd_sim.constants import MU_RGB
 from edd_sim.scene.frame import Detections
-from edd_sim.errors import EddSimError
+from edd_sim.errors import EddSimError, unknown
 
 SIZE = (144, 256)  # training resolution (H, W)
 DECOYS = 10
@@ -288,7 +288,7 @@ def register_strategy(name: str, n_views: int, uses_pool: bool = False):
 
 def get_strategy(name: str) -> Strategy:
     if name not in STRATEGIES:
-        raise DecompositionError(f"unknown decomposition strategy {name!r}; allowed: {', '.join(STRATEGIES)}")
+        raise DecompositionError(unknown("decomposition strategy", name, STRATEGIES))
     return STRATEGIES[name]
 
 
