@@ -1,4 +1,4 @@
-"""Issue 13, bad input: every fault class gets one clear ``error: ...`` line (exit 2, no traceback),
+"""Bad input: every fault class gets one clear ``error: ...`` line (exit 2, no traceback),
 before any work, and nothing already written is lost or mixed.
 
 Processes (locks, two real writers, ``kill -9``, Ctrl-C, the viewer's address) are in
