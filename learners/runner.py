@@ -13,6 +13,7 @@ import json
 import os
 import platform
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ import yaml
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import image_warnings
 from edd_sim.guard import clear_output, output_lock
+from edd_sim.io import read_back
 
 from . import metrics as M
 from .fingerprint import resume_changes, run_fingerprint
@@ -85,15 +87,29 @@ def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: st
     return views, pools
 
 
-def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log=print,
+def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log: Callable[[str], None] = print,
                    stop_after: int | None = None, overwrite: bool = False) -> Path | None:
-    """Train and evaluate ``cfg`` into the run folder ``out`` (resuming what is already there).
+    """Train and evaluate a run config into a run folder, resuming what is already there.
 
-    Every input is checked before anything is written; ``out`` is locked against a
-    second writer, and a run there made from other data or settings (its fingerprint,
-    :mod:`learners.fingerprint`) is refused unless ``overwrite`` (which empties ``out``
-    first). ``stop_after`` ends the call after that many newly trained steps, as an
-    interruption would (for tests of resuming); it then returns None.
+    Every input is checked before anything is written, and ``out`` is locked against a second
+    writer.
+
+    Args:
+        cfg: What to train and how (:class:`RunConfig`).
+        out: The run folder: config.yaml, splits, checkpoints, predictions, metrics.
+        progress: Show progress bars.
+        log: Called with each line of progress and each warning.
+        stop_after: End after this many newly trained steps, as an interruption would (for
+            tests of resuming); the call then returns None.
+        overwrite: Empty ``out`` first. Without it a run there made from other data or settings
+            (its fingerprint, :mod:`learners.fingerprint`) is refused.
+
+    Returns:
+        ``out`` once the run is complete (None after ``stop_after``).
+
+    Raises:
+        ProtocolError: Bad settings, or ``out`` holds another run.
+        DamagedFileError: A file of the run read back on resuming is truncated or unreadable.
     """
     out = Path(out)
     with torch_threads(cfg.threads):
@@ -119,11 +135,23 @@ def _resume_check(out: Path, cfg: RunConfig, df, fingerprint: dict, log) -> dict
     return recorded["resolved"].get("weights")
 
 
+def _checkpoint(state) -> dict:
+    """A loaded checkpoint, checked to hold what resuming reads."""
+    if not isinstance(state, dict) or not {"model", "history", "step"} <= set(state):
+        raise ValueError("not a checkpoint of this run: expected model, history and step")
+    return state
+
+
+def _redo_fold(fdir: Path, k: int) -> str:
+    return f"move {fdir} aside and run the same command again: fold {k} is trained again"
+
+
 def _check_splits(path: Path, splits: pd.DataFrame) -> None:
     """A resumed run must keep its splits (runs from before the scikit-learn splits cannot resume)."""
     if not path.exists():
         return
-    old = pd.read_csv(path, dtype={"image_id": str})
+    old = read_back(path, lambda p: pd.read_csv(p, dtype={"image_id": str}),
+                    "start afresh with --overwrite (or use another --out): the run's folds are recorded there")
     key = ["fold", "part", "image_id"]
     same = len(old) == len(splits) and (old[key].sort_values(key).to_numpy()
                                         == splits.astype({"image_id": str})[key].sort_values(key).to_numpy()).all()
@@ -174,7 +202,9 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         settings = cfg.settings(random_encoders=not weights_info["loaded"])
         history, done, state = [], -1, None
         if ckpt_path.exists():
-            state = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+            state = read_back(ckpt_path, lambda p: _checkpoint(torch.load(p, map_location="cpu", weights_only=True)),
+                              f"move it aside and run the same command again: fold {k} is trained again from "
+                              "its start")
             model.load_state_dict(state["model"])
             history, done = state["history"], state["step"]
         if done == len(steps) - 1 and (fdir / "R.csv").exists():
@@ -228,7 +258,8 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
                 log(f"stopped after {trained} step(s) as asked; run again with the same --out to resume")
                 return None
         write_csv(fdir / "history.csv", pd.DataFrame(history))
-        fold_pred = pd.concat([pd.read_csv(fdir / f"predictions-step{s}.csv") for s in range(len(steps))])
+        fold_pred = pd.concat([read_back(fdir / f"predictions-step{s}.csv", pd.read_csv, _redo_fold(fdir, k))
+                               for s in range(len(steps))])
         write_csv(fdir / "R.csv", M.r_matrix(fold_pred, order).rename_axis("trained_through").reset_index())
     return finish_run(out, cfg, order, log)
 
@@ -273,8 +304,9 @@ def finish_run(out: Path, cfg: RunConfig, order: list[str], log=print) -> Path:
     preds, hist = [], []
     for k in range(cfg.folds):
         fdir = out / "folds" / f"fold{k}"
-        preds += [pd.read_csv(fdir / f"predictions-step{s}.csv") for s in range(steps)]
-        hist.append(pd.read_csv(fdir / "history.csv"))
+        preds += [read_back(fdir / f"predictions-step{s}.csv", pd.read_csv, _redo_fold(fdir, k))
+                  for s in range(steps)]
+        hist.append(read_back(fdir / "history.csv", pd.read_csv, _redo_fold(fdir, k)))
     predictions = pd.concat(preds, ignore_index=True)
     write_csv(out / "predictions.csv", predictions)
     write_csv(out / "history.csv", pd.concat(hist, ignore_index=True))
