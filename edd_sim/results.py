@@ -40,6 +40,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+from edd_sim.errors import EddSimError
 from edd_sim.io import write_json
 
 ROOT = Path(__file__).resolve().parent.parent  # a source checkout: where docs/results/ lives
@@ -48,7 +49,7 @@ CODE_SUFFIXES = (".py", ".yaml", ".yml", ".json", ".csv")
 REQUIRED = ("name", "command", "commit", "date", "machine", "load", "code", "refresh")
 
 
-class ResultsError(ValueError):
+class ResultsError(EddSimError):
     """A results file or a marked block that cannot be read or rendered."""
 
 
