@@ -1,6 +1,6 @@
 """``make demo`` / ``edd-sim demo``: the whole loop on a built-in default.
 
-With no data supplied, on 2 CPU cores in about 13 minutes:
+With no data supplied, on the CPU:
 
 1. generate a six-domain rendered sequence (the paper's domains, 600 images each) in the
    real datasets' layout, with its summary and a contact sheet;

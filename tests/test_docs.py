@@ -1,7 +1,7 @@
 """The documentation: the site builds strictly (no broken link, no missing page), and every command and
 Python example in README.md and docs/ refers to what exists: each ``edd-sim`` line names a command and only
 its options, each Python block parses and its imports of the project resolve. Blocks that are run end to end
-are in the tests of what they show (``tests/test_readme_examples.py``)."""
+are in the tests of what they show (``tests/test_user_specs.py`` runs the README's own-domain recipe)."""
 
 from __future__ import annotations
 
