@@ -26,3 +26,17 @@ def _own_spec_search_path():
         if kept[name] is not None:
             os.environ[name] = kept[name]
     get_spec.cache_clear()
+
+
+RENDERED_DOMAINS = ("Home", "MeetingRoom")
+
+
+@pytest.fixture(scope="session")
+def rendered_sequence(tmp_path_factory):
+    """A tiny sequence ``edd-sim generate`` wrote (two domains, six 96x54 scenes each; about ten seconds),
+    shared by the tests that read rendered data through other libraries. Read it, never write into it."""
+    from edd_sim.data.generate import generate
+
+    root = tmp_path_factory.mktemp("rendered-sequence")
+    generate(list(RENDERED_DOMAINS), 6, seed=3, out=root, width=96, height=54, progress=False)
+    return root

@@ -83,13 +83,7 @@ def resize_detections(det: Detections, size: tuple[int, int] = SIZE):
     pixels it covers is one (area downscaling, then > 0), so hidden regions never
     leak agent colour.
     """
-    scale, nh, nw, top, left = fit(det.shape, size)
-    sil = np.zeros(size, bool)
-    if len(det):
-        union = det.union_mask()
-        if (nh, nw) != union.shape:
-            union = any_area(union, (nh, nw)) if scale < 1 else _nearest(union, (nh, nw))
-        sil[top : top + nh, left : left + nw] = union
+    sil = resize_mask(det.union_mask(), size) if len(det) else np.zeros(size, bool)
     boxes = resize_boxes(det.boxes, det.shape, size)
     robot = np.full(4, np.nan, np.float32)
     robots = [i for i, c in enumerate(det.classes) if c == "robot"]
@@ -102,6 +96,17 @@ def resize_boxes(boxes: np.ndarray, shape: tuple[int, int], size: tuple[int, int
     """xyxy boxes K x 4 in an image of ``shape`` (H, W) -> float32 at ``size``, letterboxed as the image."""
     scale, _, _, top, left = fit(shape, size)
     return (np.asarray(boxes, np.float32) * scale + np.array([left, top, left, top], np.float32)).reshape(-1, 4)
+
+
+def resize_mask(mask: np.ndarray, size: tuple[int, int] = SIZE) -> np.ndarray:
+    """A bool H x W mask at ``size``, letterboxed as the image: a pixel is set when any source pixel it
+    covers is (area downscaling, then > 0; nearest when enlarging)."""
+    scale, nh, nw, top, left = fit(mask.shape, size)
+    if (nh, nw) != mask.shape:
+        mask = any_area(mask, (nh, nw)) if scale < 1 else _nearest(mask, (nh, nw))
+    out = np.zeros(size, bool)
+    out[top : top + nh, left : left + nw] = mask
+    return out
 
 
 def _nearest(mask: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
@@ -162,6 +167,20 @@ def check_detections(df, detections: Mapping[str, Detections] | None) -> None:
                                  f"{' ...' if len(missing) > 5 else ''}")
 
 
+def reduce_image(row, detections: Mapping[str, Detections] | None = None, size: tuple[int, int] = SIZE):
+    """One dataset row's (image uint8 H x W x 3, silhouette union, boxes, robot box) at ``size``, and its
+    Detections: what :func:`prepare` keeps of every image (``detections`` as there)."""
+    from edd_sim.data.dataset import gt_detections
+
+    rgb = _read_rgb(row["image_path"])
+    det = detections[row["image_id"]] if detections is not None else gt_detections(row)
+    if det.shape != rgb.shape[:2]:
+        if not np.isclose(det.shape[0] / det.shape[1], rgb.shape[0] / rgb.shape[1], rtol=0.02):
+            raise DecompositionError(f"{row['image_path']}: detections are {det.shape[0]}x{det.shape[1]} "
+                                     f"but the image is {rgb.shape[0]}x{rgb.shape[1]}")
+    return resize_image(rgb, size), *resize_detections(det, size), det
+
+
 def prepare(df, detections: Mapping[str, Detections] | None = None, size: tuple[int, int] = SIZE,
             workers: int = 2, progress: Callable[[int], None] | None = None) -> Prepared:
     """Read and reduce every image of ``df`` (rows of :func:`edd_sim.data.dataset.load_dataset`).
@@ -169,19 +188,11 @@ def prepare(df, detections: Mapping[str, Detections] | None = None, size: tuple[
     ``detections`` maps image_id -> Detections (a segmentation source's file); None
     uses the ground-truth masks of rendered data.
     """
-    from edd_sim.data.dataset import gt_detections
-
     check_detections(df, detections)
     rows = df.to_dict("records")
 
     def one(row):
-        rgb = _read_rgb(row["image_path"])
-        det = detections[row["image_id"]] if detections is not None else gt_detections(row)
-        if det.shape != rgb.shape[:2]:
-            if not np.isclose(det.shape[0] / det.shape[1], rgb.shape[0] / rgb.shape[1], rtol=0.02):
-                raise DecompositionError(f"{row['image_path']}: detections are {det.shape[0]}x{det.shape[1]} "
-                                         f"but the image is {rgb.shape[0]}x{rgb.shape[1]}")
-        out = resize_image(rgb, size), *resize_detections(det, size)
+        out = reduce_image(row, detections, size)[:4]
         if progress:
             progress(1)
         return out
