@@ -144,6 +144,27 @@ def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered).
 
 
 @app.command()
+def export(data: Path = typer.Argument(..., help="Dataset root (real or rendered)."),
+           out: Path = typer.Argument(..., help="An empty or new folder for the shards and the card README.md."),
+           format: str = typer.Option(..., "--format", help="hf (Parquet shards for Hugging Face datasets) or "
+                                      "webdataset (tar shards)."),
+           shard_mb: float = typer.Option(256.0, help="Close a shard once it would pass this many megabytes."),
+           robot: str = typer.Option(None, help="Only this robot's images (e.g. Pepper)."),
+           license: str = typer.Option(None, help="The card's licence id (default: mit for rendered data, the "
+                                       "licence of edd-sim that made it; other for real data)."),
+           overwrite: bool = typer.Option(False, help="Empty OUT first when it is not empty.")) -> None:
+    """Export a dataset as Hugging Face Parquet or WebDataset shards with a dataset card (docs/interop.md)."""
+    from edd_sim.data.dataset import DatasetError
+    from edd_sim.data.export import ExportError, export as export_data
+
+    try:
+        shards = export_data(data, out, format, shard_mb, robot, license, overwrite)
+    except (DatasetError, ExportError) as exc:
+        _fail(str(exc))
+    typer.echo(f"written: {len(shards)} shard(s) and the card {out / 'README.md'}")
+
+
+@app.command()
 def realism(
     real_dir: Path = typer.Argument(..., help="Real frames: a MannersDB+/OfficeDB root, or any folder of .png/.jpg "
                                     "(sub-folders = domains)."),

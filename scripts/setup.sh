@@ -50,7 +50,7 @@ say "installing Python packages into $VENV (pinned by constraints.txt; the first
 # torch/torchvision: pip takes the 2.14.1/0.29.1 wheels from the machine's local disk.
 # setuptools says "Editable installation ... be careful with folders ..." for every editable
 # install with a package-dir mapping (ours ships scenes/ and assets/); that note alone is hidden.
-PYTHONWARNINGS="ignore:Editable installation" "$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[dev,ray,docs]"
+PYTHONWARNINGS="ignore:Editable installation" "$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[dev,ray,docs,hf,webdataset]"
 # One OpenCV: SAPIEN requires opencv-python, so the project uses it too. Older set-ups also
 # installed opencv-python-headless, which ships the same cv2/ files: remove it and restore
 # opencv-python's files it shared.
