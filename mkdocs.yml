@@ -24,6 +24,7 @@ nav:
   - Scenes:
       - Writing your own domain: scenes.md
       - Scenes and datasets: scenes-and-datasets.md
+      - Use a rendered sequence in your own code: interop.md
       - The look, materials and light: look.md
       - Realism against real frames: realism.md
       - Simulated raters: raters.md
