@@ -87,6 +87,10 @@ class EddDataset(torch.utils.data.Dataset):
             self.detections = load_detections(detections)
         elif any(not m or not s for m, s in zip(frame["mask_path"], frame["scene_path"])) and views != "full":
             raise EddDataError(f"{root}: images without Masks/ + Scenes/ sidecars (real data) need detections=")
+        counts = frame["domain"].value_counts()
+        if fold is not None and counts.min() < folds:
+            raise EddDataError(f"folds={folds}: domain {counts.idxmin()!r} has only {counts.min()} image(s); every "
+                               "domain needs at least one image per fold")
         parts = make_folds(frame["domain"].to_numpy(), folds, val_fraction, seed) if fold is not None else None
         self.positions = np.arange(len(frame)) if split == "all" else parts[fold][split]
         self.pools = None

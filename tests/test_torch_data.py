@@ -78,6 +78,7 @@ def test_transform_and_the_default_collate(rendered_sequence):
     ({"split": "test"}, "split 'test' needs a fold"),
     ({"split": "holdout"}, "split 'holdout'"),
     ({"split": "test", "fold": 5}, "fold 5: expected an integer from 0 to 4"),
+    ({"split": "test", "fold": 0, "folds": 7}, "folds=7: domain '(Home|MeetingRoom)' has only 6 image"),
 ])
 def test_bad_arguments_are_one_line_errors(rendered_sequence, kwargs, match):
     with pytest.raises(EddDataError, match=match):
