@@ -156,12 +156,11 @@ def export(data: Path = typer.Argument(..., help="Dataset root (real or rendered
                                        "licence of edd-sim that made it; other for real data)."),
            overwrite: bool = typer.Option(False, help="Empty OUT first when it is not empty.")) -> None:
     """Export a dataset as Hugging Face Parquet or WebDataset shards with a dataset card (docs/interop.md)."""
-    from edd_sim.data.dataset import DatasetError
-    from edd_sim.data.export import ExportError, export as export_data
+    from edd_sim.data.export import export as export_data
 
     try:
         shards = export_data(data, out, format, shard_mb, robot, license, overwrite)
-    except (DatasetError, ExportError) as exc:
+    except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"written: {len(shards)} shard(s) and the card {out / 'README.md'}")
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from edd_sim.errors import EddSimError
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import DatasetError, load_dataset
 from edd_sim.data.samples import expected_scores, rater_answers
@@ -43,7 +44,7 @@ from .protocol import make_folds, seed_of
 SPLITS = ("all", "train", "val", "test")
 
 
-class EddDataError(ValueError):
+class EddDataError(EddSimError):
     """Bad EddDataset input; the message names the argument and what is allowed."""
 
 

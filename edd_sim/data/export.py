@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 
 from edd_sim import __version__
+from edd_sim.errors import EddSimError
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import gt_detections, load_dataset
 from edd_sim.data.detections_io import encode_masks
@@ -38,7 +39,7 @@ from edd_sim.data.samples import expected_scores, rater_answers
 FORMATS = {"hf": ("hf", "datasets"), "webdataset": ("webdataset", "webdataset")}  # format -> (extra, module)
 
 
-class ExportError(ValueError):
+class ExportError(EddSimError):
     """Bad export input, or a missing extra; the message names the option and what is allowed."""
 
 
