@@ -16,6 +16,9 @@ from edd_sim import results
 # The code the demo's figures depend on: a change to any of it makes the recorded figures stale.
 CODE = ("edd_sim", "learners", "viz", "scenes", "assets")
 HEADLINE = ["overall rmse", "overall pcc", "overall ccc", "overall bwt"]
+WHAT = {"edd-cl": "EDD, replay", "edd-sil-cl": "silhouette views", "single-cl": "one full-image branch",
+        "edd-ft": "no replay", "edd-joint": "all domains at once", "edd-cl-cup": "Complexity-up order",
+        "floor": "the floor", "ceiling": "the ceiling"}
 
 
 def _frame_table(frame: pd.DataFrame, columns: list[str] | None = None, names: dict | None = None) -> dict:
@@ -74,6 +77,8 @@ def write(recorder: results.Recorder, out: Path, timings: dict[str, dict], setti
         gap = pd.read_csv(out / "gap.csv").set_index("run")
         headline["RMSE gap closed"] = [gap.loc[r, "RMSE gap closed"] for r in headline["run"]]
         values.update({f"gap.{_key(r)}": gap.loc[r, "RMSE gap closed"] for r in gap.index})
+    headline["run"] = [f"{r} ({WHAT[_key(r)]})" if _key(r) in WHAT and _key(r) == r else
+                       f"{r}: {WHAT[_key(r)]}" if _key(r) in WHAT else r for r in headline["run"]]
     tables["results"] = _frame_table(headline, names=names)
     tables["results-by-domain"] = _frame_table(frame, names=names)
     for metric in ("rmse", "bwt"):
