@@ -41,7 +41,7 @@ lighting:
   color_temperature: [3200, 4800]
   lamps: [2, 4]
 norms:
-  offsets: {Vaccum Cleaning: -0.25, Mopping the Floor: -0.35, Starting a conversation: -0.2, Carry Small Objects: 0.1}
+  offsets: {Vaccum Cleaning: -0.21, Mopping the Floor: -0.41, Carry Warm Food: -0.37, Carry Cold Food: -0.28, Carry Drinks: -0.32, Carry Small Objects: -0.25, Carry Large Objects: -0.12, Cleaning: -0.38, Starting a conversation: -0.22}
   terms:
     - {action: Vaccum Cleaning, feature: seated people, coef: -0.08}
     - {action: Starting a conversation, feature: seated people, coef: -0.05}

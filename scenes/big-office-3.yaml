@@ -44,6 +44,6 @@ lighting:
   color_temperature: [3500, 5000]
   lamps: [2, 4]
 norms:
-  offsets: {Vaccum Cleaning: -0.2, Mopping the Floor: -0.25, Starting a conversation: -0.1, Carry Drinks: 0.1}
+  offsets: {Vaccum Cleaning: -0.01, Mopping the Floor: -0.11, Carry Warm Food: -0.26, Carry Cold Food: -0.18, Carry Drinks: -0.17, Carry Small Objects: -0.18, Carry Large Objects: 0.11, Cleaning: -0.22, Starting a conversation: -0.11}
   terms:
     - {action: Carry Large Objects, feature: people per 10 m2, coef: -0.15}

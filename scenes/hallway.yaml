@@ -40,7 +40,7 @@ lighting:
   color_temperature: [3200, 4800]
   lamps: [2, 4]
 norms:
-  offsets: {Vaccum Cleaning: -0.3, Mopping the Floor: -0.4, Cleaning: -0.3, Carry Small Objects: 0.2, Carry Drinks: 0.15, Carry Large Objects: -0.2}
+  offsets: {Vaccum Cleaning: -0.56, Mopping the Floor: -0.64, Carry Warm Food: -0.44, Carry Cold Food: -0.34, Carry Drinks: -0.33, Carry Small Objects: -0.37, Carry Large Objects: -0.43, Cleaning: -0.66, Starting a conversation: -0.17}
   terms:
     - {action: Carry Large Objects, feature: people near robot, coef: -0.25}
     - {action: Mopping the Floor, feature: Number of people, coef: -0.05}

@@ -42,7 +42,7 @@ lighting:
   color_temperature: [3200, 4800]
   lamps: [1, 3]
 norms:
-  offsets: {Vaccum Cleaning: -0.2, Mopping the Floor: -0.2}
+  offsets: {Vaccum Cleaning: -0.28, Mopping the Floor: -0.19, Carry Warm Food: -0.62, Carry Cold Food: -0.54, Carry Drinks: -0.71, Carry Small Objects: -0.56, Carry Large Objects: -0.15, Cleaning: -0.56, Starting a conversation: -0.06}
   terms:
     - {action: Vaccum Cleaning, feature: meeting, coef: -0.8}
     - {action: Mopping the Floor, feature: meeting, coef: -0.6}

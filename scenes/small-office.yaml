@@ -42,6 +42,6 @@ lighting:
   color_temperature: [3000, 4500]
   lamps: [1, 2]
 norms:
-  offsets: {Vaccum Cleaning: -0.1, Carry Large Objects: -0.3, Starting a conversation: 0.1}
+  offsets: {Vaccum Cleaning: -0.52, Mopping the Floor: -0.49, Carry Warm Food: -0.44, Carry Cold Food: -0.32, Carry Drinks: -0.36, Carry Small Objects: -0.42, Carry Large Objects: -0.47, Cleaning: -0.55, Starting a conversation: -0.03}
   terms:
     - {action: Starting a conversation, feature: seated people, coef: -0.15}

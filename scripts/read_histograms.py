@@ -6,10 +6,12 @@ The notebook's cell CELL stores one matplotlib histogram per domain (five bars, 
 outputs, in the order the DOMAIN=STEP arguments name them; STEP is the spacing of the figure's y
 tick labels (read off the figure by eye: the only number not measured). Per figure: the plot's
 bottom spine is count 0 and the horizontal grid lines are the ticks STEP, 2 STEP, ... above it
-(found as the grey rows of a plot column left of the first bar); a line through them maps pixel
-rows to counts; a bar (fill runs along the row above the spine, joined across the grey vertical grid lines that cross the bars, split at black edges) counts where its black top edge lies, a quarter of its width in (darkness-weighted centre of
-the edge's rows, so to a fraction of a pixel). The reading is good to about half a pixel, a
-few counts on these figures' scales (the JSON records counts per pixel).
+(found as the grey rows of a plot column left of the first bar); a line through them maps pixel rows
+to counts; a bar (fill runs along the row above the spine, joined across the grey vertical grid
+lines that cross the bars, split at black edges) counts where its black top edge lies, a quarter of
+its width in (each row of the edge weighted by its share of black against what lies behind it, so to
+a fraction of a pixel). The reading is good to about a pixel, a few counts on these figures' scales
+(the JSON records counts per pixel).
 """
 
 from __future__ import annotations
@@ -42,8 +44,12 @@ def figures(notebook: Path, cell: int) -> list[np.ndarray]:
     return out
 
 
-def _dark_centre(values: np.ndarray, rows: np.ndarray) -> float:
-    weight = 255.0 - values
+def _edge_centre(blue: np.ndarray, rows: np.ndarray) -> float:
+    """Centre of a black line drawn between white (above) and the bar's fill (below), from the blue channel:
+    each row's share of black is how far it is darker than what lies behind it there."""
+    darkest = int(np.argmin(blue))
+    behind = np.where(np.arange(len(rows)) <= darkest, 255.0, float(BAR_FILL[2]))
+    weight = np.clip(1.0 - blue / behind, 0.0, 1.0)
     return float((rows * weight).sum() / weight.sum())
 
 
@@ -81,9 +87,8 @@ def read_bars(image: np.ndarray, step: float) -> dict:
         x = start + (stop - start) // 4  # clear of the grid line at the bar's centre
         col = column[:, x]
         top_fill = int(np.where(is_fill[:, x])[0].min())
-        edge = np.arange(top_fill - 3, top_fill + 1)
-        edge = edge[col[edge] < 235]
-        bars.append(float(slope * _dark_centre(col[edge].astype(float), edge) + intercept))
+        edge = np.arange(top_fill - 4, top_fill + 1)
+        bars.append(float(slope * _edge_centre(image[edge, x, 2].astype(float), edge) + intercept))
     return {"counts": [round(b, 1) for b in bars], "grid_lines": len(grid), "counts_per_pixel": round(-slope, 3),
             "calibration_max_residual_counts": round(residual, 2)}
 

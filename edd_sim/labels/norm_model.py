@@ -249,16 +249,32 @@ def raw_table(raw: Mapping[str, float] | pd.DataFrame) -> pd.DataFrame:
 
 def apply_modifiers(scores: np.ndarray, raw: Mapping[str, float], terms_values: Mapping[str, float],
                     norms: Norms | None) -> np.ndarray:
-    """One scene's scores (9,) shifted by a domain's norms, clipped to [1, 5].
+    """One scene's scores (9,) shifted by a domain's norms (:func:`modifier_shift`), the declared actions
+    clipped to [1, 5]; undeclared actions are left as they are."""
+    out = np.array(scores, dtype=float, copy=True)
+    if not norms:
+        return out
+    out += modifier_shift(raw, terms_values, norms)
+    declared = declared_actions(norms)
+    out[declared] = np.clip(out[declared], SCORE_MIN, SCORE_MAX)
+    return out
+
+
+def declared_actions(norms: Norms) -> list[int]:
+    """Indices (ACTIONS order) of the actions a domain's norms shift: those with an offset or a term."""
+    index = {a: i for i, a in enumerate(ACTIONS)}
+    return sorted({index[a] for a in norms.offsets} | {index[t.action] for t in norms.terms})
+
+
+def modifier_shift(raw: Mapping[str, float], terms_values: Mapping[str, float], norms: Norms) -> np.ndarray:
+    """The unclipped shift (9,) a domain's norms add to one scene's scores.
 
     Each declared action gets its offset plus, for each of its terms, ``coef x value``
     where value is the raw MannersDB feature (metres, degrees, counts, 0/1) or the
     scene term (:func:`edd_sim.labels.features.scene_terms`). An absent agent's sentinel
-    distance/direction contributes nothing. Undeclared actions are left as they are.
+    distance/direction contributes nothing.
     """
-    out = np.array(scores, dtype=float, copy=True)
-    if not norms:
-        return out
+    out = np.zeros(len(ACTIONS))
     index = {a: i for i, a in enumerate(ACTIONS)}
     for action, offset in norms.offsets.items():
         out[index[action]] += offset
@@ -275,8 +291,6 @@ def apply_modifiers(scores: np.ndarray, raw: Mapping[str, float], terms_values: 
         if math.isnan(value):
             raise NormModelError(f"norm term {term.action!r}: feature {term.feature!r} is missing (NaN)")
         out[index[term.action]] += term.coef * value
-    declared = sorted({index[a] for a in norms.offsets} | {index[t.action] for t in norms.terms})
-    out[declared] = np.clip(out[declared], SCORE_MIN, SCORE_MAX)
     return out
 
 
@@ -319,10 +333,12 @@ __all__ = [
     "NormModelError",
     "SCENE_TYPE",
     "apply_modifiers",
+    "declared_actions",
     "default_model",
     "encode",
     "expected_scores",
     "label_table",
+    "modifier_shift",
     "predict_raw",
     "raw_inputs",
     "raw_table",
