@@ -177,3 +177,7 @@ def test_info_shows_each_domains_answers_beside_mannersdb(tmp_path: Path):
     assert np.isclose(float(answers.loc["Home", [str(k) for k in range(1, 6)]].astype(float).sum()), 1.0)
     assert 0 <= float(answers.loc["Home", "TV"]) < 0.2 and 0.5 < float(answers.loc["Home", "SD mean"]) < 1.5
     assert answers.loc["Home", "raters"] == "3"
+    real = RS.real_domain_shares()["MeetingRoom"]
+    meeting = answers.loc["MeetingRoom", [str(k) for k in range(1, 6)]].astype(float).to_numpy()
+    assert np.isclose(float(answers.loc["MeetingRoom", "TV real"]), RS.tv(meeting, real))
+    assert np.isclose(float(answers.loc["MeetingRoom", "mean"]), meeting @ np.arange(1, 6))

@@ -36,16 +36,18 @@ def rater_answers(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame] | No
     total-variation distance (TV) to MannersDB's, the worst action's TV, the mean and the median
     within-image SD (ddof=1), and the raters per image. Rows ``MannersDB, ...`` hold people's figures
     with 3 raters drawn per scene (compare a 3-rater dataset with this one) and with all of a scene's
-    raters (7-34, mean 14.7). None when no image has a sidecar with ratings (real data)."""
+    raters (7-34, mean 14.7). ``mean`` is the mean answer and ``TV real`` the TV to the real datasets' own
+    answer shares of that domain (:func:`edd_sim.labels.rater_stats.real_domain_shares`; paper domains only).
+    None when no image has a sidecar with ratings (real data)."""
     import json
 
     import numpy as np
 
-    from edd_sim.labels.rater_stats import answer_shares, human, tv
+    from edd_sim.labels.rater_stats import answer_shares, human, real_domain_shares, tv
 
     if "scene_path" not in table or not table["scene_path"].notna().any():
         return None
-    people = human()
+    people, real = human(), real_domain_shares()
     rows, tvs = {}, {}
     for domain, group in table.groupby("domain", sort=False):
         by_count: dict[int, list] = {}
@@ -63,13 +65,16 @@ def rater_answers(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame] | No
         per_action = tv(shares, people.shares)
         counts = sorted(by_count)
         rows[domain] = {**{str(k + 1): shares.mean(0)[k] for k in range(5)},
+                        "mean": float(answers.mean()),
                         "TV": float(tv(shares.mean(0), people.pooled)), "worst TV": float(per_action.max()),
+                        "TV real": float(tv(shares.mean(0), real[domain])) if domain in real else float("nan"),
                         "SD mean": float(np.nanmean(sds)), "SD median": float(np.nanmedian(sds)),
                         "raters": str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"}
         tvs[domain] = pd.Series(per_action, index=list(ACTIONS))
     if not rows:
         return None
     shares = {str(k + 1): people.pooled[k] for k in range(5)}
+    shares["mean"] = float(people.pooled @ np.arange(1, 6))
     rows["MannersDB, 3 raters"] = {**shares, "TV": 0.0, "worst TV": 0.0, "SD mean": people.sd_mean_3,
                                    "SD median": people.sd_median_3, "raters": "3"}
     rows["MannersDB, all raters"] = {**shares, "TV": 0.0, "worst TV": 0.0, "SD mean": people.sd_mean_all,
@@ -134,9 +139,10 @@ def render_text(summary: dict[str, pd.DataFrame]) -> str:
         answers = summary["answers"].copy()
         for column in answers.columns.drop("raters"):
             answers[column] = answers[column].astype(float).round(3 if "TV" in column else 2)
-        parts += ["", "Rater answers: share of answers 1-5 (nine actions pooled), total-variation distance to "
-                  "MannersDB's people (pooled; worst action), within-image SD (mean; median), raters per image. "
-                  "Office domains' norms differ from Home's by design",
+        parts += ["", "Rater answers: share of answers 1-5 (nine actions pooled), mean answer, total-variation "
+                  "distance to MannersDB's people (pooled; worst action) and to the real datasets' answers of the "
+                  "domain (TV real), within-image SD (mean; median), raters per image. Office domains' norms differ "
+                  "from Home's by design",
                   answers.to_string(), "",
                   "Answer shares' total-variation distance to MannersDB's, per action", fmt(summary["answers_tv"], 3)]
     return "\n".join(parts)

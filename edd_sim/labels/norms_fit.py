@@ -47,10 +47,9 @@ from scipy.stats import spearmanr
 from edd_sim.constants import ACTIONS, PAPER_DOMAINS, SCORE_MAX, SCORE_MIN
 from edd_sim.io import write_json
 from edd_sim.labels.norm_model import declared_actions, default_model, modifier_shift
-from edd_sim.labels.rater_stats import answer_shares, human, mean_sd_3_exact, simulate, tv, within_sd
+from edd_sim.labels.rater_stats import answer_shares, human, mean_sd_3_exact, real_answers_file, simulate, tv, within_sd
 from edd_sim.labels.raters import N_LEVELS
 from edd_sim.labels.raters import default_model as default_raters
-from edd_sim.resources import assets_dir
 from edd_sim.scene.spec import DomainSpec, Norms, get_spec
 
 OFFICES = ("MeetingRoom", "Hallway", "BigOffice-2", "SmallOffice", "BigOffice-3")
@@ -65,7 +64,7 @@ class NormsFitError(ValueError):
 
 
 def default_answers() -> Path:
-    return assets_dir() / "norms" / "socialsense-answers.json"
+    return real_answers_file()
 
 
 def read_real(path: Path) -> dict[str, np.ndarray]:

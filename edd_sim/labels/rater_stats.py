@@ -56,6 +56,20 @@ def human() -> HumanFigures:
                         float(data["sd_median_3_raters"]), float(data["sd_mean_all_raters"]))
 
 
+def real_answers_file():
+    from edd_sim.resources import assets_dir
+
+    return assets_dir() / "norms" / "socialsense-answers.json"
+
+
+@lru_cache(maxsize=None)
+def real_domain_shares() -> dict[str, np.ndarray]:
+    """(5,) answer shares of each domain of the real datasets (MannersDB+ / OfficeDB), nine actions pooled,
+    as read off the paper's notebook figures (``assets/norms/socialsense-answers.json``)."""
+    data = json.loads(real_answers_file().read_text())
+    return {d: np.asarray(row["shares"], float) for d, row in data["domains"].items()}
+
+
 def tv(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Total-variation distance between share vectors along the last axis."""
     return 0.5 * np.abs(np.asarray(p, float) - np.asarray(q, float)).sum(axis=-1)
@@ -196,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["HumanFigures", "Report", "answer_shares", "expected_shares", "format_report", "home_scores", "human",
+__all__ = ["HumanFigures", "Report", "answer_shares", "real_domain_shares", "expected_shares", "format_report", "home_scores", "human",
            "mean_sd_3_exact", "report", "sample_scores", "simulate", "tv", "within_sd"]
 
 
