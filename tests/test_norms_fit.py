@@ -95,7 +95,8 @@ def test_histograms_are_read_back_from_a_notebooks_figures(tmp_path: Path):
         buffer = io.BytesIO()
         plt.savefig(buffer, format="png")
         plt.close()
-        outputs.append({"output_type": "display_data", "data": {"image/png": base64.b64encode(buffer.getvalue()).decode()}})
+        png = base64.b64encode(buffer.getvalue()).decode()
+        outputs.append({"output_type": "display_data", "data": {"image/png": png}})
     notebook = tmp_path / "n.ipynb"
     notebook.write_text(json.dumps({"cells": [{"cell_type": "code", "source": [], "outputs": outputs}]}))
     out = tmp_path / "answers.json"

@@ -13,9 +13,10 @@ scores come from the SceneConfig), the offsets minimise
 * the squared distance of the pooled answer shares (the nine actions' exact one-rater shares,
   averaged over scenes: what the notebook's per-domain histogram pools) to the real ones, in
   units of :data:`SHARE_TOL`, plus the mean answer's, in units of :data:`MEAN_TOL`;
-* plus the offsets' departure from the declared offsets *beyond a common shift*, in units of
+* plus the offsets' departure from the spec's offsets (where the fit starts) *beyond a common shift*, in units of
   :data:`PATTERN_TOL`: a domain moves as a whole freely, and its actions keep the declared
-  order of strictness unless the shares need otherwise.
+  order of strictness unless the shares need otherwise. The reference is the spec as it is, so a
+  rerun on fitted specs refits around the fitted offsets and need not return them exactly.
 
 Home keeps its spec (no offsets; its raters were fitted to MannersDB, :mod:`edd_sim.labels.raters_fit`);
 the extra domains keep their declared offsets. ``--write-specs`` writes the fitted offsets
@@ -25,8 +26,8 @@ Then every paper domain is measured on ``--eval-scenes`` fresh scenes (dataset s
 ``--eval-seed``) as ``generate`` would label them: exact answer shares, the 3 raters'
 sampled shares, the mean answer, the share of 5s, the mean within-image SD at 3 raters and
 the TV distance to the real shares; Home's also against MannersDB's people; the means'
-Spearman correlation with the real ones (the six domains', and the five offices'). ``--out`` writes it all, with the command, commit
-and date, as JSON.
+Spearman correlation with the real ones (the six domains', and the five offices'). ``--out``
+writes it all, with the command, commit and date, as JSON.
 """
 
 from __future__ import annotations
@@ -233,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
             row["checks"] = {"mean_within_0.1": abs(row["after"]["mean"] - row["real_mean"]) <= 0.1,
                              "share_5_within_0.04": abs(row["after"]["share_5"] - row["real_share_5"]) <= 0.04}
         results["domains"][domain] = row
-        print(f"{domain}: mean {row['before']['mean']:.3f} -> {row['after']['mean']:.3f} (real {row['real_mean']:.3f}), "
+        print(f"{domain}: mean {row['before']['mean']:.3f} -> {row['after']['mean']:.3f} "
+              f"(real {row['real_mean']:.3f}), "
               f"5s {row['before']['share_5']:.3f} -> {row['after']['share_5']:.3f} (real {row['real_share_5']:.3f}), "
               f"TV {row['before']['tv_real']:.3f} -> {row['after']['tv_real']:.3f}", flush=True)
     for when in ("before", "after"):
