@@ -125,13 +125,19 @@ def test_domains_differ_only_where_their_norms_say(dataset: Path):
     from edd_sim.data.info import norm_shift
 
     table = load_dataset(dataset)
-    shift = norm_shift(table).loc["MeetingRoom"]
-    assert shift["Carry Warm Food"] == 0 and shift["Cleaning"] == 0
-    assert shift["Vaccum Cleaning"] < 0 and shift["Starting a conversation"] <= 0
-    # all scenes at once (the home model on a table) = scene by scene (expected_scores), in the same test
     from edd_sim.labels.norm_model import expected_scores
     from edd_sim.scene.scene_config import SceneConfig
     from edd_sim.scene.spec import get_spec
+
+    shift = norm_shift(table).loc["MeetingRoom"]
+    norms = get_spec("MeetingRoom").norms
+    with_terms = {t.action for t in norms.terms}
+    for action in ACTIONS:
+        offset = norms.offsets.get(action, 0.0)
+        if action not in with_terms:  # the offset, less what clipping to 1-5 takes off
+            assert min(offset, 0.0) - 1e-9 <= shift[action] <= max(offset, 0.0) + 1e-9, action
+    assert shift["Vaccum Cleaning"] < 0 and shift["Starting a conversation"] <= 0
+    # all scenes at once (the home model on a table) = scene by scene (expected_scores), in the same test
 
     rows = table[table["domain"] == "MeetingRoom"]
     configs = [SceneConfig.from_dict(json.loads(Path(p).read_text())["config"]) for p in rows["scene_path"]]
