@@ -41,14 +41,15 @@ def status() -> int:
 
 
 def render(check: bool) -> int:
-    differ = []
+    differ, failed = [], False
     for page in PAGES:
         text = page.read_text()
         try:
             new = results.render_page(text)
         except results.ResultsError as e:
             print(f"{page.relative_to(results.ROOT)}: {e}", file=sys.stderr)
-            return 1
+            failed = True
+            continue
         if new != text:
             differ.append(page)
             if not check:
@@ -56,7 +57,7 @@ def render(check: bool) -> int:
     verb = "differ from their results files" if check else "rendered"
     for page in differ:
         print(f"{page.relative_to(results.ROOT)}: {verb}")
-    return 1 if check and differ else 0
+    return 1 if failed or (check and differ) else 0
 
 
 def record(name: str, source: Path) -> int:

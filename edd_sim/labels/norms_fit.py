@@ -33,10 +33,8 @@ writes it all, with the command, commit and date, as JSON.
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
 import re
-import subprocess
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -46,7 +44,8 @@ from scipy.optimize import minimize
 from scipy.stats import spearmanr
 
 from edd_sim.constants import ACTIONS, PAPER_DOMAINS, SCORE_MAX, SCORE_MIN
-from edd_sim.io import write_json
+from edd_sim.errors import EddSimError
+from edd_sim.results import start, table as result_table
 from edd_sim.labels.norm_model import declared_actions, default_model, modifier_shift
 from edd_sim.labels.rater_stats import answer_shares, human, mean_sd_3_exact, real_answers_file, simulate, tv, within_sd
 from edd_sim.labels.raters import N_LEVELS
@@ -60,7 +59,11 @@ PATTERN_TOL = 0.3
 LEVELS = np.arange(SCORE_MIN, SCORE_MAX + 1)
 
 
-class NormsFitError(ValueError):
+# The code the figures depend on: the labels, the specs (their fitted offsets) and the rater and norm fits.
+CODE = ("edd_sim/labels", "edd_sim/scene/spec.py", "edd_sim/scene/sampling.py", "scenes", "assets/norms")
+
+
+class NormsFitError(EddSimError):
     """Unusable input to the fit; the message names the file and the entry."""
 
 
@@ -160,14 +163,6 @@ def measure(spec: DomainSpec, scenes: Scenes, real: np.ndarray) -> dict:
     return out
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).resolve().parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def write_offsets(spec: DomainSpec, offsets: dict[str, float]) -> None:
     """Replace the ``offsets:`` line of the spec file's ``norms:`` block with ``offsets``."""
     path = Path(spec.path)
@@ -179,16 +174,16 @@ def write_offsets(spec: DomainSpec, offsets: dict[str, float]) -> None:
     path.write_text(new)
 
 
-def table(results: dict) -> str:
-    """The measured figures as a Markdown table (exact shares; real beside)."""
-    lines = ["| domain | answers 1-5 (edd-sim) | real 1-5 | mean (real) | 5s (real) | SD@3 | TV |",
-             "|---|---|---|---|---|---|---|"]
+def table(results: dict) -> dict:
+    """The measured figures as a results table (exact shares; the real ones beside)."""
+    rows = []
     for d, r in results["domains"].items():
         m, real = r["after"], np.array(r["real_shares"])
-        lines.append(f"| {d} | {' '.join(f'{x:.2f}' for x in m['shares'])} | {' '.join(f'{x:.2f}' for x in real)} "
-                     f"| {m['mean']:.2f} ({real @ LEVELS:.2f}) | {m['share_5']:.2f} ({real[-1]:.2f}) "
-                     f"| {m['sd_mean_3_raters']:.2f} | {m['tv_real']:.3f} |")
-    return "\n".join(lines)
+        rows.append([d, " ".join(f"{x:.2f}" for x in m["shares"]), " ".join(f"{x:.2f}" for x in real),
+                     f"{m['mean']:.2f} ({real @ LEVELS:.2f})", f"{m['share_5']:.2f} ({real[-1]:.2f})",
+                     f"{m['sd_mean_3_raters']:.2f}", f"{m['tv_real']:.3f}"])
+    return result_table(["domain", "answers 1-5 (edd-sim)", "real 1-5", "mean (real)", "5s (real)",
+                         "within-image SD, 3 raters", "TV to the real answers"], rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,10 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     except NormsFitError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    results: dict = {"command": "python -m edd_sim.labels.norms_fit " + " ".join(argv if argv is not None
-                                                                                else sys.argv[1:]),
-                     "commit": _commit(), "date": _dt.date.today().isoformat(),
-                     "rater_model": default_raters().version, "answers": str(args.answers or default_answers()),
+    recorder = start("office-norms", code=CODE, command="python -m edd_sim.labels.norms_fit " + " ".join(
+        argv if argv is not None else sys.argv[1:]))
+    results: dict = {"rater_model": default_raters().version, "answers": str(args.answers or default_answers()),
                      "fit": {"scenes": args.scenes, "seed": args.seed},
                      "eval": {"scenes": args.eval_scenes, "seed": args.eval_seed}, "domains": {}}
     for domain in PAPER_DOMAINS:
@@ -247,13 +241,14 @@ def main(argv: list[str] | None = None) -> int:
     results["home_checks"] = {"pooled_tv_within_0.03": home["mannersdb"]["pooled_tv"] <= 0.03,
                               "sd_within_0.05_of_people": abs(home["sd_mean_3_raters"]
                                                               - home["mannersdb"]["sd_mean_3_raters_people"]) <= 0.05}
-    results["table"] = table(results)
     print(f"Spearman of the six means vs the real ones: {results['spearman_before']:.2f} -> "
           f"{results['spearman_after']:.2f} (the five offices': {results['spearman_offices_before']:.2f} -> "
           f"{results['spearman_offices_after']:.2f})")
-    print(results["table"])
+    offices = table(results)
+    print("\n".join(" | ".join(row) for row in [offices["columns"], *offices["rows"]]))
     if args.out:
-        write_json(args.out, results)
+        values = {key: f"{results[key]:.2f}" for key in results if key.startswith("spearman")}
+        recorder.write(args.out, {"offices": offices}, values, **results)
     return 0
 
 
