@@ -16,6 +16,8 @@ from edd_sim import results
 # The code the demo's figures depend on: a change to any of it makes the recorded figures stale.
 CODE = ("edd_sim", "learners", "viz", "scenes", "assets")
 HEADLINE = ["overall rmse", "overall pcc", "overall ccc", "overall bwt"]
+# The demo's pictures the docs show: docs path -> path in OUT (copied by `scripts/figures.py record demo`).
+PICTURES = {"docs/robustness-demo.png": "stress/robustness.png"}
 WHAT = {"edd-cl": "EDD, replay", "edd-sil-cl": "silhouette views", "single-cl": "one full-image branch",
         "edd-ft": "no replay", "edd-joint": "all domains at once", "edd-cl-cup": "Complexity-up order",
         "floor": "the floor", "ceiling": "the ceiling"}
@@ -95,4 +97,5 @@ def write(recorder: results.Recorder, out: Path, timings: dict[str, dict], setti
         tables.update(_probe_tables(out / "probe"))
     tables["timings"] = _timings_table(timings)
     values["wall"] = f"{sum(t['wall'] for t in timings.values()) / 60:.1f}"
-    return recorder.write(out / "results.json", tables, values)
+    pictures = {docs: rel for docs, rel in PICTURES.items() if (out / rel).exists()}
+    return recorder.write(out / "results.json", tables, values, pictures=pictures)

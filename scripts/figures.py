@@ -3,7 +3,8 @@
     python scripts/figures.py status              # every results file: fresh or stale, and what refreshes it
     python scripts/figures.py render              # fill every marked block of README.md and docs/*.md
     python scripts/figures.py render --check      # exit 1 naming each block that differs from its file
-    python scripts/figures.py record demo out/demo/results.json   # a command's results file into docs/results/
+    python scripts/figures.py record demo out/demo/results.json   # a command's results file (and the pictures it
+                                                                  # lists) into docs/results/ and docs/
 
 ``make figures`` runs ``status`` and ``render``. Nothing here measures anything: a figure changes only when
 the command that measures it writes its results file again.
@@ -17,7 +18,7 @@ import sys
 from pathlib import Path
 
 from edd_sim import results
-from edd_sim.io import write_json
+from edd_sim.io import atomic_write, write_json
 
 PAGES = [results.ROOT / "README.md", *sorted((results.ROOT / "docs").glob("*.md"))]
 
@@ -68,6 +69,10 @@ def record(name: str, source: Path) -> int:
         return 2
     target = results.path_of(name)
     target.parent.mkdir(parents=True, exist_ok=True)
+    for docs, rel in data.get("pictures", {}).items():  # pictures the pages show, made by the same command
+        picture = results.ROOT / docs
+        atomic_write(picture, (source.parent / rel).read_bytes())
+        print(f"wrote {picture} (from {source.parent / rel})")
     write_json(target, data)
     print(f"wrote {target} ({data['command']}, {data['commit'][:7]})")
     return 0
