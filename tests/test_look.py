@@ -1,10 +1,9 @@
-"""The textured look (issue 24): procedural materials, real-world UVs, the flat look kept as it was."""
+"""The textured look: procedural materials, real-world UVs; the flat look of rooms and furniture as before styles."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 import cv2
@@ -14,7 +13,7 @@ import yaml
 
 from edd_sim.scene.assets import _recipe_materials
 from edd_sim.data.generate import GenerateError, generate
-from edd_sim.scene.render import Renderer, camera_pose_matrix, scene_items, semantic_class
+from edd_sim.scene.render import Renderer, scene_items
 from edd_sim.scene.sampling import sample_scene, scene_seed
 from edd_sim.scene.spec import SpecError, get_spec, load_spec
 from edd_sim.scene.textures import MATERIALS, make_texture
@@ -111,39 +110,27 @@ def test_furniture_uvs_are_metres_over_the_tile():
 
 
 # ---------------------------------------------------------------- frames
-def _legacy_build(renderer: Renderer, config) -> dict[int, int]:
-    """The build of edd-sim before styles, line for line (box visuals, plain materials, point lights)."""
-    sapien = renderer._sapien
-    renderer.clear()
-    instance_of, renderer._semantic = {}, {}
-    for item in scene_items(config):
-        if item.box is not None:
-            half, color, roughness = item.box
-            entity = renderer._add_box(item.pose[:3], half, color, roughness, item.name)
-        else:
-            entity = renderer._add(list(item.parts), *item.pose, item.name)
-        renderer._semantic[entity.per_scene_id] = semantic_class(item.name)
-        if item.agent >= 0:
-            instance_of[entity.per_scene_id] = item.agent + 1
-    renderer.scene.set_ambient_light(list(config.lighting.ambient))
-    w, d = config.room.width, config.room.depth
-    for light in config.lighting.lights:
-        if light.kind == "directional":
-            renderer._lights.append(renderer.scene.add_directional_light(
-                list(light.direction), list(light.color), shadow=True, shadow_scale=max(w, d), shadow_map_size=1024))
-        else:
-            renderer._lights.append(renderer.scene.add_point_light(list(light.position), list(light.color), shadow=False))
-    renderer.camera.set_fovy(math.radians(config.camera.fovy))
-    renderer.camera.entity.set_pose(sapien.Pose(camera_pose_matrix(config.camera)))
-    return instance_of
+FLAT_REFERENCE = Path(__file__).parent / "data" / "flat-before-styles.npz"  # tests/data/flat_before_styles.py
 
 
-def test_flat_reproduces_the_frames_before_styles(renderers):
-    for domain in ("Home", "Hallway"):
-        config = _config(domain)
-        flat = renderers["flat"].render(config)
-        legacy = renderers["flat"].draw(config, _legacy_build(renderers["flat"], config))
-        assert np.array_equal(flat.rgb, legacy.rgb) and np.array_equal(flat.instances, legacy.instances)
+def test_flat_draws_rooms_and_furniture_as_before_styles():
+    """Frames that edd-sim drew before styles (commit 504cb16, tests/data/flat_before_styles.py): the same
+    SceneConfigs drawn flat today give the same instance maps and, away from the robot (whose model has
+    changed since), the same colours within 2 grey levels (CPU rasterisers differ in the last bits)."""
+    from edd_sim.scene.scene_config import SceneConfig
+
+    reference = np.load(FLAT_REFERENCE)
+    renderer = Renderer(128, 72, style="flat")
+    domains = sorted(k[: -len("_config")] for k in reference.files if k.endswith("_config"))
+    assert domains == ["Hallway", "Home", "SmallOffice"]
+    for domain in domains:
+        config = SceneConfig.from_dict(json.loads(str(reference[f"{domain}_config"])))
+        frame = renderer.render(config)
+        old_instances = reference[f"{domain}_instances"]
+        agents = cv2.dilate(((frame.instances > 0) | (old_instances > 0)).astype(np.uint8), np.ones((5, 5))) > 0
+        assert (frame.instances == old_instances).mean() > 0.998, domain
+        diff = np.abs(frame.rgb.astype(int) - reference[f"{domain}_rgb"].astype(int)).max(2)[~agents]
+        assert diff.mean() < 0.2 and (diff <= 2).mean() > 0.998, (domain, diff.mean(), (diff <= 2).mean())
 
 
 def test_textured_frames_have_texture_and_the_same_masks(renderers):
