@@ -226,14 +226,53 @@ def test_render_cli_writes_images_masks_and_configs(tmp_path: Path):
     assert bad.exit_code == 2 and "expected WIDTHxHEIGHT" in bad.output
 
 
-def test_a_crowd_that_leaves_the_robot_no_room_is_drawn_again():
+def _robot_placements(monkeypatch, reject_first: bool = False) -> list[dict]:
+    """Record each draw of the people that ``sample_scene`` offers ``place_robot``: the people, their seed and
+    whether the robot found a place (``reject_first``: the first draw is refused whatever it is)."""
+    from edd_sim.scene import sampling
+
+    calls: list[dict] = []
+    place = sampling.place_robot
+
+    def recording(spec, agents, groups, layout, camera, room, seed):
+        robot = None if reject_first and not calls else place(spec, agents, groups, layout, camera, room, seed)
+        calls.append({"agents": tuple(agents), "seed": seed, "placed": robot is not None})
+        return robot
+
+    monkeypatch.setattr(sampling, "place_robot", recording)
+    return calls
+
+
+def test_a_crowd_that_leaves_the_robot_no_room_is_drawn_again(monkeypatch):
     """SmallOffice scene 125 of dataset seed 0: its first draw of people leaves no free place for the robot
-    in view (make demo at 200 images per domain stopped there); the sampler draws the people again."""
+    in view (make demo at 200 images per domain stopped there); the sampler draws the people again, with
+    another seed, and the scene has the people of the draw that let the robot in."""
     from edd_sim.scene.sampling import retry_seed, sample_scene, scene_seed
     from edd_sim.scene.spec import get_spec
 
     spec = get_spec("SmallOffice")
     seed = scene_seed(0, "SmallOffice", 125)
+    calls = _robot_placements(monkeypatch)
     config = sample_scene(spec, seed)
     assert config.seed == seed and config.agents[0].kind == "robot"
-    assert retry_seed(seed, 1) != seed and retry_seed(seed, 1) == retry_seed(seed, 1)
+    assert len(calls) >= 2 and not calls[0]["placed"] and calls[-1]["placed"]  # the first draw was rejected
+    assert [c["seed"] for c in calls] == [seed] + [retry_seed(seed, k) for k in range(1, len(calls))]
+    assert calls[-1]["agents"] != calls[0]["agents"]  # a new crowd, not the rejected one again
+    assert config.agents[1:] == calls[-1]["agents"]
+
+
+def test_a_rejected_draw_of_people_is_replaced_by_another(monkeypatch):
+    """Whatever the scene: when the robot finds no place, the next draw has other people, and the scene
+    keeps the scene's own seed, room and furniture."""
+    from edd_sim.scene.sampling import sample_scene, scene_seed
+    from edd_sim.scene.spec import get_spec
+
+    spec = get_spec("Home")
+    seed = scene_seed(0, "Home", 0)
+    plain = sample_scene(spec, seed)
+    calls = _robot_placements(monkeypatch, reject_first=True)
+    redrawn = sample_scene(spec, seed)
+    assert len(calls) == 2 and calls[0]["agents"] == plain.agents[1:]
+    assert redrawn.agents[1:] == calls[1]["agents"] != plain.agents[1:]
+    assert (redrawn.seed, redrawn.room, redrawn.furniture, redrawn.camera) == (plain.seed, plain.room,
+                                                                             plain.furniture, plain.camera)

@@ -15,8 +15,9 @@ from typer.testing import CliRunner
 from edd_sim.labels.norm_model import norm_scores
 from edd_sim.cli import app
 from edd_sim.constants import ACTIONS
-from edd_sim.probe.counterfactual import (Pair, environment_swap, layout_of, pairs, relative_poses, render_pairs,
-                                    social_swap, standing_arrangement, true_change)
+from edd_sim.probe.counterfactual import (CounterfactualError, Pair, environment_swap, layout_of, pairs,
+                                          relative_poses, render_pairs, social_swap, standing_arrangement,
+                                          true_change)
 from edd_sim.labels.norm_model import expected_scores
 from edd_sim.scene.scene_config import SceneConfig
 from edd_sim.scene.sampling import AGENT_RADIUS, ROBOT_HEIGHT, ROBOT_RADII, _in_view, sample_scene, scene_seed
@@ -240,12 +241,15 @@ def _fits(config) -> bool:
 def test_environment_swap_keeps_the_arrangement_exactly():
     sources = _standing_sources()
     assert len(sources) >= 3
+    swapped = 0
     for i, a in enumerate(sources):
         target = "Kitchen" if a.domain != "Kitchen" else "Home"
         try:
             b = environment_swap(a, target, 100 + i)
-        except RuntimeError:
-            continue  # a corridor-long arrangement may fit no kitchen; pairs() trims those
+        except CounterfactualError as e:  # a corridor-long arrangement may fit no kitchen; pairs() trims those
+            assert "no collision-free place in view for the arrangement" in str(e)
+            continue
+        swapped += 1
         a0 = standing_arrangement(a)
         assert b.domain == target and len(b.agents) == len(a0.agents)
         assert np.allclose(relative_poses(a0), relative_poses(b), atol=1e-9)  # yaw too (both in [0, 360))
@@ -260,6 +264,7 @@ def test_environment_swap_keeps_the_arrangement_exactly():
         assert spec.room.width[0] <= b.room.width <= spec.room.width[1]
         assert _fits(b) and _in_view(b.camera, b.robot.x, b.robot.y, b.robot.height / 2)
         assert b == environment_swap(a, target, 100 + i)  # seeded
+    assert swapped >= 3, f"only {swapped} of {len(sources)} arrangements could be swapped"  # 4 of 5 here
 
 
 def test_social_swap_keeps_the_room_exactly():
