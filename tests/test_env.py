@@ -179,14 +179,17 @@ run = Path(sys.argv[1])
 cfg = RunConfig(data="none", folds=1, size=(72, 128))
 (run / "folds" / "fold0").mkdir(parents=True)
 (run / "config.yaml").write_text(yaml.safe_dump({"config": cfg.to_dict(), "resolved": {"order": ["Home"]}}))
-torch.manual_seed(0)
-model, _ = build_model(cfg.arch, "none")
+torch.manual_seed(0)  # the head's; the shipped sim encoders: a random MobileNetV2 scores every frame alike
+model, _ = build_model(cfg.arch, "sim")
 torch.save({"model": model.state_dict(), "history": [], "step": 0}, run / "folds" / "fold0" / "checkpoint.pt")
 env = gym.make(ENV_ID, width=64, height=36, intent="Cleaning", model=str(run))
 obs, info = env.reset(seed=3)
 obs, reward, term, trunc, info = env.step(np.array([0.5, 0.0, 0.0], np.float32))
 again = RunScorer(str(run)).scores(obs["rgb"], obs["segmentation"], env.unwrapped.configs[0])
 assert np.allclose(info["predicted"], again, atol=1e-4), (info["predicted"], again)
+other = RunScorer(str(run)).scores(np.ascontiguousarray(obs["rgb"][::-1]), np.ascontiguousarray(obs["segmentation"][::-1]),
+                                   env.unwrapped.configs[0])
+assert np.abs(other - again).max() > 1e-3, "the scores do not depend on the frame"
 assert np.isclose(reward, info["predicted"][7]) and not np.allclose(info["predicted"], info["expected"])
 try:
     gym.make(ENV_ID, width=64, height=36, model=str(run), fold=3)
