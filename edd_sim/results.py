@@ -130,8 +130,11 @@ def loaded_code() -> list[str]:
     found = []
     for module in list(sys.modules.values()):
         file = getattr(module, "__file__", None)
-        if file and Path(file).resolve().is_relative_to(ROOT) and ".venv" not in Path(file).parts:
-            found.append(Path(file).resolve().relative_to(ROOT).as_posix())
+        if not (file and Path(file).is_absolute()):  # namespace packages, extension modules' relative names
+            continue
+        path = Path(file).resolve()
+        if path.is_file() and path.is_relative_to(ROOT) and ".venv" not in path.relative_to(ROOT).parts:
+            found.append(path.relative_to(ROOT).as_posix())
     return sorted(set(found))
 
 

@@ -21,6 +21,12 @@ def slowest(log: str) -> list[list[str]]:
     return [[f"{float(s):.1f}", phase, f"`{test}`"] for s, phase, test in found]
 
 
+def summary(log: str) -> str:
+    """pytest's closing lines (one per pytest run of ``make test``), e.g. ``585 passed, 2 warnings``."""
+    lines = re.findall(r"^=*\s*(\d+ (?:passed|failed)[^\n]*?) in [\d.]+s", log, re.M)
+    return "; ".join(lines) if lines else "(no pytest summary line)"
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     for name in ("--setup", "--demo", "--test", "--load-before"):
@@ -43,10 +49,8 @@ def main() -> int:
     tables = {"steps": None, "demo-steps": demo["tables"]["timings"]}
     if a.test >= 0:
         log = a.test_log.read_text()
-        summary = re.findall(r"^=+ (.*(?:passed|failed).*) in [\d.]+s.*=+$", log, re.M)
-        rows.append(["`make test`", minutes(a.test)])
-        values.update(test=minutes(a.test), test_minutes=f"{a.test / 60:.1f}",
-                      tests=summary[-1] if summary else "(no pytest summary line)")
+        rows.append([f"`make test` ({summary(log)})", minutes(a.test)])
+        values.update(test=minutes(a.test), test_minutes=f"{a.test / 60:.1f}", tests=summary(log))
         tables["durations"] = results.table(["seconds", "phase", "test"], slowest(log))
     tables["steps"] = results.table(["step", "wall"], rows)
     recorder = results.Recorder("fresh-timing", ("edd_sim", "learners", "viz", "scenes", "assets", "tests",

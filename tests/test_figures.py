@@ -80,3 +80,17 @@ def test_record_copies_a_commands_results_file_and_refuses_a_mismatched_name(tmp
     assert figures.record("probe", source) == 2
     assert figures.record("demo", source) == 0
     assert results.read("demo", tmp_path / "results")["command"] == "edd-sim demo --out o"
+
+
+def test_fresh_timing_reads_pytests_durations_and_summary():
+    import fresh_timing
+
+    log = ("===== slowest 30 durations =====\n254.28s call     tests/test_ray.py::test_two_node[a-b]\n"
+           "9.55s setup    tests/test_ray.py::test_x\n(2 durations < 0.005s hidden.)\n"
+           "===== 585 passed, 2 warnings in 747.73s (0:12:27) =====\n")
+    assert fresh_timing.slowest(log) == [["254.3", "call", "`tests/test_ray.py::test_two_node[a-b]`"],
+                                         ["9.6", "setup", "`tests/test_ray.py::test_x`"]]
+    assert fresh_timing.minutes(747.7) == "12 min 28 s"
+    assert fresh_timing.summary(log) == "585 passed, 2 warnings"
+    assert fresh_timing.summary("500 passed in 600.1s (0:10:00)\n12 passed, 1 skipped in 200.0s\n") == \
+        "500 passed; 12 passed, 1 skipped"
