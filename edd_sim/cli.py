@@ -76,17 +76,19 @@ def render(
     out: Path = typer.Option(Path("out/render"), help="Output folder."),
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT, up to 1920x1080."),
     style: str = typer.Option("textured", help="textured | flat (see docs/look.md)."),
+    exposure: float = typer.Option(0.0, help="Stops brighter (> 0) or darker (< 0) than the look's own, -4 to 4 "
+                                   "(docs/look.md)."),
 ) -> None:
     """Render scenes of one domain for quick looks: RGB, instance map and SceneConfig JSON."""
     from edd_sim.quicklook import render_scenes
     from edd_sim.scene.render import Renderer, parse_size
     from edd_sim.scene.spec import get_spec, resolve_domain
-    from edd_sim.scene.surfaces import check_style
+    from edd_sim.scene.surfaces import check_exposure, check_style
 
     try:
         spec = get_spec(resolve_domain(domain, "--domain"))
         width, height = parse_size(size)
-        renderer = Renderer(width, height, style=check_style(style))
+        renderer = Renderer(width, height, style=check_style(style), exposure=check_exposure(exposure))
         written = render_scenes(spec, n, seed, out, width, height, renderer=renderer)
     except USER_ERRORS as exc:
         _fail(str(exc))
@@ -110,6 +112,8 @@ def generate(
                                 "ray://HOST:PORT or auto (default: a local Ray of --workers CPUs)."),
     style: str = typer.Option("textured", help="textured (procedural materials, shadows, lamps) | flat (one "
                               "colour per part: the frames of earlier versions). Labels are the same."),
+    exposure: float = typer.Option(0.0, help="Stops brighter (> 0) or darker (< 0) than the look's own, -4 to 4; "
+                                   "recorded in the manifest (docs/look.md). Labels are the same."),
 ) -> None:
     """Render and label a dataset in the real datasets' layout (resumable)."""
     from edd_sim.data.generate import generate as run
@@ -122,7 +126,7 @@ def generate(
         chosen = resolve_domains(domains)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection = run(chosen, per_domain, seed, out, width, height, workers, robot, backend=backend,
-                             address=address, n_raters=raters, style=style)
+                             address=address, n_raters=raters, style=style, exposure=exposure)
     except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")
@@ -167,26 +171,34 @@ def export(data: Path = typer.Argument(..., help="Dataset root (real or rendered
 
 @app.command()
 def realism(
-    real_dir: Path = typer.Argument(..., help="Real frames: a MannersDB+/OfficeDB root, or any folder of .png/.jpg "
-                                    "(sub-folders = domains)."),
-    data: Path = typer.Argument(..., help="Rendered dataset root (edd-sim generate's --out)."),
-    out: Path = typer.Option(Path("out/realism"), help="Where realism.csv, realism-images.csv and realism.md go."),
+    real_dir: Path = typer.Argument(..., metavar="[REAL_DIR] DATA",
+                                    help="Real frames (a MannersDB+/OfficeDB root, or any folder of .png/.jpg; "
+                                    "sub-folders = domains), then the rendered dataset root; DATA alone: the "
+                                    "rendered frames against --target only."),
+    data: Path = typer.Argument(None, hidden=True),
+    out: Path = typer.Option(Path("out/realism"), help="Where realism.csv, realism-channels.csv, realism-images.csv "
+                             "and realism.md go."),
     width: int = typer.Option(256, help="Statistics on images resized to this width (pixels)."),
     detectors: str = typer.Option("hog,mediapipe", help="People detectors to run on both: hog, mediapipe "
                                   "(comma-separated) or none."),
     real_boxes: Path = typer.Option(None, help="CSV of the real frames' agents: image,x1,y1,x2,y2[,kind]; gives "
                                     "their box heights and what the detectors find."),
+    target: str = typer.Option("custom-norm", help="Pixel mean and SD per channel to compare with: custom-norm (the "
+                               "real datasets' own, from the paper's code) or mR,mG,mB,sR,sG,sB (0-1)."),
 ) -> None:
     """Image statistics of rendered frames beside real ones, per domain: texture, saturation, colours, spectrum,
-    agent sizes, detectors (docs/realism.md)."""
+    agent sizes, detectors, and each channel's mean and SD against a target (docs/realism.md)."""
     from edd_sim.probe.realism import RealismError, compare, parse_detectors
 
+    if data is None:  # one folder: the rendered dataset, no real frames
+        real_dir, data = None, real_dir
     try:
-        paths = compare(real_dir, data, out, width, parse_detectors(detectors), real_boxes, log=typer.echo)
+        paths = compare(real_dir, data, out, width, parse_detectors(detectors), real_boxes, log=typer.echo,
+                        target=target)
     except RealismError as exc:
         _fail(str(exc))
     typer.echo(paths["markdown"].read_text().split("\n\n", 2)[-1])
-    typer.echo(f"written: {paths['table']}, {paths['images']}, {paths['markdown']}")
+    typer.echo(f"written: {paths['table']}, {paths['channels']}, {paths['images']}, {paths['markdown']}")
 
 
 from edd_sim.demo import DemoConfig as _DemoConfig  # noqa: E402  (plain dataclass; no heavy imports)

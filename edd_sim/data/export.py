@@ -183,7 +183,8 @@ def card(data, df, fmt: str, shards: list[Path], license: str | None = None) -> 
         "actions": list(ACTIONS), "shards": [str(p.relative_to(p.parent.parent if fmt == "hf" else p.parent))
                                              for p in shards],
         "generated": {name: {"generator": m.get("generator"), "seed": m.get("seed"), "size": m.get("size"),
-                             "style": m.get("style"), "raters": m.get("raters"), "n_raters": m.get("n_raters"),
+                             "style": m.get("style"), "exposure": m.get("exposure", 0.0), "tone": m.get("tone", 1),
+                             "raters": m.get("raters"), "n_raters": m.get("n_raters"),
                              "specs": {d: s.get("sha256") for d, s in (m.get("specs") or {}).items()}}
                       for name, m in manifests.items()},
     }

@@ -12,7 +12,8 @@ Before the first scene: every input is checked (domains, their specs sampled onc
 the robot name, ``OUT`` writable), ``OUT`` is locked against a second writer
 (:func:`edd_sim.guard.output_lock`) and ``Rendered/manifest.json`` records the
 settings with the run still ``unfinished``. A folder made with another look (``style``: textured or
-flat; a manifest from before styles is flat), seed, size, robot,
+flat; a manifest from before styles is flat), ``exposure`` (none recorded: 0), camera ``tone``
+(:func:`edd_sim.scene.surfaces.tone_version`; none recorded: 1), seed, size, robot,
 number of raters or rater model (:mod:`edd_sim.labels.raters`; a manifest that names none is
 of the rounded Gaussian raters before it) is refused, and so is resuming an unfinished
 run with other domains or images per domain; a finished dataset may be extended (more
@@ -37,9 +38,10 @@ from tqdm import tqdm
 from edd_sim import __version__
 from edd_sim.constants import ACTIONS
 from edd_sim.guard import GuardError, check_robot, output_lock
+from edd_sim.errors import EddSimError
 from edd_sim.io import atomic_write, write_json
 from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed
-from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES
+from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES, check_exposure, tone_version
 
 from edd_sim.data.scene_jobs import (COLLECTION, N_RATERS, GenerateError, Job, image_name, is_complete, run_job,
                                      spec_file, worker_pool)
@@ -51,12 +53,16 @@ BACKENDS = ("local", "ray")  # ray: edd_sim.data.ray_backend (the [ray] extra); 
 
 def check_request(domains: list[str], per_domain: int, seed: int, width: int, height: int, workers: int,
                   robot: str, scene_fn=None, backend: str = "local", address: str | None = None,
-                  style: str = DEFAULT_STYLE) -> None:
+                  style: str = DEFAULT_STYLE, exposure: float = 0.0) -> None:
     """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError)."""
     from edd_sim.scene.spec import get_spec
 
     if style not in STYLES:
         raise GenerateError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
+    try:
+        check_exposure(exposure)
+    except EddSimError as exc:
+        raise GenerateError(str(exc)) from None
 
     if backend not in BACKENDS:
         raise GenerateError(f"--backend {backend!r}: expected {' or '.join(BACKENDS)}")
@@ -91,11 +97,11 @@ def check_request(domains: list[str], per_domain: int, seed: int, width: int, he
 
 
 def _settings(seed: int, width: int, height: int, robot: str, n_raters: int = N_RATERS,
-              style: str = DEFAULT_STYLE) -> dict:
+              style: str = DEFAULT_STYLE, exposure: float = 0.0) -> dict:
     from edd_sim.labels.raters import version
 
     return {"seed": seed, "size": [width, height], "robot": robot, "n_raters": n_raters, "raters": version(),
-            "style": style}
+            "style": style, "exposure": float(exposure), "tone": tone_version(style)}
 
 
 def _read_manifest(path: Path) -> dict:
@@ -116,6 +122,8 @@ def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: li
     """Refuse to add scenes of other settings to what ``folder`` holds."""
     if previous and "style" not in previous:  # written before there were styles: the flat look
         previous = {**previous, "style": "flat"}
+    if previous:  # written before the exposure knob and the camera's tone: exposure 0, tone 1 (none)
+        previous = {"exposure": 0.0, "tone": 1, **previous}
     from edd_sim.labels.raters import LEGACY_VERSION
 
     made_with = previous.get("raters", LEGACY_VERSION) if previous else None
@@ -195,7 +203,8 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
 
 def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
              workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn: Callable | None = None, backend: str = "local",
-             address: str | None = None, n_raters: int = N_RATERS, style: str = DEFAULT_STYLE) -> Path:
+             address: str | None = None, n_raters: int = N_RATERS, style: str = DEFAULT_STYLE,
+             exposure: float = 0.0) -> Path:
     """Write (or complete) a rendered dataset in the real datasets' layout.
 
     Scenes already in ``out`` are kept, so calling it again after an interruption finishes the
@@ -218,6 +227,8 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         n_raters: Simulated raters that answer for each image (:mod:`edd_sim.labels.raters`).
         style: The look: ``textured`` (the default) or ``flat``. The manifest records it and a
             folder of the other look is refused; labels do not depend on it.
+        exposure: Stops brighter (> 0) or darker (< 0) than the look's own (-4 to 4); recorded and
+            checked on resuming like ``style``; labels do not depend on it.
 
     Returns:
         The collection folder (``out/<collection>``).
@@ -228,7 +239,8 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         GuardError: Another process is writing into ``out``.
     """
     domains = list(domains)
-    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address, style)
+    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address, style,
+                  exposure)
     if isinstance(n_raters, bool) or not isinstance(n_raters, int) or n_raters < 1:
         raise GenerateError(f"--raters must be an integer of at least 1, got {n_raters!r}")
     with output_lock(out, "edd-sim generate"):
@@ -236,7 +248,8 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         folder = collection / robot
         manifest_path = collection / "manifest.json"
         previous = _read_manifest(manifest_path)
-        settings = _settings(seed, width, height, robot, n_raters, style)
+        exposure = float(exposure)
+        settings = _settings(seed, width, height, robot, n_raters, style, exposure)
         _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
         specs = {**previous.get("specs", {}), **_check_specs(manifest_path, previous, domains)}
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -244,7 +257,7 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
                     "specs": specs, "created": previous.get("created", now), "updated": now}
         write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
         names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters, style)
+        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters, style, exposure)
                 for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
         bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
         _run_jobs(todo, workers, bar, backend, address)

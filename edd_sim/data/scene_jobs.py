@@ -44,6 +44,7 @@ class Job:
     scene_fn: Callable[[str, int, int], tuple] | None = None
     n_raters: int = N_RATERS
     style: str = DEFAULT_STYLE  # the look (edd_sim.scene.surfaces.STYLES); not part of the SceneConfig or its labels
+    exposure: float = 0.0  # stops brighter than the look's own (edd_sim.scene.surfaces.EXPOSURE_RANGE); ditto
 
 
 def image_name(domain: str, index: int) -> str:
@@ -152,12 +153,13 @@ def pool_size(scenes: int, workers: int) -> int:
     return workers if workers in _SHARED or scenes >= 8 * workers else 1
 
 
-def _renderer(width: int, height: int, style: str = DEFAULT_STYLE):
+def _renderer(width: int, height: int, style: str = DEFAULT_STYLE, exposure: float = 0.0):
     global _RENDERER
-    if _RENDERER is None or (_RENDERER.width, _RENDERER.height, _RENDERER.style) != (width, height, style):
+    wanted = (width, height, style, exposure)
+    if _RENDERER is None or (_RENDERER.width, _RENDERER.height, _RENDERER.style, _RENDERER.exposure) != wanted:
         from edd_sim.scene.render import Renderer
 
-        _RENDERER = Renderer(width, height, style=style)
+        _RENDERER = Renderer(width, height, style=style, exposure=exposure)
     return _RENDERER
 
 
@@ -189,7 +191,7 @@ def scene_files(job: Job) -> dict[str, bytes]:
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
-    frame = _renderer(job.width, job.height, job.style).render(config)
+    frame = _renderer(job.width, job.height, job.style, job.exposure).render(config)
     sidecar = {
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,

@@ -19,7 +19,14 @@ rendered ones:
 - ``found_<detector>``: share of the people (adults and children) whose box a detector
   that runs here (``hog``, ``mediapipe``) matches one-to-one with box IoU >= ``FOUND_IOU``
   (HOG's boxes carry a margin around the body, so the bar is below COCO's 0.5), on
-  the images at their own resolution. Needs boxes: masks for rendered, the CSV for real.
+  the images at their own resolution. Needs boxes: masks for rendered, the CSV for real;
+- ``mean_R`` ... ``sd_B``: each channel's mean and SD over all the pixels of the group's frames
+  (0-1), beside those of a numeric target (``--target``: ``custom-norm``, the real datasets'
+  own statistics, with which the paper's code normalises their images; or six numbers) and,
+  where given, of the real frames: ``realism-channels.csv`` and the markdown's second table.
+
+Without real frames (``edd-sim realism DATA``) the rendered frames are measured alone against
+the target.
 
 The real folder is either a dataset in the real layout (``ROOT/<COLLECTION>/<Robot>/
 Images``; its domains are kept) or any folder of ``.png`` / ``.jpg`` frames (its
@@ -48,6 +55,10 @@ DETECTORS = ("hog", "mediapipe")
 PEOPLE = ("adult", "child")
 BOX_COLUMNS = ("image", "x1", "y1", "x2", "y2")
 BOX_KINDS = ("adult", "child", "dog", "cat", "robot")
+CHANNELS = "RGB"
+# Per-channel pixel mean and SD (0-1) of MannersDB+/OfficeDB, as the paper's released code normalises them
+# (socialsense, data_processing/data_utils.py, CUSTOM_NORM).
+TARGETS = {"custom-norm": ((0.640, 0.516, 0.387), (0.237, 0.244, 0.240))}
 
 
 class RealismError(EddSimError):
@@ -104,7 +115,49 @@ def image_stats(rgb: np.ndarray, width: int = 256) -> dict:
         "saturation": float(cv2.cvtColor(small, cv2.COLOR_RGB2HSV)[..., 1].mean()),
         "spectrum_slope": spectrum_slope(grey),
         "hist": colour_histogram(small),
+        **channel_moments(small),
     }
+
+
+def channel_moments(rgb: np.ndarray) -> dict:
+    """Each channel's mean and mean square (0-1) of an RGB uint8 image, and its pixel count: what pooling
+    the channel statistics of many images needs."""
+    x = rgb.reshape(-1, 3).astype(np.float64) / 255.0
+    return {"pixels": len(x), **{f"m1_{c}": float(v) for c, v in zip(CHANNELS, x.mean(0))},
+            **{f"m2_{c}": float(v) for c, v in zip(CHANNELS, (x * x).mean(0))}}
+
+
+def parse_target(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``custom-norm`` or six numbers 'mR,mG,mB,sR,sG,sB' (0-1) -> (means, SDs)."""
+    if text in TARGETS:
+        return TARGETS[text]
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 6 or not all(0 <= v <= 1 for v in values) or not all(v > 0 for v in values[3:]):
+        raise RealismError(f"--target {text!r}: expected {' or '.join(TARGETS)} or six numbers from 0 to 1, the "
+                           "mean and SD of R, G, B: mR,mG,mB,sR,sG,sB (SDs above 0)")
+    return tuple(values[:3]), tuple(values[3:])
+
+
+def channel_table(per_image: pd.DataFrame, target: tuple, target_name: str = "target") -> pd.DataFrame:
+    """One row for the target, then per (source, domain), as :func:`summarise` groups them: each channel's
+    mean and SD over all the group's pixels, its mean's difference from the target's and its SD as a share
+    of the target's."""
+    means, sds = target
+    rows = [{"source": "target", "domain": target_name,
+             **{f"mean_{c}": m for c, m in zip(CHANNELS, means)}, **{f"sd_{c}": v for c, v in zip(CHANNELS, sds)}}]
+    for (source, domain), g in _groups(per_image):
+        w = g["pixels"].to_numpy(float)
+        row = {"source": source, "domain": domain}
+        for c, m_t, s_t in zip(CHANNELS, means, sds):
+            m1 = float(np.average(g[f"m1_{c}"], weights=w))
+            sd = math.sqrt(max(float(np.average(g[f"m2_{c}"], weights=w)) - m1 * m1, 0.0))
+            row.update({f"mean_{c}": m1, f"sd_{c}": sd, f"mean_{c}_minus_target": m1 - m_t,
+                        f"sd_{c}_of_target": sd / s_t})
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def histogram_intersection(p: np.ndarray, q: np.ndarray) -> float:
@@ -275,14 +328,17 @@ def measure(frames: Iterable[Frame], width: int = 256, detectors: dict[str, Call
     return pd.DataFrame(rows)
 
 
+def _groups(per_image: pd.DataFrame) -> list:
+    groups = [((s, d), g) for (s, d), g in per_image.groupby(["source", "domain"], sort=False)]
+    return groups + [((s, "all"), g) for s, g in per_image.groupby("source", sort=False) if g["domain"].nunique() > 1]
+
+
 def summarise(per_image: pd.DataFrame, detectors: Iterable[str] = ()) -> pd.DataFrame:
     """One row per (source, domain) plus one per source over all its domains."""
     real = per_image[per_image["source"] == "real"]
     reference = np.mean(np.stack(real["hist"].to_list()), axis=0) if len(real) else None
-    groups = [((s, d), g) for (s, d), g in per_image.groupby(["source", "domain"], sort=False)]
-    groups += [((s, "all"), g) for s, g in per_image.groupby("source", sort=False) if g["domain"].nunique() > 1]
     out = []
-    for (source, domain), g in groups:
+    for (source, domain), g in _groups(per_image):
         heights = [h for hs in g["box_heights"] if hs is not None for h in hs]
         boxed = g["people"].dropna()
         row = {"source": source, "domain": domain, "images": len(g), "texture": g["texture"].mean(),
@@ -323,6 +379,21 @@ def markdown(table: pd.DataFrame, detectors: Iterable[str] = ()) -> str:
     return "\n".join(lines) + "\n"
 
 
+def channels_markdown(channels: pd.DataFrame) -> str:
+    """The channel table: mean and SD per channel; under each group, its difference from the target."""
+    lines = ["| source | domain | mean R, G, B | SD R, G, B | mean - target | SD / target |", "|---|---|---|---|---|---|"]
+    for row in channels.to_dict("records"):
+        cells = [row["source"], row["domain"], " ".join(f"{row[f'mean_{c}']:.3f}" for c in CHANNELS),
+                 " ".join(f"{row[f'sd_{c}']:.3f}" for c in CHANNELS)]
+        if row["source"] == "target":
+            cells += ["", ""]
+        else:
+            cells += [" ".join(f"{row[f'mean_{c}_minus_target']:+.3f}" for c in CHANNELS),
+                      " ".join(f"{row[f'sd_{c}_of_target']:.2f}" for c in CHANNELS)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def make_detectors(names: Iterable[str]) -> dict[str, Callable]:
     from edd_sim.segmentation import make_source
 
@@ -335,12 +406,18 @@ def make_detectors(names: Iterable[str]) -> dict[str, Callable]:
     return out
 
 
-def compare(real_dir: Path, data: Path, out: Path, width: int = 256, detectors: Iterable[str] = DETECTORS,
-            real_boxes: Path | None = None, log: Callable[[str], None] = lambda _: None) -> dict[str, Path]:
-    """Measure both folders and write ``realism.csv`` (per domain), ``realism-images.csv`` and ``realism.md``."""
+def compare(real_dir: Path | None, data: Path, out: Path, width: int = 256, detectors: Iterable[str] = DETECTORS,
+            real_boxes: Path | None = None, log: Callable[[str], None] = lambda _: None,
+            target: str = "custom-norm") -> dict[str, Path]:
+    """Measure both folders (``real_dir`` None: the rendered frames alone) and write ``realism.csv`` (per
+    domain), ``realism-channels.csv`` (channel statistics against ``target``, :func:`parse_target`),
+    ``realism-images.csv`` and ``realism.md``."""
     if not 32 <= width <= 4096:
         raise RealismError(f"--width {width}: expected 32-4096 pixels")
-    real = real_frames(Path(real_dir), real_boxes)
+    target_values = parse_target(target)
+    if real_dir is None and real_boxes is not None:
+        raise RealismError("--real-boxes needs REAL_DIR: give the real frames before DATA")
+    real = real_frames(Path(real_dir), real_boxes) if real_dir is not None else []
     rendered = rendered_frames(Path(data))
     detectors = tuple(detectors)
     runners = make_detectors(detectors)
@@ -348,11 +425,19 @@ def compare(real_dir: Path, data: Path, out: Path, width: int = 256, detectors: 
         + (f"; detectors: {', '.join(detectors)}" if detectors else ""))
     per_image = measure([*real, *rendered], width, runners)
     table = summarise(per_image, detectors)
+    channels = channel_table(per_image, target_values, target if target in TARGETS else "given")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"table": out / "realism.csv", "images": out / "realism-images.csv", "markdown": out / "realism.md"}
+    paths = {"table": out / "realism.csv", "images": out / "realism-images.csv", "markdown": out / "realism.md",
+             "channels": out / "realism-channels.csv"}
     table.to_csv(paths["table"], index=False, float_format="%.4f")
-    per_image.drop(columns=["hist"]).to_csv(paths["images"], index=False, float_format="%.4f", quoting=csv.QUOTE_MINIMAL)
-    paths["markdown"].write_text(f"# Realism: {real_dir} (real) vs {data} (rendered)\n\nStatistics at {width} px wide; "
-                                 "definitions in docs/realism.md.\n\n" + markdown(table, detectors))
+    channels.to_csv(paths["channels"], index=False, float_format="%.4f")
+    moments = [c for c in per_image.columns if c == "pixels" or c[:3] in ("m1_", "m2_")]
+    per_image.drop(columns=["hist", *moments]).to_csv(paths["images"], index=False, float_format="%.4f",
+                                                      quoting=csv.QUOTE_MINIMAL)
+    title = f"{real_dir} (real) vs {data} (rendered)" if real_dir is not None else f"{data} (rendered)"
+    paths["markdown"].write_text(f"# Realism: {title}\n\nStatistics at {width} px wide; definitions in "
+                                 "docs/realism.md.\n\n" + markdown(table, detectors)
+                                 + f"\nPixel mean and SD per channel (0-1) against the target ({target}):\n\n"
+                                 + channels_markdown(channels))
     return paths

@@ -19,7 +19,7 @@ from edd_sim.scene.assets import Part, agent_parts, furniture_parts, furniture_r
 from edd_sim.constants import AGENT_KINDS
 from edd_sim.scene.frame import Frame, InstanceInfo
 from edd_sim.scene.scene_config import Camera, SceneConfig
-from edd_sim.scene.surfaces import DEFAULT_STYLE, check_style
+from edd_sim.scene.surfaces import DEFAULT_STYLE, check_exposure, check_style, tone_map
 from edd_sim.scene.figures import agent_look
 from edd_sim.errors import EddSimError
 
@@ -198,13 +198,17 @@ class Renderer:
     ``style="textured"`` (the default) draws surfaces with the procedural materials of
     :mod:`edd_sim.scene.textures` and the light of :func:`edd_sim.scene.surfaces.add_textured_lights`;
     ``style="flat"`` draws every part in its one colour, the frames of edd-sim before textures.
-    Both give the same instance, class and depth maps of the same SceneConfig."""
+    Both give the same instance, class and depth maps of the same SceneConfig. ``exposure`` (stops,
+    :data:`edd_sim.scene.surfaces.EXPOSURE_RANGE`) doubles every light per stop, in either look; the
+    textured look's camera (white balance, exposure, tone curve) is in :mod:`edd_sim.scene.surfaces`."""
 
-    def __init__(self, width: int = 256, height: int = 144, shader: str = "default", style: str = DEFAULT_STYLE):
+    def __init__(self, width: int = 256, height: int = 144, shader: str = "default", style: str = DEFAULT_STYLE,
+                 exposure: float = 0.0):
         import sapien
 
         self._sapien = sapien
         self.style = check_style(style)
+        self.exposure = check_exposure(exposure)
         sapien.render.set_camera_shader_dir(shader)
         self.width, self.height = width, height
         self.scene = sapien.Scene()
@@ -285,14 +289,16 @@ class Renderer:
             self._semantic[entity.per_scene_id] = semantic_class(item.name)
             if item.agent >= 0:
                 instance_of[entity.per_scene_id] = item.agent + 1
-        self.scene.set_ambient_light(list(config.lighting.ambient))
+        gain = 2.0 ** self.exposure
+        self.scene.set_ambient_light([gain * c for c in config.lighting.ambient])
         w, d = config.room.width, config.room.depth
         for light in config.lighting.lights:
+            color = [gain * c for c in light.color]
             if light.kind == "directional":
-                self._lights.append(self.scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+                self._lights.append(self.scene.add_directional_light(list(light.direction), color, shadow=True,
                                                                      shadow_scale=max(w, d), shadow_map_size=1024))
             else:
-                self._lights.append(self.scene.add_point_light(list(light.position), list(light.color), shadow=False))
+                self._lights.append(self.scene.add_point_light(list(light.position), color, shadow=False))
         self._place_camera(config)
         return instance_of
 
@@ -306,8 +312,8 @@ class Renderer:
             self._semantic[entity.per_scene_id] = semantic_class(item.name)
             if item.agent >= 0:
                 instance_of[entity.per_scene_id] = item.agent + 1
-        self.scene.set_ambient_light(textured_ambient(config))
-        self._lights = add_textured_lights(self.scene, config, self.key_shadow)
+        self.scene.set_ambient_light(textured_ambient(config, self.exposure))
+        self._lights = add_textured_lights(self.scene, config, self.key_shadow, self.exposure)
         self._place_camera(config)
         return instance_of
 
@@ -326,6 +332,8 @@ class Renderer:
         self.camera.take_picture()
         color = self.camera.get_picture("Color")
         rgb = np.clip(color[..., :3] * 255 + 0.5, 0, 255).astype(np.uint8)
+        if self.style == "textured":
+            rgb = tone_map(rgb)
         entity_ids = self.camera.get_picture("Segmentation")[..., 1]
         lookup = np.zeros(max(int(entity_ids.max()), max(instance_of, default=0)) + 1, np.int32)
         for entity_id, k in instance_of.items():
@@ -344,7 +352,8 @@ class Renderer:
                      depth=depth.astype(np.float32))
 
 
-def render(config: SceneConfig, width: int = 256, height: int = 144, style: str = DEFAULT_STYLE) -> Frame:
+def render(config: SceneConfig, width: int = 256, height: int = 144, style: str = DEFAULT_STYLE,
+           exposure: float = 0.0) -> Frame:
     """Render one scene with a fresh SAPIEN renderer (use :class:`Renderer` for many scenes).
 
     Args:
@@ -352,11 +361,12 @@ def render(config: SceneConfig, width: int = 256, height: int = 144, style: str 
         width: Image width in pixels.
         height: Image height in pixels.
         style: The look: ``textured`` (the default) or ``flat`` (untextured colours).
+        exposure: Stops brighter (> 0) or darker (< 0) than the look's own, -4 to 4.
 
     Returns:
         A :class:`Frame`: ``rgb`` (uint8 H x W x 3), ``instances`` (int32 H x W; 0 is the
         environment, k > 0 the k-th social agent) and the table of instances.
     """
-    return Renderer(width, height, style=style).render(config)
+    return Renderer(width, height, style=style, exposure=exposure).render(config)
 
 

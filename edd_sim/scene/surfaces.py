@@ -32,12 +32,36 @@ MIPMAP_LEVELS = 8  # down to 4 or 2 texels: no shimmer where a texture is far aw
 AMBIENT_SCALE = 0.75
 LAMP_GAIN = 4.0  # a spot light's cone puts the lamp's power on the floor below it
 LAMP_CONE = (math.radians(70), math.radians(150))  # inner, outer full angles
+# The camera of the textured look (docs/look.md, "Exposure and tone"): a fixed white balance, an exposure and a
+# tone curve, set so that the six paper domains' frames have the real datasets' pixel mean and SD per channel.
+WHITE_BALANCE_K = 4300.0  # light of this colour temperature draws white; warmer light stays warm
+EXPOSURE_GAIN = 1.8  # the exposure at --exposure 0, as a factor on every light (the ambient one included)
+TONE_GAMMA = 1.6  # the frames' encoding gamma: linear ** (1 / TONE_GAMMA); SAPIEN's camera encodes with 2.2
+TONE_VERSION = 2  # of the textured look's white balance, exposure and tone (1: none of them); in the manifest
+EXPOSURE_RANGE = (-4.0, 4.0)  # stops (EV) a user may set: each one doubles or halves every light
 
 
 def check_style(style: str) -> str:
     if style not in STYLES:
         raise EddSimError(f"--style {style!r}: expected one of {', '.join(STYLES)}")
     return style
+
+
+def check_exposure(exposure, name: str = "--exposure") -> float:
+    """``exposure`` (stops) as a float, or a one-line EddSimError naming ``name`` and the allowed range."""
+    lo, hi = EXPOSURE_RANGE
+    try:
+        value = float(exposure)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(exposure, bool) or not (lo <= value <= hi):
+        raise EddSimError(f"{name} {exposure!r}: expected a number of stops from {lo:g} to {hi:g} (0: the default look)")
+    return value
+
+
+def tone_version(style: str) -> int:
+    """The version of the look's camera (white balance, exposure, tone) that ``style`` draws with."""
+    return TONE_VERSION if style == "textured" else 1
 
 
 def variant_of(seed: int, name: str) -> int:
@@ -214,24 +238,55 @@ def wall_material(room) -> str:
     return WALL_TEXTURE
 
 
-# ---------------------------------------------------------------- light
-def textured_ambient(config) -> list[float]:
-    """The SceneConfig's ambient light as the textured look draws it."""
-    return [AMBIENT_SCALE * c for c in config.lighting.ambient]
+# ---------------------------------------------------------------- light and camera
+def camera_gain(exposure: float = 0.0) -> np.ndarray:
+    """What the textured look's camera does to linear light, per channel, as a factor on every light:
+    ``EXPOSURE_GAIN * 2 ** exposure`` divided by the colour of ``WHITE_BALANCE_K`` (its white balance).
+    Scaling the lights is the same as scaling the linear picture (nothing in a scene glows), and
+    SAPIEN's camera clips only after it."""
+    from edd_sim.scene.render import kelvin_to_rgb
+
+    return EXPOSURE_GAIN * 2.0 ** float(exposure) / np.asarray(kelvin_to_rgb(WHITE_BALANCE_K))
 
 
-def add_textured_lights(scene, config, shadow: bool = True, **where) -> list:
+def textured_ambient(config, exposure: float = 0.0) -> list[float]:
+    """The SceneConfig's ambient light as the textured look draws it (its camera's gain included)."""
+    gain = camera_gain(exposure)
+    return [float(AMBIENT_SCALE * c * g) for c, g in zip(config.lighting.ambient, gain)]
+
+
+def add_textured_lights(scene, config, shadow: bool = True, exposure: float = 0.0, **where) -> list:
     """The SceneConfig's lights (not the ambient: :func:`textured_ambient`) as the textured look draws
-    them (the SceneConfig is not changed); ``shadow=False`` leaves the key light's shadow out (to measure
-    its cost); ``where`` goes to every ``add_*_light`` call (a ManiSkill scene's ``scene_idxs``)."""
+    them, its camera's gain (:func:`camera_gain` of ``exposure`` stops) included (the SceneConfig is not
+    changed); ``shadow=False`` leaves the key light's shadow out (to measure its cost); ``where`` goes to
+    every ``add_*_light`` call (a ManiSkill scene's ``scene_idxs``)."""
     room = config.room
+    gain = camera_gain(exposure)
     lights = []
     for light in config.lighting.lights:
+        color = [float(c * g) for c, g in zip(light.color, gain)]
         if light.kind == "directional":
-            lights.append(scene.add_directional_light(list(light.direction), list(light.color), shadow=shadow,
+            lights.append(scene.add_directional_light(list(light.direction), color, shadow=shadow,
                                                       shadow_scale=max(room.width, room.depth),
                                                       shadow_map_size=1024, **where))
         else:
             lights.append(scene.add_spot_light(list(light.position), [0.0, 0.0, -1.0], LAMP_CONE[0], LAMP_CONE[1],
-                                               [LAMP_GAIN * c for c in light.color], shadow=False, **where))
+                                               [LAMP_GAIN * c for c in color], shadow=False, **where))
     return lights
+
+
+@lru_cache(maxsize=1)
+def _tone_table() -> np.ndarray:
+    levels = np.arange(256) / 255.0
+    return np.clip(levels ** (2.2 / TONE_GAMMA) * 255 + 0.5, 0, 255).astype(np.uint8)
+
+
+def tone_map(rgb):
+    """The textured look's tone curve on a frame as SAPIEN's camera gives it (uint8, encoded with gamma 2.2):
+    the same frame encoded with ``TONE_GAMMA``. Takes a numpy array or a torch tensor (a ManiSkill camera's)."""
+    table = _tone_table()
+    if isinstance(rgb, np.ndarray):
+        return table[rgb]
+    import torch
+
+    return torch.as_tensor(table, device=rgb.device)[rgb.long()]

@@ -32,7 +32,8 @@ from edd_sim.scene.render import Item, camera_pose_matrix, scene_items, textured
 from edd_sim.scene.sampling import sample_scene
 from edd_sim.scene.scene_config import SceneConfig
 from edd_sim.scene.spec import get_spec
-from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, add_textured_lights, check_style, textured_ambient
+from edd_sim.scene.surfaces import (DEFAULT_STYLE, Materials, add_textured_lights, check_style, textured_ambient,
+                                    tone_map)
 
 ENV_ID = "EDDSocialScene-v1"
 
@@ -165,6 +166,15 @@ class EDDSocialSceneEnv(BaseEnv):
         pass  # the scene is static: everything is placed when it is built
 
     # -- observations without a controllable robot -------------------------
+    def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict:
+        """The camera's data, its RGB through the textured look's tone curve where it draws that look."""
+        data = super()._get_obs_sensor_data(apply_texture_transforms)
+        if self.style == "textured":
+            for sensor in data.values():
+                if "rgb" in sensor:
+                    sensor["rgb"] = tone_map(sensor["rgb"])
+        return data
+
     def _get_obs_agent(self):
         return dict()
 

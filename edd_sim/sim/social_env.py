@@ -71,7 +71,7 @@ from edd_sim.sim.appropriateness import RunScorer, ScorerError, action_index
 from edd_sim.sim.base_motion import Footprints, ego_target, with_robot_pose
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.labels.features import scene_features
-from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, check_style
+from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, check_style, tone_map
 from edd_sim.sim.maniskill_env import add_lights, build_actors, camera_config, instance_lookup, set_ambient, to_instances
 from edd_sim.scene.render import Item, yaw_quaternion
 from edd_sim.scene.sampling import SamplingError, sample_scene
@@ -345,7 +345,8 @@ class SocialWalkEnv(BaseEnv):
         data = self.scene.sensors["camera"].get_obs(rgb=True, depth=False, position=False, segmentation=True)
         ids = data["segmentation"][..., 0].cpu().numpy()
         instances = np.stack([to_instances(lookup, ids[i]) for i, lookup in enumerate(self._lookups)])
-        frame = {"rgb": data["rgb"], "segmentation": torch.from_numpy(instances)}
+        rgb = tone_map(data["rgb"]) if self.look() == "textured" else data["rgb"]
+        frame = {"rgb": rgb, "segmentation": torch.from_numpy(instances)}
         self._frame_cache = (self._version, frame)
         return frame
 
