@@ -336,3 +336,45 @@ def test_an_empty_plain_part_is_imported_from_its_file_and_renders(tmp_path, mon
     frame = Renderer(W, H, style="textured").render(config)
     assert frame.rgb.std() > 0
 
+
+
+# ---------------------------------------------------------------- exposure
+def test_exposure_brightens_and_darkens_either_look(renderers):
+    config = _config("Hallway")
+    for style in ("textured", "flat"):
+        base = renderers[style].render(config).rgb.astype(float).mean()
+        brighter = Renderer(W, H, style=style, exposure=1.0).render(config).rgb.astype(float).mean()
+        darker = Renderer(W, H, style=style, exposure=-1.0).render(config).rgb.astype(float).mean()
+        assert darker + 5 < base < brighter - 5, (style, darker, base, brighter)
+
+
+def test_bad_exposures_are_one_line_errors(tmp_path: Path):
+    from typer.testing import CliRunner
+
+    from edd_sim.cli import app
+
+    for bad in (9.0, -4.5, "x", None, True):
+        with pytest.raises(GenerateError, match=r"--exposure .*from -4 to 4"):
+            generate(["Hallway"], 1, seed=3, out=tmp_path / "x", width=64, height=36, progress=False, exposure=bad)
+    runner = CliRunner()
+    for command in (["render", "--domain", "Home", "--n", "1", "--out", str(tmp_path / "r")],
+                    ["generate", "--out", str(tmp_path / "g"), "--domains", "Home", "--per-domain", "1"]):
+        result = runner.invoke(app, [*command, "--exposure", "5"])
+        assert result.exit_code == 2 and "--exposure 5.0" in result.output and "-4 to 4" in result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "g").exists() and not (tmp_path / "r").exists() and not (tmp_path / "x").exists()
+
+
+def test_generate_records_the_exposure_and_refuses_another(tmp_path: Path):
+    out = tmp_path / "d"
+    generate(["Hallway"], 1, seed=3, out=out, width=64, height=36, progress=False, exposure=0.5)
+    manifest = out / "Rendered" / "manifest.json"
+    recorded = json.loads(manifest.read_text())
+    assert recorded["exposure"] == 0.5 and recorded["tone"] == 2
+    with pytest.raises(GenerateError, match="exposure=0.5"):
+        generate(["Hallway"], 2, seed=3, out=out, width=64, height=36, progress=False)
+    generate(["Hallway"], 2, seed=3, out=out, width=64, height=36, progress=False, exposure=0.5)
+    old = {k: v for k, v in recorded.items() if k not in ("exposure", "tone")}  # the textured look before its camera
+    manifest.write_text(json.dumps(old))
+    with pytest.raises(GenerateError, match="tone=1"):
+        generate(["Hallway"], 2, seed=3, out=out, width=64, height=36, progress=False)

@@ -110,3 +110,47 @@ def test_the_command_end_to_end(rendered, real, tmp_path):
     assert 0 <= rendered_row["found_hog"] <= 1 and real_row["people"] == 2
     assert "| real | Home |" in (out / "realism.md").read_text() and "found by hog" in res.output
     assert len(pd.read_csv(out / "realism-images.csv")) == 4
+
+
+def test_channel_statistics_against_a_numeric_target(tmp_path):
+    from edd_sim.probe.realism import TARGETS, channel_table, measure, parse_target, Frame
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    halves = np.zeros((40, 64, 3), np.uint8)
+    halves[:20] = (255, 128, 0)  # half the pixels at one colour, half black: mean = colour / 2, SD = colour / 2
+    cv2.imwrite(str(folder / "a.png"), halves[..., ::-1])
+    cv2.imwrite(str(folder / "b.png"), np.zeros((40, 64, 3), np.uint8))
+    frames = [Frame(folder / "a.png", "A", "rendered"), Frame(folder / "b.png", "B", "rendered")]
+    per_image = measure(frames, width=64)
+    target = ((0.25, 0.125, 0.0), (0.5, 0.25, 0.25))
+    table = channel_table(per_image, target).set_index("domain")
+    a = table.loc["A"]
+    assert [a["mean_R"], a["mean_G"], a["mean_B"]] == pytest.approx([0.5, 128 / 510, 0.0], abs=1e-6)
+    assert [a["sd_R"], a["sd_G"], a["sd_B"]] == pytest.approx([0.5, 128 / 510, 0.0], abs=1e-6)
+    pooled = table.loc["all"]  # both images: a quarter of the pixels coloured
+    assert pooled["mean_R"] == pytest.approx(0.25, abs=1e-6) and pooled["mean_R_minus_target"] == pytest.approx(0.0, abs=1e-6)
+    assert pooled["sd_R"] == pytest.approx(np.sqrt(0.25 * 0.75), abs=1e-6)
+    assert pooled["sd_R_of_target"] == pytest.approx(np.sqrt(0.25 * 0.75) / 0.5, abs=1e-6)
+    assert parse_target("custom-norm") == TARGETS["custom-norm"]
+    assert parse_target("0.1,0.2,0.3,0.4,0.5,0.6") == ((0.1, 0.2, 0.3), (0.4, 0.5, 0.6))
+    for bad in ("0.1,0.2", "warm", "0.1,0.2,0.3,0,0.5,0.6", "2,0,0,0.1,0.1,0.1"):
+        with pytest.raises(RealismError, match="--target"):
+            parse_target(bad)
+
+
+def test_rendered_frames_alone_against_the_target(rendered, tmp_path):
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["realism", str(rendered), "--out", str(out), "--detectors", "none"])
+    assert res.exit_code == 0, res.output + repr(res.exception)
+    channels = pd.read_csv(out / "realism-channels.csv")
+    assert list(channels["source"]) == ["target", "rendered"]
+    assert channels.iloc[0]["mean_R"] == pytest.approx(0.640)
+    row = channels.iloc[1]
+    assert 0 < row["mean_R"] < 1 and row["sd_G_of_target"] == pytest.approx(row["sd_G"] / 0.244, abs=1e-3)
+    assert "against the target (custom-norm)" in res.output and "| rendered | Home |" in res.output
+    res = runner.invoke(app, ["realism", str(rendered), "--out", str(out), "--detectors", "none", "--target",
+                              "0.5,0.5,0.5,0.2,0.2,0.2"])
+    assert res.exit_code == 0 and pd.read_csv(out / "realism-channels.csv").iloc[1]["mean_R_minus_target"] == \
+        pytest.approx(row["mean_R"] - 0.5, abs=1e-4)
+    fails(["realism", rendered, "--target", "bright"], "--target", "custom-norm")

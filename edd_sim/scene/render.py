@@ -19,7 +19,7 @@ from edd_sim.scene.assets import Part, agent_parts, furniture_parts, furniture_r
 from edd_sim.constants import AGENT_KINDS
 from edd_sim.scene.frame import Frame, InstanceInfo
 from edd_sim.scene.scene_config import Camera, SceneConfig
-from edd_sim.scene.surfaces import DEFAULT_STYLE, check_exposure, check_style, tone_map
+from edd_sim.scene.surfaces import DEFAULT_STYLE, check_exposure, check_style, kelvin_to_rgb, tone_map  # noqa: F401
 from edd_sim.scene.figures import agent_look
 from edd_sim.errors import EddSimError
 
@@ -37,16 +37,6 @@ def parse_size(text: str) -> tuple[int, int]:
     if not (16 <= width <= 3840 and 16 <= height <= 2160):
         raise EddSimError(f"size {text!r}: width must be 16-3840 and height 16-2160 pixels")
     return width, height
-
-
-def kelvin_to_rgb(kelvin: float) -> tuple[float, float, float]:
-    """Approximate colour of a black body (Tanner Helland's fit), normalised to max 1."""
-    t = kelvin / 100
-    r = 255.0 if t <= 66 else 329.7 * (t - 60) ** -0.1332
-    g = 99.47 * math.log(t) - 161.12 if t <= 66 else 288.12 * (t - 60) ** -0.0755
-    b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.52 * math.log(t - 10) - 305.04)
-    rgb = np.clip([r, g, b], 0, 255) / 255
-    return tuple(float(v) for v in rgb / rgb.max())
 
 
 def walls_beside(room, camera: Camera) -> set[str]:

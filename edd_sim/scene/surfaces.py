@@ -239,13 +239,21 @@ def wall_material(room) -> str:
 
 
 # ---------------------------------------------------------------- light and camera
+def kelvin_to_rgb(kelvin: float) -> tuple[float, float, float]:
+    """Approximate colour of a black body (Tanner Helland's fit), normalised to max 1."""
+    t = kelvin / 100
+    r = 255.0 if t <= 66 else 329.7 * (t - 60) ** -0.1332
+    g = 99.47 * math.log(t) - 161.12 if t <= 66 else 288.12 * (t - 60) ** -0.0755
+    b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.52 * math.log(t - 10) - 305.04)
+    rgb = np.clip([r, g, b], 0, 255) / 255
+    return tuple(float(v) for v in rgb / rgb.max())
+
+
 def camera_gain(exposure: float = 0.0) -> np.ndarray:
     """What the textured look's camera does to linear light, per channel, as a factor on every light:
     ``EXPOSURE_GAIN * 2 ** exposure`` divided by the colour of ``WHITE_BALANCE_K`` (its white balance).
     Scaling the lights is the same as scaling the linear picture (nothing in a scene glows), and
     SAPIEN's camera clips only after it."""
-    from edd_sim.scene.render import kelvin_to_rgb
-
     return EXPOSURE_GAIN * 2.0 ** float(exposure) / np.asarray(kelvin_to_rgb(WHITE_BALANCE_K))
 
 
