@@ -33,3 +33,22 @@ def test_the_example_runs(rendered_sequence, tmp_path, index, capsys):
     exec(compile(code, f"{PAGE}:example {index + 1}", "exec"), {"__name__": "__interop_example__"})
     printed = capsys.readouterr().out
     assert printed.strip(), "the example prints what it read"
+
+
+RAY_PAGE = PAGE.with_name("ray.md")
+RAY_EXAMPLE = next(e for e in FENCE.findall(RAY_PAGE.read_text()) if "ray.data" in e)
+
+
+def test_ray_pages_shards_example_reads_exported_shards(rendered_sequence, tmp_path, capsys):
+    pytest.importorskip("ray", reason="the ray extra (scripts/setup.sh installs it)")
+    pytest.importorskip("webdataset", reason="the webdataset extra (scripts/setup.sh installs it)")
+    from edd_sim.data.export import export
+
+    shards = export(rendered_sequence, tmp_path / "out" / "sequence-wds", "webdataset", shard_mb=64)
+    code = RAY_EXAMPLE.replace('"out/', f'"{tmp_path}/out/')
+    assert code != RAY_EXAMPLE and shards
+    exec(compile(code, f"{RAY_PAGE}:shards example", "exec"), {"__name__": "__ray_example__"})
+    printed = capsys.readouterr().out.strip().splitlines()[-1]
+    key, domain = printed.split()[0], printed.split()[-1]
+    assert domain in {"Home", "MeetingRoom", "Hallway", "BigOffice-2", "BigOffice-3", "SmallOffice"}
+    assert key and "(" in printed  # the image's shape was printed
