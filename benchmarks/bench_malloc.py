@@ -1,4 +1,4 @@
-"""Benchmark: a run that builds its frozen-trunk cache, glibc's default malloc vs :func:`learners.protocol.keep_freed_memory`.
+"""Benchmark: a run that builds its frozen-trunk cache, glibc's default malloc vs :func:`edd_sim.devices.keep_freed_memory`.
 
     nice -n 10 .venv/bin/python benchmarks/bench_malloc.py            # 60 rendered images per domain (made once)
     .venv/bin/python benchmarks/bench_malloc.py --rounds 5 --threads 2

@@ -97,7 +97,8 @@ def bench_generate(per_domain: int, rounds: int) -> str:
 
 
 def bench_sweep(trials: int, rounds: int) -> str:
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
     from learners.sweep import run_sweep
     from learners.sweep_spec import load_sweep
     from tests.fixtures import write_fixture_dataset

@@ -67,7 +67,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from edd_sim.data.generate import generate
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
     from learners.sweep import run_sweep
     from learners.sweep_spec import load_sweep
 

@@ -212,7 +212,7 @@ def _run_configs(cfg: DemoConfig, data: Path, detections: Path | None) -> dict:
 
 def _train_one(run_cfg, folder: str) -> tuple[str, float]:
     """One run in a worker process (no progress bars: several runs share the terminal)."""
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     t0 = time.perf_counter()
     return str(run_experiment(run_cfg, Path(folder), progress=False, log=lambda *_: None)), time.perf_counter() - t0
@@ -223,8 +223,8 @@ def _train(cfg: DemoConfig, data: Path, out: Path, log) -> dict[str, Path]:
     images are read once, here; runs that share views and trunk outputs (``learners.runner.shared_builds``:
     every order, regime and method of one strategy and architecture) wait for the first of them, which builds
     them, so nothing is computed twice."""
-    from learners.protocol import load_inputs, run_experiment
-    from learners.runner import read_images_once, shared_builds
+    from learners.protocol import load_inputs
+    from learners.runner import read_images_once, run_experiment, shared_builds
 
     detections = _real_detections(data, out, log) if cfg.data is not None else None
     configs = _run_configs(cfg, data, detections)

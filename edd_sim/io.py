@@ -66,8 +66,18 @@ def atomic_path(path: Path | str, suffix: str = "", tidy: bool = True):
 
 
 def atomic_write(path: Path | str, data: bytes, tidy: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_path`); returns ``path``."""
     with atomic_path(path, tidy=tidy) as tmp:
         tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_with(path: Path | str, write: Callable[[Path], Any]) -> Path:
+    """Call ``write(tmp)`` on a temporary path and move the result onto ``path`` atomically; returns ``path``.
+
+    For writers that want a file name of their own (``DataFrame.to_csv``, ``torch.save``, ``np.savez``)."""
+    with atomic_path(path) as tmp:
+        write(tmp)
     return Path(path)
 
 

@@ -80,7 +80,8 @@ def train(
     stop_after: Optional[int] = typer.Option(None, hidden=True, help="Stop after N trained steps (tests)."),
 ) -> None:
     """Train and evaluate a learner with k-fold domain-stratified cross-validation."""
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
 
     from edd_sim.guard import interruptible
 
@@ -121,7 +122,7 @@ def evaluate(
     mode: Optional[str] = typer.Option(None, help="PCC/CCC mode: image | action (default: the run's)."),
 ) -> None:
     """Recompute a run's metrics from predictions.csv, or evaluate it on another dataset."""
-    from learners.protocol import evaluate_run
+    from learners.evaluation import evaluate_run
 
     try:
         summary = evaluate_run(run, str(data) if data else None, str(detections) if detections else None, mode)

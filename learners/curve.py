@@ -45,7 +45,7 @@ def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights
 
     ``base.freeze_blocks`` applies to pretrained encoders only: random ones (``none``) are always
     trained whole (frozen random blocks would only measure random features)."""
-    from .protocol import run_experiment
+    from .runner import run_experiment
 
     out = Path(out)
     for n, size, w in itertools.product(per_domain, sizes, weights):

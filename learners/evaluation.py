@@ -9,10 +9,11 @@ import numpy as np
 import pandas as pd
 
 from edd_sim.data.dataset import load_dataset
+from edd_sim.devices import device as torch_device, torch_threads
 from edd_sim.guard import output_lock
 
-from .protocol import (MODES, ProtocolError, RunConfig, _device, load_config, load_pools, prediction_frame,
-                       read_run_yaml, seed_of, torch_threads, write_csv)
+from .protocol import (MODES, ProtocolError, RunConfig, load_config, load_pools, prediction_frame, read_run_yaml,
+                       seed_of, write_csv)
 from .runner import write_metrics
 
 
@@ -60,7 +61,7 @@ def predict_with_run(run: str | Path, df: pd.DataFrame, detections=None, detecti
     run = Path(run)
     cfg = load_config(run)
     check_detections(df, detections)
-    device = _device(cfg.device)
+    device = torch_device(cfg.device)
     cache = Path(cfg.cache) if cfg.cache else run / "cache"
     prepared = prepare_cached(df, cache, detections, detections_id, tuple(cfg.size), cfg.workers)
     splits = pd.read_csv(run / "splits.csv")

@@ -110,12 +110,12 @@ def _render_chunk(domain: str, seed: int, indices: list[int], render_size, size,
 
     from edd_sim.views.decomposition import resize_detections, resize_image
     from edd_sim.scene.frame import Detections
-    from edd_sim.data.scene_jobs import _renderer
+    from edd_sim.data.scene_jobs import shared_renderer
     from edd_sim.scene.sampling import sample_scene, scene_seed
     from edd_sim.scene.spec import get_spec
 
     spec = get_spec(domain)
-    renderer = _renderer(render_size[1], render_size[0], style)
+    renderer = shared_renderer(render_size[1], render_size[0], style)
     out = {k: [] for k in ("images", "semantic", "depth", "silhouettes", "boxes", "counts", "seeds")}
     for i in indices:
         s = scene_seed(seed, domain, i)
@@ -303,7 +303,7 @@ def _pretrain(cfg: PretrainConfig, out: Path, progress: bool, log) -> Path:
     from edd_sim.io import atomic_write, write_json
     from edd_sim.scene.render import semantic_classes
 
-    from .protocol import torch_threads
+    from edd_sim.devices import torch_threads
 
     settings_path = out / "settings.json"
     if settings_path.exists():

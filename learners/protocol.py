@@ -32,14 +32,12 @@ reused only while its key matches.
     predictions.csv history.csv metrics.json metrics.csv
 
 This module holds the run's config, the folds and the checks; the loop is in
-:mod:`learners.runner`, finished runs in :mod:`learners.evaluation` (both importable from here).
+:mod:`learners.runner` (``run_experiment``), finished runs in :mod:`learners.evaluation`; both import this
+module, never the other way round.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
 import dataclasses
 import json
 import math
@@ -54,7 +52,8 @@ import yaml
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import DOMAIN_ID, known_domains, load_dataset
 from edd_sim.guard import check_robot
-from edd_sim.io import atomic_path
+from edd_sim.devices import device
+from edd_sim.io import write_with
 
 from . import metrics as M
 from .frozen import BLOCKS
@@ -294,7 +293,7 @@ def check_settings(cfg: RunConfig) -> None:
             check_robot(cfg.robot)
         except ValueError as exc:
             raise ProtocolError(str(exc)) from None
-    _device(cfg.device)
+    device(cfg.device)
 
 
 def check_method(cfg: RunConfig) -> None:
@@ -382,17 +381,12 @@ def load_inputs(cfg: RunConfig):
 
 
 # ---------------------------------------------------------------- files
-def _atomic_write(path: Path, write) -> None:
-    with atomic_path(path) as tmp:
-        write(tmp)
-
-
 def write_csv(path: Path, df: pd.DataFrame) -> None:
-    _atomic_write(Path(path), lambda tmp: df.to_csv(tmp, index=False))
+    write_with(Path(path), lambda tmp: df.to_csv(tmp, index=False))
 
 
 def write_text(path: Path, text: str) -> None:
-    _atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text))
+    write_with(Path(path), lambda tmp: Path(tmp).write_text(text))
 
 
 def read_run_yaml(run: str | Path) -> dict:
@@ -430,25 +424,6 @@ def load_config(run: str | Path) -> RunConfig:
     return cfg
 
 
-def _device(name: str):
-    """The torch device of ``auto | cpu | cuda[:N]``; ProtocolError where it is not available."""
-    import torch
-
-    cuda = torch.cuda.is_available()
-    if name == "auto":
-        return torch.device("cuda" if cuda else "cpu")
-    try:
-        device = torch.device(name)
-    except (RuntimeError, TypeError):
-        device = None
-    if device is None or device.type not in ("cpu", "cuda"):
-        raise ProtocolError(f"--device {name!r}: expected auto, cpu or cuda[:N]")
-    if device.type == "cuda" and (not cuda or (device.index or 0) >= torch.cuda.device_count()):
-        have = f"{torch.cuda.device_count()} CUDA device(s)" if cuda else "no CUDA device (torch.cuda.is_available() is False)"
-        raise ProtocolError(f"--device {name}: this machine has {have}; use --device cpu or auto")
-    return device
-
-
 def prediction_frame(fold, step, through, rows: pd.DataFrame, pred01: np.ndarray) -> pd.DataFrame:
     """predictions.csv rows: the model's [0, 1] outputs mapped linearly back to 1-5."""
     out = pd.DataFrame({"fold": fold, "step": step, "trained_through": through,
@@ -464,69 +439,9 @@ def save_pools(path: Path, pools: dict) -> None:
         with open(tmp, "wb") as f:
             np.savez(f, **pools)
 
-    _atomic_write(path, write)
+    write_with(path, write)
 
 
 def load_pools(path: Path) -> dict:
     data = np.load(path, allow_pickle=False)
     return {k: data[k] for k in data.files}
-
-
-_MALLOC_TUNED = False
-
-
-def keep_freed_memory() -> bool:
-    """Ask glibc's malloc to keep freed memory for reuse instead of handing it back to the kernel at once.
-
-    The frozen trunk's forward pass over a dataset (a run's cached trunk outputs) frees and allocates
-    tens of MB per batch; by default glibc returns them to the kernel and faults them in again: a 360-image
-    cache build spent 10 s in the kernel (2.8 M page faults) of 34-42 s, and 2 s (0.35 M) of 24 s with these
-    settings, predictions the same bytes (``benchmarks/bench_malloc.py``). Process-wide and idempotent;
-    glibc only (elsewhere, or with ``EDD_SIM_MALLOC=default``, nothing changes). Returns whether it holds."""
-    global _MALLOC_TUNED
-    if _MALLOC_TUNED:
-        return True
-    if os.environ.get("EDD_SIM_MALLOC", "") == "default" or not sys.platform.startswith("linux"):
-        return False
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return False
-    m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # <malloc.h>
-    _MALLOC_TUNED = bool(libc.mallopt(m_mmap_threshold, 32 << 20) and libc.mallopt(m_trim_threshold, 1 << 30)
-                         and libc.mallopt(m_top_pad, 64 << 20))
-    return _MALLOC_TUNED
-
-
-@contextlib.contextmanager
-def torch_threads(n: int):
-    """Use ``n`` torch CPU threads inside the block (0: leave as is), with :func:`keep_freed_memory`."""
-    import torch
-
-    keep_freed_memory()
-    old = torch.get_num_threads()
-    if n:
-        torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
-
-
-# the run loop and the evaluation of finished runs live in their own modules (which import this one);
-# their names stay importable from here, resolved on first use
-_MOVED = {"finish_run": "runner", "run_experiment": "runner", "write_metrics": "runner", "run_steps": "runner",
-          "evaluate_run": "evaluation", "load_fold_model": "evaluation", "predict_with_run": "evaluation",
-          "read_predictions": "evaluation", "run_order": "evaluation"}
-
-
-def __getattr__(name: str):
-    if name in _MOVED:
-        import importlib
-
-        return getattr(importlib.import_module(f"{__package__}.{_MOVED[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-

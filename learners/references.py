@@ -1,6 +1,6 @@
 """Reference predictors that put a run's figures in scale, on the run's own splits and test images.
 
-Every one returns ``predictions.csv`` rows (as :func:`learners.protocol.read_predictions`)
+Every one returns ``predictions.csv`` rows (as :func:`learners.evaluation.read_predictions`)
 for the same folds, steps and test images as the run, so the run's metrics code scores
 them unchanged:
 
@@ -202,7 +202,8 @@ def learned_reference(cfg, order: list[str], splits: pd.DataFrame, features: np.
 
 # ---------------------------------------------------------------- the registry
 def _floor(run: Path, table: pd.DataFrame) -> pd.DataFrame:
-    from .protocol import load_config, read_predictions, run_order
+    from .evaluation import read_predictions, run_order
+    from .protocol import load_config
 
     cfg, order = load_config(run), run_order(run)
     predictions = read_predictions(run)
@@ -221,7 +222,7 @@ def _rendered(table: pd.DataFrame) -> bool:
 
 
 def _ceiling(run: Path, table: pd.DataFrame) -> pd.DataFrame | None:
-    from .protocol import read_predictions
+    from .evaluation import read_predictions
 
     if not _rendered(table):
         return None
@@ -238,7 +239,8 @@ def _ceiling(run: Path, table: pd.DataFrame) -> pd.DataFrame | None:
 
 def _learned(make: Callable[[pd.DataFrame], np.ndarray], needs: str):
     def reference(run: Path, table: pd.DataFrame) -> pd.DataFrame | None:
-        from .protocol import load_config, run_order
+        from .evaluation import run_order
+        from .protocol import load_config
 
         if not _rendered(table) or needs not in _scene(table["scene_path"].iloc[0]):
             return None
@@ -283,7 +285,8 @@ def reference_summaries(run: str | Path, names=("floor", "ceiling"), table: pd.D
     trained side by side in worker processes, one torch thread each)."""
     from edd_sim.data.dataset import load_dataset
 
-    from .protocol import load_config, run_order, write_csv
+    from .evaluation import run_order
+    from .protocol import load_config, write_csv
 
     run = Path(run)
     cfg, order = load_config(run), run_order(run)

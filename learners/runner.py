@@ -23,15 +23,15 @@ import yaml
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import image_warnings
 from edd_sim.guard import clear_output, output_lock
-from edd_sim.io import read_back
+from edd_sim.devices import device as torch_device, torch_threads
+from edd_sim.io import read_back, write_with
 
 from . import metrics as M
 from .fingerprint import resume_changes, run_fingerprint
 from .frozen import Tail, cached_trunk_outputs, trunk_outputs
 from .methods.base import cpu_state
-from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, _atomic_write, _device, load_inputs,
-                       make_folds, prediction_frame, read_run_yaml, save_pools, seed_of, torch_threads, write_csv,
-                       write_text)
+from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, load_inputs, make_folds, prediction_frame,
+                       read_run_yaml, save_pools, seed_of, write_csv, write_text)
 
 
 def prepared_images(cfg: RunConfig, df, detections, cache: Path, progress=None):
@@ -167,7 +167,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
     from .networks import build_model
 
     df, order, detections = inputs
-    device = _device(cfg.device)
+    device = torch_device(cfg.device)
     with torch.random.fork_rng():  # what the encoders start from, for the fingerprint (and a bad file fails here)
         _, weights_info = build_model(cfg.arch, cfg.weights)
     fingerprint = run_fingerprint(cfg, df, weights_info, device, torch.get_num_threads())
@@ -252,7 +252,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
                      "predictor": cpu_state(method.predictor_state() or {}), "history": history,
                      "rng": {"torch": torch.get_rng_state(), "train_seed": seed_of(cfg.seed, "train", k, s),
                              "buffer_seed": seed_of(cfg.seed, "buffer", k, s)}}
-            _atomic_write(ckpt_path, lambda tmp, st=state: torch.save(st, tmp))
+            write_with(ckpt_path, lambda tmp, st=state: torch.save(st, tmp))
             trained += 1
             if stop_after is not None and trained >= stop_after:
                 log(f"stopped after {trained} step(s) as asked; run again with the same --out to resume")

@@ -1,6 +1,6 @@
 """``edd-sim sweep SPEC.yaml``: a grid of ``train`` runs as Ray Tune trials.
 
-Each trial is :func:`learners.protocol.run_experiment` on one :class:`RunConfig` (the library
+Each trial is :func:`learners.runner.run_experiment` on one :class:`RunConfig` (the library
 function ``edd-sim train`` calls) into ``OUT/runs/<trial>``: a run folder exactly as ``train``
 writes it, so ``table``, ``stress``, ``probe`` and ``view`` take it, and a trial interrupted
 half-way resumes from its last completed domain like any run. Trials whose folder already
@@ -40,7 +40,8 @@ def _trainable(config: dict, trials: dict) -> None:
     """One Tune trial: the ``train`` run of ``trials[config['name']]`` (runs in a Ray worker)."""
     from ray import tune
 
-    from .protocol import RunConfig, run_experiment
+    from .protocol import RunConfig
+    from .runner import run_experiment
 
     payload = trials[config["name"]]
     out = Path(payload["out"])

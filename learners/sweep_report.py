@@ -182,7 +182,8 @@ def write_results(done, runs: dict, out: Path) -> dict:
     from edd_sim.io import markdown_table
 
     from . import metrics as M
-    from .protocol import run_order, write_csv
+    from .evaluation import run_order
+    from .protocol import write_csv
     from .references import gap_text
 
     metrics = {t.name: json.loads((runs[t.name] / "metrics.json").read_text()) for t in done}
@@ -262,7 +263,8 @@ def _references(run: Path, tables: dict) -> dict:
     references depend on nothing else: trials of other methods or models on the same folds share them)."""
     from edd_sim.data.dataset import load_dataset
 
-    from .protocol import load_config, run_order
+    from .evaluation import run_order
+    from .protocol import load_config
     from .references import reference_summaries
 
     cfg = load_config(run)

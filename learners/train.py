@@ -75,7 +75,7 @@ def epoch_indices(train_idx: np.ndarray, replay: ReplayBuffer | None, rng: np.ra
     return rng.permutation(np.concatenate([np.asarray(train_idx, np.int64), extra]))
 
 
-def _autocast(device: torch.device, amp: bool):
+def autocast(device: torch.device, amp: bool):
     """fp16 autocast on CUDA only; a no-op elsewhere."""
     if amp and device.type == "cuda":
         return torch.autocast("cuda", dtype=torch.float16)
@@ -98,7 +98,7 @@ def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | Non
     with batchnorms_folded(model) if fold else contextlib.nullcontext(model) as net:
         for lo in range(0, len(idx), batch):
             x = views[idx[lo : lo + batch].to(views.device)].to(device, non_blocking=True)
-            with _autocast(device, amp):
+            with autocast(device, amp):
                 out.append(net(x).float().cpu())
     return torch.cat(out).double().numpy() if out else np.zeros((0, 9))
 
@@ -235,7 +235,7 @@ def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, tra
                 sel = order[lo : lo + settings.batch_size]
                 x = views[sel.to(views.device)].to(device, non_blocking=True)
                 y = targets[sel.to(targets.device)].to(device, non_blocking=True)
-                with _autocast(device, settings.amp):
+                with autocast(device, settings.amp):
                     out = model(x).float()
                     loss = hooks.loss(model, x, y, sel, out)
                 optimizer.zero_grad(set_to_none=True)

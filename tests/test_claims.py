@@ -140,7 +140,7 @@ def two_seeds(tmp_path_factory):
     a sweep over data seeds names them: OUT/runs/<run>_s<seed>."""
     pytest.importorskip("torch")
     from edd_sim.data.generate import generate
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     from .fixtures import tiny_run_config
 

@@ -435,7 +435,7 @@ def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
 @pytest.mark.slow
 def test_a_model_that_ignores_its_input_is_reported(tmp_path, tiny_data):
     """Without PreciseBN a randomly initialised model trained for one step predicts one constant vector."""
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     logged = []
     run_experiment(_cfg(tiny_data, precise_bn="off"), tmp_path / "off", progress=False, log=logged.append)
@@ -469,7 +469,7 @@ def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
     """Real data has no sidecars: the decomposition reads a segmentation source's Detections file."""
     from edd_sim.data.dataset import gt_detections, load_dataset
     from edd_sim.data.detections_io import save_detections
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     rendered = write_fixture_dataset(tmp_path / "rendered", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
     real = write_fixture_dataset(tmp_path / "real", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4,
@@ -490,7 +490,7 @@ def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
 
 @pytest.mark.slow
 def test_ft_single_branch_run(tmp_path, tiny_data):
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     out = run_experiment(_cfg(tiny_data, regime="ft", arch="single", strategy="nodec"), tmp_path / "ft",
                          progress=False, log=lambda *a: None)

@@ -11,7 +11,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from fixtures import tiny_run_config, write_fixture_dataset  # noqa: E402
 
-from learners.protocol import ProtocolError, RunConfig, load_inputs, run_experiment  # noqa: E402
+from learners.protocol import ProtocolError, RunConfig, load_inputs  # noqa: E402
+from learners.runner import run_experiment  # noqa: E402
 
 # ER, FT and joint, the methods whose behaviour is the training loop's own (no method state). Their
 # predictions are compared only with predictions made in the same test: a tiny run from random weights is

@@ -147,7 +147,7 @@ def test_a_tiny_model_of_each_family_answers_every_test_image(tmp_path, data, fa
     """The whole path (chat template, processor, generate, decode, parse, predictions.csv) on a random model:
     its answers are noise, so every rating is missing and predicted at the midpoint."""
     from learners.methods.vlm import VLMScorer
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     path = build_tiny(family, tmp_path / family)
     out = run_experiment(_cfg(data, model=str(path), max_new_tokens="8"), tmp_path / "run", progress=False,
@@ -166,7 +166,7 @@ def test_parsed_answers_become_the_predictions(tmp_path, data, monkeypatch):
     """Answers the parser reads (here the tiny model's generate is replaced by a fixed, partly malformed answer)
     are the run's predictions; unrated actions get the midpoint."""
     from learners.methods import vlm
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     path = build_tiny("qwen", tmp_path / "qwen")
     monkeypatch.setattr(vlm.VLMScorer, "answer", lambda self, image, prompt: "1. Vacuum cleaning: 5\n9: 1\nnonsense")

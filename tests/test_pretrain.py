@@ -190,7 +190,9 @@ def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_pa
     import pandas as pd
 
     from learners import metrics as M
-    from learners.protocol import RunConfig, evaluate_run, load_fold_model, run_experiment
+    from learners.evaluation import evaluate_run, load_fold_model
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
 
     _, _, weights = pretrained
     data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
@@ -275,7 +277,8 @@ def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained
     import dataclasses
 
     from learners import runner
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
 
     _, _, weights = pretrained
     data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)

@@ -253,7 +253,8 @@ def test_branch_means_from_a_frozen_runs_cache_equal_the_forward_pass(tmp_path: 
     from tests.fixtures import write_fixture_dataset
 
     from edd_sim.probe import run as probe
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
 
     data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=2)
     cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1, weights="none",

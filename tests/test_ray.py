@@ -265,7 +265,8 @@ def test_spec_keys_follow_the_run_config_dataclass(tmp_path):
 @pytest.mark.slow
 @needs_ray
 def test_sweep_trials_are_train_runs_failures_are_listed_and_finished_ones_skipped(tmp_path):
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
 
     data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
     spec = _spec(tmp_path, f"""
@@ -342,7 +343,8 @@ def _trial_results(out: Path) -> dict[str, dict]:
 
 
 def _same_as_train(run: Path, tmp_path: Path) -> bool:
-    from learners.protocol import RunConfig, run_experiment
+    from learners.protocol import RunConfig
+    from learners.runner import run_experiment
 
     recorded = yaml.safe_load((run / "config.yaml").read_text())
     again = tmp_path / f"train-{run.name}"

@@ -19,7 +19,7 @@ from edd_sim.probe.counterfactual import (Pair, environment_swap, layout_of, pai
                                     social_swap, standing_arrangement, true_change)
 from edd_sim.labels.norm_model import expected_scores
 from edd_sim.scene.scene_config import SceneConfig
-from edd_sim.scene.sampling import AGENT_RADIUS, ROBOT_HEIGHT, ROBOT_RADII, _in_view, sample_scene, scene_seed
+from edd_sim.scene.sampling import AGENT_RADIUS, ROBOT_HEIGHT, ROBOT_RADII, in_view, sample_scene, scene_seed
 from edd_sim.probe.shifts import (CONFIG_KINDS, KINDS, Shift, ShiftError, apply_shift, get_shift, list_shifts,
                             load_shifts, render_shifted, shift_config, shift_spec, shifted_scene)
 from edd_sim.scene.spec import get_spec
@@ -258,7 +258,7 @@ def test_environment_swap_keeps_the_arrangement_exactly():
         assert (b.music, b.work_radius) == (a.music, a.work_radius)
         spec = get_spec(target)
         assert spec.room.width[0] <= b.room.width <= spec.room.width[1]
-        assert _fits(b) and _in_view(b.camera, b.robot.x, b.robot.y, b.robot.height / 2)
+        assert _fits(b) and in_view(b.camera, b.robot.x, b.robot.y, b.robot.height / 2)
         assert b == environment_swap(a, target, 100 + i)  # seeded
 
 

@@ -41,7 +41,8 @@ def table(data):
 def run_dir(tmp_path_factory, data, table):
     """A finished 2-fold CL run over Home -> Hallway in the protocol's layout (fake numbers)."""
     from learners import metrics as M
-    from learners.protocol import RunConfig, prediction_frame, write_csv, write_metrics
+    from learners.protocol import RunConfig, prediction_frame, write_csv
+    from learners.runner import write_metrics
 
     with pytest.MonkeyPatch.context() as mp:  # numpy PCC/CCC: the numbers are made up, torchmetrics costs ~3 s
         mp.setattr(M, "_corr", _numpy_corr)

@@ -25,7 +25,8 @@ DOMAIN_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b
                  "#bcbd22", "#17becf"]
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (no display needed), imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -57,7 +58,7 @@ def training_curves(history: pd.DataFrame, path: str | Path | None = None, folds
     The x axis counts epochs across the fold's domain sequence (as the ``step``
     timeline of the Rerun recording); dotted lines mark where a domain starts.
     """
-    plt = _plt()
+    plt = pyplot()
     folds = sorted(history["fold"].unique()) if folds is None else list(folds)
     if not folds:
         raise ValueError("training_curves: empty history")
@@ -91,7 +92,7 @@ def r_matrix_heatmap(R, path: str | Path | None = None, title: str = "R: RMSE af
     The diagonal (each domain just after training it) is outlined; BWT is the mean
     of the cells below it minus the diagonal cell of their column.
     """
-    plt = _plt()
+    plt = pyplot()
     if isinstance(R, pd.DataFrame):
         rows, columns, values = [str(r) for r in R.index], [str(c) for c in R.columns], R.to_numpy(float)
     else:
@@ -128,7 +129,7 @@ def robustness_curves(table: pd.DataFrame, metrics=None, path: str | Path | None
     numeric columns unless ``metrics`` names them; ``<metric>_sd`` columns give
     error bars and are not plotted as metrics).
     """
-    plt = _plt()
+    plt = pyplot()
     keys = {"source", "corruption", "severity"}
     missing = keys - set(table.columns)
     if missing:
@@ -204,7 +205,7 @@ def scene_sheet(table: pd.DataFrame, path: str | Path | None = None, n: int = 8,
 def learning_curve_plot(table: pd.DataFrame, path: str | Path | None = None):
     """Fraction of the floor-to-ceiling gap closed against images per domain (``edd-sim curve``'s
     table): one line per training size and encoder init, the learned references dashed."""
-    plt = _plt()
+    plt = pyplot()
     metrics = [m for m in ("rmse", "pcc", "ccc") if f"gap_{m}" in table]
     fig, axes = plt.subplots(1, max(1, len(metrics)), figsize=(4.2 * max(1, len(metrics)), 3.6), squeeze=False)
     runs = table[table["row"].str.startswith("EDD")]
@@ -242,7 +243,7 @@ def claims_plot(table: pd.DataFrame, path: str | Path | None = None):
     """Each claim's 95 % interval around 0 (``learners.claims_report``'s claims table: claim, metric, mean,
     low, high, mde, expected, verdict), turned to the claim's direction: right of 0 the claim holds, left
     of it it is reversed. The grey band is +-MDE, the smallest difference the design detects (80 % power)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(table) + 1.2))
     y = np.arange(len(table))[::-1]
     for yi, row in zip(y, table.to_dict("records")):

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from .rerun_log import APP_ID, _rr, entity_part, view_names
+from .rerun_log import APP_ID, rerun_sdk, entity_part, view_names
 from .rerun_run import RunFiles, log_run, read_run
 from edd_sim.errors import EddSimError
 
@@ -103,7 +103,7 @@ def run_blueprint(run: RunFiles, images: bool = True, sources=()):
 # ---------------------------------------------------------------- one call
 def new_recording(recording_id: str | None = None):
     """A recording stream of the ``edd-sim`` application (not the global one)."""
-    return _rr().RecordingStream(APP_ID, recording_id=recording_id)
+    return rerun_sdk().RecordingStream(APP_ID, recording_id=recording_id)
 
 
 def record_run(run: str | Path, rrd: str | Path, *, images: bool = True, limit: int | None = None,

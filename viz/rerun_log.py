@@ -61,7 +61,6 @@ import os
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -70,6 +69,7 @@ import numpy as np
 import pandas as pd
 
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
+from edd_sim.devices import torch_threads
 
 from .charts import SCORE_TOP, actions_markdown
 from .contact_sheet import KIND_COLORS
@@ -117,7 +117,8 @@ ENTITY_PATHS: dict[str, str] = {
 }
 
 
-def _rr():
+def rerun_sdk():
+    """The ``rerun`` SDK module, imported on first use (it is an optional dependency)."""
     import rerun as rr
 
     return rr
@@ -137,7 +138,7 @@ def entity_part(text: str) -> str:
 
 # ---------------------------------------------------------------- annotation contexts
 def kind_context():
-    rr = _rr()
+    rr = rerun_sdk()
     return rr.AnnotationContext([(0, "environment", (0, 0, 0, 0))] +
                                 [(i, "adult (human)" if k == "adult" else k, KIND_COLORS[k]) for k, i in KIND_IDS.items()])
 
@@ -148,7 +149,7 @@ def instance_context(kinds: Mapping[int, str]):
 
 @lru_cache(maxsize=256)
 def _instance_context(kinds: tuple[tuple[int, str], ...]):  # scenes repeat their kind lists: convert each once
-    rr = _rr()
+    rr = rerun_sdk()
     kinds = dict(kinds)
     return rr.AnnotationContext([(0, "environment", (0, 0, 0, 0))] +
                                 [(int(k), f"{k}:{kind}", KIND_COLORS.get(kind, (200, 200, 200))) for k, kind in
@@ -170,28 +171,6 @@ class ViewSettings:
     decoys: int = 10
     seed: int = 42
     pools: Mapping[str, np.ndarray] | Callable[[str, str], np.ndarray] | None = None
-
-
-@contextmanager
-def torch_threads(n: int = 1):
-    """Run torch with ``n`` intra-op threads, restoring the previous count afterwards.
-
-    One image's views are tiny tensors: on a loaded 2-core machine torch's thread pool
-    makes each op ~30x slower than one thread does. Does nothing (and imports
-    nothing) where torch was not imported: the built-in views are numpy.
-    """
-    import sys
-
-    torch = sys.modules.get("torch")
-    if torch is None:
-        yield
-        return
-    old = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
 
 
 def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: str, image_id: str):
@@ -325,7 +304,7 @@ def _markdown_scores(true: np.ndarray, expected, pred) -> str:
 
 
 def _bars(values, offset: float, width: float, color):
-    rr = _rr()
+    rr = rerun_sdk()
     n = len(values)
     return rr.BarChart(np.asarray(values, np.float64), abscissa=np.arange(n) + offset,
                        widths=np.full(n, width, np.float32), color=color)
@@ -334,7 +313,7 @@ def _bars(values, offset: float, width: float, color):
 def log_score_scale(rec) -> None:
     """Static: the invisible bar that keeps the score charts' y axis at 1-5 (Rerun 0.41's bar chart
     view has no axis range), and the bar-position -> action-name table."""
-    rr = _rr()
+    rr = rerun_sdk()
     rec.log("scores/scale", rr.BarChart(np.array([SCORE_TOP]), abscissa=np.array([-0.5]),
                                         widths=np.array([1e-3], np.float32), color=(0, 0, 0, 0)), static=True)
     rec.log("scores/actions", rr.TextDocument(actions_markdown(), media_type=rr.MediaType.MARKDOWN), static=True)
@@ -355,13 +334,13 @@ def _log_bars(rec, entity: str, values, offset: float, width: float, color) -> N
 
 def _log_decoys(rec, decoys: np.ndarray) -> None:
     """The hidden decoy boxes; their colour and hidden labels static once under a :class:`ColumnBatcher`."""
-    rr = _rr()
+    rr = rerun_sdk()
     rec.static_once("views/decoys", "style", lambda: rr.Boxes2D.from_fields(colors=DECOY_COLOR, show_labels=False))
     rec.log_fields("views/decoys", rr.Boxes2D, many=len(decoys), **box_fields(decoys), labels=["decoy"] * len(decoys))
 
 
 def _log_scores(rec, true, expected, pred) -> None:
-    rr = _rr()
+    rr = rerun_sdk()
     series = [("true", true, TRUE_COLOR), ("expected", expected, EXPECTED_COLOR), ("pred", pred, PRED_COLOR)]
     series = [s for s in series if s[1] is not None]
     width = 0.8 / len(series)
@@ -393,7 +372,7 @@ def difference_image(rgb: np.ndarray, gt_union: np.ndarray, det_union: np.ndarra
 
 
 def _log_compare(rec, source: str, rgb: np.ndarray, det, gt_union: np.ndarray | None) -> None:
-    rr = _rr()
+    rr = rerun_sdk()
     base = f"compare/{entity_part(source)}"
     h, w = rgb.shape[:2]
     classes = np.zeros(det.shape, np.uint8)
@@ -438,7 +417,7 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
     # Two helper threads read and decode the files (C code that releases the GIL), from now on: the decoy
     # pools' pass over the sidecars below overlaps the first images' decoding. Everything else is Python,
     # which holds the GIL wherever it runs, so it all runs here.
-    with ThreadPoolExecutor(2) as readers, torch_threads(1):
+    with ThreadPoolExecutor(2) as readers, torch_threads(1, load=False):
         files = _prefetched(readers, len(rows), lambda i: _read_files(rows[i]))
         pools, infos = settings.pools, None
         if pools is None:
@@ -525,7 +504,7 @@ def _prefetched(pool, n: int, read: Callable[[int], object], ahead: int = 32):
 
 
 def _log_row(rec, index: int, row: dict, data: dict, detections, predictions, counts: dict) -> None:
-    rr = _rr()
+    rr = rerun_sdk()
     pred_cols = [f"pred:{a}" for a in ACTIONS]
     rec.set_time("image", sequence=index)
     rgb, kinds = data["rgb"], data["kinds"]

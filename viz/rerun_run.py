@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .charts import r_heatmap
-from .rerun_log import DOMAIN_COLORS, ViewSettings, _rr, entity_part, kind_context, log_dataset
+from .rerun_log import DOMAIN_COLORS, ViewSettings, rerun_sdk, entity_part, kind_context, log_dataset
 from edd_sim.errors import EddSimError
 
 
@@ -90,7 +90,7 @@ def read_run(run_dir: str | Path) -> RunFiles:
 
 def _log_r(rec, base: str, R: pd.DataFrame, order: list[str], upto: int | None = None, static: bool = False) -> None:
     """Log :func:`r_heatmap` under ``base`` (cells, values, rows, columns)."""
-    rr = _rr()
+    rr = rerun_sdk()
     parts = r_heatmap(R, order, upto)
     centres, texts, colors = parts["values"]
     rec.log(f"{base}/cells", rr.Image(parts["cells"]), static=static)
@@ -110,7 +110,7 @@ def fold_shade(color, k: int, n: int):
 
 def log_training(rec, history: pd.DataFrame, R: Mapping[int, pd.DataFrame], order: list[str]) -> dict:
     """Loss/validation curves per fold and domain on ``step``; R rows as each domain ends."""
-    rr = _rr()
+    rr = rerun_sdk()
     counts = {"epochs": 0}
     rec.reset_time()
     base_colors = {d: DOMAIN_COLORS[i % len(DOMAIN_COLORS)] for i, d in enumerate(order + ["joint"])}
@@ -201,7 +201,7 @@ def log_robustness(rec, table: pd.DataFrame, metrics: list[str] | None = None) -
     ``table`` has columns source, corruption, severity and one column per metric
     (every other numeric column, unless ``metrics`` names them).
     """
-    rr = _rr()
+    rr = rerun_sdk()
     keys = {"source", "corruption", "severity"}
     missing = keys - set(table.columns)
     if missing:
@@ -262,7 +262,7 @@ def log_run(run_dir: str | Path | RunFiles, rec, *, images: bool = True, limit: 
     is readable) its test images with true and predicted scores. Returns counts and the
     :class:`RunFiles`.
     """
-    rr = _rr()
+    rr = rerun_sdk()
     run = run_dir if isinstance(run_dir, RunFiles) else read_run(run_dir)
     counts: dict = {"run": run}
     rec.log("/", kind_context(), static=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .plots import _plt, r_matrix_heatmap, robustness_curves, training_curves
+from .plots import pyplot, r_matrix_heatmap, robustness_curves, training_curves
 from .rerun_run import mean_r, read_run
 
 
@@ -12,7 +12,7 @@ def run_report(run_dir: str | Path, out: str | Path | None = None) -> list[Path]
     """training-curves.png, R-matrix.png (mean over folds) and robustness.png (if RUN/stress/*.csv) of a run."""
     run = read_run(run_dir)
     out = Path(out) if out is not None else run.path / "plots"
-    plt = _plt()
+    plt = pyplot()
     written = []
     if run.history is not None and not run.history.empty:
         fig = training_curves(run.history, out / "training-curves.png")

@@ -283,7 +283,7 @@ def load_dataset(root: str | Path, robot: str | None = None, domains: str | Sequ
 PNG_COLOURS = {0: "greyscale", 2: "RGB", 3: "palette", 4: "greyscale+alpha", 6: "RGBA"}
 
 
-def _image_format(path: str) -> tuple[str | None, int, int]:
+def image_format(path: str) -> tuple[str | None, int, int]:
     """(what it is if not 8-bit RGB, else None; width; height) from the file's header."""
     with open(path, "rb") as f:
         head = f.read(26)
@@ -310,7 +310,7 @@ def image_warnings(df: pd.DataFrame, min_side: int = MIN_IMAGE_SIDE) -> list[str
     odd, small = [], []
     for path in df["image_path"]:
         try:
-            what, w, h = _image_format(path)
+            what, w, h = image_format(path)
         except (OSError, UnidentifiedImageError) as exc:
             raise DatasetError(f"{path}: not a readable image ({exc})") from None
         if what:

@@ -152,7 +152,8 @@ def pool_size(scenes: int, workers: int) -> int:
     return workers if workers in _SHARED or scenes >= 8 * workers else 1
 
 
-def _renderer(width: int, height: int, style: str = DEFAULT_STYLE):
+def shared_renderer(width: int, height: int, style: str = DEFAULT_STYLE):
+    """This process's one :class:`edd_sim.scene.render.Renderer`, made again only when the size or style changes."""
     global _RENDERER
     if _RENDERER is None or (_RENDERER.width, _RENDERER.height, _RENDERER.style) != (width, height, style):
         from edd_sim.scene.render import Renderer
@@ -189,7 +190,7 @@ def scene_files(job: Job) -> dict[str, bytes]:
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
-    frame = _renderer(job.width, job.height, job.style).render(config)
+    frame = shared_renderer(job.width, job.height, job.style).render(config)
     sidecar = {
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,

@@ -56,14 +56,14 @@ def write_sequence(out: str | Path, domains: Sequence[str], name: str = ORDER_NA
 
 def read_sequence(path: str | Path, name: str | None = None) -> tuple[str, ...]:
     """The order ``name`` (default: the only or first one) of a ``sequence.yaml``; domains must have specs."""
-    from edd_sim.scene.spec import SpecError, _Reader, spec_files
+    from edd_sim.scene.spec import SpecError, SpecReader, spec_files
 
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise SpecError(f"{path}: cannot read the sequence: {exc}") from None
-    reader = _Reader(str(path), data)
+    reader = SpecReader(str(path), data)
     orders = reader.get("orders")
     if not isinstance(orders, dict) or not orders:
         reader.fail("orders", "expected a mapping from order name to a list of domain ids")

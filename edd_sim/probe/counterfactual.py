@@ -128,7 +128,7 @@ def _transform(config: SceneConfig, theta: float, ox: float, oy: float):
 
 def _place(arrangement: SceneConfig, room, camera, layout, rng: np.random.Generator):
     """(agents, groups, number in view) of the best rigid placement found, or None."""
-    from edd_sim.scene.sampling import _in_view
+    from edd_sim.scene.sampling import in_view
 
     robot = arrangement.robot
     radii = np.array([_radius(a) for a in arrangement.agents])
@@ -151,7 +151,7 @@ def _place(arrangement: SceneConfig, room, camera, layout, rng: np.random.Genera
         group_points = centres @ np.array([[c, s], [-s, c]]) + [ox, oy]
         if not all(layout.fits(Point(x, y).buffer(0.1)) for x, y in group_points):
             continue
-        seen = [_in_view(camera, x, y, z=a.height / 2) for (x, y), a in zip(points, arrangement.agents)]
+        seen = [in_view(camera, x, y, z=a.height / 2) for (x, y), a in zip(points, arrangement.agents)]
         if not seen[0]:
             continue
         if best is None or sum(seen) > best[2]:

@@ -34,7 +34,7 @@ def head_output(model, features: Sequence) -> "torch.Tensor":
 
 
 def _autocast(device, amp: bool):
-    from learners.train import _autocast as autocast
+    from learners.train import autocast
 
     return autocast(device, amp)
 

@@ -66,9 +66,9 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> Path:
 
 
 def _plt():
-    from viz.plots import _plt as plt
+    from viz.plots import pyplot
 
-    return plt()
+    return pyplot()
 
 
 # ---------------------------------------------------------------- plots

@@ -100,8 +100,10 @@ def _manifest_seed(data: Path) -> int | None:
 
 def load_probe_run(run: str | Path, folds: str = "all", device: str | None = None) -> ProbeRun:
     """Load each fold's final model (``folds="all"``) or only the last fold's (``"last"``)."""
-    from learners.protocol import ProtocolError, _device, load_config, load_fold_model, load_pools, run_order
+    from learners.evaluation import load_fold_model, run_order
+    from learners.protocol import ProtocolError, load_config, load_pools
 
+    from edd_sim.devices import device as torch_device
     from edd_sim.views.decomposition import get_strategy
 
     run = Path(run)
@@ -113,7 +115,7 @@ def load_probe_run(run: str | Path, folds: str = "all", device: str | None = Non
     if folds not in ("all", "last"):
         raise ProbeError(f"folds must be 'all' or 'last', got {folds!r}")
     ks = list(range(cfg.folds)) if folds == "all" else [cfg.folds - 1]
-    dev = _device(device or cfg.device)
+    dev = torch_device(device or cfg.device)
     out = ProbeRun(run, cfg, order, ks, device=dev)
     uses_pool = get_strategy(cfg.strategy).uses_pool
     for k in ks:
@@ -302,8 +304,9 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
     """
     import pandas as pd
 
-    from learners.protocol import read_predictions, torch_threads
+    from learners.evaluation import read_predictions
 
+    from edd_sim.devices import torch_threads
     from edd_sim.guard import output_lock
     from edd_sim.scene.spec import spec_files
 

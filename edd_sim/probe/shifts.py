@@ -43,7 +43,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from edd_sim.scene.scene_config import Camera, Furniture, Lighting, SceneConfig
-from edd_sim.scene.spec import (FLOOR_MATERIALS, ROBOT_PLACEMENTS, DomainSpec, SpecError, _Reader, get_spec, load_palettes,
+from edd_sim.scene.spec import (FLOOR_MATERIALS, ROBOT_PLACEMENTS, DomainSpec, SpecError, SpecReader, get_spec, load_palettes,
                    read_yaml, spec_files)
 
 MAX_SEVERITY = 5
@@ -122,7 +122,7 @@ def default_shifts_path() -> Path:
 
 def parse_shifts(data: Any, path: str) -> dict[str, Shift]:
     """Validate the parsed YAML of a shifts file; errors name the file, field and allowed values."""
-    top = _Reader(path, data)
+    top = SpecReader(path, data)
     top.check_keys(("shifts",))
     entries = top.get("shifts")
     if not isinstance(entries, dict) or not entries:

@@ -384,7 +384,8 @@ def sample_people(spec: DomainSpec, room: Room, furniture: list[Furniture], layo
 
 
 # ---------------------------------------------------------------- the robot
-def _in_view(camera: Camera, x: float, y: float, z: float = 0.7, margin: float = 0.06) -> bool:
+def in_view(camera: Camera, x: float, y: float, z: float = 0.7, margin: float = 0.06) -> bool:
+    """Whether the point (x, y, z) lies in front of ``camera`` and inside its frame, ``margin`` (a fraction) from each edge."""
     u, v, depth = project(camera, 16, 9, np.array([[x, y, z]]))[0]
     return depth > 0.8 and 16 * margin <= u <= 16 * (1 - margin) and 9 * margin <= v <= 9 * (1 - margin)
 
@@ -425,7 +426,7 @@ def place_robot(spec: DomainSpec, agents: list[Agent], groups: list[Group], layo
         else:
             x, y, yaw = rng.uniform(0, room.width), rng.uniform(0, room.depth), rng.uniform(0, 360)
         shape = Point(x, y).buffer(ROBOT_RADII.get(rule.model, ROBOT_RADIUS), quad_segs=6)
-        if layout.fits(shape) and _in_view(camera, x, y, z=height / 2):
+        if layout.fits(shape) and in_view(camera, x, y, z=height / 2):
             layout.add(shape)
             return Agent("robot", round(float(x), 3), round(float(y), 3), round(float(yaw) % 360, 2), height=height,
                          model=rule.model, top=(0.93, 0.93, 0.92), bottom=(0.55, 0.56, 0.58))

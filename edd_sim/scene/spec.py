@@ -137,7 +137,7 @@ ROBOT_PLACEMENTS = ("near_human", "in_group", "facing_group", "behind_human", "f
 
 
 # ---------------------------------------------------------------- validation
-class _Reader:
+class SpecReader:
     """Reads typed values out of a YAML mapping, naming the file and field on error."""
 
     def __init__(self, path: str, data: Any, prefix: str = ""):
@@ -150,8 +150,8 @@ class _Reader:
         where = f"{self.prefix}{name}".rstrip(".") or "<top level>"
         raise SpecError(f"{self.path}: field '{where}': {message}")
 
-    def child(self, name: str, default: Any = ...) -> "_Reader":
-        return _Reader(self.path, self.get(name, default), f"{self.prefix}{name}.")
+    def child(self, name: str, default: Any = ...) -> "SpecReader":
+        return SpecReader(self.path, self.get(name, default), f"{self.prefix}{name}.")
 
     def get(self, name: str, default: Any = ...) -> Any:
         if name not in self.data:
@@ -211,7 +211,7 @@ def _feature_names() -> set[str]:
 
 
 def parse_spec(data: Any, path: str) -> DomainSpec:
-    top = _Reader(path, data)
+    top = SpecReader(path, data)
     top.check_keys(("domain", "description", "style", "room", "furniture", "population", "robot", "music",
                     "camera", "lighting", "norms"))
     domain = top.text("domain")
@@ -219,7 +219,7 @@ def parse_spec(data: Any, path: str) -> DomainSpec:
         top.fail("domain", f"{domain!r} is not a domain id: CamelCase words joined by '-', no '_' or spaces")
     palettes = _palette_names()
 
-    def palette(reader: _Reader, name: str, default: Any = ...) -> str:
+    def palette(reader: SpecReader, name: str, default: Any = ...) -> str:
         value = reader.text(name, default)
         if value and value not in palettes:
             reader.fail(name, f"unknown palette {value!r}; defined in assets/palettes.yaml: {', '.join(sorted(palettes))}")
@@ -240,7 +240,7 @@ def parse_spec(data: Any, path: str) -> DomainSpec:
         top.fail("furniture", "expected a list of furniture rules")
     furniture = []
     for i, item in enumerate(items):
-        f = _Reader(path, item, f"furniture[{i}].")
+        f = SpecReader(path, item, f"furniture[{i}].")
         f.check_keys(("kind", "count", "place", "target", "size", "palette", "seats"))
         kind = f.text("kind")
         if kind not in kinds:
@@ -308,7 +308,7 @@ def parse_spec(data: Any, path: str) -> DomainSpec:
     terms = []
     features = _feature_names()
     for i, item in enumerate(n.get("terms", []) or []):
-        t = _Reader(path, item, f"norms.terms[{i}].")
+        t = SpecReader(path, item, f"norms.terms[{i}].")
         t.check_keys(("action", "feature", "coef"))
         action, feature = t.text("action", choices=ACTIONS), t.text("feature")
         if feature not in features:
@@ -473,7 +473,7 @@ def load_sequences(path: Path | None = None) -> dict[str, tuple[str, ...]]:
     path = path or scenes_dir() / "sequences.yaml"
     data = read_yaml(path)
     known = spec_files(path.parent)
-    reader = _Reader(str(path), data)
+    reader = SpecReader(str(path), data)
     orders = {}
     for name, domains in reader.get("orders").items():
         if not isinstance(domains, list) or not domains:

@@ -366,9 +366,9 @@ def coco_image_ids(image_ids) -> dict[str, int]:
 
 
 def _image_size(path: str) -> tuple[int, int]:
-    from edd_sim.data.dataset import _image_format
+    from edd_sim.data.dataset import image_format
 
-    _, w, h = _image_format(path)
+    _, w, h = image_format(path)
     return h, w
 
 

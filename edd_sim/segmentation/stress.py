@@ -158,8 +158,10 @@ class RunState:
 
 
 def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> RunState:
-    from learners.protocol import ProtocolError, _device, load_config, load_fold_model, load_pools
+    from learners.evaluation import load_fold_model
+    from learners.protocol import ProtocolError, load_config, load_pools
 
+    from edd_sim.devices import device as torch_device
     from edd_sim.views.decomposition import get_strategy
 
     try:
@@ -181,7 +183,7 @@ def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> Run
                           f"({', '.join(missing[:3])}{' ...' if len(missing) > 3 else ''}); pass the dataset "
                           f"the run was trained on (its config says {cfg.data})")
     rows = df[df["image_id"].isin(test_fold)].reset_index(drop=True)
-    device = _device(cfg.device)
+    device = torch_device(cfg.device)
     models, steps, pools = [], [], []
     uses_pool = get_strategy(cfg.strategy).uses_pool
     for k in range(cfg.folds):
@@ -379,8 +381,9 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
     Raises:
         StressError: No run, a bad option, or runs that cannot be compared.
     """
-    from learners.protocol import load_config, torch_threads
+    from learners.protocol import load_config
 
+    from edd_sim.devices import torch_threads
     from edd_sim.data.dataset import load_dataset
     from edd_sim.views.decomposition import resize_image
     from edd_sim.guard import check_output

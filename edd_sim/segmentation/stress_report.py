@@ -116,9 +116,9 @@ def robustness_figure(table: pd.DataFrame, base: str = "gt", metrics=("rmse", "d
     draw each curve once (the masks do not depend on the run)."""
     from matplotlib.lines import Line2D
 
-    from viz.plots import _plt, save_figure
+    from viz.plots import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     runs = list(dict.fromkeys(table["run"]))
     kinds = [k for k in dict.fromkeys(table["corruption"]) if k != NONE]
     others = [s for s in dict.fromkeys(table["source"]) if s != base or not kinds]
@@ -219,7 +219,7 @@ def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: p
                   predictions: pd.DataFrame, meta: dict, log=print) -> None:
     from learners.protocol import write_csv, write_text
 
-    from viz.plots import _plt
+    from viz.plots import pyplot
 
     from edd_sim.guard import output_lock
 
@@ -236,7 +236,7 @@ def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: p
         write_text(dest / "robustness.json", json.dumps(doc, indent=1, allow_nan=False))
         write_text(dest / "summary.md", summary_markdown(table, mce, meta))
         fig = robustness_figure(table, meta["base"], path=dest / "robustness.png")
-        _plt().close(fig)
+        pyplot().close(fig)
     log(f"wrote {dest}: robustness.csv, robustness.json, robustness.png, summary.md, details/")
 
 

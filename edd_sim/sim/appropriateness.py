@@ -38,7 +38,8 @@ class RunScorer:
         from pathlib import Path
 
         from learners.networks import inference_copy
-        from learners.protocol import ProtocolError, load_config, load_fold_model, load_pools
+        from learners.evaluation import load_fold_model
+        from learners.protocol import ProtocolError, load_config, load_pools
 
         self.run = Path(run)
         if not (self.run / "config.yaml").is_file():
