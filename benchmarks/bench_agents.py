@@ -7,7 +7,7 @@
 Everything but the agents' meshes is the same renderer and scene, so the ratio is the agents'
 cost alone and machine load drifts out of it: each round draws every scene with the old models
 and with the new ones, in alternating order. The headline is the median of the per-round ratios
-new / old with their min and max (issue 24: at most 1.3 at 256x144 and 1920x1080). ``--old`` is
+new / old with their min and max (the aim: at most 1.3 at 256x144 and 1920x1080). ``--old`` is
 an ``edd_sim/scene/assets.py`` of another version whose ``agent_parts(agent)`` builds the agents.
 """
 

@@ -1,4 +1,4 @@
-"""Benchmark: the demo's per-step savings of issue 23, each against what it replaced, in alternating rounds.
+"""Benchmark: each of the demo's per-step savings against the plainer way it avoids, in alternating rounds.
 
     .venv/bin/python benchmarks/bench_demo_steps.py [--rounds 5] [--epochs 3] [--scenes 2] [--images 256]
                                                     [--only training|renders|meshes|trunk|plain|folded|build|labels|batch]
@@ -6,43 +6,42 @@
 1. **Training a demo run-fold's tail** (``learners.train.train_step`` on a DualBranch's :class:`Tail` past
    all 19 frozen blocks, on cached trunk outputs of the demo's shape: 2 views x 1280, batch 32, ER's 1:1
    replay of 300 samples, one torch thread as each of the demo's two parallel runs has) with the fused Adam
-   kernel that ``train_step`` now uses (:func:`learners.train.adam`) against torch's default Adam on the CPU
-   (the for-loop implementation, exactly what ``train_step`` built before), same samples, same seed.
+   kernel that ``train_step`` uses (:func:`learners.train.adam`) against torch's default Adam on the CPU
+   (the for-loop implementation), same samples, same seed.
 2. **A probe's renders**: its baseline and two shifted sets are three ``generate`` calls (``--scenes`` per
-   domain of two domains each, 2 workers), each of which used to start its own pool of render processes,
+   domain of two domains each, 2 workers), each starting its own pool of render processes,
    against the same three calls in one :func:`edd_sim.data.scene_jobs.shared_pool`. Each side renders into a
    fresh folder every round.
 3. **A textured scene's new part meshes** (``edd_sim.scene.surfaces.part_mesh``): the four arrays read back from
-   the mesh cache's ``parts/`` folder against parsing each GLB with trimesh and computing them (what
-   ``part_mesh`` did before), on the part meshes of ``--scenes-meshes`` textured scenes of the six paper
+   the mesh cache's ``parts/`` folder against parsing each GLB with trimesh and computing them, on the part meshes of ``--scenes-meshes`` textured scenes of the six paper
    domains; the arrays are checked to be the same.
 4. **A fold's frozen-trunk outputs** (:func:`learners.frozen.trunk_outputs`, all 19 blocks of both encoders of
    a DualBranch from the shipped sim weights, ``--images`` views of 128x72, batch 64, one torch thread as
    each of the demo's parallel runs has), with :class:`learners.networks.Normalise` handing the convolutions
-   channels-last tensors, against the same with NCHW tensors (what ``Normalise`` returned before); the outputs
+   channels-last tensors, against the same with NCHW tensors; the outputs
    are checked to agree to 1e-4.
 5. **A textured scene's plain parts** (those drawn in one colour; ``textured_body`` in
    :mod:`edd_sim.scene.render`): SAPIEN render shapes made from the arrays the process built the meshes from
-   (:func:`edd_sim.scene.surfaces.plain_mesh`) against SAPIEN importing each GLB file, as before. The meshes
+   (:func:`edd_sim.scene.surfaces.plain_mesh`) against SAPIEN importing each GLB file. The meshes
    are those of ``--scenes-meshes`` fresh scenes per paper domain; the file side imports fresh copies each
    round (SAPIEN keeps what it imported by file name, and a render process meets most people once).
 
 6. **Folded BatchNorms** (:func:`learners.networks.batchnorms_folded`): a fold's frozen-trunk outputs as in 4
    (channels-last both sides) with every BatchNorm folded into its convolution, as ``view_trunk`` and
-   ``predict`` now run them, against the convolutions and BatchNorms run one after the other (before); the
+   ``predict`` run them, against the convolutions and BatchNorms run one after the other; the
    outputs are checked to agree to 1e-4.
 7. **A render process's scene builds** (``Renderer.build`` of the textured look, ``--scenes-build`` scenes
    per paper domain, one process): with :func:`edd_sim.scene.surfaces.plain_mesh` cached in the process
-   against computing each plain part's arrays again at every use (before; the built arrays themselves stay
+   against computing each plain part's arrays again at every use (the built arrays themselves stay
    cached either way). Each side builds the same scenes, after a warm-up pass over them.
 
 8. **A scene's expected scores** (:func:`edd_sim.labels.norm_model.expected_scores`, ``--scenes-build`` scenes
    per paper domain): the raw features as one float row (:func:`edd_sim.labels.norm_model.raw_inputs`) against
-   a one-row pandas frame encoded column by column (before: ``raw_table`` and ``encode_table``, written out
-   here as they were); the scores are checked to be the same, byte for byte.
+   a one-row pandas frame encoded column by column (``raw_table`` and ``encode_table``, written out
+   here); the scores are checked to be the same, byte for byte.
 
 9. **The inference batch on the CPU** (:func:`learners.networks.inference_batch`): a fold's frozen-trunk
-   outputs as in 6 (BatchNorms folded both sides) in batches of 32 images against 64 (before); the outputs are
+   outputs as in 6 (BatchNorms folded both sides) in batches of 32 images against 64; the outputs are
    checked to agree to 1e-4.
 
 The headlines are medians of per-round speed ratios (``benchmarks/measure.py``); the load average before and

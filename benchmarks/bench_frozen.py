@@ -1,6 +1,6 @@
 """Benchmark: training EDD with its first K MobileNetV2 blocks frozen (learners.frozen) against full fine-tuning.
 
-    python benchmarks/bench_frozen.py                      # 128x72, K = 14 and 19, ~2 min on 2 cores
+    python benchmarks/bench_frozen.py                      # 128x72, K = 14 and 19
     python benchmarks/bench_frozen.py --size 256x144 --blocks 7,14
 
 Each side is what one CL step of ``edd-sim train`` does for a domain: "fine-tune all"

@@ -8,7 +8,7 @@ same SceneConfigs in a warm renderer of this process. The three sides (render-on
 pipeline in this process, pipeline on 2 spawned workers) run once per round in an
 order that alternates (``benchmarks/measure.py``); the workers are started and warmed
 (shader compile) before the first round, and each round writes to a fresh folder.
-Memory is each process's own peak (VmHWM), read by the worker itself. Aims (issue 3):
+Memory is each process's own peak (VmHWM), read by the worker itself. Aims:
 pipeline >= 50 % of render-only at 256x144; 2 workers >= 1.7x one; < 1.5 GB/worker.
 
 Why 2 workers are not 2x one, measured beside it: one spawned worker held to one core

@@ -1,6 +1,6 @@
 """Benchmark: sim pretraining throughput against a bare forward+backward loop of the same encoder.
 
-    python benchmarks/bench_pretrain.py                  # 128x72, ~1 min on 2 cores
+    python benchmarks/bench_pretrain.py                  # 128x72
     python benchmarks/bench_pretrain.py --size 256x144   # the paper's training size
 
 "pretrain" is one pass of ``learners.pretrain``'s training step (MobileNetV2 features +

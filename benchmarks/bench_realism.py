@@ -1,11 +1,11 @@
-"""Rendered frames' image statistics against real frames, per paper domain (issue 24's figures).
+"""Rendered frames' image statistics against real frames, per paper domain.
 
     nice -n 10 .venv/bin/python benchmarks/bench_realism.py --real REAL_DIR [--data DATA] [--per-domain 6]
         [--size 256x144] [--detectors hog,mediapipe] [--real-boxes BOXES.csv] [--out out/bench-realism]
 
 Without ``--data`` it generates ``--per-domain`` scenes of each of the six paper domains (seed 0)
 with the code as it is into a temporary folder. It runs ``edd-sim realism``'s comparison and
-prints its table, then the issue's two figures on the six domains' mean: texture inside
+prints its table, then two figures on the six domains' mean: texture inside
 surfaces as a share of the real frames' (aim >= 0.6) and mean saturation's distance from
 theirs (aim within 30 %), and the seconds per image of the statistics and detectors.
 REAL_DIR is the user's (for the public reference frame: a temporary copy of it outside the

@@ -7,9 +7,9 @@ Per size (256x144 and 1920x1080), every frame builds a new SceneConfig (what
 generation does) and draws it; the two steps are timed apart, so they alternate frame
 by frame. Each round sums both over all scenes; the headline is the median of the
 per-round ratios build time / render time with its min and max
-(``benchmarks/measure.py``). The aim (issue 2): building costs no more than rendering.
+(``benchmarks/measure.py``). The aim: building costs no more than rendering.
 
-Styles (issue 24): a flat and a textured Renderer of the same size in this process build
+Styles: a flat and a textured Renderer of the same size in this process build
 and draw the same scenes (build + draw per frame), the sides alternating between rounds
 (``measure.alternate``); the headline is the median of the per-round ratios textured
 time / flat time. The aim: at most 1.3 at 256x144 and at 1920x1080.

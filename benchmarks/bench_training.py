@@ -1,6 +1,6 @@
 """Benchmark: EDD training throughput of the full pipeline beside a bare loop, decomposition cost, memory.
 
-    python benchmarks/bench_training.py                     # CPU defaults: ~1-2 min on 2 cores
+    python benchmarks/bench_training.py                     # CPU defaults
     python benchmarks/bench_training.py --size 256x144 --images 512 --epochs 3   # e.g. on a GPU
 
 1. Decomposition: every strategy on ready masks at 144x256 (ms per image; batched).

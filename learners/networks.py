@@ -61,8 +61,8 @@ class Normalise(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1) * 255, persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Normalised float32 images in channels-last memory order: MobileNetV2's convolutions run ~1.3x
-        faster on the CPU on NHWC than on NCHW (``benchmarks/bench_demo_steps.py --only trunk``); the
+        """Normalised float32 images in channels-last memory order: MobileNetV2's convolutions run faster
+        on the CPU on NHWC than on NCHW (``benchmarks/bench_demo_steps.py --only trunk``); the
         values are the same, the convolutions' sums differ from NCHW's in the last bits."""
         return ((x.float() - self.mean) / self.std).contiguous(memory_format=torch.channels_last)
 
@@ -85,9 +85,9 @@ def batchnorms_folded(module: nn.Module):
     """``module`` in eval mode with each BatchNorm2d that follows a Conv2d in a Sequential (every MobileNetV2
     convolution) folded into that convolution by torch's ``fuse_conv_bn_eval``, for inference inside the
     block; its own modules are put back after. Folding saves the normalisation's pass over every activation
-    map: MobileNetV2's forward runs ~1.5x faster on the CPU (``benchmarks/bench_demo_steps.py --only
-    folded``), outputs within a few 1e-6 of the module's. It copies the convolutions only (tens of ms for a
-    DualBranch here), not the module."""
+    map, which makes MobileNetV2's forward faster on the CPU (``benchmarks/bench_demo_steps.py --only
+    folded`` measures it), outputs within a few 1e-6 of the module's. It copies the convolutions only, not
+    the module."""
     module.eval()
     pairs = _conv_bn_pairs(module)
     kept = [(seq, i, seq[i], seq[i + 1]) for seq, i in pairs]
@@ -112,8 +112,7 @@ def inference_copy(module: nn.Module) -> nn.Module:
 
 def inference_batch(device) -> int:
     """Images per forward pass in inference: 32 on the CPU, where a larger batch's MobileNetV2 activations
-    outgrow the caches (a fold's trunk outputs at 64 were 1.28x slower: ``benchmarks/bench_demo_steps.py
-    --only batch``), 256 on a GPU."""
+    outgrow the caches (``benchmarks/bench_demo_steps.py --only batch`` compares batch sizes), 256 on a GPU."""
     return 32 if torch.device(device).type == "cpu" else 256
 
 

@@ -17,7 +17,7 @@ How a domain comes to its quota is the buffer's ``refill`` (:data:`REFILLS`):
   then remembers every past domain's whole training set (as indices; the images stay in
   the dataset), which a fixed-capacity rehearsal memory does not allow: over a sequence
   the model sees many more distinct past images than ``size``. (The behaviour of the
-  paper's released training code, described in issue 27.)
+  paper's released training code.)
 
 :func:`domain_mix` is the once-per-domain replay mix of ``mix=domain`` (:mod:`learners.methods.er`).
 """

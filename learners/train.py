@@ -86,8 +86,8 @@ def autocast(device: torch.device, amp: bool):
 def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | None = None, amp: bool = True,
             fold: bool = True) -> np.ndarray:
     """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64, with ``fold`` its
-    convolutions' BatchNorms folded in (:func:`learners.networks.batchnorms_folded`: tens of ms for a
-    DualBranch, which a dataset's predictions repay and an epoch's validation does not)."""
+    convolutions' BatchNorms folded in (:func:`learners.networks.batchnorms_folded`: a copy of the
+    convolutions, which a dataset's predictions repay and an epoch's validation does not)."""
     from .networks import batchnorms_folded, inference_batch
 
     device = torch.device(device)

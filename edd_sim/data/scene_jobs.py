@@ -131,9 +131,9 @@ def worker_pool(workers: int):
 @contextmanager
 def shared_pool(workers: int):
     """Within the block every :func:`worker_pool` of ``workers`` processes is one pool, started once: a
-    process's start (imports, the SAPIEN renderer, its shaders) costs about 13 s of a 2-core machine, which
+    process's start (imports, the SAPIEN renderer, its shaders) is the dearest part of a small render, which
     a probe's sets and pairs or a demo's steps would otherwise pay per generate call
-    (``benchmarks/bench_demo_steps.py``). Its processes live, idle, until the block ends."""
+    (``benchmarks/bench_demo_steps.py`` measures it). Its processes live, idle, until the block ends."""
     if workers <= 1 or workers in _SHARED:
         yield
         return
@@ -148,7 +148,7 @@ def shared_pool(workers: int):
 def pool_size(scenes: int, workers: int) -> int:
     """The render processes worth using for ``scenes`` scenes given ``workers``: all of them where a
     :func:`shared_pool` of ``workers`` is open (they are started already) or there are at least 8 scenes
-    per worker (a worker's start, about 13 s here, then pays off); else 1, this process."""
+    per worker (a worker's start then pays off); else 1, this process."""
     return workers if workers in _SHARED or scenes >= 8 * workers else 1
 
 

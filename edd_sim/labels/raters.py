@@ -46,7 +46,7 @@ from edd_sim.constants import ACTIONS, SCORE_MAX, SCORE_MIN
 from edd_sim.errors import EddSimError
 
 # Datasets whose manifest names no rater model were made with the rounded Gaussian raters
-# (``round(clip(expected + bias + noise, 1, 5))``) of edd-sim 0.1.0 before issue 28.
+# (``round(clip(expected + bias + noise, 1, 5))``) of edd-sim 0.1.0, before manifests named their rater model.
 LEGACY_VERSION = "gaussian-round-1"
 N_LEVELS = SCORE_MAX - SCORE_MIN + 1
 

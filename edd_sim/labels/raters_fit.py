@@ -16,7 +16,7 @@ norm scores come from the SceneConfig), for a latent SD ``sigma`` shared by all 
    answer probabilities) and the median SD at 15 raters per scene (simulated, with fixed random
    numbers so the objective is deterministic); a coarse grid, then a fine one around its best.
 
-``sigma`` is split into the rater's leniency (``--leniency``, 0.5 as before: not identified by
+``sigma`` is split into the rater's leniency (``--leniency``, default 0.5: not identified by
 these statistics) and per-answer noise. The file also keeps the MannersDB figures the fit
 used, for ``edd-sim info`` and the tests; the model's version carries a digest of the fitted
 figures, so a refit that changes them is a new rater model for the dataset manifests.

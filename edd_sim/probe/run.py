@@ -1,4 +1,4 @@
-"""``edd-sim probe RUN``: probe a trained run on rendered shifts (issue 6).
+"""``edd-sim probe RUN``: probe a trained run on rendered shifts.
 
 What a probe computes, each from plain tables so that every number can be recomputed:
 

@@ -125,8 +125,8 @@ def pq_states(gt: Detections, pred: Detections, backend: str = "torchmetrics") -
     """Panoptic-quality statistics of one image: 4 x categories (iou sum, TP, FP, FN).
 
     ``backend="torchmetrics"`` runs torchmetrics' ``PanopticQuality``; ``"numpy"``
-    computes the same numbers (its algorithm, without void pixels) with bincounts,
-    ~100x faster at 1080x1920 where torchmetrics' ``torch.unique(dim=0)`` takes seconds.
+    computes the same numbers (its algorithm, without void pixels) with bincounts, for
+    large frames where torchmetrics' ``torch.unique(dim=0)`` dominates.
     """
     if backend == "torchmetrics":
         import torch

@@ -396,9 +396,8 @@ def single_threaded():
     """Run torch on one CPU thread inside the block (restored after).
 
     The strategies are small element-wise tensor ops on uint8 batches. On an idle
-    2-core machine a second thread speeds a 256-image batch up (1.67x measured), but on
-    a loaded one every op waits for a core that other work holds, and 2 threads were
-    several times slower than 1 (issue 14). One thread is never the slow case
+    machine a second thread speeds a batch up, but on a loaded one every op waits for
+    a core that other work holds, and more threads are slower than one. One thread is never the slow case
     (``benchmarks/bench_decompose_fullres.py`` measures both). The views are the same
     with any number of threads (exact integer work).
     """

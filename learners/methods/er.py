@@ -5,8 +5,8 @@ domains seen so far; the n current samples of a domain are mixed with n replay s
 split evenly over the past domains (1:1), shuffled together; after a domain its training
 set is added and every domain brought to its quota.
 
-Two options say how (the defaults are the paper's text; issue 27 describes the other
-values, which are how the paper's released code behaves):
+Two options say how (the defaults are the paper's text; the other values are how the
+paper's released code behaves):
 
 - ``refill`` (``--opt refill=kept|full``): ``kept`` downsamples each past domain from
   what the buffer kept of it; ``full`` re-draws each past domain's quota from that domain's
