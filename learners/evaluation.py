@@ -54,7 +54,7 @@ def predict_with_run(run: str | Path, df: pd.DataFrame, detections=None, detecti
     pools: the run's pools for its domains, the evaluated images' own boxes for
     other domains. Usable with any Detections (e.g. corrupted masks).
     """
-    from edd_sim.views.decomposition import box_pools, check_detections, decompose, get_strategy, prepare_cached
+    from edd_sim.views.decomposition import box_pools, check_detections, decompose, STRATEGIES, prepare_cached
 
     from .train import predict
 
@@ -65,7 +65,7 @@ def predict_with_run(run: str | Path, df: pd.DataFrame, detections=None, detecti
     cache = Path(cfg.cache) if cfg.cache else run / "cache"
     prepared = prepare_cached(df, cache, detections, detections_id, tuple(cfg.size), cfg.workers)
     splits = pd.read_csv(run / "splits.csv")
-    uses_pool = get_strategy(cfg.strategy).uses_pool
+    uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     own_pools = box_pools(prepared, np.arange(len(df))) if uses_pool else None
     frames = []
     for k in range(cfg.folds):

@@ -146,18 +146,18 @@ class RunConfig:
     method_options: dict = dataclasses.field(default_factory=dict)  # --opt KEY=VALUE of the method
 
     def __post_init__(self):
-        from .methods import REGIME_METHOD, get_method, names
+        from .methods import METHODS, REGIME_METHOD
 
         if self.method is None and self.regime in REGIME_METHOD:
             object.__setattr__(self, "method", REGIME_METHOD[self.regime])
-        elif self.method in names():  # the regime follows the method
-            object.__setattr__(self, "regime", get_method(self.method).regime)
+        elif self.method in METHODS:  # the regime follows the method
+            object.__setattr__(self, "regime", METHODS.get(self.method).regime)
 
     def method_class(self):
-        from .methods import MethodError, get_method
+        from .methods import METHODS, MethodError
 
         try:
-            return get_method(self.method)
+            return METHODS.get(self.method)
         except MethodError as exc:
             raise ProtocolError(f"--method: {exc}") from None
 
@@ -312,7 +312,7 @@ def check_method(cfg: RunConfig) -> None:
 
 def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
     """Every bad input the issue lists, before any training."""
-    from edd_sim.views.decomposition import get_strategy
+    from edd_sim.views.decomposition import STRATEGIES
     from .networks import ARCHS
 
     if cfg.regime not in REGIMES:
@@ -320,7 +320,7 @@ def check_inputs(cfg: RunConfig, df: pd.DataFrame, order: list[str]) -> None:
     if cfg.arch not in ARCHS:
         raise ProtocolError(f"unknown architecture {cfg.arch!r}; allowed: {', '.join(ARCHS)}")
     try:
-        strategy = get_strategy(cfg.strategy)
+        strategy = STRATEGIES.get(cfg.strategy)
     except ValueError as exc:
         raise ProtocolError(str(exc)) from None
     if strategy.n_views != ARCHS[cfg.arch].n_views:

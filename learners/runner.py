@@ -71,17 +71,17 @@ def views_file(cfg: RunConfig, k: int, cache: Path) -> Path:
     """Fold ``k``'s views file in ``cache``. Views drawn from a pool of the fold's training images (bbox
     decoys) are the fold's own; the others are the same for every fold, hence one file. (The trunk outputs
     are kept per view, by its pixels: :func:`learners.frozen.cached_trunk_outputs`.)"""
-    from edd_sim.views.decomposition import get_strategy
+    from edd_sim.views.decomposition import STRATEGIES
 
-    fold = f"-fold{k}" if get_strategy(cfg.strategy).uses_pool else ""
+    fold = f"-fold{k}" if STRATEGIES.get(cfg.strategy).uses_pool else ""
     return cache / f"views-{cfg.strategy}{fold}.npy"
 
 
 def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: str):
     """The fold's views (the bbox pool from the fold's training images) and the pools."""
-    from edd_sim.views.decomposition import box_pools, cached_views, get_strategy
+    from edd_sim.views.decomposition import box_pools, cached_views, STRATEGIES
 
-    pools = box_pools(prepared, fold_parts["train"]) if get_strategy(cfg.strategy).uses_pool else None
+    pools = box_pools(prepared, fold_parts["train"]) if STRATEGIES.get(cfg.strategy).uses_pool else None
     views, _ = cached_views(prepared, cfg.strategy, views_file(cfg, k, cache), pools, cfg.decoys,
                             seed_of(cfg.seed, "decoys"), key=key)
     return views, pools

@@ -36,7 +36,7 @@ from edd_sim.errors import EddSimError
 from edd_sim.constants import ACTIONS
 from edd_sim.data.dataset import DatasetError, load_dataset
 from edd_sim.data.samples import expected_scores, rater_answers
-from edd_sim.views.decomposition import (DECOYS, SIZE, Prepared, box_pools, decompose, get_strategy, reduce_image,
+from edd_sim.views.decomposition import (DECOYS, SIZE, Prepared, box_pools, decompose, STRATEGIES, reduce_image,
                                          resize_boxes, resize_mask)
 
 from .protocol import make_folds, seed_of
@@ -68,7 +68,7 @@ class EddDataset(torch.utils.data.Dataset):
             raise EddDataError(f"split {split!r}: expected one of {', '.join(SPLITS)}")
         if views != "full":
             try:
-                self.strategy = get_strategy(views)
+                self.strategy = STRATEGIES.get(views)
             except ValueError:
                 raise EddDataError(f"views {views!r}: expected full or a decomposition strategy "
                                    f"({', '.join(_strategies())})") from None

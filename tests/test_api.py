@@ -77,10 +77,48 @@ def test_every_user_error_class_derives_from_eddsimerror():
 
 def test_one_wording_for_an_unknown_name():
     from edd_sim.errors import unknown
-    from edd_sim.views.decomposition import DecompositionError, get_strategy
+    from edd_sim.views.decomposition import DecompositionError, STRATEGIES
 
     assert unknown("method", "x", ["er", "ft"]) == "unknown method 'x'; allowed: er, ft"
     assert unknown("domain", "Y", ("Home",), "or a spec file") == "unknown domain 'Y'; allowed: Home (or a spec file)"
     with pytest.raises(edd_sim.EddSimError, match=r"^unknown decomposition strategy 'x'; allowed: bbox, ") as err:
-        get_strategy("x")
+        STRATEGIES.get("x")
     assert isinstance(err.value, DecompositionError)
+
+
+def test_every_registry_has_one_shape():
+    """Methods, strategies, sources, corruptions and robots are each a Registry: register, get, names, and
+    an unknown name in the one wording, raised as the registry's own error."""
+    from learners.methods import METHODS, MethodError
+
+    from edd_sim.registry import Registry
+    from edd_sim.scene.assets import ROBOT_MODELS
+    from edd_sim.segmentation import CORRUPTIONS, SOURCES
+    from edd_sim.views.decomposition import STRATEGIES
+
+    for registry, first, error in ((METHODS, "er", MethodError), (STRATEGIES, "bbox", edd_sim.EddSimError),
+                                   (SOURCES, "gt", edd_sim.EddSimError), (CORRUPTIONS, "missed", edd_sim.EddSimError),
+                                   (ROBOT_MODELS, "pepper", edd_sim.EddSimError)):
+        assert isinstance(registry, Registry)
+        names = registry.names()
+        assert first in names and list(registry) == names and registry.get(first) is registry[first]
+        with pytest.raises(error, match=rf"^unknown {registry.what} 'nope'; allowed: {', '.join(names)}"):
+            registry.get("nope")
+
+
+def test_a_registry_registers_in_both_forms_and_lists_first_names_first():
+    from edd_sim.registry import Registry
+
+    loaded = []
+    reg = Registry("widget", first=("b", "a"), load=lambda: loaded.append(reg.register("a", 1)))
+
+    @reg.register("z")
+    def z():
+        return "z"
+
+    reg.register("b", 2)
+    assert reg.names() == ["b", "a", "z"] and loaded == [1] and reg.get("z") is z and "c" not in reg
+    reg.names()
+    assert loaded == [1]  # the loader runs once
+    with pytest.raises(edd_sim.EddSimError, match=r"^unknown widget 'c'; allowed: b, a, z$"):
+        reg.get("c")

@@ -14,8 +14,8 @@ PACKAGES = ("edd_sim", "learners", "viz")
 # Lowest first. A module may import its own stage and the stages before it, never one after it.
 STAGES = ("foundation", "scene", "labels", "data", "views", "plots", "learners", "viz", "segmentation|probe", "sim",
           "entry")
-FOUNDATION = {"edd_sim", "edd_sim.constants", "edd_sim.devices", "edd_sim.errors", "edd_sim.io", "edd_sim.resources",
-              "edd_sim.guard", "edd_sim.results"}
+FOUNDATION = {"edd_sim", "edd_sim.constants", "edd_sim.devices", "edd_sim.errors", "edd_sim.io", "edd_sim.registry",
+              "edd_sim.resources", "edd_sim.guard", "edd_sim.results"}
 PLOTS = {"viz.plots", "viz.contact_sheet", "viz.charts"}  # static pictures of plain data (no run reading)
 ENTRY = {"edd_sim.cli", "edd_sim.demo", "edd_sim.demo_results", "edd_sim.doctor", "edd_sim.quicklook",
          "edd_sim.segmentation.cli", "learners.cli", "viz.cli", "viz.screenshot"}

@@ -180,7 +180,7 @@ def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: 
     them: same seed, same pool) and ``decompose_image`` with those decoys.
     """
     from edd_sim.views import decomposition as D
-    strat = D.get_strategy(settings.strategy)
+    strat = D.STRATEGIES.get(settings.strategy)
     pool = pool if pool is not None else np.zeros((0, 4), np.float32)
     drawn = D.draw_decoys([image_id], [domain], {domain: pool}, settings.decoys, settings.seed)[0] \
         if strat.uses_pool else None
@@ -421,10 +421,10 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
         files = _prefetched(readers, len(rows), lambda i: _read_files(rows[i]))
         pools, infos = settings.pools, None
         if pools is None:
-            from edd_sim.views.decomposition import get_strategy
+            from edd_sim.views.decomposition import STRATEGIES
 
             pools = {}
-            if get_strategy(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
+            if STRATEGIES.get(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
                 infos = [scene_info(row) for row in rows]
                 pools = domain_pools(rows, infos, first_source, tuple(settings.size))
         if predictions is not None and "image_id" in predictions.columns:

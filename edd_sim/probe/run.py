@@ -104,7 +104,7 @@ def load_probe_run(run: str | Path, folds: str = "all", device: str | None = Non
     from learners.protocol import ProtocolError, load_config, load_pools
 
     from edd_sim.devices import device as torch_device
-    from edd_sim.views.decomposition import get_strategy
+    from edd_sim.views.decomposition import STRATEGIES
 
     run = Path(run)
     try:
@@ -117,7 +117,7 @@ def load_probe_run(run: str | Path, folds: str = "all", device: str | None = Non
     ks = list(range(cfg.folds)) if folds == "all" else [cfg.folds - 1]
     dev = torch_device(device or cfg.device)
     out = ProbeRun(run, cfg, order, ks, device=dev)
-    uses_pool = get_strategy(cfg.strategy).uses_pool
+    uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     for k in ks:
         try:
             model, state = load_fold_model(run, k, cfg, dev)
@@ -141,7 +141,7 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
     from learners.protocol import ProtocolError, load_inputs, seed_of
 
     from edd_sim.data.dataset import DatasetError
-    from edd_sim.views.decomposition import DecompositionError, dataset_key, decompose, get_strategy, prepare_cached
+    from edd_sim.views.decomposition import DecompositionError, dataset_key, decompose, STRATEGIES, prepare_cached
 
     cfg = pr.cfg
     try:
@@ -158,7 +158,7 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
     log(f"  branch means over the training images ({len(df)} images in {cfg.data})")
     prepared = prepare_cached(df, cache, detections, det_id, tuple(cfg.size), workers)
     position = {i: n for n, i in enumerate(df["image_id"])}
-    uses_pool = get_strategy(cfg.strategy).uses_pool
+    uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     for k in pr.folds:
         ids = splits[(splits["fold"] == k) & (splits["part"] == "train")]["image_id"]
         idx = np.array(sorted(position[i] for i in ids if i in position), int)
@@ -216,9 +216,9 @@ def _baseline_means(pr: ProbeRun, prepared, pools_for) -> None:
 # ---------------------------------------------------------------- predicting a set
 def _set_pools(pr: ProbeRun, prepared):
     """fold -> decoy pools: the run's fold pools for its domains, the set's own boxes for others."""
-    from edd_sim.views.decomposition import box_pools, get_strategy
+    from edd_sim.views.decomposition import box_pools, STRATEGIES
 
-    if not get_strategy(pr.cfg.strategy).uses_pool:
+    if not STRATEGIES.get(pr.cfg.strategy).uses_pool:
         return lambda k: None
     own = box_pools(prepared, np.arange(len(prepared)))
 

@@ -42,6 +42,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from edd_sim.errors import unknown
 from edd_sim.scene.scene_config import Camera, Furniture, Lighting, SceneConfig
 from edd_sim.scene.spec import (FLOOR_MATERIALS, ROBOT_PLACEMENTS, DomainSpec, SpecError, SpecReader, get_spec, load_palettes,
                    read_yaml, spec_files)
@@ -217,11 +218,15 @@ def list_shifts(path: str | Path | None = None) -> list[Shift]:
 
 
 def get_shift(shift: str | Shift) -> Shift:
+    """The shift declared as ``shift`` in ``scenes/shifts.yaml`` (a :class:`Shift` is returned as it is).
+
+    Shifts are data, not code: they are declared in that file rather than registered, so this is their
+    ``get``; :func:`list_shifts` their ``names``."""
     if isinstance(shift, Shift):
         return shift
     shifts = load_shifts()
     if shift not in shifts:
-        raise ShiftError(f"unknown shift {shift!r}; declared in {default_shifts_path()}: {', '.join(shifts)}")
+        raise ShiftError(unknown("shift", shift, shifts, f"declared in {default_shifts_path()}"))
     return shifts[shift]
 
 

@@ -6,7 +6,7 @@ Meshes are cached by recipe key, in memory and as GLB files under the cache fold
 so SAPIEN loads each distinct mesh once and later scenes only place it.
 
 Registries: ``furniture_recipes()`` (one YAML entry per kind) and ``ROBOT_MODELS``
-(one builder function per robot embodiment, added with ``@robot_model("name")``).
+(one builder function per robot embodiment, added with ``@ROBOT_MODELS.register("name")``).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from edd_sim.resources import assets_dir, cache_dir
 from edd_sim.scene.figures import MODEL_VERSION, Look, draw_look, person, person_colors, pet, pet_colors
 from edd_sim.scene.scene_config import RGB, Agent, Furniture
 from edd_sim.errors import EddSimError
+from edd_sim.registry import Registry
 
 Pieces = dict[str, list[trimesh.Trimesh]]  # colour role -> meshes
 
@@ -242,17 +243,9 @@ def _lathe(profile: list[tuple[float, float]], sections: int = 24) -> trimesh.Tr
 
 
 # ---------------------------------------------------------------- robots
-ROBOT_MODELS: dict[str, Callable[[float], Pieces]] = {}
-
-
-def robot_model(name: str):
-    """Register a robot embodiment: a function of the robot's height returning pieces."""
-
-    def register(fn: Callable[[float], Pieces]) -> Callable[[float], Pieces]:
-        ROBOT_MODELS[name] = fn
-        return fn
-
-    return register
+ROBOT_MODELS: Registry[Callable[[float], Pieces]] = Registry("robot model")
+"""The robot embodiments by name, each a function of the robot's height returning its pieces
+(``@ROBOT_MODELS.register("pepper")``, ``ROBOT_MODELS.get(name)``, ``ROBOT_MODELS.names()``)."""
 
 
 WHITE, DARK, BLACK, GREY = "white", "dark", "black", "grey"
@@ -261,7 +254,7 @@ ROBOT_COLORS: dict[str, RGB] = {
 }
 
 
-@robot_model("pepper")
+@ROBOT_MODELS.register("pepper")
 def _pepper(height: float) -> Pieces:
     """A Pepper-like humanoid: white, tapered base, chest tablet, round head, two arms."""
     k = height / 1.2
@@ -296,7 +289,7 @@ def _pepper(height: float) -> Pieces:
     return p
 
 
-@robot_model("nao")
+@ROBOT_MODELS.register("nao")
 def _nao(height: float) -> Pieces:
     """A NAO-like small humanoid (about 0.58 m): white and grey shell, two legs, big round head."""
     k = height / 0.58
@@ -318,7 +311,7 @@ def _nao(height: float) -> Pieces:
     return p
 
 
-@robot_model("pr2")
+@ROBOT_MODELS.register("pr2")
 def _pr2(height: float) -> Pieces:
     """A PR2-like mobile manipulator (about 1.35 m): square base, grey column, two arms, sensor head."""
     k = height / 1.35

@@ -15,6 +15,7 @@ import numpy as np
 
 from edd_sim.scene.frame import Detections, Frame, boxes_from_masks
 from edd_sim.errors import EddSimError
+from edd_sim.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -57,31 +58,26 @@ class Source:
         """Release models; a no-op unless the source holds one."""
 
 
-SOURCES: dict[str, Callable[..., Source]] = {}
+SOURCES: Registry[Callable[..., Source]] = Registry("segmentation source")
+"""The segmentation sources by name (``SOURCES.get(name)``, ``SOURCES.names()``)."""
 
 
 def register_source(name: str) -> Callable:
-    """Class decorator: ``@register_source("gt")`` makes ``make_source("gt", **settings)`` work."""
+    """Class decorator: ``SOURCES.register(name)`` with the class's ``name`` set to it, so that
+    ``make_source(name, **settings)`` builds one."""
 
     def deco(cls):
         if name in SOURCES:
             raise ValueError(f"segmentation source {name!r} is registered twice")
         cls.name = name
-        SOURCES[name] = cls
-        return cls
+        return SOURCES.register(name, cls)
 
     return deco
 
 
-def available_sources() -> list[str]:
-    return sorted(SOURCES)
-
-
 def make_source(name: str, **settings) -> Source:
-    """Build a registered source by name with its settings."""
-    if name not in SOURCES:
-        raise EddSimError(f"unknown segmentation source {name!r}; known: {', '.join(available_sources())}")
-    return SOURCES[name](**settings)
+    """Build the source registered as ``name`` with its settings."""
+    return SOURCES.get(name)(**settings)
 
 
 def check_rgb(rgb: np.ndarray, who: str) -> None:

@@ -44,6 +44,7 @@ import numpy as np
 from edd_sim.scene.frame import Detections, boxes_from_masks
 from edd_sim.segmentation.base import Source, SourceContext, make_detections, make_source
 from edd_sim.errors import EddSimError
+from edd_sim.registry import Registry
 
 REF_HEIGHT = 144
 MAX_SEVERITY = 5
@@ -64,25 +65,23 @@ class Corruption:
         return v * height / REF_HEIGHT if self.pixels else v
 
 
-CORRUPTIONS: dict[str, Corruption] = {}
+CORRUPTIONS: Registry[Corruption] = Registry("corruption")
+"""The mask corruptions by name (``CORRUPTIONS.get(name)``, ``CORRUPTIONS.names()``)."""
 
 
 def register_corruption(name: str, *, summary: str, parameter: str, levels: tuple, pixels: bool = False):
-    """Function decorator: ``fn(dets, value, rng, rgb) -> Detections`` becomes corruption ``name``."""
+    """Function decorator: ``fn(dets, value, rng, rgb) -> Detections`` becomes corruption ``name``
+    (``CORRUPTIONS.register(name, Corruption(...))`` with its severity levels)."""
     if len(levels) != MAX_SEVERITY:
         raise ValueError(f"corruption {name!r}: need {MAX_SEVERITY} levels, got {len(levels)}")
 
     def deco(fn):
         if name in CORRUPTIONS:
             raise ValueError(f"corruption {name!r} is registered twice")
-        CORRUPTIONS[name] = Corruption(name, summary, parameter, tuple(levels), pixels, fn)
+        CORRUPTIONS.register(name, Corruption(name, summary, parameter, tuple(levels), pixels, fn))
         return fn
 
     return deco
-
-
-def available_corruptions() -> list[str]:
-    return list(CORRUPTIONS)
 
 
 @dataclass(frozen=True)

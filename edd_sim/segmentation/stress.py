@@ -162,7 +162,7 @@ def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> Run
     from learners.protocol import ProtocolError, load_config, load_pools
 
     from edd_sim.devices import device as torch_device
-    from edd_sim.views.decomposition import get_strategy
+    from edd_sim.views.decomposition import STRATEGIES
 
     try:
         cfg = load_config(run)
@@ -185,7 +185,7 @@ def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> Run
     rows = df[df["image_id"].isin(test_fold)].reset_index(drop=True)
     device = torch_device(cfg.device)
     models, steps, pools = [], [], []
-    uses_pool = get_strategy(cfg.strategy).uses_pool
+    uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     for k in range(cfg.folds):
         try:
             model, state = load_fold_model(run, k, cfg, device)

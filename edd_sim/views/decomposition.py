@@ -38,7 +38,8 @@ from edd_sim.views.area import any_area, resize_area
 from edd_sim.io import atomic_path
 from edd_sim.constants import MU_RGB
 from edd_sim.scene.frame import Detections
-from edd_sim.errors import EddSimError, unknown
+from edd_sim.errors import EddSimError
+from edd_sim.registry import Registry
 
 SIZE = (144, 256)  # training resolution (H, W)
 DECOYS = 10
@@ -285,22 +286,18 @@ class Strategy:
     fn: Callable[[ViewBatch, "torch.Tensor"], None]  # noqa: F821  fills uint8 out B x V x 3 x H x W
 
 
-STRATEGIES: dict[str, Strategy] = {}
+STRATEGIES: Registry[Strategy] = Registry("decomposition strategy", DecompositionError)
+"""The decomposition strategies by name (``STRATEGIES.get(name)``, ``STRATEGIES.names()``)."""
 
 
 def register_strategy(name: str, n_views: int, uses_pool: bool = False):
-    """Register ``fn(batch: ViewBatch, out: uint8 B x n_views x 3 x H x W)`` that fills ``out``."""
+    """Function decorator: ``fn(batch: ViewBatch, out: uint8 B x n_views x 3 x H x W)``, which fills ``out``,
+    becomes strategy ``name`` (``STRATEGIES.register(name, Strategy(...))``)."""
     def wrap(fn):
-        STRATEGIES[name] = Strategy(name, n_views, uses_pool, fn)
+        STRATEGIES.register(name, Strategy(name, n_views, uses_pool, fn))
         return fn
 
     return wrap
-
-
-def get_strategy(name: str) -> Strategy:
-    if name not in STRATEGIES:
-        raise DecompositionError(unknown("decomposition strategy", name, STRATEGIES))
-    return STRATEGIES[name]
 
 
 def box_mask(boxes, height: int, width: int):
@@ -427,7 +424,7 @@ def decompose(prepared: Prepared, strategy: str, pools: Mapping[str, np.ndarray]
 def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indices, batch: int, given=None):
     import torch
 
-    strat = get_strategy(strategy)
+    strat = STRATEGIES.get(strategy)
     if strat.uses_pool and pools is None and given is None:
         raise DecompositionError(f"strategy {strategy!r} needs the domains' box pools (training split)")
     idx = np.arange(len(prepared)) if indices is None else np.asarray(indices, int)
@@ -467,7 +464,7 @@ def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.nd
     sil, boxes, robot = resize_detections(det, size)
     pools = {domain: pool if pool is not None else np.zeros((0, 4), np.float32)}
     if strategy in single_views.NUMPY_STRATEGIES:
-        strat = get_strategy(strategy)
+        strat = STRATEGIES.get(strategy)
         if decoys is None:
             decoys = draw_decoys([image_id], [domain], pools, m, seed)[0] if strat.uses_pool else np.zeros((0, 4))
         return single_views.views(strategy, resize_image(rgb, size), sil, boxes, decoys, strat.n_views)

@@ -8,18 +8,12 @@ from __future__ import annotations
 
 import importlib
 
+from edd_sim.registry import Registry
+
 from .base import FoldContext, Method, MethodError, Option
 
-METHODS: dict[str, type[Method]] = {}
 BUILTIN = ("er", "ft", "joint", "derpp", "ewc", "lwf", "duca", "darepp", "fedlgr", "vlm")
 REGIME_METHOD = {"cl": "er", "ft": "ft", "joint": "joint"}
-
-
-def register(cls: type[Method]) -> type[Method]:
-    if not cls.name:
-        raise ValueError(f"{cls.__name__}: a method needs a name")
-    METHODS[cls.name] = cls
-    return cls
 
 
 def _load_builtin() -> None:
@@ -27,21 +21,21 @@ def _load_builtin() -> None:
         importlib.import_module(f"{__name__}.{name}")
 
 
-def names() -> list[str]:
-    """The registered methods: the built-in ones in their order, then any others as registered."""
-    _load_builtin()
-    return [n for n in BUILTIN if n in METHODS] + [n for n in METHODS if n not in BUILTIN]
+METHODS: Registry[type[Method]] = Registry("method", MethodError, first=BUILTIN, load=_load_builtin)
+"""The methods by name (``METHODS.get(name)``, ``METHODS.names()``): the built-in ones in their order, then
+any others as registered."""
 
 
-def get_method(name: str) -> type[Method]:
-    if name not in names():
-        raise MethodError(f"unknown method {name!r}; allowed: {', '.join(names())}")
-    return METHODS[name]
+def register(cls: type[Method]) -> type[Method]:
+    """Class decorator: ``METHODS.register(cls.name, cls)``, the method under its own ``name``."""
+    if not cls.name:
+        raise ValueError(f"{cls.__name__}: a method needs a name")
+    return METHODS.register(cls.name, cls)
 
 
 def resolve_options(name: str, given: dict) -> dict:
     """The method's options with ``given`` (strings from the CLI or typed values) checked and applied."""
-    cls = get_method(name)
+    cls = METHODS.get(name)
     out = {}
     for key, value in (given or {}).items():
         if key not in cls.options:
@@ -52,8 +46,8 @@ def resolve_options(name: str, given: dict) -> dict:
 
 
 def build_method(name: str, given: dict | None = None) -> Method:
-    return get_method(name)(resolve_options(name, given or {}))
+    return METHODS.get(name)(resolve_options(name, given or {}))
 
 
 __all__ = ["METHODS", "REGIME_METHOD", "FoldContext", "Method", "MethodError", "Option", "build_method",
-           "get_method", "names", "register", "resolve_options"]
+           "register", "resolve_options"]
