@@ -132,9 +132,9 @@ def worker_pool(workers: int):
 @contextmanager
 def shared_pool(workers: int):
     """Within the block every :func:`worker_pool` of ``workers`` processes is one pool, started once: a
-    process's start (imports, the SAPIEN renderer, its shaders) costs about 13 s of a 2-core machine, which
+    process's start (imports, the SAPIEN renderer, its shaders) is the dearest part of a small render, which
     a probe's sets and pairs or a demo's steps would otherwise pay per generate call
-    (``benchmarks/bench_demo_steps.py``). Its processes live, idle, until the block ends."""
+    (``benchmarks/bench_demo_steps.py`` measures it). Its processes live, idle, until the block ends."""
     if workers <= 1 or workers in _SHARED:
         yield
         return
@@ -149,11 +149,13 @@ def shared_pool(workers: int):
 def pool_size(scenes: int, workers: int) -> int:
     """The render processes worth using for ``scenes`` scenes given ``workers``: all of them where a
     :func:`shared_pool` of ``workers`` is open (they are started already) or there are at least 8 scenes
-    per worker (a worker's start, about 13 s here, then pays off); else 1, this process."""
+    per worker (a worker's start then pays off); else 1, this process."""
     return workers if workers in _SHARED or scenes >= 8 * workers else 1
 
 
-def _renderer(width: int, height: int, style: str = DEFAULT_STYLE, exposure: float = 0.0):
+def shared_renderer(width: int, height: int, style: str = DEFAULT_STYLE, exposure: float = 0.0):
+    """This process's one :class:`edd_sim.scene.render.Renderer`, made again only when the size, style or
+    exposure changes."""
     global _RENDERER
     wanted = (width, height, style, exposure)
     if _RENDERER is None or (_RENDERER.width, _RENDERER.height, _RENDERER.style, _RENDERER.exposure) != wanted:
@@ -191,7 +193,7 @@ def scene_files(job: Job) -> dict[str, bytes]:
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
-    frame = _renderer(job.width, job.height, job.style, job.exposure).render(config)
+    frame = shared_renderer(job.width, job.height, job.style, job.exposure).render(config)
     sidecar = {
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,
