@@ -21,6 +21,7 @@ Images: a rendered dataset (``--data``; made once into out/bench/fullres-data at
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from edd_sim.data.dataset import gt_detections, load_dataset  # noqa: E402
 from edd_sim.views import decomposition as D  # noqa: E402
 
 SIZE = (144, 256)
+TARGET_MEDIAN, TARGET_MIN = 20.0, 15.0  # decode excluded: the speed-up over the paper's routine this path promises
 DOMAINS = ("Home", "MeetingRoom", "BigOffice-2")
 
 
@@ -144,6 +146,10 @@ def main() -> None:
     excl = (f"{1e3 * t.median('edd-sim') / n:.2f} vs {1e3 * t.median('paper') / n:.1f} ms/image, "
             f"speed {t.headline('edd-sim', 'paper', 1)}")
     excl_load = t.load_text()
+    ratios = t.ratios("edd-sim", "paper")
+    target = (f"target median ≥ {TARGET_MEDIAN:.0f}×, min ≥ {TARGET_MIN:.0f}×: "
+              + ("met" if statistics.median(ratios) >= TARGET_MEDIAN and min(ratios) >= TARGET_MIN else "not met"))
+    print(target)
 
     print("\n2. the same with the PNG decode included")
     t2 = alternate({"paper + decode": paper(True), "edd-sim + decode": ours(True)}, rounds=args.rounds)
@@ -192,7 +198,7 @@ def main() -> None:
     record("bench_decompose_fullres.py", f"{w}×{h} image + Detections → both bbox views at 256×144, "
                "this project vs the paper's routine (as its code: uint8 masks by cv2.rectangle, np.maximum unions, "
                "float fill, PIL bilinear) on the same inputs",
-               f"decode excluded: {excl}; PNG decode included: {incl}; {excl_load}; peak {peak:.0f} MiB")
+               f"decode excluded: {excl} ({target}); PNG decode included: {incl}; {excl_load}; peak {peak:.0f} MiB")
     record("bench_decompose_fullres.py (threads)", f"`decompose` of a ready 256×144 batch ({len(one)} images), "
                "torch 1 vs 2 threads", f"{threads}; {t3.load_text()}")
     record("bench_decompose_fullres.py (decode)", "PNG decode: full vs `cv2.IMREAD_REDUCED_COLOR_2`",

@@ -11,6 +11,9 @@ from pathlib import Path
 from edd_sim import results
 
 
+DEMO_TARGET_MIN, TEST_TARGET_MIN = 10, 15  # the README's promise on an idle 2-core machine
+
+
 def minutes(seconds: float) -> str:
     return f"{int(seconds // 60)} min {seconds % 60:.0f} s"
 
@@ -53,6 +56,14 @@ def main() -> int:
         values.update(test=minutes(a.test), test_minutes=f"{a.test / 60:.1f}", tests=summary(log))
         tables["durations"] = results.table(["seconds", "phase", "test"], slowest(log))
     tables["steps"] = results.table(["step", "wall"], rows)
+    targets = [["`make demo` on a fresh clone", f"≤ {DEMO_TARGET_MIN} min", minutes(a.demo),
+                "met" if a.demo <= DEMO_TARGET_MIN * 60 else "not met"]]
+    if a.test >= 0:
+        targets.append(["`make test` on a fresh clone", f"≤ {TEST_TARGET_MIN} min", minutes(a.test),
+                        "met" if a.test <= TEST_TARGET_MIN * 60 else "not met"])
+    tables["targets"] = results.table(["what", "target", "recorded", "verdict"], targets,
+                                      note="One run on the machine named; another machine of the same kind "
+                                           "can be tens of percent slower.")
     recorder = results.Recorder("fresh-timing", ("edd_sim", "learners", "viz", "scenes", "assets", "tests",
                                                  "pyproject.toml", "constraints.txt", "scripts/setup.sh", "Makefile"),
                                 f"scripts/fresh_timing.sh (SEED={a.seed})", "scripts/fresh_timing.sh",

@@ -1,11 +1,12 @@
 """Fraction of the floor-to-ceiling RMSE gap that finished runs close, on the reference rows of one run.
 
-    python scripts/gap_closed.py REFERENCE_RUN RUN [RUN ...]
+    python scripts/gap_closed.py REFERENCE_RUN RUN [RUN ...] [--out RESULTS.json --name NAME]
 
 The floor and ceiling come from REFERENCE_RUN's splits (``learners.references``): every RUN must have the
 same scenes, labels and folds (for instance the same seed rendered in another style). Each line also gives
 the RMSE difference from the first RUN with its 95 % t-interval over the folds (``learners.claims``; folds of
-one dataset, so not a replication).
+one dataset, so not a replication). With ``--out`` the lines are also a results file (``edd_sim.results``, table
+``runs``) named ``--name``, for the docs to render.
 """
 
 from __future__ import annotations
@@ -21,13 +22,24 @@ from learners.references import LABELS, gap_row, gap_text, reference_summaries  
 
 
 def main(argv: list[str]) -> None:
-    if len(argv) < 2:
+    from edd_sim import results
+
+    out = name = None
+    if "--out" in argv:
+        i = argv.index("--out")
+        out, argv = Path(argv[i + 1]), argv[:i] + argv[i + 2:]
+    if "--name" in argv:
+        i = argv.index("--name")
+        name, argv = argv[i + 1], argv[:i] + argv[i + 2:]
+    if len(argv) < 2 or (out is None) != (name is None):
         print("usage: " + __doc__.split("\n\n")[1].strip(), file=sys.stderr)
         raise SystemExit(2)
+    recorder = results.start(name or "gap", code=["learners", "scripts/gap_closed.py"])
     reference, runs = Path(argv[0]), [Path(r) for r in argv[1:]]
     refs = reference_summaries(reference, tuple(LABELS))
     floor, ceiling = refs[LABELS["floor"]], refs[LABELS["ceiling"]]
     first = json.loads((runs[0] / "metrics.json").read_text())["summary"]
+    rows = []
     for run in runs:
         metrics = json.loads((run / "metrics.json").read_text())
         gap = gap_row(metrics, floor, ceiling)
@@ -35,6 +47,12 @@ def main(argv: list[str]) -> None:
         print(f"{run}: RMSE {metrics['summary']['overall']['rmse']['mean']:.3f}, RMSE gap closed "
               f"{gap_text(gap, 'rmse')}, CCC gap closed {gap_text(gap, 'ccc')}; RMSE minus {runs[0].name}'s "
               f"{interval_text(diff)}")
+        rows.append([str(run), f"{metrics['summary']['overall']['rmse']['mean']:.3f}", gap_text(gap, "rmse"),
+                     gap_text(gap, "ccc"), interval_text(diff)])
+    if out is not None:
+        table = results.table(["run", "RMSE", "RMSE gap closed", "CCC gap closed",
+                               f"RMSE minus {runs[0].name}'s [95 % interval over folds]"], rows)
+        print(f"wrote {recorder.write(out, {'runs': table})}")
 
 
 if __name__ == "__main__":
