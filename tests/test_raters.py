@@ -181,3 +181,29 @@ def test_info_shows_each_domains_answers_beside_mannersdb(tmp_path: Path):
     meeting = answers.loc["MeetingRoom", [str(k) for k in range(1, 6)]].astype(float).to_numpy()
     assert np.isclose(float(answers.loc["MeetingRoom", "TV real"]), RS.tv(meeting, real))
     assert np.isclose(float(answers.loc["MeetingRoom", "mean"]), meeting @ np.arange(1, 6))
+
+
+def test_rater_stats_out_writes_the_tables_and_values_the_page_renders(tmp_path: Path, capsys):
+    from edd_sim import results
+
+    assert RS.main(["--scenes", "20", "--seed", "0", "--out", str(tmp_path / "raters-home.json")]) == 0
+    data = results.read("raters-home", tmp_path)
+    assert data["name"] == "raters-home" and "assets/norms" in data["code"]["paths"]
+    page = (Path(__file__).resolve().parent.parent / "docs" / "raters.md").read_text()
+    tables = [m["ref"].rsplit(":", 1)[1] for m in results.BLOCK.finditer(page) if m["ref"].startswith("raters-home:")]
+    values = [m["ref"].rsplit(":", 1)[1] for m in results.VALUE.finditer(page) if m["ref"].startswith("raters-home:")]
+    assert {"actions", "targets", "cuts"} <= set(tables) and values
+    assert set(tables) <= set(data["tables"]) and set(values) <= set(data["values"])
+    assert len(data["tables"]["actions"]["rows"]) == len(ACTIONS) + 1
+    cuts = np.array([[float(x) for x in row[1:]] for row in data["tables"]["cuts"]["rows"]])
+    assert np.allclose(cuts, default_model().thresholds, atol=0.005)
+    for figure, target, recorded, judged in data["tables"]["targets"]["rows"]:
+        got = float(recorded.split()[0])
+        if target.startswith("≤"):
+            ok = got <= float(target.split()[1])
+        else:
+            centre, tol = (float(x) for x in target.split(" ± "))
+            ok = abs(got - centre) <= tol + 1e-9
+        assert judged == ("met" if ok else "not met"), figure
+    assert RS.main(["--domain", "Nowhere", "--scenes", "20"]) == 2
+    assert "unknown domain 'Nowhere'" in capsys.readouterr().err

@@ -22,6 +22,7 @@ import itertools
 import json
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -171,21 +172,33 @@ def home_scores(n: int, seed: int, domain: str = "Home") -> np.ndarray:
     return sample_scores(n, seed, domain)[0]
 
 
-def format_report(rep: Report) -> str:
-    """The measured table: per action the answer shares and their distance to MannersDB's, then the SDs."""
+def action_rows(rep: Report) -> list[list[str]]:
+    """Per action, then pooled: simulated and MannersDB's answer shares, their TV (sampled, exact), the median
+    within-scene SD at 15 simulated raters and people's."""
     from edd_sim.constants import SHORT_ACTIONS as SHORT
 
     h = human()
-    lines = [f"Simulated raters on {rep.n_scenes} sampled scenes vs MannersDB's people",
-             "", "| action | simulated 1-5 (3 raters) | MannersDB 1-5 | TV | TV exact | SD@15 sim | SD people |",
-             "|---|---|---|---|---|---|---|"]
+
+    def fmt(xs) -> str:
+        return " ".join(f"{x:.2f}" for x in xs)
+
+    rows = [[SHORT[a], fmt(rep.shares[i]), fmt(h.shares[i]), f"{rep.tv_by_action()[i]:.3f}",
+             f"{rep.tv_by_action(True)[i]:.3f}", f"{rep.sd_median_15_by_action[i]:.2f}",
+             f"{h.sd_median_by_action[i]:.2f}"] for i, a in enumerate(ACTIONS)]
+    return rows + [["pooled", fmt(rep.shares.mean(0)), fmt(h.pooled), f"{rep.tv_pooled():.3f}",
+                    f"{rep.tv_pooled(True):.3f}", f"{rep.sd_median_15:.2f}", f"{h.sd_median_all:.2f}"]]
+
+
+ACTION_COLUMNS = ["action", "simulated 1–5 (3 raters)", "MannersDB 1–5", "TV", "TV exact", "SD@15 sim", "SD people"]
+
+
+def format_report(rep: Report) -> str:
+    """The measured table: per action the answer shares and their distance to MannersDB's, then the SDs."""
+    h = human()
+    lines = [f"Simulated raters on {rep.n_scenes} sampled scenes vs MannersDB's people", "",
+             "| " + " | ".join(ACTION_COLUMNS) + " |", "|" + "---|" * len(ACTION_COLUMNS)]
+    lines += ["| " + " | ".join(row) + " |" for row in action_rows(rep)]
     fmt = " ".join
-    for i, a in enumerate(ACTIONS):
-        lines.append(f"| {SHORT[a]} | {fmt(f'{x:.2f}' for x in rep.shares[i])} | {fmt(f'{x:.2f}' for x in h.shares[i])} "
-                     f"| {rep.tv_by_action()[i]:.3f} | {rep.tv_by_action(True)[i]:.3f} "
-                     f"| {rep.sd_median_15_by_action[i]:.2f} | {h.sd_median_by_action[i]:.2f} |")
-    lines.append(f"| pooled | {fmt(f'{x:.2f}' for x in rep.shares.mean(0))} | {fmt(f'{x:.2f}' for x in h.pooled)} "
-                 f"| {rep.tv_pooled():.3f} | {rep.tv_pooled(True):.3f} | {rep.sd_median_15:.2f} | {h.sd_median_all:.2f} |")
     lines += ["", f"pooled TV to MannersDB's own pooled shares ({fmt(f'{x:.2f}' for x in h.mannersdb_pooled)}): "
               f"{float(tv(rep.shares.mean(0), h.mannersdb_pooled)):.3f}",
               f"worst action TV: {rep.tv_by_action().max():.3f} (exact {rep.tv_by_action(True).max():.3f})",
@@ -195,8 +208,79 @@ def format_report(rep: Report) -> str:
     return "\n".join(lines)
 
 
+# The code the figures depend on: the labels (norm and rater models, their fits), Home's spec and the scene
+# sampler that makes its scenes, and the shipped fitted figures.
+CODE = ("edd_sim/labels", "edd_sim/scene/spec.py", "edd_sim/scene/sampling.py", "scenes/home.yaml", "assets/norms")
+TOLERANCE_SD = 0.05  # the disagreement figures' tolerance around people's
+TARGETS = (("pooled answer-share TV", "≤ 0.03"), ("worst action TV", "≤ 0.06"))
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "not met"
+
+
+def results_tables(rep: Report, scores: np.ndarray, seeds, model: RaterModel | None = None) -> tuple[dict, dict]:
+    """The results file's tables and values (:mod:`edd_sim.results`): ``actions`` (:func:`format_report`'s
+    per-action table), ``targets`` (each target, the figure it judges and whether that figure as written meets
+    it), ``cuts`` (the shipped fit's cut points) and the page's inline figures: MannersDB's, the fit's, how close
+    the expected label stays to the norm score and how noisy a 3-rater label is around it."""
+    from edd_sim.results import table
+
+    model = model or default_model()
+    h = human()
+    actions = table(ACTION_COLUMNS, action_rows(rep))
+
+    # Each target judged on its figure as the table writes it.
+    pooled, worst = f"{rep.tv_pooled():.3f}", f"{rep.tv_by_action().max():.3f}"
+    sd3, sd15 = f"{rep.sd_mean_3:.3f}", f"{rep.sd_median_15:.3f}"
+    people3, people15 = f"{h.sd_mean_3:.2f}", f"{h.sd_median_all:.2f}"
+    own = float(tv(rep.shares.mean(0), h.mannersdb_pooled))
+    targets = table(["figure", "target", "recorded", "judged"], [
+        [TARGETS[0][0], TARGETS[0][1], f"{pooled} ({own:.3f} to MannersDB's own pooled shares)",
+         _met(float(pooled) <= 0.03)],
+        [TARGETS[1][0], TARGETS[1][1], f"{worst} (exact {rep.tv_by_action(True).max():.3f})",
+         _met(float(worst) <= 0.06)],
+        ["mean within-image SD, 3 raters", f"{people3} ± {TOLERANCE_SD:.2f}",
+         f"{sd3} exact, {rep.sd_mean_3_sampled:.3f} sampled",
+         _met(abs(float(sd3) - float(people3)) <= TOLERANCE_SD + 1e-9)],
+        ["median within-scene SD, 15 raters", f"{people15} ± {TOLERANCE_SD:.2f}", sd15,
+         _met(abs(float(sd15) - float(people15)) <= TOLERANCE_SD + 1e-9)]])
+
+    cuts = table(["action", "τ₁", "τ₂", "τ₃", "τ₄"], [[a, *(f"{x:.2f}" for x in model.thresholds[i])]
+                                                      for i, a in enumerate(ACTIONS)])
+    noise = model.noise_sd
+    fit = json.loads(Path(model.source or raters_file()).read_text()).get("fit", {})
+
+    expected, scores = model.expected(scores), np.asarray(scores, float)
+    label = simulate(scores, seeds, 3, model=model).mean(axis=1)
+    rmse = np.sqrt(((label - expected) ** 2).mean(axis=0))
+    values = {
+        "version": model.version, "scenes": str(rep.n_scenes),
+        "people.pooled": " / ".join(f"{x:.2f}" for x in h.mannersdb_pooled),
+        "people.sd_median_all": f"{h.sd_median_all:.2f}", "people.sd_mean_3": f"{h.sd_mean_3:.2f}",
+        "people.sd_mean_3_exact": f"{h.sd_mean_3:.3f}", "people.sd_median_all_exact": f"{h.sd_median_all:.3f}",
+        "sigma": f"{float(model.sigma.mean()):.3f}" if np.ptp(model.sigma) == 0
+        else f"{model.sigma.min():.3f}–{model.sigma.max():.3f}",
+        "leniency": f"{model.leniency_sd:g}",
+        "noise": f"{noise[0]:.3f}, the same for every action" if np.ptp(noise) == 0
+        else f"{noise.min():.3f}–{noise.max():.3f} by action",
+        "fit.scenes": str(fit.get("scenes", "--")), "fit.seed": str(fit.get("dataset_seed", "--")),
+        "fit.sigma": f"{fit['latent_sd']:.2f}" if "latent_sd" in fit else "--",
+        "fit.sd_mean_3": f"{fit['sd_mean_3_raters']:.3f}" if "sd_mean_3_raters" in fit else "--",
+        "fit.sd_median_15": f"{fit['sd_median_15_raters']:.3f}" if "sd_median_15_raters" in fit else "--",
+        "sd_by_action_gap": f"{np.abs(rep.sd_median_15_by_action - h.sd_median_by_action).max():.2f}",
+        "expected.gap_mean": f"{np.abs(expected - scores).mean():.2f}",
+        "expected.gap_max": f"{np.abs(expected - scores).max():.2f}",
+        "expected.corr_min": f"{min(np.corrcoef(expected[:, a], scores[:, a])[0, 1] for a in range(len(ACTIONS))):.3f}",
+        "expected.sd": f"{expected.std(axis=0).mean():.2f}", "score.sd": f"{scores.std(axis=0).mean():.2f}",
+        "label.rmse": f"{float(np.sqrt((rmse ** 2).mean())):.3f}",
+        "label.rmse_range": f"{rmse.min():.2f}–{rmse.max():.2f}", "label.sd": f"{label.std(axis=0).mean():.2f}"}
+    return {"actions": actions, "targets": targets, "cuts": cuts}, values
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
+    import sys
 
     parser = argparse.ArgumentParser(prog="python -m edd_sim.labels.rater_stats",
                                      description="Simulated raters' answer shares and disagreement beside MannersDB's "
@@ -204,15 +288,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domain", default="Home")
     parser.add_argument("--scenes", type=int, default=600, help="images of the domain (the demo makes 600)")
     parser.add_argument("--seed", type=int, default=0, help="dataset seed (the demo's is 0)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="results JSON (edd_sim/results.py), e.g. docs/results/raters-home.json")
     args = parser.parse_args(argv)
-    scores, seeds = sample_scores(args.scenes, args.seed, args.domain)
+    if args.scenes < 2:
+        print("error: --scenes must be at least 2", file=sys.stderr)
+        return 2
+    from edd_sim.results import start
+
+    recorder = start(f"raters-{args.domain.lower()}", code=CODE, command="python -m edd_sim.labels.rater_stats " + " ".join(
+        argv if argv is not None else sys.argv[1:]))
+    try:
+        scores, seeds = sample_scores(args.scenes, args.seed, args.domain)
+    except EddSimError as exc:
+        print(f"error: {exc} (--domain)", file=sys.stderr)
+        return 2
+    rep = report(scores, seeds)
     print(f"{args.domain}, dataset seed {args.seed}, rater model {default_model().version}")
-    print(format_report(report(scores, seeds)))
+    print(format_report(rep))
+    if args.out:
+        tables, values = results_tables(rep, scores, seeds)
+        recorder.write(args.out, tables, values, domain=args.domain, dataset_seed=args.seed)
+        print(f"wrote {args.out}")
     return 0
 
 
-__all__ = ["HumanFigures", "Report", "answer_shares", "real_domain_shares", "expected_shares", "format_report", "home_scores", "human",
-           "mean_sd_3_exact", "report", "sample_scores", "simulate", "tv", "within_sd"]
+__all__ = ["HumanFigures", "Report", "action_rows", "answer_shares", "real_domain_shares", "expected_shares", "format_report", "home_scores", "human",
+           "mean_sd_3_exact", "report", "results_tables", "sample_scores", "simulate", "tv", "within_sd"]
 
 
 if __name__ == "__main__":
