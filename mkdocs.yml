@@ -51,6 +51,7 @@ nav:
       - Continual-learning methods: methods.md
       - The paper's text and its code: paper-text-vs-code.md
       - The paper's claims on several datasets: claims.md
+      - Calibration against the paper's tables: calibration.md
   - Evaluating:
       - Segmentation and stress testing: segmentation.md
       - Probing on rendered shifts: probing.md

@@ -376,6 +376,8 @@ def sweep_command(
     data_seeds: Optional[str] = typer.Option(None, "--data-seeds", help="Comma-separated seeds S1,S2,...: render "
                                              "one dataset per seed (OUT/data-s<S>, replacing the spec's generate "
                                              "seed) and run every trial on each (<trial>_s<S>)."),
+    only: Optional[str] = typer.Option(None, "--only", help="Only the trials whose name matches this shell pattern "
+                                       "(demo_*, *edd-cl_s51): one part of a large sweep."),
     dry_run: bool = typer.Option(False, "--dry-run", help="List the trials and their settings, run nothing."),
     quiet: bool = typer.Option(False, help="No progress output."),
 ) -> None:
@@ -383,11 +385,13 @@ def sweep_command(
     from edd_sim.guard import interruptible
 
     from .sweep import run_sweep
-    from .sweep_spec import SweepError, load_sweep
+    from .sweep_spec import SweepError, load_sweep, select
 
     try:
         sweep = load_sweep(spec, data=str(data) if data else None,
                            data_seeds=_seed_list(data_seeds) if data_seeds is not None else None)
+        if only is not None:
+            sweep = select(sweep, only)
     except SweepError as exc:
         _fail(exc)
     out = out or Path("out") / "sweeps" / sweep.name

@@ -140,6 +140,17 @@ def load_sweep(path: str | Path, config_cls=None, data: str | None = None,
     return Sweep(path, str(raw.get("name") or path.stem), root, gen, trials, cpu, gpu, failures, seeds)
 
 
+def select(sweep: Sweep, pattern: str) -> Sweep:
+    """The sweep with only the trials whose name matches the shell pattern (``demo_*``); SweepError when none does."""
+    import fnmatch
+
+    trials = [t for t in sweep.trials if fnmatch.fnmatchcase(t.name, pattern)]
+    if not trials:
+        names = ", ".join(t.name for t in sweep.trials[:4]) + (", ..." if len(sweep.trials) > 4 else "")
+        raise SweepError(f"--only: {pattern!r} matches none of the {len(sweep.trials)} trials of {sweep.path} ({names})")
+    return dataclasses.replace(sweep, trials=trials)
+
+
 def _seeds(path: Path, gen: dict | None, data: str | None, data_seeds) -> tuple[int, ...]:
     """The data seeds: ``--data-seeds``, else the spec's ``generate.seeds``; () for one dataset."""
     if data_seeds:
