@@ -168,3 +168,33 @@ def test_report_leaves_out_runs_of_other_settings_and_needs_one(tiny_sweep, tmp_
     found, left_out = K.finished_trials(out, stale)
     assert not found and any("settings differ" in x for x in left_out)
     assert K.main([str(tmp_path), "--spec", str(spec)]) == 2
+
+
+# ---------------------------------------------------------------- the labels' variance split
+def _label_variance():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("label_variance", Path(__file__).parents[1] / "scripts" /
+                                                  "label_variance.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_between_domain_share_is_the_between_variance_over_the_total():
+    lv = _label_variance()
+    # two equal groups with means 1 and 3 and variance 1 each: between 1, within 1
+    assert lv.between_share(np.array([1.0, 3.0]), np.array([1.0, 1.0]), np.array([5, 5])) == pytest.approx(0.5)
+    assert lv.share_stats(np.array([0.5, 0, 0, 0, 0.5])) == (pytest.approx(3.0), pytest.approx(4.0))
+    values = np.repeat([1.0, 2.0, 5.0], [2, 1, 1])  # the same answers as one sample
+    shares = np.array([0.5, 0.25, 0, 0, 0.25])
+    assert lv.share_stats(shares) == (pytest.approx(values.mean()), pytest.approx(values.var()))
+
+
+def test_label_variance_writes_its_results_file(tmp_path):
+    lv = _label_variance()
+    assert lv.main(["--scenes", "3", "--seed", "5", "--out", str(tmp_path / "lv.json")]) == 0
+    data = json.loads((tmp_path / "lv.json").read_text())
+    assert data["name"] == "label-variance" and len(data["tables"]["per-action"]["rows"]) == 9
+    assert [r[0] for r in data["tables"]["pooled"]["rows"]] == ["real", "edd-sim"]
+    assert 0 <= float(data["values"]["between.pooled.real"]) < 1
