@@ -366,8 +366,8 @@ def curve(
 
 
 def sweep_command(
-    spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper, claims "
-                               "(scenes/sweeps/)."),
+    spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper, claims, "
+                               "calibration (scenes/sweeps/)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder: runs/<trial>/, trials.csv, results.md "
                                        "(default: out/sweeps/<spec name>)."),
     address: Optional[str] = typer.Option(None, help="Ray cluster: HOST:PORT of its head, ray://HOST:PORT or auto "

@@ -147,7 +147,8 @@ def select(sweep: Sweep, pattern: str) -> Sweep:
     trials = [t for t in sweep.trials if fnmatch.fnmatchcase(t.name, pattern)]
     if not trials:
         names = ", ".join(t.name for t in sweep.trials[:4]) + (", ..." if len(sweep.trials) > 4 else "")
-        raise SweepError(f"--only: {pattern!r} matches none of the {len(sweep.trials)} trials of {sweep.path} ({names})")
+        raise SweepError(f"--only: {pattern!r} matches none of the {len(sweep.trials)} trials of {sweep.path} "
+                         f"({names})")
     return dataclasses.replace(sweep, trials=trials)
 
 

@@ -22,7 +22,8 @@ RUNS = {"edd-cl": ("dual", "cl", "bbox", "default"), "edd-ft": ("dual", "ft", "b
         "edd-joint": ("dual", "joint", "bbox", "default"), "single-cl": ("single", "cl", "nodec", "default"),
         "single-ft": ("single", "ft", "nodec", "default"), "single-joint": ("single", "joint", "nodec", "default"),
         "edd-sil-cl": ("dual", "cl", "silhouette", "default"), "edd-close-cl": ("dual", "cl", "closeup", "default"),
-        "edd-cl-cup": ("dual", "cl", "bbox", "complexity-up"), "edd-cl-cdown": ("dual", "cl", "bbox", "complexity-down"),
+        "edd-cl-cup": ("dual", "cl", "bbox", "complexity-up"),
+        "edd-cl-cdown": ("dual", "cl", "bbox", "complexity-down"),
         "edd-cl-cona": ("dual", "cl", "bbox", "contrast-a"), "edd-cl-conb": ("dual", "cl", "bbox", "contrast-b")}
 
 
