@@ -58,6 +58,23 @@ def _cli(*args, timeout=600, **kwargs) -> subprocess.CompletedProcess:
                           **kwargs)
 
 
+@contextlib.contextmanager
+def _cli_started(*args, timeout=600):
+    """The command running while the block runs; after it, its CompletedProcess (killed if it outlives
+    ``timeout``, which counts from the block's end)."""
+    proc = subprocess.Popen([*EDD_SIM, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT)
+    result = subprocess.CompletedProcess(proc.args, None)
+    try:
+        yield result
+        result.stdout, result.stderr = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    result.returncode = proc.returncode
+
+
 @pytest.fixture(scope="module")
 def local_dataset(tmp_path_factory) -> Path:
     """3 scenes of 2 domains from the local backend, made in a process that must never import Ray."""
@@ -290,17 +307,18 @@ def test_sweep_trials_are_train_runs_failures_are_listed_and_finished_ones_skipp
     assert "| cl |" in (out / "results.md").read_text() and "train mean" in (out / "results.md").read_text()
     assert "Traceback" not in first.stdout
 
-    # a trial is the run `edd-sim train` makes: the same predictions byte for byte (same torch threads)
-    recorded = yaml.safe_load((out / "runs" / "cl" / "config.yaml").read_text())
-    assert recorded["config"]["threads"] == 1  # one torch thread per 1-CPU trial
-    run_experiment(RunConfig.from_dict(recorded["config"]), tmp_path / "train-cl", progress=False, log=lambda *_: 0)
-    assert (tmp_path / "train-cl" / "predictions.csv").read_bytes() == \
-        (out / "runs" / "cl" / "predictions.csv").read_bytes()
-    table = _cli("table", out / "runs" / "cl", timeout=120)
-    assert table.returncode == 0, table.stderr
-
+    # the same sweep again (the finished trial skipped, untouched) and `table` on the trial's run, both while this
+    # process trains the trial's settings itself: none of the three writes what another reads
     before = (out / "runs" / "cl" / "metrics.json").stat().st_mtime_ns
-    again = _cli("sweep", spec, "--out", out)
+    with _cli_started("sweep", spec, "--out", out) as again, _cli_started("table", out / "runs" / "cl") as table:
+        # a trial is the run `edd-sim train` makes: the same predictions byte for byte (same torch threads)
+        recorded = yaml.safe_load((out / "runs" / "cl" / "config.yaml").read_text())
+        assert recorded["config"]["threads"] == 1  # one torch thread per 1-CPU trial
+        run_experiment(RunConfig.from_dict(recorded["config"]), tmp_path / "train-cl", progress=False,
+                       log=lambda *_: 0)
+        assert (tmp_path / "train-cl" / "predictions.csv").read_bytes() == \
+            (out / "runs" / "cl" / "predictions.csv").read_bytes()
+    assert table.returncode == 0, table.stderr
     assert again.returncode == 1 and "1 finished before, 1 to run" in again.stdout, again.stdout
     assert (out / "runs" / "cl" / "metrics.json").stat().st_mtime_ns == before
 
@@ -373,10 +391,13 @@ def _record_node(nodes: str, hold: tuple[str, str] | None, domain: str, index: i
 @pytest.mark.slow
 @needs_ray
 def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_lost_nodes(local_dataset, tmp_path):
+    """One driver connection to the cluster (:func:`session` with its address) for every step, as a notebook
+    or a script would hold it: ``generate`` and ``run_sweep`` use that session, and the render workers it
+    started stay up from one ``generate`` to the next (Ray keeps a job's idle workers)."""
     import cloudpickle
     import psutil
 
-    from edd_sim.data.cluster import import_ray
+    from edd_sim.data.cluster import import_ray, session
     from edd_sim.data.generate import generate
     from learners.sweep import run_sweep
 
@@ -402,65 +423,71 @@ def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_lost_n
                 found.setdefault(scene, set()).add(node)
             return found
 
-        # generate: the scenes' tasks on both nodes, the local backend's dataset byte for byte
-        nodes = tmp_path / "nodes"
-        nodes.mkdir()
-        generate(DOMAINS, 3, seed=4, out=tmp_path / "two-nodes", width=SIZE[0], height=SIZE[1], progress=False,
-                 backend="ray", address=cluster.address, scene_fn=functools.partial(_record_node, str(nodes), None))
-        assert set().union(*scenes(nodes).values()) == {head_id, worker_id}
-        assert _files(tmp_path / "two-nodes") == _files(local_dataset)
+        with session(cluster.address) as connected:
+            assert connected.is_initialized() and len(connected.nodes()) == 2
+            # generate: the scenes' tasks on both nodes, the local backend's dataset byte for byte
+            nodes = tmp_path / "nodes"
+            nodes.mkdir()
+            generate(DOMAINS, 3, seed=4, out=tmp_path / "two-nodes", width=SIZE[0], height=SIZE[1], progress=False,
+                     backend="ray", address=cluster.address,
+                     scene_fn=functools.partial(_record_node, str(nodes), None))
+            assert set().union(*scenes(nodes).values()) == {head_id, worker_id}
+            assert _files(tmp_path / "two-nodes") == _files(local_dataset)
+            assert connected.is_initialized()  # generate used the open session and left it open
 
-        # a sweep of one-CPU trials: the first two at once, one on each node; the third in the process of
-        # whichever ended first (Tune's reuse_actors), and still the run `train` makes
-        data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
-        out = tmp_path / "sweep"
-        summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft", "joint"))), out,
-                            address=cluster.address, log=lambda *_: 0, progress=False)
-        assert not summary["failed"], summary["failed"]
-        results = _trial_results(out)
-        assert {results["cl"]["node"], results["ft"]["node"]} == {head_id, worker_id}
-        assert results["joint"]["pid"] in {results["cl"]["pid"], results["ft"]["pid"]}
-        assert _same_as_train(out / "runs" / "joint", tmp_path)
+            # a sweep of one-CPU trials: the first two at once, one on each node; the third in the process of
+            # whichever ended first (Tune's reuse_actors), and still the run `train` makes
+            data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
+            out = tmp_path / "sweep"
+            summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft", "joint"))), out,
+                                address=cluster.address, log=lambda *_: 0, progress=False)
+            assert not summary["failed"], summary["failed"]
+            results = _trial_results(out)
+            assert {results["cl"]["node"], results["ft"]["node"]} == {head_id, worker_id}
+            assert results["joint"]["pid"] in {results["cl"]["pid"], results["ft"]["pid"]}
+            assert _same_as_train(out / "runs" / "joint", tmp_path)
 
-        # the worker node is lost while it renders a scene: Ray runs that task again on the head
-        nodes = tmp_path / "nodes-lost"
-        nodes.mkdir()
-        marker = tmp_path / "held"
-        job = functools.partial(generate, DOMAINS, 3, seed=4, out=tmp_path / "lost", width=SIZE[0], height=SIZE[1],
-                                progress=False, backend="ray", address=cluster.address,
-                                scene_fn=functools.partial(_record_node, str(nodes), (str(marker), head_id)))
-        with concurrent.futures.ThreadPoolExecutor(1) as pool:
-            done = pool.submit(job)
-            deadline = time.monotonic() + 120
-            while not marker.exists() and not done.done() and time.monotonic() < deadline:
-                time.sleep(0.1)
-            assert marker.exists(), "no scene started on the worker node"
-            cluster.remove_node(worker)
-            done.result(timeout=300)
-        assert scenes(nodes)[marker.read_text()] == {head_id, worker_id}  # started on the worker, redone on the head
-        assert _files(tmp_path / "lost") == _files(local_dataset)
-        assert not list((tmp_path / "lost").rglob(".tmp"))
+            # the worker node is lost while it renders a scene: Ray runs that task again on the head
+            nodes = tmp_path / "nodes-lost"
+            nodes.mkdir()
+            marker = tmp_path / "held"
+            job = functools.partial(generate, DOMAINS, 3, seed=4, out=tmp_path / "lost", width=SIZE[0],
+                                    height=SIZE[1], progress=False, backend="ray", address=cluster.address,
+                                    scene_fn=functools.partial(_record_node, str(nodes), (str(marker), head_id)))
+            with concurrent.futures.ThreadPoolExecutor(1) as pool:
+                done = pool.submit(job)
+                deadline = time.monotonic() + 120
+                while not marker.exists() and not done.done() and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                assert marker.exists(), "no scene started on the worker node"
+                cluster.remove_node(worker)
+                done.result(timeout=300)
+            # started on the worker, redone on the head
+            assert scenes(nodes)[marker.read_text()] == {head_id, worker_id}
+            assert _files(tmp_path / "lost") == _files(local_dataset)
+            assert not list((tmp_path / "lost").rglob(".tmp"))
 
-        # a new worker node is lost while it trains a trial: Tune runs the trial again on the head, where it
-        # resumes from the run folder's last finished domain, and the sweep ends as `train` would have
-        cluster.add_node(**loopback)
-        cluster.wait_for_nodes()
-        worker = next(n for n in cluster.worker_nodes)
-        out = tmp_path / "sweep-lost"
-        spec = load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft"), epochs=4, max_failures=1))
-        with concurrent.futures.ThreadPoolExecutor(1) as pool:
-            done = pool.submit(run_sweep, spec, out, address=cluster.address, log=lambda *_: 0, progress=False)
-            started = [out / "runs" / name / "config.yaml" for name in ("cl", "ft")]
-            deadline = time.monotonic() + 180
-            while not all(p.exists() for p in started) and not done.done() and time.monotonic() < deadline:
-                time.sleep(0.05)
-            assert all(p.exists() for p in started), "the two trials did not start together (one on each node)"
-            cluster.remove_node(worker)
-            summary = done.result(timeout=600)
-        assert not summary["failed"], summary["failed"]
-        results = _trial_results(out)
-        assert {results["cl"]["node"], results["ft"]["node"]} == {head_id}  # both finished on the head
-        assert _same_as_train(out / "runs" / "cl", tmp_path) and _same_as_train(out / "runs" / "ft", tmp_path)
+            # a new worker node is lost while it trains a trial: Tune runs the trial again on the head, where it
+            # resumes from the run folder's last finished domain, and the sweep ends as `train` would have
+            cluster.add_node(**loopback)
+            cluster.wait_for_nodes()
+            worker = next(n for n in cluster.worker_nodes)
+            out = tmp_path / "sweep-lost"
+            spec = load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft"), epochs=4, max_failures=1))
+            with concurrent.futures.ThreadPoolExecutor(1) as pool:
+                done = pool.submit(run_sweep, spec, out, address=cluster.address, log=lambda *_: 0, progress=False)
+                started = [out / "runs" / name / "config.yaml" for name in ("cl", "ft")]
+                deadline = time.monotonic() + 180
+                while not all(p.exists() for p in started) and not done.done() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                assert all(p.exists() for p in started), "the two trials did not start together (one on each node)"
+                cluster.remove_node(worker)
+                summary = done.result(timeout=600)
+            assert not summary["failed"], summary["failed"]
+            results = _trial_results(out)
+            assert {results["cl"]["node"], results["ft"]["node"]} == {head_id}  # both finished on the head
+            assert _same_as_train(out / "runs" / "cl", tmp_path) and _same_as_train(out / "runs" / "ft", tmp_path)
+        assert not connected.is_initialized()  # the session that opened the connection closed it
     finally:
         ray.shutdown()
         cluster.shutdown()
