@@ -5,7 +5,7 @@ OUT ?= out/demo
 DATA ?=
 SEED ?=
 
-.PHONY: setup demo test docs bench figures clean
+.PHONY: setup demo test test-fast docs bench figures clean
 
 setup:
 	@bash scripts/setup.sh
@@ -13,8 +13,13 @@ setup:
 demo: setup
 	$(VENV)/bin/edd-sim demo --out $(OUT) $(if $(DATA),--data $(DATA),) $(if $(SEED),--seed $(SEED),)
 
+# Every test, the slow end-to-end ones (pytest -m slow: Ray clusters, the demo, killed runs) included; CI runs this.
 test: setup
 	$(VENV)/bin/python -m pytest -q
+
+# The inner loop: every test but the slow end-to-end ones.
+test-fast: setup
+	$(VENV)/bin/python -m pytest -q -m "not slow"
 
 # The documentation site on this machine only (127.0.0.1), rebuilt on every edit.
 docs: setup

@@ -219,7 +219,6 @@ def test_a_trained_run_gives_the_reward(tmp_path):
     assert result.returncode == 0 and "DONE" in result.stdout, result.stderr[-4000:]
 
 
-@pytest.mark.slow
 def test_walk_example_climbs_and_writes_rerun_and_png(tmp_path):
     result = subprocess.run([sys.executable, "-c", WALK, str(tmp_path)], capture_output=True, text=True,
                             timeout=240, cwd=ROOT)

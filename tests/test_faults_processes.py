@@ -116,6 +116,7 @@ def test_two_concurrent_generates_do_not_mix(tmp_path):
 
 
 # ---------------------------------------------------------------- kill -9, Ctrl-C
+@pytest.mark.slow
 def test_kill_9_takes_the_workers_with_it_and_the_run_resumes(tmp_path):
     out = tmp_path / "data"
     proc = subprocess.Popen(generate_args(out, 7, 24, workers=2), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -327,7 +327,6 @@ def test_unknown_order_name(tiny_data):
 
 
 # ---------------------------------------------------------------- end to end
-@pytest.mark.slow
 def test_cl_run_end_to_end_and_resume(tmp_path, tiny_data):
     from typer.testing import CliRunner
 
@@ -432,7 +431,6 @@ def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
     assert float((fresh - batch).abs().mean()) < 0.1
 
 
-@pytest.mark.slow
 def test_a_model_that_ignores_its_input_is_reported(tmp_path, tiny_data):
     """Without PreciseBN a randomly initialised model trained for one step predicts one constant vector."""
     from learners.protocol import run_experiment
@@ -464,7 +462,6 @@ def test_named_orders_resolve():
     assert resolve_order(RunConfig(data="x", order="complexity-up"))[0] == "Hallway"
 
 
-@pytest.mark.slow
 def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
     """Real data has no sidecars: the decomposition reads a segmentation source's Detections file."""
     from edd_sim.data.dataset import gt_detections, load_dataset
@@ -488,7 +485,6 @@ def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
     assert summary["overall"]["bwt"]["mean"] is None and summary["home"]["rmse"]["mean"] > 0
 
 
-@pytest.mark.slow
 def test_ft_single_branch_run(tmp_path, tiny_data):
     from learners.protocol import run_experiment
 

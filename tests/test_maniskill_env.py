@@ -9,8 +9,6 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import pytest
-
 CHECK = """
 import numpy as np, gymnasium as gym
 import edd_sim.sim.maniskill_env  # registers EDDSocialScene-v1
@@ -37,7 +35,6 @@ print("MATCH", flush=True)
 """
 
 
-@pytest.mark.slow
 def test_env_observation_matches_the_renderer():
     result = subprocess.run([sys.executable, "-c", CHECK], capture_output=True, text=True, timeout=300)
     assert "MATCH" in result.stdout, result.stderr[-3000:]

@@ -39,7 +39,6 @@ def _quiet(*_):
     pass
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", list(PLAIN))
 def test_er_ft_joint_are_byte_identical_when_run_again_or_resumed(tmp_path, data, name):
     """Same machine, same thread count: a second run (interrupted after its first step and resumed, where
@@ -79,7 +78,6 @@ def test_bad_method_input_fails_before_training(data, kw, message):
 TRAINED = ["derpp", "ewc", "lwf", "duca", "darepp", "fedlgr"]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("method", TRAINED)
 def test_every_method_runs_the_protocol_and_resumes_to_the_same_predictions(tmp_path, data, method):
     """Interrupted after the first step and resumed: the same predictions.csv as without the interruption

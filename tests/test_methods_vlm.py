@@ -141,7 +141,6 @@ def _cfg(data, **opts):
                      workers=1, threads=1, method="vlm", method_options=opts)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("family", ["qwen", "llava", "deepseek"])
 def test_a_tiny_model_of_each_family_answers_every_test_image(tmp_path, data, family):
     """The whole path (chat template, processor, generate, decode, parse, predictions.csv) on a random model:
@@ -161,7 +160,6 @@ def test_a_tiny_model_of_each_family_answers_every_test_image(tmp_path, data, fa
     assert isinstance(answer, str) and np.isnan(parse_scores(answer)).all()
 
 
-@pytest.mark.slow
 def test_parsed_answers_become_the_predictions(tmp_path, data, monkeypatch):
     """Answers the parser reads (here the tiny model's generate is replaced by a fixed, partly malformed answer)
     are the run's predictions; unrated actions get the midpoint."""

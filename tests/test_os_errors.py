@@ -56,7 +56,6 @@ def tmpfs(tmp_path):
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
-@pytest.mark.slow
 def test_a_real_full_disk_is_one_line_and_the_same_command_resumes_to_the_same_dataset(tmp_path, tmpfs):
     disk = tmpfs("disk")
     filler = disk / "filler"

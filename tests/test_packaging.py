@@ -7,12 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.slow
 def test_wheel_ships_specs_recipes_and_norms(tmp_path: Path):
     wheel_dir, target = tmp_path / "wheel", tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", str(ROOT),
@@ -81,7 +78,6 @@ def test_cv2_comes_from_one_opencv_distribution():
     cv2.HOGDescriptor_getDefaultPeopleDetector()  # OpenCV 4's built-in people detector (the hog source)
 
 
-@pytest.mark.slow
 def test_building_the_package_prints_no_setuptools_warning(tmp_path: Path):
     """The builds scripts/setup.sh and a wheel install run raise no warning (pip shows those even with -q)."""
     code = (

@@ -167,7 +167,6 @@ def test_sim_to_real_labels_and_gap():
 
 
 # ---------------------------------------------------------------- end to end
-@pytest.mark.slow
 def test_probe_end_to_end_through_the_cli(tmp_path: Path):
     from typer.testing import CliRunner
 

@@ -323,6 +323,7 @@ def test_sweep_trials_are_train_runs_failures_are_listed_and_finished_ones_skipp
     assert (out / "runs" / "cl" / "metrics.json").stat().st_mtime_ns == before
 
 
+@pytest.mark.slow
 @needs_ray
 def test_sweep_bad_trial_value_is_one_line_before_any_trial(tmp_path):
     data = write_fixture_dataset(tmp_path / "data", per_domain=4, size=(64, 36))

@@ -155,6 +155,7 @@ def test_sweep_gap_table_is_each_folds_fraction_of_its_own_gap(rendered, tmp_pat
     assert not (tmp_path / "bad").exists()
 
 
+@pytest.mark.slow
 def test_learned_references_in_worker_processes_equal_those_trained_here(rendered, tmp_path):
     """``workers=2`` trains the two learned references side by side, one torch thread each: the same
     predictions, byte for byte, as training them here on one thread."""

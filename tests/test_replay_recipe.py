@@ -185,7 +185,6 @@ def test_resume_with_other_replay_options_is_refused(tmp_path):
     assert resume_changes(tmp_path, {"config": text.to_dict()}, explicit, {}, df) == []
 
 
-@pytest.mark.slow
 def test_run_records_its_recipe_and_refuses_another(tmp_path):
     import yaml
     from typer.testing import CliRunner

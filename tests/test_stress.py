@@ -217,7 +217,6 @@ def test_mce_summary_and_plot_table(tmp_path):
 
 
 # ---------------------------------------------------------------- end to end
-@pytest.mark.slow
 def test_stress_end_to_end_on_a_rendered_dataset(tmp_path):
     from edd_sim.data.generate import generate
     from learners import metrics as M
