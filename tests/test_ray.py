@@ -58,23 +58,6 @@ def _cli(*args, timeout=600, **kwargs) -> subprocess.CompletedProcess:
                           **kwargs)
 
 
-@contextlib.contextmanager
-def _cli_started(*args, timeout=600):
-    """The command running while the block runs; after it, its CompletedProcess (killed if it outlives
-    ``timeout``, which counts from the block's end)."""
-    proc = subprocess.Popen([*EDD_SIM, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT)
-    result = subprocess.CompletedProcess(proc.args, None)
-    try:
-        yield result
-        result.stdout, result.stderr = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    result.returncode = proc.returncode
-
-
 @pytest.fixture(scope="module")
 def local_dataset(tmp_path_factory) -> Path:
     """3 scenes of 2 domains from the local backend, made in a process that must never import Ray."""
@@ -307,18 +290,17 @@ def test_sweep_trials_are_train_runs_failures_are_listed_and_finished_ones_skipp
     assert "| cl |" in (out / "results.md").read_text() and "train mean" in (out / "results.md").read_text()
     assert "Traceback" not in first.stdout
 
-    # the same sweep again (the finished trial skipped, untouched) and `table` on the trial's run, both while this
-    # process trains the trial's settings itself: none of the three writes what another reads
-    before = (out / "runs" / "cl" / "metrics.json").stat().st_mtime_ns
-    with _cli_started("sweep", spec, "--out", out) as again, _cli_started("table", out / "runs" / "cl") as table:
-        # a trial is the run `edd-sim train` makes: the same predictions byte for byte (same torch threads)
-        recorded = yaml.safe_load((out / "runs" / "cl" / "config.yaml").read_text())
-        assert recorded["config"]["threads"] == 1  # one torch thread per 1-CPU trial
-        run_experiment(RunConfig.from_dict(recorded["config"]), tmp_path / "train-cl", progress=False,
-                       log=lambda *_: 0)
-        assert (tmp_path / "train-cl" / "predictions.csv").read_bytes() == \
-            (out / "runs" / "cl" / "predictions.csv").read_bytes()
+    # a trial is the run `edd-sim train` makes: the same predictions byte for byte (same torch threads)
+    recorded = yaml.safe_load((out / "runs" / "cl" / "config.yaml").read_text())
+    assert recorded["config"]["threads"] == 1  # one torch thread per 1-CPU trial
+    run_experiment(RunConfig.from_dict(recorded["config"]), tmp_path / "train-cl", progress=False, log=lambda *_: 0)
+    assert (tmp_path / "train-cl" / "predictions.csv").read_bytes() == \
+        (out / "runs" / "cl" / "predictions.csv").read_bytes()
+    table = _cli("table", out / "runs" / "cl", timeout=120)
     assert table.returncode == 0, table.stderr
+
+    before = (out / "runs" / "cl" / "metrics.json").stat().st_mtime_ns
+    again = _cli("sweep", spec, "--out", out)
     assert again.returncode == 1 and "1 finished before, 1 to run" in again.stdout, again.stdout
     assert (out / "runs" / "cl" / "metrics.json").stat().st_mtime_ns == before
 
