@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from edd_sim.constants import MU_RGB, PAPER_DOMAINS
-from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES
+from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES, tone_version
 
 from .layout import NAMES as LAYOUT_NAMES
 from edd_sim.errors import EddSimError
@@ -420,7 +420,8 @@ def card(cfg: PretrainConfig, corpus: Corpus, classes, history, render_s: float,
         "corpus": {"domains": list(cfg.domains), "per_domain": cfg.per_domain, "seed": cfg.seed,
                    "scene_seeds": "scene_seed(seed, domain, i) for i < per_domain (edd_sim.scene.sampling)",
                    "n_scenes": int(len(corpus.seeds)), "views": ["full", "social", "environmental"],
-                   "render_size": list(cfg.render_size), "size": list(cfg.size), "style": cfg.style},
+                   "render_size": list(cfg.render_size), "size": list(cfg.size), "style": cfg.style,
+                   "exposure": 0.0, "tone": tone_version(cfg.style)},
         "targets": {"semantic_classes": list(classes), "depth": "log depth (L1)",
                     "layout": ({"names": list(LAYOUT_NAMES), "weight": cfg.layout_weight,
                                 "on": "globally pooled last features of the full and social views (MSE, standardised)"}
