@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import statistics
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import load, record  # noqa: E402
+from measure import MIN_ROUNDS, Timings, load, record  # noqa: E402
 
 import edd_sim.scene.assets as assets  # noqa: E402
 import edd_sim.scene.render as render  # noqa: E402
@@ -63,16 +62,19 @@ def main() -> None:
 
     for variant in variants:  # warm-up: shaders and both mesh caches
         draw_all(variant)
-    times: dict[str, list[float]] = {v: [] for v in variants}
+    if args.rounds < MIN_ROUNDS:
+        raise SystemExit(f"--rounds must be at least {MIN_ROUNDS}")
+    # measure.alternate's order, timing only the draw (each call builds its scenes first, untimed)
+    times = Timings({v: [] for v in variants}, load_before=load_before)
     for i in range(args.rounds):
         for variant in (("old", "new") if i % 2 == 0 else ("new", "old")):
-            times[variant].append(draw_all(variant))
+            times.seconds[variant].append(draw_all(variant))
+    times.load_after = load()
     render.agent_parts = variants["new"]
-    ratios = [n / o for n, o in zip(times["new"], times["old"])]
-    median = {v: 1e3 * statistics.median(t) for v, t in times.items()}
+    median = {v: 1e3 * times.median(v) for v in variants}
     text = (f"{args.size}, {len(configs)} scenes x {args.rounds} rounds: draw {median['old']:.1f} ms (old agents) vs "
-            f"{median['new']:.1f} ms (these) per frame; new / old {statistics.median(ratios):.2f} "
-            f"(min {min(ratios):.2f}, max {max(ratios):.2f}); load {load_before:.2f}->{load():.2f}")
+            f"{median['new']:.1f} ms (these) per frame; speed of these / old {times.headline('new', 'old')}; "
+            f"{times.load_text()}")
     print(text)
     record("bench_agents.py", "draw time with these agent models vs another version's, same scenes", text)
 

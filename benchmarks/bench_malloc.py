@@ -1,12 +1,13 @@
 """Benchmark: a run that builds its frozen-trunk cache, glibc's default malloc vs :func:`edd_sim.devices.keep_freed_memory`.
 
     nice -n 10 .venv/bin/python benchmarks/bench_malloc.py            # 60 rendered images per domain (made once)
-    .venv/bin/python benchmarks/bench_malloc.py --rounds 5 --threads 2
+    .venv/bin/python benchmarks/bench_malloc.py --rounds 7 --threads 2
 
 Each side is one ``edd-sim train`` process with the demo's encoder setting (the shipped sim-pretrained encoder,
 19 blocks frozen, 128x72, 2 folds, one epoch per domain) on the same data, each with a fresh cache, so the run
 is mostly the cache build (views, then the frozen trunk's outputs); ``EDD_SIM_MALLOC=default`` gives the
-baseline (malloc as glibc sets it). Sides alternate; the headline is the median of per-round wall-time ratios.
+baseline (malloc as glibc sets it). Sides alternate (``measure.alternate``); the headline is the median of
+per-round wall-time ratios.
 Also printed per side: system CPU seconds and minor page faults of the process (``getrusage`` of the finished
 child), and whether every run's predictions.csv is the same bytes.
 """
@@ -24,7 +25,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import load, load_warning, record  # noqa: E402
+from measure import MIN_ROUNDS, alternate, record  # noqa: E402
 
 SETTING = ["--order", "default", "--folds", "2", "--epochs", "1", "--weights", "sim", "--freeze-blocks", "19",
            "--size", "128x72", "--quiet"]
@@ -48,7 +49,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=Path("out/bench/malloc-data"))
     ap.add_argument("--per-domain", type=int, default=60)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=MIN_ROUNDS)
     args = ap.parse_args()
     if not args.data.exists():
         from edd_sim.constants import PAPER_DOMAINS
@@ -57,30 +58,27 @@ def main() -> None:
         print(f"rendering {args.per_domain} scenes per paper domain into {args.data} (once) ...", flush=True)
         generate(list(PAPER_DOMAINS), args.per_domain, 0, args.data, workers=2, progress=False)
     work = args.data.parent / "malloc-runs"
-    print(f"torch threads {args.threads}, {args.rounds} rounds; load {load():.2f}")
+    print(f"torch threads {args.threads}, {args.rounds} rounds")
     sides = {"glibc default": True, "keep_freed_memory": False}
-    results: dict[str, list[dict]] = {name: [] for name in sides}
-    for r in range(args.rounds):
-        for name in (list(sides) if r % 2 == 0 else list(sides)[::-1]):
-            results[name].append(run(args.data, work / name.replace(" ", "-"), args.threads, sides[name]))
-    end_load = load()
-    for name, rows in results.items():
-        print(f"{name:18} wall {statistics.median(r['wall'] for r in rows):6.1f} s  sys "
-              f"{statistics.median(r['sys'] for r in rows):5.1f} s  minor page faults "
+    runs: dict[str, list[dict]] = {name: [] for name in sides}
+
+    def side(name: str):
+        return lambda: runs[name].append(run(args.data, work / name.replace(" ", "-"), args.threads, sides[name]))
+
+    timings = alternate({name: side(name) for name in sides}, rounds=args.rounds, warmup=False)
+    print(timings.report("keep_freed_memory", "glibc default"))
+    for name, rows in runs.items():
+        print(f"{name:18} sys {statistics.median(r['sys'] for r in rows):5.1f} s  minor page faults "
               f"{statistics.median(r['faults'] for r in rows) / 1e6:.2f} M")
-    ratios = [a["wall"] / b["wall"] for a, b in zip(results["glibc default"], results["keep_freed_memory"])]
-    same = len({r["predictions"] for rows in results.values() for r in rows}) == 1
-    headline = f"{statistics.median(ratios):.2f}x (min {min(ratios):.2f}, max {max(ratios):.2f}) over {args.rounds} rounds"
-    print(f"\nspeed, keep_freed_memory / glibc default: {headline}; predictions the same bytes: {same}; "
-          f"load {end_load:.2f}")
-    if load_warning(end_load):
-        print(load_warning(end_load))
+    same = len({r["predictions"] for rows in runs.values() for r in rows}) == 1
+    headline = timings.headline("keep_freed_memory", "glibc default")
+    print(f"predictions the same bytes: {same}")
     shutil.rmtree(work, ignore_errors=True)
     record("bench_malloc.py", f"`train` building its frozen-trunk cache ({args.per_domain} images per domain, "
                f"{args.threads} torch thread(s)): glibc's default malloc vs `keep_freed_memory`",
-               f"speed {headline}; sys {statistics.median(r['sys'] for r in results['glibc default']):.1f} → "
-               f"{statistics.median(r['sys'] for r in results['keep_freed_memory']):.1f} s; predictions identical: "
-               f"{same}; load {end_load:.2f}")
+               f"speed {headline}; sys {statistics.median(r['sys'] for r in runs['glibc default']):.1f} → "
+               f"{statistics.median(r['sys'] for r in runs['keep_freed_memory']):.1f} s; predictions identical: "
+               f"{same}; {timings.load_text()}")
 
 
 if __name__ == "__main__":

@@ -69,14 +69,14 @@ def _timings_table(timings: dict[str, dict]) -> dict:
 
 def write(recorder: results.Recorder, out: Path, timings: dict[str, dict], setting: str) -> Path:
     """Gather the demo's figures from its CSVs in ``out`` and write ``out/results.json``."""
-    frame = pd.read_csv(out / "results.csv")
+    frame = pd.read_csv(out / "results.csv", dtype=str, keep_default_na=False)  # the demo's own formatting
     tables: dict[str, dict] = {}
     values: dict[str, str] = {"setting": setting}
     names = {c: c.replace("rmse", "RMSE").replace("pcc", "PCC").replace("ccc", "CCC").replace("bwt", "BWT")
              for c in frame.columns}
     headline = frame[["run", *HEADLINE]].copy()
     if (out / "gap.csv").exists():
-        gap = pd.read_csv(out / "gap.csv").set_index("run")
+        gap = pd.read_csv(out / "gap.csv", dtype=str, keep_default_na=False).set_index("run")
         headline["RMSE gap closed"] = [gap.loc[r, "RMSE gap closed"] for r in headline["run"]]
         values.update({f"gap.{_key(r)}": gap.loc[r, "RMSE gap closed"] for r in gap.index})
     headline["run"] = [f"{r} ({WHAT[_key(r)]})" if _key(r) in WHAT and _key(r) == r else
@@ -86,7 +86,7 @@ def write(recorder: results.Recorder, out: Path, timings: dict[str, dict], setti
     for metric in ("rmse", "bwt"):
         values.update({f"{metric}.{_key(run)}": v for run, v in zip(frame["run"], frame[f"overall {metric}"])})
     if (out / "claims.csv").exists():
-        claims = pd.read_csv(out / "claims.csv")
+        claims = pd.read_csv(out / "claims.csv", dtype=str, keep_default_na=False)
         tables["claims"] = _frame_table(claims, ["claim", "run", "metric", "run value", "edd-cl value",
                                                  "difference [95 % interval]", "detectable", "verdict",
                                                  "paper (real data)", "against the paper"])

@@ -143,7 +143,7 @@ def reference_rows(runs: dict, tables: dict) -> dict:
     """Per fold of every seed: the overall RMSE of EDD-CL, the floor and the ceiling and the fraction of the
     floor-to-ceiling gap EDD-CL and the single branch close, from one recipe's runs; {} without EDD-CL."""
     from .references import LABELS, fraction_of_gap
-    from .sweep_report import _references
+    from .sweep_report import run_references
 
     if "edd-cl" not in runs:
         return {}
@@ -152,7 +152,7 @@ def reference_rows(runs: dict, tables: dict) -> dict:
         return [float("nan") if v is None else float(v) for v in summary["overall"]["rmse"]["folds"]]
 
     for seed, (run, metrics) in runs["edd-cl"].items():
-        refs = _references(run, tables)
+        refs = run_references(run, tables)
         floor, ceiling = refs[LABELS["floor"]]["summary"], refs.get(LABELS["ceiling"])
         out["rmse.edd-cl"] += folds(metrics["summary"])
         out["rmse.floor"] += folds(floor)

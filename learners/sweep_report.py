@@ -199,7 +199,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
         first_of_order[()] = runs[done[0].name]
     many = len(first_of_order) > 1
     for order, run in first_of_order.items():
-        for label, summary in _references(run, tables).items():
+        for label, summary in run_references(run, tables).items():
             summaries[f"{label} [{'>'.join(order)}]" if many else label] = summary["summary"]
     frame = M.paper_table(summaries)
     write_csv(out / "results.csv", frame)
@@ -233,7 +233,7 @@ def _pooled_results(done, runs: dict, metrics: dict, out: Path) -> dict:
         first.setdefault(t.seed, runs[t.name])
     references: dict = {}
     for seed, run in first.items():
-        for label, summary in _references(run, tables).items():
+        for label, summary in run_references(run, tables).items():
             references.setdefault(label, {})[seed] = summary["summary"]
     return write_report(conditions, references, out)
 
@@ -242,13 +242,13 @@ def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None
     """Per finished trial, the fraction of the floor-to-ceiling gap closed (RMSE, PCC, CCC; mean and SD
     over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data).
     ``metrics``: the trials' metrics.json already read; ``tables``: datasets read and references made (see
-    :func:`_references`)."""
+    :func:`run_references`)."""
     from .references import LABELS, gap_row
 
     tables = {} if tables is None else tables
     rows = []
     for t in done:
-        refs = _references(runs[t.name], tables)
+        refs = run_references(runs[t.name], tables)
         ceiling = refs.get(LABELS["ceiling"])
         if ceiling is None:
             return None
@@ -257,7 +257,7 @@ def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None
     return pd.DataFrame(rows)
 
 
-def _references(run: Path, tables: dict) -> dict:
+def run_references(run: Path, tables: dict) -> dict:
     """The floor and ceiling of ``run`` (:func:`learners.references.reference_summaries`), its dataset read
     once per (data, robot) into ``tables``; computed once per dataset, splits, order and regime kind (the
     references depend on nothing else: trials of other methods or models on the same folds share them)."""

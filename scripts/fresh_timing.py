@@ -1,4 +1,5 @@
-"""docs/results/fresh-timing.json from what scripts/fresh_timing.sh measured (run by it; not by hand)."""
+"""docs/results/fresh-timing.json from what scripts/fresh_timing.sh measured (run by it, in the fresh clone, so
+the file's commit and code digest are the timed code's; not by hand)."""
 
 from __future__ import annotations
 
@@ -37,13 +38,8 @@ def main() -> int:
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--demo-results", type=Path, required=True)
     p.add_argument("--test-log", type=Path, required=True)
-    p.add_argument("--commit", required=True)
+    p.add_argument("--out", type=Path, required=True)
     a = p.parse_args()
-    head, dirty = results.commit()
-    if head != a.commit or dirty:
-        print(f"the checkout is at {head[:7]}{' with changes' if dirty else ''}, the clone timed {a.commit[:7]}: "
-              "its code digest would not be the timed code's", file=sys.stderr)
-        return 2
     demo = json.loads(a.demo_results.read_text())
     rows = [["`make setup` (a new virtual environment)", minutes(a.setup)],
             [f"`make demo SEED={a.seed}` (empty mesh cache and output folder)", minutes(a.demo)]]
@@ -68,7 +64,7 @@ def main() -> int:
                                                  "pyproject.toml", "constraints.txt", "scripts/setup.sh", "Makefile"),
                                 f"scripts/fresh_timing.sh (SEED={a.seed})", "scripts/fresh_timing.sh",
                                 a.load_before)
-    path = recorder.write(results.path_of("fresh-timing"), tables, values)
+    path = recorder.write(a.out, tables, values)
     print(f"wrote {path}")
     return 0
 

@@ -30,6 +30,7 @@ if [ -z "${SKIP_TEST:-}" ]; then
 fi
 touch "$work/test.log"
 
-"$here/.venv/bin/python" "$here/scripts/fresh_timing.py" --load-before "$load_before" --seed "$SEED" \
+# The clone's own code writes the file, so its commit and code digest are those of the code timed.
+.venv/bin/python scripts/fresh_timing.py --load-before "$load_before" --seed "$SEED" \
   --setup $((t1 - t0)) --demo $((t2 - t1)) --test "$test_s" \
-  --demo-results "$work/demo/results.json" --test-log "$work/test.log" --commit "$(git rev-parse HEAD)"
+  --demo-results "$work/demo/results.json" --test-log "$work/test.log" --out "$here/docs/results/fresh-timing.json"

@@ -89,7 +89,7 @@ def tiny_sweep(tmp_path_factory):
     2 folds) into OUT/runs/<recipe>_<run>_s5, as the sweep names them."""
     pytest.importorskip("torch")
     from edd_sim.data.generate import generate
-    from learners.protocol import run_experiment
+    from learners.runner import run_experiment
 
     out = tmp_path_factory.mktemp("calibration")
     spec = out / "tiny.yaml"

@@ -36,19 +36,28 @@ def test_the_example_runs(rendered_sequence, tmp_path, index, capsys):
 
 
 RAY_PAGE = PAGE.with_name("ray.md")
-RAY_EXAMPLE = next(e for e in FENCE.findall(RAY_PAGE.read_text()) if "ray.data" in e)
+RAY_EXAMPLE = next(e for e in FENCE.findall(RAY_PAGE.read_text()) if ".data.read_webdataset" in e)
 
 
-def test_ray_pages_shards_example_reads_exported_shards(rendered_sequence, tmp_path, capsys):
-    pytest.importorskip("ray", reason="the ray extra (scripts/setup.sh installs it)")
-    pytest.importorskip("webdataset", reason="the webdataset extra (scripts/setup.sh installs it)")
+def test_ray_pages_shards_example_reads_exported_shards(rendered_sequence, tmp_path):
+    """Run as a user runs it: a script in a fresh process (Ray binds to the loopback interface only when the
+    project sets it up before Ray is first imported, which a test process may already have done)."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    for module in ("ray", "webdataset"):
+        if importlib.util.find_spec(module) is None:
+            pytest.skip(f"the {module} extra (scripts/setup.sh installs it)")
     from edd_sim.data.export import export
 
     shards = export(rendered_sequence, tmp_path / "out" / "sequence-wds", "webdataset", shard_mb=64)
     code = RAY_EXAMPLE.replace('"out/', f'"{tmp_path}/out/')
     assert code != RAY_EXAMPLE and shards
-    exec(compile(code, f"{RAY_PAGE}:shards example", "exec"), {"__name__": "__ray_example__"})
-    printed = capsys.readouterr().out.strip().splitlines()[-1]
-    key, domain = printed.split()[0], printed.split()[-1]
-    assert domain in {"Home", "MeetingRoom", "Hallway", "BigOffice-2", "BigOffice-3", "SmallOffice"}
-    assert key and "(" in printed  # the image's shape was printed
+    script = tmp_path / "read_shards.py"
+    script.write_text(code)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    printed = done.stdout.strip().splitlines()[-1]
+    assert printed.split()[-1] in {"Home", "MeetingRoom", "Hallway", "BigOffice-2", "BigOffice-3", "SmallOffice"}
+    assert "(" in printed  # the image's shape
