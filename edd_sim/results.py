@@ -97,10 +97,11 @@ def _git(*args: str) -> str:
         return ""
 
 
-def commit() -> tuple[str, bool]:
-    """The checkout's commit and whether its tracked files differ from it (``("", False)`` outside git)."""
+def commit(paths: Sequence[str] = ()) -> tuple[str, bool]:
+    """The checkout's commit and whether its tracked files under ``paths`` (all, without any) differ from it
+    (``("", False)`` outside git)."""
     head = _git("rev-parse", "HEAD")
-    return head, bool(head and _git("status", "--porcelain", "--untracked-files=no"))
+    return head, bool(head and _git("status", "--porcelain", "--untracked-files=no", "--", *paths))
 
 
 def code_files(paths: Iterable[str]) -> list[Path]:
@@ -162,7 +163,7 @@ class Recorder:
 
     def record(self, tables: Mapping[str, Mapping[str, Any]] | None = None,
                values: Mapping[str, str] | None = None, **extra: Any) -> dict[str, Any]:
-        head, dirty = commit()
+        head, dirty = commit(self.code)
         data = {"name": self.name, "command": self.command, "commit": head, "dirty": dirty,
                 "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
                 "load": {"before": self.load_before, "after": load()},
@@ -237,7 +238,7 @@ VALUE = re.compile(r"<!-- value (?P<ref>[\w./-]+:[\w.-]+) -->(?P<body>.*?)<!-- /
 
 
 def provenance(data: Mapping[str, Any]) -> str:
-    head = data["commit"][:7] + ("+changes" if data.get("dirty") else "") if data["commit"] else "no git"
+    head = data["commit"][:7] + ("+changes to its code" if data.get("dirty") else "") if data["commit"] else "no git"
     return (f"*`docs/results/{data['name']}.json`: `{data['command']}` at {head}, {data['date'][:10]}, "
             f"{machine_text(data['machine'])}, load {data['load']['before']:.2f}→{data['load']['after']:.2f}.*")
 

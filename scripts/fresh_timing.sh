@@ -24,9 +24,16 @@ load_before=$(cut -d' ' -f1 /proc/loadavg)
 t0=$SECONDS; make setup > "$work/setup.log" 2>&1 || { tail -40 "$work/setup.log"; exit 1; }
 t1=$SECONDS; make demo OUT="$work/demo" SEED="$SEED" > "$work/demo.log" 2>&1 || { tail -40 "$work/demo.log"; exit 1; }
 t2=$SECONDS; test_s=-1
+# The clone's own pages name this results file: write it (without the suite's time) and render them, so that
+# the suite it runs next finds the figures consistent.
+.venv/bin/python scripts/fresh_timing.py --load-before "$load_before" --seed "$SEED" --setup $((t1 - t0)) \
+  --demo $((t2 - t1)) --test -1 --demo-results "$work/demo/results.json" --test-log /dev/null \
+  --out docs/results/fresh-timing.json > /dev/null
+.venv/bin/python scripts/figures.py render > /dev/null
 if [ -z "${SKIP_TEST:-}" ]; then
+  t3=$SECONDS
   PYTEST_ADDOPTS="--durations=30 -p no:cacheprovider" make test > "$work/test.log" 2>&1 || { tail -40 "$work/test.log"; exit 1; }
-  test_s=$((SECONDS - t2))
+  test_s=$((SECONDS - t3))
 fi
 touch "$work/test.log"
 
