@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure import alternate, peak_memory_mib, readme_row  # noqa: E402
+from measure import alternate, peak_memory_mib, record  # noqa: E402
 
 
 def main() -> None:
@@ -63,7 +63,7 @@ def main() -> None:
     print(f"\n{n} images, views {a.strategy} at {w}x{h}")
     print(timings.report("dataloader", "learners", "img/s", n))
     print(f"peak memory {peak_memory_mib():.0f} MiB")
-    readme_row("bench_dataset.py", f"EddDataset + DataLoader(num_workers=2) vs the learners' image reading, {n} images",
+    record("bench_dataset.py", f"EddDataset + DataLoader(num_workers=2) vs the learners' image reading, {n} images",
                f"{timings.headline('dataloader', 'learners')} ({n / timings.median('dataloader'):.0f} vs "
                f"{n / timings.median('learners'):.0f} img/s); {timings.load_text()}")
 

@@ -11,6 +11,9 @@ from pathlib import Path
 
 from edd_sim import results
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import train_work  # noqa: E402
+
 
 DEMO_TARGET_MIN, TEST_TARGET_MIN = 10, 15  # the README's promise on an idle 2-core machine
 
@@ -46,6 +49,9 @@ def main() -> int:
     values = {"setup": minutes(a.setup), "demo": minutes(a.demo), "demo_minutes": f"{a.demo / 60:.1f}",
               "seed": str(a.seed)}
     tables = {"steps": None, "demo-steps": demo["tables"]["timings"]}
+    trained = train_work.work(a.demo_results.parent)  # early stopping sets how much training a seed's data asks
+    tables["demo-training"] = results.table(list(trained.columns[1:]),
+                                            [[str(v) for v in row[1:]] for row in trained.itertuples(index=False)])
     if a.test >= 0:
         log = a.test_log.read_text()
         rows.append([f"`make test` ({summary(log)})", minutes(a.test)])

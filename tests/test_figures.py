@@ -94,3 +94,19 @@ def test_fresh_timing_reads_pytests_durations_and_summary():
     assert fresh_timing.summary(log) == "585 passed, 2 warnings"
     assert fresh_timing.summary("500 passed in 600.1s (0:10:00)\n12 passed, 1 skipped in 200.0s\n") == \
         "500 passed; 12 passed, 1 skipped"
+
+
+def test_train_work_sums_each_runs_epochs_from_its_histories(tmp_path):
+    import train_work
+
+    header = "fold,step,trained_through,epoch,train_loss,val_loss,best_val,improved,lr,samples,train_s,epoch_s\n"
+    for run, epochs in (("edd-cl", 3), ("edd-ft", 1)):
+        for fold in (0, 1):
+            folder = tmp_path / "runs" / run / "folds" / f"fold{fold}"
+            folder.mkdir(parents=True)
+            (folder / "history.csv").write_text(header + "".join(
+                f"{fold},0,Home,{e},1.0,0.5,0.5,True,0.001,10,0.1,0.25\n" for e in range(1, epochs + 1)))
+    frame = train_work.work(tmp_path).set_index("run")
+    assert frame.loc["edd-cl", "epochs"] == 6 and frame.loc["edd-ft", "epochs"] == 2
+    assert frame.loc["all", "epochs"] == 8 and frame.loc["all", "samples"] == 80
+    assert frame.loc["all", "epoch seconds"] == 2.0
