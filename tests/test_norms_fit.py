@@ -89,8 +89,10 @@ def test_histograms_are_read_back_from_a_notebooks_figures(tmp_path: Path):
         sys.path.remove(str(ROOT / "scripts"))
     known = {"A": [1040, 1290, 1110, 1900, 745], "B": [6340, 5590, 4130, 8010, 3700]}
     outputs = []
+    plt.close("all")  # pandas draws into the current figure: one left open by an earlier test would be reused
     for counts in known.values():
         scores = pd.Series(np.repeat(LEVELS, counts))
+        plt.figure()  # a notebook cell's own figure, at matplotlib's default size
         scores.hist(bins=[0.5, 1.5, 2.5, 3.5, 4.5, 5.5], edgecolor="black")
         buffer = io.BytesIO()
         plt.savefig(buffer, format="png")
