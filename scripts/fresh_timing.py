@@ -64,8 +64,8 @@ def main() -> int:
         targets.append(["`make test` on a fresh clone", f"≤ {TEST_TARGET_MIN} min", minutes(a.test),
                         "met" if a.test <= TEST_TARGET_MIN * 60 else "not met"])
     tables["targets"] = results.table(["what", "target", "recorded", "verdict"], targets,
-                                      note="One run on the machine named; another machine of the same kind "
-                                           "can be tens of percent slower.")
+                                      note="One run on the machine named; other machines of the same kind have "
+                                           "run the same commands several times slower.")
     recorder = results.Recorder("fresh-timing", ("edd_sim", "learners", "viz", "scenes", "assets", "tests",
                                                  "pyproject.toml", "constraints.txt", "scripts/setup.sh", "Makefile"),
                                 f"scripts/fresh_timing.sh (SEED={a.seed})", "scripts/fresh_timing.sh",
