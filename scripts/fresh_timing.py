@@ -57,6 +57,8 @@ def main() -> int:
         rows.append([f"`make test` ({summary(log)})", minutes(a.test)])
         values.update(test=minutes(a.test), test_minutes=f"{a.test / 60:.1f}", tests=summary(log))
         tables["durations"] = results.table(["seconds", "phase", "test"], slowest(log))
+    if a.test < 0:  # the same tables as a timed suite gives, so that pages naming them render
+        tables["durations"] = results.table(["seconds", "phase", "test"], [], note="The suite was not run.")
     tables["steps"] = results.table(["step", "wall"], rows)
     targets = [["`make demo` on a fresh clone", f"≤ {DEMO_TARGET_MIN} min", minutes(a.demo),
                 "met" if a.demo <= DEMO_TARGET_MIN * 60 else "not met"]]

@@ -8,6 +8,7 @@
 #
 #   scripts/fresh_timing.sh                 # demo on seed 41 (no shipped figure uses it), then make test
 #   SEED=7 SKIP_TEST=1 scripts/fresh_timing.sh
+#   KEEP=/tmp/seed41.json scripts/fresh_timing.sh   # also keep the fresh seed's demo results file
 #
 # Run it on an idle machine: it takes as long as the three steps together (about half an hour on 2 cores).
 set -euo pipefail
@@ -24,6 +25,7 @@ load_before=$(cut -d' ' -f1 /proc/loadavg)
 t0=$SECONDS; make setup > "$work/setup.log" 2>&1 || { tail -40 "$work/setup.log"; exit 1; }
 t1=$SECONDS; make demo OUT="$work/demo" SEED="$SEED" > "$work/demo.log" 2>&1 || { tail -40 "$work/demo.log"; exit 1; }
 t2=$SECONDS; test_s=-1
+[ -n "${KEEP:-}" ] && cp "$work/demo/results.json" "$KEEP"   # the fresh seed's demo figures, to look at
 # The clone's own pages name this results file: write it (without the suite's time) and render them, so that
 # the suite it runs next finds the figures consistent.
 .venv/bin/python scripts/fresh_timing.py --load-before "$load_before" --seed "$SEED" --setup $((t1 - t0)) \
