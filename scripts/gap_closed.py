@@ -22,20 +22,21 @@ from learners.references import LABELS, gap_row, gap_text, reference_summaries  
 
 
 def main(argv: list[str]) -> None:
+    import argparse
+
     from edd_sim import results
 
-    out = name = None
-    if "--out" in argv:
-        i = argv.index("--out")
-        out, argv = Path(argv[i + 1]), argv[:i] + argv[i + 2:]
-    if "--name" in argv:
-        i = argv.index("--name")
-        name, argv = argv[i + 1], argv[:i] + argv[i + 2:]
-    if len(argv) < 2 or (out is None) != (name is None):
-        print("usage: " + __doc__.split("\n\n")[1].strip(), file=sys.stderr)
-        raise SystemExit(2)
+    parser = argparse.ArgumentParser(prog="python scripts/gap_closed.py", description=__doc__.splitlines()[0])
+    parser.add_argument("reference", type=Path, help="the run whose splits give the floor and the ceiling")
+    parser.add_argument("runs", type=Path, nargs="+", help="finished runs on the same scenes, labels and folds")
+    parser.add_argument("--out", type=Path, help="also write the lines as a results file")
+    parser.add_argument("--name", help="the results file's name (with --out)")
+    args = parser.parse_args(argv)
+    if (args.out is None) != (args.name is None):
+        parser.error("--out and --name go together")
+    out, name = args.out, args.name
     recorder = results.start(name or "gap", code=["learners", "scripts/gap_closed.py"])
-    reference, runs = Path(argv[0]), [Path(r) for r in argv[1:]]
+    reference, runs = args.reference, args.runs
     refs = reference_summaries(reference, tuple(LABELS))
     floor, ceiling = refs[LABELS["floor"]], refs[LABELS["ceiling"]]
     first = json.loads((runs[0] / "metrics.json").read_text())["summary"]
