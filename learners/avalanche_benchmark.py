@@ -71,7 +71,24 @@ def avalanche_benchmark(root: str | Path, order: Sequence[str], *, fold: int = 0
                         train_split: str = "train", robot: str | None = None, detections: str | Path | None = None,
                         decoys: int = DECOYS):
     """An Avalanche ``CLScenario`` with ``train_stream`` (``train_split`` of fold ``fold``) and
-    ``test_stream`` (its test part), one experience per domain of ``order``, in that order; see the module."""
+    ``test_stream`` (its test part), one experience per domain of ``order``, in that order; see the module.
+
+    Args:
+        root: A dataset folder (rendered, or real data in the same layout).
+        order: The domains, one experience each, in the order they are learnt.
+        fold: The fold whose training part (``train_split``) and test part make the streams.
+        folds: How many folds the images are split into (as ``edd-sim train``).
+        val_fraction: The share of each domain's training part held out for validation.
+        seed: The seed of the folds.
+        views: ``full`` or a decomposition strategy (``bbox``, ``silhouette``, ``closeup``, ``nodec``).
+        size: The views' size (height, width) in pixels.
+        transform: Applied to each sample's image or views tensor (default: uint8 to float in [0, 1]).
+        unit: Targets on the unit interval ((score - 1) / 4) rather than 1-5.
+        train_split: The EddDataset split the train stream holds (``train``, ``val`` or ``all``).
+        robot: Keep only the images of this robot (all when None).
+        detections: A Detections file (``edd-sim segment``) instead of the rendered ground-truth masks.
+        decoys: Decoy boxes drawn per image by strategies that draw them.
+    """
     benchmark_from_datasets, AvalancheDataset, DataAttribute = _avalanche()
     order = [order] if isinstance(order, str) else list(order)
     if not order or len(set(order)) != len(order):

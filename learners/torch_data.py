@@ -118,6 +118,11 @@ class EddDataset(torch.utils.data.Dataset):
                         np.concatenate(boxes) if boxes else np.zeros((0, 4), np.float32),
                         np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), np.zeros((n, 4), np.float32))
 
+    @staticmethod
+    def collate(batch: list[dict]) -> dict:
+        """Batch samples as a DataLoader's ``collate_fn`` (:func:`collate`): needed with ``annotations=True``."""
+        return collate(batch)
+
     def __len__(self) -> int:
         return len(self._rows)
 

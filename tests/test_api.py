@@ -13,8 +13,9 @@ import pytest
 import edd_sim
 
 ROOT = Path(__file__).resolve().parent.parent
-API = ["get_spec", "sample_scene", "render", "generate", "load_dataset", "RunConfig", "run_experiment", "stress",
-       "probe_run", "record_run", "register_envs", "EddSimError", "__version__"]
+API = ["get_spec", "sample_scene", "render", "generate", "load_dataset", "export", "decode_masks", "EddDataset",
+       "avalanche_benchmark", "RunConfig", "run_experiment", "stress", "probe_run", "record_run", "register_envs",
+       "ray_session", "EddSimError", "__version__"]
 
 
 def test_the_api_is_this_list():

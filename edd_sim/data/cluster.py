@@ -86,7 +86,12 @@ def _is_loopback(host: str) -> bool:
 @contextlib.contextmanager
 def session(address: str | None = None, num_cpus: int | None = None):
     """Yield the ``ray`` module connected to ``address`` or to a new local Ray of ``num_cpus`` CPUs
-    (loopback only); the session is shut down on exit unless it was open before."""
+    (loopback only); the session is shut down on exit unless it was open before.
+
+    Args:
+        address: A cluster's ``HOST:PORT`` to join; None starts a new local Ray of this process's own.
+        num_cpus: The CPUs of a new local Ray (all of this machine's when None).
+    """
     ray = import_ray(address)
     if ray.is_initialized():
         yield ray

@@ -60,8 +60,12 @@ def encode_masks(masks: np.ndarray) -> list[bytes]:
 def decode_masks(counts: list[bytes], shape: tuple[int, int]) -> np.ndarray:
     """Boolean masks NxHxW from COCO compressed RLE strings of one image size.
 
-    Only for strings checked by :func:`rle_string_sums` (pycocotools does not check that
-    the runs cover the image).
+    Only for strings checked by :func:`rle_string_sums` or written by edd-sim (pycocotools does not
+    check that the runs cover the image).
+
+    Args:
+        counts: The masks' RLE ``counts`` strings, as bytes.
+        shape: The image size (height, width) every mask has.
     """
     h, w = int(shape[0]), int(shape[1])
     if not counts:

@@ -118,9 +118,21 @@ def _check_out(out: Path, overwrite: bool) -> None:
 
 def export(data: str | Path, out: str | Path, fmt: str = "hf", shard_mb: float = 256.0, robot: str | None = None,
            license: str | None = None, overwrite: bool = False) -> list[Path]:
-    """Write the images of ``data`` to ``out`` as ``fmt`` shards plus the card ``README.md``; returns the
-    shards. ``license``: the card's licence id (default: ``mit`` for data ``generate`` wrote, the licence of
-    edd-sim that made every pixel and label; ``other`` for real data, whose own licence applies)."""
+    """Write the images of ``data`` to ``out`` as ``fmt`` shards plus the card ``README.md``.
+
+    Args:
+        data: A dataset folder (``edd-sim generate``'s, or real data in the same layout).
+        out: The folder to write; it must not exist or be empty, unless ``overwrite``.
+        fmt: ``hf`` (Parquet shards for Hugging Face ``datasets``) or ``webdataset`` (tar shards).
+        shard_mb: The most megabytes per shard (an image larger than that gets a shard of its own).
+        robot: Keep only the images of this robot (all when None).
+        license: The card's licence id (default: ``mit`` for data ``generate`` wrote, the licence of edd-sim
+            that made every pixel and label; ``other`` for real data, whose own licence applies).
+        overwrite: Replace what ``out`` holds.
+
+    Returns:
+        The shard files written, in order.
+    """
     library = require(fmt)
     if not (isinstance(shard_mb, (int, float)) and shard_mb > 0):
         raise ExportError(f"--shard-mb must be a positive number of megabytes, got {shard_mb!r}")
