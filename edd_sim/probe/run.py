@@ -302,124 +302,212 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
     Raises:
         ProbeError: A bad option, an unfinished run, or a domain without a spec.
     """
-    import pandas as pd
-
-    from learners.evaluation import read_predictions
-
+    from edd_sim.data.scene_jobs import shared_pool
     from edd_sim.devices import torch_threads
     from edd_sim.guard import output_lock
     from edd_sim.scene.spec import spec_files
 
     t0 = time.perf_counter()
     run = Path(run)
-    out = Path(out) if out is not None else run / "probe"
-    requested = [tuple(s) for s in shifts] if shifts and not isinstance(shifts, str) and \
-        all(isinstance(s, (tuple, list)) for s in shifts) else parse_shift_list(shifts)
-    if not requested and data_dir is None:
-        raise ProbeError("no shifts to probe: pass --shifts name[:severity,...] (see `edd-sim shifts`) or --data-dir")
-    pr = load_probe_run(run, folds, device)
-    cfg = pr.cfg
-    if per_shift < 1:
-        raise ProbeError(f"--per-shift must be at least 1, got {per_shift}")
+    opts = _ProbeOptions(run, Path(out) if out is not None else run / "probe", _requested_shifts(shifts), per_shift,
+                         seed, pairs, domains, data_dir, size, workers, progress, log)
+    pr = _checked_run(opts, folds, device)
     known = set(spec_files())
-    width, height = size
-    robot = cfg.robot or "Pepper"
-    from edd_sim.data.scene_jobs import shared_pool
-
     # one pool of render processes for the baseline, every shifted set and the pairs
-    with output_lock(out, "edd-sim probe"), torch_threads(threads), shared_pool(workers):
-        log(f"probe of {run} ({cfg.arch}-branch, {cfg.regime}, {cfg.strategy}; folds {pr.folds}) -> {out}")
+    with output_lock(opts.out, "edd-sim probe"), torch_threads(threads), shared_pool(workers):
+        cfg = pr.cfg
+        log(f"probe of {run} ({cfg.arch}-branch, {cfg.regime}, {cfg.strategy}; folds {pr.folds}) -> {opts.out}")
         _training_means(pr, max(1, workers), log)
-        if data_dir is not None:
-            found = find_sets(data_dir, requested)
-            seed, (width, height), robot = found["seed"], found["size"], found["robot"]
-            probe_domains = [d for d in found["domains"] if d in known]
-            folder = out / "render" / render_key(seed, width, height, robot, probe_domains)
-            sets = [load_set_table(ps, None, None) for ps in found["shifted"]]
-            if found["baseline"] is not None:
-                sets = [ProbeSet(BASELINE, BASELINE, "none", 0, found["baseline"]), *sets]
-            else:  # as many unshifted scenes per domain as the largest shifted set has
-                n = max(int(ps.table["domain"].value_counts().max()) for ps in sets)
-                log(f"  no unshifted baseline of seed {seed} in {data_dir}: rendering {n} per domain")
-                sets = [*render_sets(probe_domains, [], n, seed, folder, width, height, workers, robot,
-                                     progress, log), *sets]
-            pairs_dir = found["pairs"]
-        else:
-            probe_domains = list(domains) if domains else [d for d in pr.order if d in known]
-            missing = [d for d in probe_domains if d not in known]
-            if missing or not probe_domains:
-                raise ProbeError(f"no scene spec for domain(s) {missing or pr.order}; known: {', '.join(sorted(known))}")
-            skipped = [d for d in pr.order if d not in known]
-            if skipped:
-                pr.notes.append(f"run domains without a scene spec, not rendered: {', '.join(skipped)}")
-            if seed is None:
-                seed = (pr.train_seed + 1) if pr.train_seed is not None else 1
-            elif pr.train_seed is not None and seed == pr.train_seed and set(probe_domains) & set(pr.order):
-                pr.notes.append(f"probe seed {seed} is the training data's seed: the baseline scenes are the "
-                                "training scenes (in-sample)")
-            folder = out / "render" / render_key(seed, width, height, robot, probe_domains)
-            sets = render_sets(probe_domains, requested, per_shift, seed, folder, width, height, workers, robot,
-                               progress, log)
-            pairs_dir = None
-        for ps in sets:
-            if ps.table is None:  # rendered here: exactly per_shift scenes (a cached folder may hold more)
-                load_set_table(ps, probe_domains if ps.shift == BASELINE else None,
-                            per_shift if data_dir is None else None)
-        if cfg.detections:
-            pr.notes.append(f"the run was trained on the detections in {cfg.detections}; the rendered probe "
-                            "images are decomposed with their ground-truth masks")
-        cache = out / "cache"
-        from edd_sim.views.decomposition import prepare_cached
-
-        prepared = {ps.name: prepare_cached(ps.table, cache, None, "gt", tuple(cfg.size), max(1, workers))
-                    for ps in sets}
-        if pr.dual and not pr.means:
-            _baseline_means(pr, prepared[BASELINE], _set_pools(pr, prepared[BASELINE]))
-        log(f"  predicting {sum(len(ps.table) for ps in sets)} images x {len(pr.folds)} fold model(s)")
-        predictions = pd.concat([predict_set(pr, ps, cache, workers, prepared=prepared[ps.name]) for ps in sets],
-                                ignore_index=True)
-        metrics = shift_metrics(predictions, cfg.mode)
-        attribution = attribution_table(predictions) if pr.dual else None
-
-        changes = consistency = None
-        if pairs > 0:  # --data-dir: its pairs.json when there is one, else rendered like the rest
-            if pairs_dir is None:
-                from edd_sim.probe.counterfactual import pairs as make_pairs, render_pairs
-
-                pairs_dir = folder / f"pairs-n{pairs}"
-                log(f"  counterfactual pairs: {pairs} environment + {pairs} social swaps -> {pairs_dir}")
-                if not (pairs_dir / "pairs.json").exists():
-                    render_pairs(make_pairs(probe_domains, pairs, seed), pairs_dir, width, height, workers, robot,
-                                 progress)
-            records = read_pairs(pairs_dir)
-            pair_list = pair_sets(pairs_dir, records)
-            pair_pred = pd.concat([predict_set(pr, ps, cache, workers, attribute=False) for ps in pair_list],
-                                  ignore_index=True)
-            changes = pair_changes(records, pair_pred)
-            consistency = consistency_table(changes)
-
-        gap = None
-        try:
-            gap = sim_to_real(read_predictions(run), predictions[predictions["set"] == BASELINE], pr.order,
-                              pr.train_rendered, cfg.mode)
-        except Exception as exc:  # a run without predictions.csv still gets the rest of the probe
-            pr.notes.append(f"sim-to-real gap not computed: {exc}")
-
-        from edd_sim.probe.report import write_report
-
-        info = {"run": str(run), "out": str(out), "arch": cfg.arch, "regime": cfg.regime, "strategy": cfg.strategy,
-                "order": pr.order, "folds": pr.folds, "seed": seed, "per_shift": per_shift, "pairs": pairs,
-                "domains": probe_domains, "size": [width, height], "robot": robot, "mode": cfg.mode,
-                "shifts": [[ps.shift, ps.severity] for ps in sets if ps.shift != BASELINE],
-                "sets": {ps.name: str(ps.root) for ps in sets}, "pairs_dir": str(pairs_dir) if pairs_dir else None,
-                "mean_source": pr.mean_source if pr.dual else None, "train_rendered": pr.train_rendered,
-                "train_seed": pr.train_seed, "notes": pr.notes, "data_dir": str(data_dir) if data_dir else None,
-                "train_size": list(cfg.size), "decoys": cfg.decoys, "run_seed": cfg.seed}
-        view_pools = {ps.name: _set_pools(pr, prepared[ps.name])(pr.folds[-1]) for ps in sets}
-        written = write_report(out, info, sets, predictions, metrics, attribution, changes, consistency, gap,
-                               rrd_images=rrd_images if rrd else 0, pools=view_pools, log=log)
-    log(f"probe written to {out} in {time.perf_counter() - t0:.1f} s (summary: {written['summary']})")
+        found = _probe_sets(pr, opts, known)
+        written = _predict_and_report(pr, opts, found, rrd_images if rrd else 0)
+    log(f"probe written to {opts.out} in {time.perf_counter() - t0:.1f} s (summary: {written['summary']})")
     return written
+
+
+@dataclass(frozen=True)
+class _ProbeOptions:
+    """What :func:`probe_run` was asked for, its shifts parsed and its output folder resolved."""
+
+    run: Path
+    out: Path
+    requested: list
+    per_shift: int
+    seed: int | None
+    pairs: int
+    domains: Sequence[str] | None
+    data_dir: str | Path | None
+    size: tuple[int, int]
+    workers: int
+    progress: bool
+    log: Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class _ProbeSets:
+    """The probe's sets (the baseline first, tables loaded) and the render settings they share."""
+
+    sets: list
+    domains: list[str]
+    seed: int
+    width: int
+    height: int
+    robot: str
+    folder: Path  # OUT/render/<key>: where rendered sets and pairs are cached
+    pairs_dir: Path | None  # pairs found in --data-dir (None: rendered when asked for)
+
+
+def _checked_run(opts: _ProbeOptions, folds: str, device: str | None) -> ProbeRun:
+    """The run's final models, once the options are known to ask for something to probe."""
+    if not opts.requested and opts.data_dir is None:
+        raise ProbeError("no shifts to probe: pass --shifts name[:severity,...] (see `edd-sim shifts`) or --data-dir")
+    pr = load_probe_run(opts.run, folds, device)
+    if opts.per_shift < 1:
+        raise ProbeError(f"--per-shift must be at least 1, got {opts.per_shift}")
+    return pr
+
+
+def _requested_shifts(shifts) -> list:
+    """The (name, severity) pairs asked for: a list of such tuples as given, else parsed from shift strings."""
+    if shifts and not isinstance(shifts, str) and all(isinstance(s, (tuple, list)) for s in shifts):
+        return [tuple(s) for s in shifts]
+    return parse_shift_list(shifts)
+
+
+def _probe_sets(pr: ProbeRun, opts: _ProbeOptions, known: set[str]) -> _ProbeSets:
+    """The baseline and shifted sets, found in ``opts.data_dir`` or rendered, each with its table loaded
+    (a set rendered here holds exactly ``per_shift`` scenes per domain, even where a cached folder holds more)."""
+    found = _found_sets(opts, known) if opts.data_dir is not None else _rendered_sets(pr, opts, known)
+    for ps in found.sets:
+        if ps.table is None:
+            load_set_table(ps, found.domains if ps.shift == BASELINE else None,
+                           opts.per_shift if opts.data_dir is None else None)
+    return found
+
+
+def _found_sets(opts: _ProbeOptions, known: set[str]) -> _ProbeSets:
+    """The sets rendered earlier under ``opts.data_dir``; an unshifted baseline of their seed is rendered when
+    none is there (as many scenes per domain as the largest shifted set has)."""
+    found = find_sets(opts.data_dir, opts.requested)
+    seed, (width, height), robot = found["seed"], found["size"], found["robot"]
+    domains = [d for d in found["domains"] if d in known]
+    folder = opts.out / "render" / render_key(seed, width, height, robot, domains)
+    sets = [load_set_table(ps, None, None) for ps in found["shifted"]]
+    if found["baseline"] is not None:
+        sets = [ProbeSet(BASELINE, BASELINE, "none", 0, found["baseline"]), *sets]
+    else:
+        n = max(int(ps.table["domain"].value_counts().max()) for ps in sets)
+        opts.log(f"  no unshifted baseline of seed {seed} in {opts.data_dir}: rendering {n} per domain")
+        sets = [*render_sets(domains, [], n, seed, folder, width, height, opts.workers, robot, opts.progress,
+                             opts.log), *sets]
+    return _ProbeSets(sets, domains, seed, width, height, robot, folder, found["pairs"])
+
+
+def _rendered_sets(pr: ProbeRun, opts: _ProbeOptions, known: set[str]) -> _ProbeSets:
+    """The baseline and the requested shifted sets rendered (or reused) under ``OUT/render/<key>``."""
+    width, height = opts.size
+    robot = pr.cfg.robot or "Pepper"
+    domains = list(opts.domains) if opts.domains else [d for d in pr.order if d in known]
+    missing = [d for d in domains if d not in known]
+    if missing or not domains:
+        raise ProbeError(f"no scene spec for domain(s) {missing or pr.order}; known: {', '.join(sorted(known))}")
+    skipped = [d for d in pr.order if d not in known]
+    if skipped:
+        pr.notes.append(f"run domains without a scene spec, not rendered: {', '.join(skipped)}")
+    seed = _probe_seed(pr, opts.seed, domains)
+    folder = opts.out / "render" / render_key(seed, width, height, robot, domains)
+    sets = render_sets(domains, opts.requested, opts.per_shift, seed, folder, width, height, opts.workers, robot,
+                       opts.progress, opts.log)
+    return _ProbeSets(sets, domains, seed, width, height, robot, folder, None)
+
+
+def _probe_seed(pr: ProbeRun, seed: int | None, domains: list[str]) -> int:
+    """The probe's scene seed: ``seed``, else the training data's seed + 1 (rendered runs) or 1; a note when
+    the seed given is the training data's own on the run's domains (the baseline is then in-sample)."""
+    if seed is None:
+        return (pr.train_seed + 1) if pr.train_seed is not None else 1
+    if pr.train_seed is not None and seed == pr.train_seed and set(domains) & set(pr.order):
+        pr.notes.append(f"probe seed {seed} is the training data's seed: the baseline scenes are the "
+                        "training scenes (in-sample)")
+    return seed
+
+
+def _predict_and_report(pr: ProbeRun, opts: _ProbeOptions, found: _ProbeSets, rrd_images: int) -> dict[str, Path]:
+    """Predict every set with every fold model, compute the probe's tables and write the report folder."""
+    import pandas as pd
+
+    from edd_sim.probe.report import write_report
+    from edd_sim.views.decomposition import prepare_cached
+
+    cfg, sets = pr.cfg, found.sets
+    if cfg.detections:
+        pr.notes.append(f"the run was trained on the detections in {cfg.detections}; the rendered probe "
+                        "images are decomposed with their ground-truth masks")
+    cache = opts.out / "cache"
+    prepared = {ps.name: prepare_cached(ps.table, cache, None, "gt", tuple(cfg.size), max(1, opts.workers))
+                for ps in sets}
+    if pr.dual and not pr.means:
+        _baseline_means(pr, prepared[BASELINE], _set_pools(pr, prepared[BASELINE]))
+    opts.log(f"  predicting {sum(len(ps.table) for ps in sets)} images x {len(pr.folds)} fold model(s)")
+    predictions = pd.concat([predict_set(pr, ps, cache, opts.workers, prepared=prepared[ps.name]) for ps in sets],
+                            ignore_index=True)
+    metrics = shift_metrics(predictions, cfg.mode)
+    attribution = attribution_table(predictions) if pr.dual else None
+    pairs_dir, changes, consistency = _pair_consistency(pr, opts, found, cache)
+    gap = _sim_to_real_gap(pr, opts.run, predictions)
+    info = _report_info(pr, opts, found, pairs_dir)
+    view_pools = {ps.name: _set_pools(pr, prepared[ps.name])(pr.folds[-1]) for ps in sets}
+    return write_report(opts.out, info, sets, predictions, metrics, attribution, changes, consistency, gap,
+                        rrd_images=rrd_images, pools=view_pools, log=opts.log)
+
+
+def _pair_consistency(pr: ProbeRun, opts: _ProbeOptions, found: _ProbeSets, cache: Path):
+    """``(pairs_dir, changes, consistency table)`` of the counterfactual pairs; the pairs are those found in
+    ``--data-dir`` when there are any, else rendered (or reused) under the render folder. No pairs asked for:
+    ``(found pairs_dir, None, None)``."""
+    import pandas as pd
+
+    pairs, pairs_dir = opts.pairs, found.pairs_dir
+    if pairs <= 0:
+        return pairs_dir, None, None
+    if pairs_dir is None:
+        from edd_sim.probe.counterfactual import pairs as make_pairs, render_pairs
+
+        pairs_dir = found.folder / f"pairs-n{pairs}"
+        opts.log(f"  counterfactual pairs: {pairs} environment + {pairs} social swaps -> {pairs_dir}")
+        if not (pairs_dir / "pairs.json").exists():
+            render_pairs(make_pairs(found.domains, pairs, found.seed), pairs_dir, found.width, found.height,
+                         opts.workers, found.robot, opts.progress)
+    records = read_pairs(pairs_dir)
+    pair_pred = pd.concat([predict_set(pr, ps, cache, opts.workers, attribute=False)
+                           for ps in pair_sets(pairs_dir, records)], ignore_index=True)
+    changes = pair_changes(records, pair_pred)
+    return pairs_dir, changes, consistency_table(changes)
+
+
+def _sim_to_real_gap(pr: ProbeRun, run: Path, predictions: pd.DataFrame):
+    """The run's test metrics beside the rendered baseline's, or None (with a note) where they cannot be read."""
+    from learners.evaluation import read_predictions
+
+    try:
+        return sim_to_real(read_predictions(run), predictions[predictions["set"] == BASELINE], pr.order,
+                           pr.train_rendered, pr.cfg.mode)
+    except Exception as exc:  # a run without predictions.csv still gets the rest of the probe
+        pr.notes.append(f"sim-to-real gap not computed: {exc}")
+        return None
+
+
+def _report_info(pr: ProbeRun, opts: _ProbeOptions, found: _ProbeSets, pairs_dir: Path | None) -> dict:
+    """The probe's settings and provenance as ``probe.json`` records them."""
+    cfg, sets, data_dir = pr.cfg, found.sets, opts.data_dir
+    return {"run": str(opts.run), "out": str(opts.out), "arch": cfg.arch, "regime": cfg.regime,
+            "strategy": cfg.strategy, "order": pr.order, "folds": pr.folds, "seed": found.seed,
+            "per_shift": opts.per_shift, "pairs": opts.pairs, "domains": found.domains,
+            "size": [found.width, found.height], "robot": found.robot, "mode": cfg.mode,
+            "shifts": [[ps.shift, ps.severity] for ps in sets if ps.shift != BASELINE],
+            "sets": {ps.name: str(ps.root) for ps in sets}, "pairs_dir": str(pairs_dir) if pairs_dir else None,
+            "mean_source": pr.mean_source if pr.dual else None, "train_rendered": pr.train_rendered,
+            "train_seed": pr.train_seed, "notes": pr.notes, "data_dir": str(data_dir) if data_dir else None,
+            "train_size": list(cfg.size), "decoys": cfg.decoys, "run_seed": cfg.seed}
 
 
 __all__ = [
