@@ -381,14 +381,49 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
     Raises:
         StressError: No run, a bad option, or runs that cannot be compared.
     """
+    opts = _stress_options(runs, data, sources, corruptions, severities, base, seed, out, per_domain)
+    inputs = _stress_inputs(opts, per_domain, log)
+    reduced, quality, stats = detect_all(inputs.union, inputs.settings, inputs.built, inputs.sizes, seed, progress)
+    for src in inputs.built.values():
+        src.close()
+    images = _resized_images(inputs.union, inputs.sizes)
+    fold_values, predictions = _predict_settings(inputs, images, reduced, threads, progress)
+    table = _stress_table(inputs, fold_values, stats, quality)
+    return _write_stress(opts, inputs, table, quality, predictions, log)
+
+
+@dataclass(frozen=True)
+class _StressOptions:
+    """What :func:`stress` was asked for, checked and parsed (``data``: the dataset to read)."""
+
+    runs: list[Path]
+    data: str | Path
+    source_names: list[str]  # the base source first when corruptions wrap it
+    explicit: bool  # sources were named (one that cannot run here is an error, not a note)
+    kinds: list[str]
+    levels: list[int]
+    base: str
+    seed: int
+    out: str | Path | None
+
+
+@dataclass(frozen=True)
+class _StressInputs:
+    """The runs, the settings that can run here, and the test images every run shares."""
+
+    states: list[RunState]
+    built: dict[str, Source]
+    settings: list[Setting]
+    union: pd.DataFrame  # every run's test images (dataset rows), in dataset order
+    sizes: set  # the runs' training sizes
+    reference: Setting  # the setting the drops are measured from
+
+
+def _stress_options(runs, data, sources, corruptions, severities, base, seed, out, per_domain) -> _StressOptions:
+    """The options of :func:`stress` checked and parsed; the dataset is the first run's unless ``data`` names one."""
     from learners.protocol import load_config
 
-    from edd_sim.devices import torch_threads
-    from edd_sim.data.dataset import load_dataset
-    from edd_sim.views.decomposition import resize_image
     from edd_sim.guard import check_output
-    from edd_sim.io import read_rgb
-    from edd_sim.segmentation.stress_report import mce_table, quality_table, write_outputs
 
     runs = [Path(r) for r in runs]
     if not runs:
@@ -397,7 +432,6 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
         raise StressError(f"--per-domain must be an integer of at least 1, got {per_domain!r}")
     if out is not None:
         check_output(out)  # a file in the way fails now, not after the predictions
-    explicit = sources is not None
     source_names = parse_list(sources if sources is not None else DEFAULT_SOURCES)
     kinds = parse_corruptions(corruptions)
     levels = parse_severities(severities)
@@ -408,31 +442,49 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
         if first_cfg is None:
             raise StressError(f"{runs[0]}: not a run folder (no config.yaml)")
         data = first_cfg.data
-    df = load_dataset(data)
-    states = [_load_run(r, df, per_domain) for r in runs]
+    return _StressOptions(runs, data, source_names, sources is not None, kinds, levels, base, seed, out)
+
+
+def _stress_inputs(opts: _StressOptions, per_domain: int | None, log) -> _StressInputs:
+    """Load the dataset and every run, build the sources and the settings they allow, and log the plan."""
+    from edd_sim.data.dataset import load_dataset
+
+    df = load_dataset(opts.data)
+    states = [_load_run(r, df, per_domain) for r in opts.runs]
     _labels(states)
-    built = _sources(source_names + [NONE], explicit, log)
+    built = _sources(opts.source_names + [NONE], opts.explicit, log)
+    kinds, levels, base = opts.kinds, opts.levels, opts.base
     if kinds and base not in built:
         raise StressError(f"--base {base!r} cannot run here, so corruptions have nothing to wrap")
-    settings = [s for s in build_settings(source_names, kinds, levels, base) if s.source in built]
+    settings = [s for s in build_settings(opts.source_names, kinds, levels, base) if s.source in built]
     union = df[df["image_id"].isin(set().union(*[s.test_fold for s in states]))].reset_index(drop=True)
     sizes = {tuple(s.cfg.size) for s in states}
     log(f"stress: {len(states)} run(s), {len(union)} test images, {len(settings)} settings "
         f"({', '.join(dict.fromkeys(s.source for s in settings))}; corruptions {', '.join(kinds) or 'none'} at "
         f"severities {','.join(map(str, levels))})")
-    reduced, quality, stats = detect_all(union, settings, built, sizes, seed, progress)
-    for src in built.values():
-        src.close()
-    pos = {i: n for n, i in enumerate(union["image_id"])}
-
-    images = {}
-    for size in sizes:
-        images[size] = np.stack([resize_image(read_rgb(p), size).transpose(2, 0, 1) for p in union["image_path"]])
     reference = Setting("gt") if "gt" in built and Setting("gt") in settings else Setting(base if kinds else
                                                                                           settings[0].source)
-    records = []
+    return _StressInputs(states, built, settings, union, sizes, reference)
+
+
+def _resized_images(union: pd.DataFrame, sizes: set) -> dict:
+    """size -> every test image at that training size, channels first, in ``union``'s order."""
+    from edd_sim.io import read_rgb
+    from edd_sim.views.decomposition import resize_image
+
+    return {size: np.stack([resize_image(read_rgb(p), size).transpose(2, 0, 1) for p in union["image_path"]])
+            for size in sizes}
+
+
+def _predict_settings(inputs: _StressInputs, images: dict, reduced: dict, threads: int | None, progress: bool):
+    """Every run's test images predicted under every setting: ``(fold_values, predictions)``, by run label,
+    ``fold_values[label][setting]`` = :func:`fold_scores` and ``predictions[label]`` a frame per setting."""
     from tqdm import tqdm
 
+    from edd_sim.devices import torch_threads
+
+    states, settings = inputs.states, inputs.settings
+    pos = {i: n for n, i in enumerate(inputs.union["image_id"])}
     bar = tqdm(total=len(states) * len(settings), desc="predicting", unit="setting", disable=not progress,
                leave=False)
     fold_values = {state.label: {} for state in states}
@@ -449,36 +501,58 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
             predictions[state.label].append(pred.assign(run=state.label, source=s.source, corruption=s.corruption,
                                                         severity=s.severity))
             bar.update(1)
-    for state in states:
-        cfg = state.cfg
-        ref = fold_values[state.label][reference]
-        for s in settings:
-            fv = fold_values[state.label][s]
-            rec = {"run": state.label, "run_path": str(state.path), "strategy": cfg.strategy, "arch": cfg.arch,
-                   "regime": cfg.regime, "source": s.source, "corruption": s.corruption, "severity": s.severity,
-                   "setting": s.label, "n_images": len(state.rows), "folds": len(fv), **stats[s]}
-            for m in MODEL_METRICS:
-                rec[m], rec[f"{m}_sd"] = mean_sd([fv[k][m] for k in fv])
-                sign = 1 if m == "rmse" else -1
-                rec[f"d_{m}"], rec[f"d_{m}_sd"] = mean_sd([sign * (fv[k][m] - ref[k][m]) for k in fv if k in ref])
-            for m in MODEL_METRICS:
-                for k in sorted(fv):
-                    rec[f"{m}_fold{k}"] = fv[k][m]
-            rec["reference"] = reference.label
-            q = quality[s].report().overall if quality is not None else {}
-            for c in QUALITY_COLUMNS:
-                rec[c] = q.get(c, float("nan"))
-            records.append(rec)
     bar.close()
-    table = pd.DataFrame(records)
-    mce = mce_table(table, base, levels, kinds, [s.label for s in states])
+    return fold_values, predictions
+
+
+def _stress_table(inputs: _StressInputs, fold_values: dict, stats: dict, quality: dict | None) -> pd.DataFrame:
+    """One row per run x setting (run by run, settings in order): see :func:`_setting_record`."""
+    records = []
+    for state in inputs.states:
+        ref = fold_values[state.label][inputs.reference]
+        for s in inputs.settings:
+            q = quality[s].report().overall if quality is not None else {}
+            records.append(_setting_record(state, s, fold_values[state.label][s], ref, stats[s], q,
+                                           inputs.reference))
+    return pd.DataFrame(records)
+
+
+def _setting_record(state: RunState, s: Setting, fv: dict, ref: dict, stats: dict, q: dict,
+                    reference: Setting) -> dict:
+    """A run's row under one setting: the run and setting, detection stats, each metric's mean/SD over folds,
+    its drop from ``ref`` (positive = worse), its value per fold, and the mask quality ``q`` (NaN without it)."""
+    cfg = state.cfg
+    rec = {"run": state.label, "run_path": str(state.path), "strategy": cfg.strategy, "arch": cfg.arch,
+           "regime": cfg.regime, "source": s.source, "corruption": s.corruption, "severity": s.severity,
+           "setting": s.label, "n_images": len(state.rows), "folds": len(fv), **stats}
+    for m in MODEL_METRICS:
+        rec[m], rec[f"{m}_sd"] = mean_sd([fv[k][m] for k in fv])
+        sign = 1 if m == "rmse" else -1
+        rec[f"d_{m}"], rec[f"d_{m}_sd"] = mean_sd([sign * (fv[k][m] - ref[k][m]) for k in fv if k in ref])
+    for m in MODEL_METRICS:
+        for k in sorted(fv):
+            rec[f"{m}_fold{k}"] = fv[k][m]
+    rec["reference"] = reference.label
+    for c in QUALITY_COLUMNS:
+        rec[c] = q.get(c, float("nan"))
+    return rec
+
+
+def _write_stress(opts: _StressOptions, inputs: _StressInputs, table: pd.DataFrame, quality: dict | None,
+                  predictions: dict, log) -> dict[str, Path]:
+    """Write the output folders: one run's to ``out`` (default ``RUN/stress``); with several runs each run's
+    to its ``RUN/stress`` and the comparison to ``out`` (default ``stress-A-vs-B`` beside the first run)."""
+    from edd_sim.segmentation.stress_report import mce_table, quality_table, write_outputs
+
+    states, settings, runs, out = inputs.states, inputs.settings, opts.runs, opts.out
+    mce = mce_table(table, opts.base, opts.levels, opts.kinds, [s.label for s in states])
     qual = quality_table(quality, settings) if quality is not None else pd.DataFrame()
     preds = pd.concat([p for state in states for p in predictions[state.label]], ignore_index=True)  # run by run
-    meta = {"runs": [str(s.path) for s in states], "labels": [s.label for s in states], "data": str(data),
-            "sources": {n: src.describe() for n, src in built.items()}, "base": base, "corruptions": kinds,
-            "severities": levels, "seed": seed, "reference": reference.label, "images": len(union),
+    meta = {"runs": [str(s.path) for s in states], "labels": [s.label for s in states], "data": str(opts.data),
+            "sources": {n: src.describe() for n, src in inputs.built.items()}, "base": opts.base,
+            "corruptions": opts.kinds, "severities": opts.levels, "seed": opts.seed,
+            "reference": inputs.reference.label, "images": len(inputs.union),
             "severity_table": "edd_sim.segmentation.corruptions (severity_table_markdown())"}
-
     written = {}
     if len(states) == 1:
         dest = Path(out) if out is not None else states[0].path / "stress"
