@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 from urllib.parse import quote
@@ -131,107 +132,162 @@ def view(
         _fail("no display here (DISPLAY / WAYLAND_DISPLAY unset), so the native viewer cannot open.\n"
               f"  write a recording:  edd-sim view {target} --save out.rrd   (open it elsewhere: rerun out.rrd)\n"
               f"  or serve the web viewer:  edd-sim view {target} --web   (then open the printed address)")
-    from edd_sim.data.dataset import DatasetError, load_dataset
-    from edd_sim.data.detections_io import load_detections
-
-    from edd_sim.errors import USER_ERRORS
-
-    from .rerun_blueprint import dataset_blueprint, new_recording, run_blueprint
-    from .rerun_run import is_run, read_run
+    from .rerun_blueprint import new_recording
 
     if not target.exists():
         _fail(f"{target}: no such dataset or run folder")
-    dets = {}
-    for path in detections or []:
-        try:
-            mapping = load_detections(path)
-        except USER_ERRORS as exc:
-            _fail(f"--detections {path}: {exc}")
-        dets[str(mapping.meta.get("source") or path.stem)] = mapping
-    run = table = None
-    if is_run(target):
-        try:
-            run = read_run(target)
-        except USER_ERRORS as exc:
-            _fail(f"{target}: {exc}")
-        if strategy and strategy != run.config.get("strategy"):
-            typer.echo(f"note: --strategy {strategy} ignored: a run's views use its own strategy "
-                       f"({run.config.get('strategy')}), pools and decoy seed")
-        if dets:
-            typer.echo("note: --detections ignored for a run (it shows the detections it was trained with, if any)")
-        data = run.config.get("data")
-        images = bool(data) and Path(data).exists() and run.predictions is not None
-        sources = ["run"] if images and run.config.get("detections") else []
-        blueprint = run_blueprint(run, images=images, sources=sources)
-        what = f"run {target}"
-    else:
-        try:
-            table = load_dataset(target, robot=robot)
-        except DatasetError as exc:
-            _fail(str(exc))
-        if limit is not None:
-            table = table.head(limit)
-        strategy = strategy or "bbox"
-        from edd_sim.views.decomposition import STRATEGIES
-
-        if strategy not in STRATEGIES:
-            _fail(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
-        blueprint = dataset_blueprint(strategy, sources=list(dets))
-        what = f"dataset {target} ({len(table)} images, strategy {strategy})"
-
+    shown = _read_target(target, strategy, _read_detections(detections or []), robot, limit)
     rec = new_recording()
     if save is not None:
-        from edd_sim.io import atomic_path
-
-        save.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(save) as partial:  # a failed or interrupted run leaves no half-written recording
-            rec.save(partial, default_blueprint=blueprint)
-            _log_target(rec, what, run, table, strategy, dets, limit)
-            rec.disconnect()
-        typer.echo(f"wrote {save} (open it with: rerun {save})")
+        _save_recording(rec, save, shown, limit)
         return
-    server = None
-    if web:
-        exe = server_executable()
-        if exe is None:
-            _fail("the rerun binary was not found (rerun_cli, beside this Python or on PATH); use --save")
-        if not _is_loopback(bind):
-            typer.secho(f"warning: --bind {bind}: the viewer and its data are served to every machine that can "
-                        f"reach this one on ports {port} and {grpc_port}", fg=typer.colors.YELLOW, err=True)
-        host = "localhost" if _is_loopback(bind) else (socket.gethostname() if bind in ("0.0.0.0", "::") else bind)
-        host = f"[{host}]" if ":" in host else host
-        page = f"http://{host}:{port}"
-        try:
-            server, uri = serve_web(exe, bind, port, grpc_port, origins=() if _is_loopback(bind) else (page,))
-        except RuntimeError as exc:  # port in use, no web viewer in this build
-            _fail(f"cannot serve the web viewer: {exc}")
-        rec.connect_grpc(uri, default_blueprint=blueprint)
-        shown = f"rerun+http://{host}:{grpc_port}/proxy"  # as a browser reaches it
-        typer.echo(f"web viewer: {page}/?url={quote(shown, safe='')}\n"
-                   f"  (gRPC: {shown}; a native viewer can connect with `rerun --connect {shown}`)")
-    else:
-        exe = viewer_executable()
-        if exe is None:
-            _fail("the rerun viewer binary was not found (beside this Python or on PATH); use --save or --web")
-        rec.spawn(executable_path=exe, default_blueprint=blueprint)
+    server = _connect_web(rec, shown.blueprint, bind, port, grpc_port) if web else _spawn_viewer(rec, shown.blueprint)
     try:
-        _log_target(rec, what, run, table, strategy, dets, limit)
+        _log_target(rec, shown.what, shown.run, shown.table, shown.strategy, shown.dets, limit)
     except BaseException:
         if server is not None:
             server.terminate()
         raise
     if web:
-        typer.echo("serving; press Ctrl-C to stop")
+        _serve(rec, server, serve_seconds)
+
+
+@dataclass(frozen=True)
+class _Shown:
+    """What ``view`` shows: a run or a dataset table (the other None), its blueprint and the views' strategy."""
+
+    what: str  # the one line that names it in the log
+    run: object  # viz.rerun_run.RunData
+    table: object  # the dataset's rows (pandas.DataFrame)
+    strategy: str | None  # the dataset's views' strategy (a run's views use the run's own)
+    dets: dict  # source name -> Detections mapping shown beside the ground truth (datasets)
+    blueprint: object
+
+
+def _read_detections(paths: list[Path]) -> dict:
+    """source name (the file's ``source`` meta, else its stem) -> the Detections mapping of each ``--detections``."""
+    from edd_sim.data.detections_io import load_detections
+    from edd_sim.errors import USER_ERRORS
+
+    dets = {}
+    for path in paths:
         try:
-            deadline = time.monotonic() + serve_seconds if serve_seconds > 0 else None
-            while (deadline is None or time.monotonic() < deadline) and server.poll() is None:
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            rec.disconnect()
-            server.terminate()
-            server.wait(10)
+            mapping = load_detections(path)
+        except USER_ERRORS as exc:
+            _fail(f"--detections {path}: {exc}")
+        dets[str(mapping.meta.get("source") or path.stem)] = mapping
+    return dets
+
+
+def _read_target(target: Path, strategy: str | None, dets: dict, robot: str | None, limit: int | None) -> _Shown:
+    """The run folder or dataset at ``target`` read, with its blueprint; a run notes the options it ignores."""
+    from .rerun_run import is_run
+
+    if is_run(target):
+        return _read_run_target(target, strategy, dets)
+    return _read_dataset_target(target, strategy, dets, robot, limit)
+
+
+def _read_run_target(target: Path, strategy: str | None, dets: dict) -> _Shown:
+    """A run: its images are shown when its dataset is still there and it has predictions."""
+    from edd_sim.errors import USER_ERRORS
+
+    from .rerun_blueprint import run_blueprint
+    from .rerun_run import read_run
+
+    try:
+        run = read_run(target)
+    except USER_ERRORS as exc:
+        _fail(f"{target}: {exc}")
+    if strategy and strategy != run.config.get("strategy"):
+        typer.echo(f"note: --strategy {strategy} ignored: a run's views use its own strategy "
+                   f"({run.config.get('strategy')}), pools and decoy seed")
+    if dets:
+        typer.echo("note: --detections ignored for a run (it shows the detections it was trained with, if any)")
+    data = run.config.get("data")
+    images = bool(data) and Path(data).exists() and run.predictions is not None
+    sources = ["run"] if images and run.config.get("detections") else []
+    return _Shown(f"run {target}", run, None, strategy, dets, run_blueprint(run, images=images, sources=sources))
+
+
+def _read_dataset_target(target: Path, strategy: str | None, dets: dict, robot: str | None,
+                         limit: int | None) -> _Shown:
+    """A dataset's rows (of ``robot`` only, the first ``limit``) and the views of ``strategy`` (default bbox)."""
+    from edd_sim.data.dataset import DatasetError, load_dataset
+    from edd_sim.views.decomposition import STRATEGIES
+
+    from .rerun_blueprint import dataset_blueprint
+
+    try:
+        table = load_dataset(target, robot=robot)
+    except DatasetError as exc:
+        _fail(str(exc))
+    if limit is not None:
+        table = table.head(limit)
+    strategy = strategy or "bbox"
+    if strategy not in STRATEGIES:
+        _fail(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
+    what = f"dataset {target} ({len(table)} images, strategy {strategy})"
+    return _Shown(what, None, table, strategy, dets, dataset_blueprint(strategy, sources=list(dets)))
+
+
+def _save_recording(rec, save: Path, shown: _Shown, limit: int | None) -> None:
+    """Log everything into the recording file ``save``; a failed or interrupted run leaves no half-written file."""
+    from edd_sim.io import atomic_path
+
+    save.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(save) as partial:
+        rec.save(partial, default_blueprint=shown.blueprint)
+        _log_target(rec, shown.what, shown.run, shown.table, shown.strategy, shown.dets, limit)
+        rec.disconnect()
+    typer.echo(f"wrote {save} (open it with: rerun {save})")
+
+
+def _spawn_viewer(rec, blueprint) -> None:
+    """Open the native viewer and stream ``rec`` to it; no server to stop afterwards (None)."""
+    exe = viewer_executable()
+    if exe is None:
+        _fail("the rerun viewer binary was not found (beside this Python or on PATH); use --save or --web")
+    rec.spawn(executable_path=exe, default_blueprint=blueprint)
+    return None
+
+
+def _connect_web(rec, blueprint, bind: str, port: int, grpc_port: int) -> subprocess.Popen:
+    """Start the web viewer's server on ``bind``, connect ``rec`` to it and print the page's address (a warning
+    first when the address is not this machine only); returns the server process."""
+    exe = server_executable()
+    if exe is None:
+        _fail("the rerun binary was not found (rerun_cli, beside this Python or on PATH); use --save")
+    if not _is_loopback(bind):
+        typer.secho(f"warning: --bind {bind}: the viewer and its data are served to every machine that can "
+                    f"reach this one on ports {port} and {grpc_port}", fg=typer.colors.YELLOW, err=True)
+    host = "localhost" if _is_loopback(bind) else (socket.gethostname() if bind in ("0.0.0.0", "::") else bind)
+    host = f"[{host}]" if ":" in host else host
+    page = f"http://{host}:{port}"
+    try:
+        server, uri = serve_web(exe, bind, port, grpc_port, origins=() if _is_loopback(bind) else (page,))
+    except RuntimeError as exc:  # port in use, no web viewer in this build
+        _fail(f"cannot serve the web viewer: {exc}")
+    rec.connect_grpc(uri, default_blueprint=blueprint)
+    shown = f"rerun+http://{host}:{grpc_port}/proxy"  # as a browser reaches it
+    typer.echo(f"web viewer: {page}/?url={quote(shown, safe='')}\n"
+               f"  (gRPC: {shown}; a native viewer can connect with `rerun --connect {shown}`)")
+    return server
+
+
+def _serve(rec, server: subprocess.Popen, serve_seconds: float) -> None:
+    """Keep serving until Ctrl-C, the server's exit or ``serve_seconds`` (0: no limit), then stop the server."""
+    typer.echo("serving; press Ctrl-C to stop")
+    try:
+        deadline = time.monotonic() + serve_seconds if serve_seconds > 0 else None
+        while (deadline is None or time.monotonic() < deadline) and server.poll() is None:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rec.disconnect()
+        server.terminate()
+        server.wait(10)
 
 
 def _log_target(rec, what: str, run, table, strategy: str, dets: dict, limit: int | None) -> None:
