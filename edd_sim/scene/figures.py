@@ -270,38 +270,95 @@ def _knee(hip, ankle, thigh: float, shin: float, bend) -> np.ndarray:
 # ---------------------------------------------------------------- people
 def person(height: float, posture: str, seat_height: float, child: bool, look: Look) -> Pieces:
     """A person standing (idle, walking or talking), sitting on a seat of ``seat_height`` or lying on it."""
-    u = height
+    b = _body(height, posture, child, look)
+    u = b.u
     p: Pieces = {role: [] for role in ("skin", "skin_shade", "eyes", "hair", "top", "top2", "accent", "bottom", "shoes")}
+    hip_z, legs = _sitting_legs(b, seat_height) if b.sitting else _standing_legs(b)
+    _add_legs(p, b, legs)
+    shoulder_z = hip_z + (b.shoulder_std - b.hip_std)
+    waist = hip_z + 0.09 * u
+    upper = _torso(b, hip_z, shoulder_z, waist)
+    if look.legwear == "skirt" and not b.sitting:
+        knee_z = max(k[1][2] for k in legs)
+        skirt = _frustum([0, 0, waist], [0, 0, knee_z + 0.03 * u], 0.09 * u, 0.13 * u, 12)
+        skirt.vertices = skirt.vertices * [0.8, 1, 1]
+        p["bottom"].append(skirt)
+    for s in (-1, 1):
+        _add_arm(upper, b, s, shoulder_z)
+    _add_head(upper, b, shoulder_z)
+    if b.sitting:  # lean back a little
+        lean = trimesh.transformations.rotation_matrix(-0.12, [0, 1, 0], point=[0, 0, hip_z])
+        _transform([m for ms in upper.values() for m in ms], lean)
+    _merge(p, upper)
+    if posture == "lying":
+        _lay_down(p, seat_height, look, u)
+    return {role: meshes for role, meshes in p.items() if meshes}
+
+
+@dataclass(frozen=True)
+class _Body:
+    """A person's proportions (lengths in metres, ``u`` the height) and the pose its limbs take."""
+
+    u: float
+    child: bool
+    sitting: bool
+    pose: str  # the standing pose (idle, walk, talk); idle for sitting and lying people
+    look: Look
+    head_r: float
+    shoulder_std: float  # the shoulders' height standing
+    hip_std: float  # the hip joints' height standing
+    thick: float  # limb thickness factor
+    thigh_len: float
+    shin_len: float
+
+
+def _body(height: float, posture: str, child: bool, look: Look) -> _Body:
+    """The proportions of a person of ``height`` (children: a bigger head, lower hips, thicker limbs)."""
+    u = height
     head_r = (0.078 if child else 0.062) * u
     shoulder_std = u - 2.2 * head_r - (0.03 if child else 0.035) * u
     hip_std = (0.44 if child else 0.49) * u
     thick = 1.12 if child else 1.0  # children's limbs are relatively thicker
     thigh_len, shin_len = (hip_std - 0.045 * u) * 0.51, (hip_std - 0.045 * u) * 0.49
-    sitting = posture == "sitting"
     pose = look.pose if posture == "standing" else "idle"
+    return _Body(u, child, posture == "sitting", pose, look, head_r, shoulder_std, hip_std, thick, thigh_len, shin_len)
 
-    # legs: hip joints, knees, ankles
-    if sitting:
-        hip_z = seat_height + 0.045 * u * thick
-        feet_z = 0.045 * u
-        knee_z = min(hip_z + 0.6 * thigh_len, max(hip_z, feet_z + shin_len))  # thighs level, or up over low seats
-        knee_x = math.sqrt(max(thigh_len ** 2 - (knee_z - hip_z) ** 2, 0.0))
-        legs = [(np.array([0, s * 0.05 * u, hip_z]), np.array([knee_x, s * 0.06 * u, knee_z]),
-                 np.array([knee_x + 0.03 * u, s * 0.06 * u, max(knee_z - shin_len, feet_z)])) for s in (-1, 1)]
-    else:
-        hip_z = hip_std - (0.015 * u if pose == "walk" else 0.0)
-        legs = []
-        for s in (-1, 1):
-            hip = np.array([0, s * 0.05 * u, hip_z])
-            if pose == "walk":
-                lead = s == look.side
-                ankle = np.array([0.15 * u, s * 0.055 * u, 0.045 * u]) if lead else np.array(
-                    [-0.13 * u, s * 0.055 * u, 0.075 * u])
-            else:
-                ankle = np.array([0.0, s * 0.06 * u, 0.045 * u])
-            legs.append((hip, _knee(hip, ankle, thigh_len, shin_len, [1, 0, 0]), ankle))
+
+def _sitting_legs(b: _Body, seat_height: float) -> tuple[float, list]:
+    """``(hip height, [(hip, knee, ankle)] per leg)`` on a seat of ``seat_height``: thighs level, or up over
+    low seats, feet on the floor."""
+    u, thigh_len, shin_len = b.u, b.thigh_len, b.shin_len
+    hip_z = seat_height + 0.045 * u * b.thick
+    feet_z = 0.045 * u
+    knee_z = min(hip_z + 0.6 * thigh_len, max(hip_z, feet_z + shin_len))  # thighs level, or up over low seats
+    knee_x = math.sqrt(max(thigh_len ** 2 - (knee_z - hip_z) ** 2, 0.0))
+    legs = [(np.array([0, s * 0.05 * u, hip_z]), np.array([knee_x, s * 0.06 * u, knee_z]),
+             np.array([knee_x + 0.03 * u, s * 0.06 * u, max(knee_z - shin_len, feet_z)])) for s in (-1, 1)]
+    return hip_z, legs
+
+
+def _standing_legs(b: _Body) -> tuple[float, list]:
+    """``(hip height, [(hip, knee, ankle)] per leg)`` standing; walking, the ``look.side`` leg leads."""
+    u = b.u
+    hip_z = b.hip_std - (0.015 * u if b.pose == "walk" else 0.0)
+    legs = []
+    for s in (-1, 1):
+        hip = np.array([0, s * 0.05 * u, hip_z])
+        if b.pose == "walk":
+            lead = s == b.look.side
+            ankle = np.array([0.15 * u, s * 0.055 * u, 0.045 * u]) if lead else np.array(
+                [-0.13 * u, s * 0.055 * u, 0.075 * u])
+        else:
+            ankle = np.array([0.0, s * 0.06 * u, 0.045 * u])
+        legs.append((hip, _knee(hip, ankle, b.thigh_len, b.shin_len, [1, 0, 0]), ankle))
+    return hip_z, legs
+
+
+def _add_legs(p: Pieces, b: _Body, legs: list) -> None:
+    """Thighs, knees, shins and shoes of each ``(hip, knee, ankle)``, in the colours of the legwear."""
+    u, thick, look = b.u, b.thick, b.look
     for hip, knee, ankle in legs:
-        thigh_role = "skin" if look.legwear == "skirt" and not sitting else "bottom"
+        thigh_role = "skin" if look.legwear == "skirt" and not b.sitting else "bottom"
         if look.legwear == "shorts":
             mid = hip + (knee - hip) * 0.6
             p["bottom"].append(_frustum(hip, mid, 0.05 * u * thick, 0.044 * u * thick))
@@ -314,9 +371,11 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
         p[shin_role].append(_frustum(knee, ankle, 0.035 * u * thick, 0.026 * u * thick))
         p["shoes"].append(_ellipsoid(ankle + [0.035 * u, 0, -0.015 * u], (0.07 * u, 0.032 * u, 0.03 * u), 1))
 
-    # torso (pelvis in the trousers' colour, the top patterned), a skirt over the hips
-    shoulder_z = hip_z + (shoulder_std - hip_std)
-    waist = hip_z + 0.09 * u
+
+def _torso(b: _Body, hip_z: float, shoulder_z: float, waist: float) -> Pieces:
+    """The torso from hips to shoulders: the pelvis in the trousers' colour, above the waist the top in its
+    pattern (stripes, checks, a chest print, a jacket over a shirt and tie)."""
+    u, look, child = b.u, b.look, b.child
     sections = 12
     zs = np.linspace(hip_z - 0.03 * u, shoulder_z, 13)
     knots = np.array([[0.075, hip_z - 0.03 * u], [0.092, hip_z + 0.03 * u], [0.086, waist], [0.082, hip_z + 0.15 * u],
@@ -342,57 +401,60 @@ def person(height: float, posture: str, seat_height: float, child: bool, look: L
 
     upper: Pieces = {}
     _merge(upper, _lathe(profile, sections, 0.7 if child else 0.6, role_of))
-    if look.legwear == "skirt" and not sitting:
-        knee_z = max(k[1][2] for k in legs)
-        skirt = _frustum([0, 0, waist], [0, 0, knee_z + 0.03 * u], 0.09 * u, 0.13 * u, 12)
-        skirt.vertices = skirt.vertices * [0.8, 1, 1]
-        p["bottom"].append(skirt)
+    return upper
 
-    # arms: shoulder, elbow, wrist per pose
-    upper_len, fore_len = 0.175 * u, 0.15 * u
+
+def _arm_joints(b: _Body, s: int, shoulder: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(elbow, wrist)`` of the arm on side ``s``: hands on the lap sitting, swinging opposite the leading leg
+    walking, the ``look.side`` arm raised talking, else hanging."""
+    upper_len, fore_len = 0.175 * b.u, 0.15 * b.u
+    if b.sitting:
+        elbow = shoulder + upper_len * np.array([0.3, 0.05 * s, -0.95])
+        wrist = elbow + fore_len * np.array([0.85, -0.1 * s, -0.5])  # hands on the lap
+    elif b.pose == "walk":
+        swing = 0.3 * (-1 if s == b.look.side else 1)  # the arm opposite the leading leg swings forward
+        elbow = shoulder + upper_len * np.array([math.sin(swing), 0.08 * s, -math.cos(swing)])
+        wrist = elbow + fore_len * np.array([math.sin(swing + 0.3), 0.05 * s, -math.cos(swing + 0.3)])
+    elif b.pose == "talk" and s == b.look.side:
+        elbow = shoulder + upper_len * np.array([0.25, 0.12 * s, -0.96])
+        wrist = elbow + fore_len * np.array([0.93, -0.2 * s, 0.3])
+    else:
+        elbow = shoulder + upper_len * np.array([0.03, 0.12 * s, -0.99])
+        wrist = elbow + fore_len * np.array([0.15, 0.04 * s, -0.99])
+    return elbow, wrist
+
+
+def _add_arm(upper: Pieces, b: _Body, s: int, shoulder_z: float) -> None:
+    """The arm on side ``s``: shoulder, sleeve (short or long, raglan sleeves in the pattern colour), forearm
+    and hand."""
+    u, thick, look = b.u, b.thick, b.look
+    fore_len = 0.15 * u
     sleeve = "top2" if look.pattern == "raglan" else "top"
-    for s in (-1, 1):
-        shoulder = np.array([0, s * 0.112 * u, shoulder_z - 0.035 * u])
-        if sitting:
-            elbow = shoulder + upper_len * np.array([0.3, 0.05 * s, -0.95])
-            wrist = elbow + fore_len * np.array([0.85, -0.1 * s, -0.5])  # hands on the lap
-        elif pose == "walk":
-            swing = 0.3 * (-1 if s == look.side else 1)  # the arm opposite the leading leg swings forward
-            elbow = shoulder + upper_len * np.array([math.sin(swing), 0.08 * s, -math.cos(swing)])
-            wrist = elbow + fore_len * np.array([math.sin(swing + 0.3), 0.05 * s, -math.cos(swing + 0.3)])
-        elif pose == "talk" and s == look.side:
-            elbow = shoulder + upper_len * np.array([0.25, 0.12 * s, -0.96])
-            wrist = elbow + fore_len * np.array([0.93, -0.2 * s, 0.3])
-        else:
-            elbow = shoulder + upper_len * np.array([0.03, 0.12 * s, -0.99])
-            wrist = elbow + fore_len * np.array([0.15, 0.04 * s, -0.99])
-        upper.setdefault(sleeve, []).append(_ball(shoulder, 0.033 * u * thick))
-        if look.sleeves == "short":
-            cuff = shoulder + (elbow - shoulder) * 0.5
-            upper[sleeve].append(_frustum(shoulder, cuff, 0.036 * u * thick, 0.034 * u * thick))
-            upper.setdefault("skin", []).append(_frustum(cuff, elbow, 0.028 * u * thick, 0.026 * u * thick))
-            fore_role = "skin"
-        else:
-            upper[sleeve].append(_frustum(shoulder, elbow, 0.034 * u * thick, 0.029 * u * thick))
-            fore_role = sleeve
-        upper.setdefault(fore_role, []).append(_ball(elbow, 0.028 * u * thick, 0))
-        upper[fore_role].append(_frustum(elbow, wrist, 0.028 * u * thick, 0.022 * u * thick))
-        hand_dir = (wrist - elbow) / fore_len
-        upper.setdefault("skin", []).append(_frustum(wrist, wrist + hand_dir * 0.06 * u, 0.021 * u, 0.019 * u, 6))
-        upper["skin"].append(_ball(wrist + hand_dir * 0.065 * u, 0.02 * u, 0))
+    shoulder = np.array([0, s * 0.112 * u, shoulder_z - 0.035 * u])
+    elbow, wrist = _arm_joints(b, s, shoulder)
+    upper.setdefault(sleeve, []).append(_ball(shoulder, 0.033 * u * thick))
+    if look.sleeves == "short":
+        cuff = shoulder + (elbow - shoulder) * 0.5
+        upper[sleeve].append(_frustum(shoulder, cuff, 0.036 * u * thick, 0.034 * u * thick))
+        upper.setdefault("skin", []).append(_frustum(cuff, elbow, 0.028 * u * thick, 0.026 * u * thick))
+        fore_role = "skin"
+    else:
+        upper[sleeve].append(_frustum(shoulder, elbow, 0.034 * u * thick, 0.029 * u * thick))
+        fore_role = sleeve
+    upper.setdefault(fore_role, []).append(_ball(elbow, 0.028 * u * thick, 0))
+    upper[fore_role].append(_frustum(elbow, wrist, 0.028 * u * thick, 0.022 * u * thick))
+    hand_dir = (wrist - elbow) / fore_len
+    upper.setdefault("skin", []).append(_frustum(wrist, wrist + hand_dir * 0.06 * u, 0.021 * u, 0.019 * u, 6))
+    upper["skin"].append(_ball(wrist + hand_dir * 0.065 * u, 0.02 * u, 0))
 
-    # neck and head
-    head_c = np.array([0.01 * u, 0, shoulder_z + (u - shoulder_std) - 1.1 * head_r])
+
+def _add_head(upper: Pieces, b: _Body, shoulder_z: float) -> None:
+    """The neck and the head above the shoulders."""
+    u, thick, head_r = b.u, b.thick, b.head_r
+    head_c = np.array([0.01 * u, 0, shoulder_z + (u - b.shoulder_std) - 1.1 * head_r])
     upper["skin"].append(_frustum([0, 0, shoulder_z - 0.01 * u], head_c - [0, 0, 0.6 * head_r], 0.026 * u * thick,
                                   0.024 * u * thick, 10))
-    _merge(upper, _head(head_c, head_r, look, child))
-    if sitting:  # lean back a little
-        lean = trimesh.transformations.rotation_matrix(-0.12, [0, 1, 0], point=[0, 0, hip_z])
-        _transform([m for ms in upper.values() for m in ms], lean)
-    _merge(p, upper)
-    if posture == "lying":
-        _lay_down(p, seat_height, look, u)
-    return {role: meshes for role, meshes in p.items() if meshes}
+    _merge(upper, _head(head_c, head_r, b.look, b.child))
 
 
 def _lay_down(p: Pieces, seat_height: float, look: Look, height: float) -> None:
