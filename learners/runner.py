@@ -14,6 +14,7 @@ import os
 import platform
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -161,6 +162,55 @@ def _check_splits(path: Path, splits: pd.DataFrame) -> None:
 
 
 def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path | None:
+    """Train every fold step by step into ``out`` (resuming from its checkpoints) and write the run's results;
+    None when it stopped after ``stop_after`` newly trained steps."""
+    ctx, folds = _start_run(cfg, out, inputs, progress, log)
+    trained = 0
+    for k, parts in enumerate(folds):
+        n = _train_fold(ctx, k, parts, None if stop_after is None else stop_after - trained)
+        if n is None:
+            return None
+        trained += n
+    return finish_run(out, cfg, ctx.order, log)
+
+
+@dataclass(frozen=True)
+class _RunContext:
+    """What every fold of a run shares: the data, the images read at the training size, the steps."""
+
+    cfg: RunConfig
+    out: Path
+    df: pd.DataFrame
+    order: list[str]
+    device: object  # torch.device
+    fingerprint: dict
+    old_weights: dict | None  # the weights the run in ``out`` was started with (None: a new run)
+    cache: Path
+    prepared: object  # edd_sim.views.decomposition.Prepared
+    pkey: str  # the prepared images' cache key
+    targets: object  # torch tensor of every image's scores on the 0-1 scale
+    steps: list  # the domains each step trains on
+    through: list  # each step's name (the domains trained through)
+    domain_of: np.ndarray
+    progress: bool
+    log: Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class _Fold:
+    """One fold being trained: its parts (train/val/test indices), folder, model, method and history so far."""
+
+    k: int
+    parts: dict
+    fdir: Path
+    model: object
+    method: object
+    history: list
+
+
+def _start_run(cfg: RunConfig, out: Path, inputs, progress, log) -> tuple[_RunContext, list]:
+    """Check that ``out`` holds no other run, write the folds' splits and read the images: the run's context
+    and its folds."""
     import torch
     from tqdm import tqdm
 
@@ -185,83 +235,132 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
     bar.close()
     targets = torch.from_numpy(((df[list(ACTIONS)].to_numpy(np.float32)) - 1) / 4)
     steps, through = run_steps(cfg, order)
-    domain_of = df["domain"].to_numpy()
+    ctx = _RunContext(cfg, out, df, order, device, fingerprint, old_weights, cache, prepared, pkey, targets, steps,
+                      through, df["domain"].to_numpy(), progress, log)
+    return ctx, folds
+
+
+def _train_fold(ctx: _RunContext, k: int, parts: dict, budget: int | None) -> int | None:
+    """Train fold ``k``'s steps not yet in its checkpoint, then write its history and R matrix: the number of
+    steps trained, or None when ``budget`` (steps it may still train; None: no limit) ran out first."""
+    fdir = ctx.out / "folds" / f"fold{k}"
+    ckpt_path = fdir / "checkpoint.pt"
+    model, settings = _fold_model(ctx, k)
+    history, done, state = _read_checkpoint(ckpt_path, k, model)
+    if done == len(ctx.steps) - 1 and (fdir / "R.csv").exists():
+        return 0
+    method = _fold_method(ctx, k, parts, fdir, model, settings, state)
+    fold = _Fold(k, parts, fdir, model, method, history)
     trained = 0
+    for s in range(done + 1, len(ctx.steps)):
+        _train_step(ctx, fold, s)
+        _save_checkpoint(ckpt_path, ctx.cfg, fold, s)
+        trained += 1
+        if budget is not None and trained >= budget:
+            ctx.log(f"stopped after {trained} step(s) as asked; run again with the same --out to resume")
+            return None
+    write_csv(fdir / "history.csv", pd.DataFrame(history))
+    fold_pred = pd.concat([read_back(fdir / f"predictions-step{s}.csv", pd.read_csv, _redo_fold(fdir, k))
+                           for s in range(len(ctx.steps))])
+    write_csv(fdir / "R.csv", M.r_matrix(fold_pred, ctx.order).rename_axis("trained_through").reset_index())
+    return trained
 
-    for k, parts in enumerate(folds):
-        fdir = out / "folds" / f"fold{k}"
-        ckpt_path = fdir / "checkpoint.pt"
-        with torch.random.fork_rng():  # the head's initialisation, seeded per fold
-            torch.manual_seed(seed_of(cfg.seed, "init", k))
-            model, weights_info = build_model(cfg.arch, cfg.weights)
-        if k == 0:
-            if old_weights is not None and old_weights["loaded"] != weights_info["loaded"]:
-                raise ProtocolError(f"{out} was started with encoder weights loaded={old_weights['loaded']} "
-                                    f"but now loaded={weights_info['loaded']}; use another --out")
-            _write_config(out, cfg, order, df, weights_info, device, fingerprint)
-        settings = cfg.settings(random_encoders=not weights_info["loaded"])
-        history, done, state = [], -1, None
-        if ckpt_path.exists():
-            state = read_back(ckpt_path, lambda p: _checkpoint(torch.load(p, map_location="cpu", weights_only=True)),
-                              f"move it aside and run the same command again: fold {k} is trained again from "
-                              "its start")
-            model.load_state_dict(state["model"])
-            history, done = state["history"], state["step"]
-        if done == len(steps) - 1 and (fdir / "R.csv").exists():
-            continue
-        views, pools = _prepare_views(cfg, parts, k, cache, prepared, pkey)
-        if pools is not None:
-            save_pools(fdir / "pools.npz", pools)
-        if device.type == "cuda":
-            views, targets_d = views.to(device), targets.to(device)
-        else:
-            targets_d = targets
-        model.to(device)
-        method = fold_method(cfg, model, views, targets_d, df, device, settings,
-                             trunk_cache=cache)
-        if state is not None:
-            method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
-        test = parts["test"]
-        for s, step_domains in enumerate(steps):
-            if s <= done:
-                continue
-            mask = np.isin(domain_of, step_domains)
-            train_idx, val_idx = parts["train"][mask[parts["train"]]], parts["val"][mask[parts["val"]]]
-            name = through[s]
-            ebar = tqdm(total=cfg.epochs, desc=f"fold {k + 1}/{cfg.folds} {name} ({s + 1}/{len(steps)})",
-                        unit="ep", disable=not progress, leave=False)
 
-            def on_epoch(row, ebar=ebar):
-                ebar.update(1)
-                ebar.set_postfix(epoch=row["epoch"], val=f"{row['val_loss']:.4f}", best=f"{row['best_val']:.4f}")
+def _fold_model(ctx: _RunContext, k: int):
+    """Fold ``k``'s model, its head initialised from the fold's seed, and the method's settings; the first fold
+    also checks the encoder weights against a resumed run's and writes the run's config."""
+    import torch
 
-            hist = method.fit(train_idx, val_idx, seed_of(cfg.seed, "train", k, s), on_epoch)
-            ebar.close()
-            best = min(h["val_loss"] for h in hist)
-            log(f"fold {k + 1}/{cfg.folds} {name}: {len(hist)} epochs, best val loss {best:.4f}")
-            history += [{"fold": k, "step": s, "trained_through": name, **h} for h in hist]
-            method.end_step(name, train_idx, np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
-            pred = method.predict(test)
-            if len(test) > 1 and float(pred.std(0).max()) < CONSTANT_PREDICTION:
-                log(f"WARNING: fold {k + 1} after {name}: the model predicts the same scores for every test "
-                    "image (its output does not depend on the input). With encoders from random weights and "
-                    "few training steps, BatchNorm's running statistics have not settled; train on more "
-                    "images or epochs, or use --weights imagenet.")
-            write_csv(fdir / f"predictions-step{s}.csv", prediction_frame(k, s, name, df.iloc[test], pred))
-            state = {"step": s, "model": cpu_state(model.state_dict()), "method": method.state_dict(),
-                     "predictor": cpu_state(method.predictor_state() or {}), "history": history,
-                     "rng": {"torch": torch.get_rng_state(), "train_seed": seed_of(cfg.seed, "train", k, s),
-                             "buffer_seed": seed_of(cfg.seed, "buffer", k, s)}}
-            write_with(ckpt_path, lambda tmp, st=state: torch.save(st, tmp))
-            trained += 1
-            if stop_after is not None and trained >= stop_after:
-                log(f"stopped after {trained} step(s) as asked; run again with the same --out to resume")
-                return None
-        write_csv(fdir / "history.csv", pd.DataFrame(history))
-        fold_pred = pd.concat([read_back(fdir / f"predictions-step{s}.csv", pd.read_csv, _redo_fold(fdir, k))
-                               for s in range(len(steps))])
-        write_csv(fdir / "R.csv", M.r_matrix(fold_pred, order).rename_axis("trained_through").reset_index())
-    return finish_run(out, cfg, order, log)
+    from .networks import build_model
+
+    cfg = ctx.cfg
+    with torch.random.fork_rng():  # the head's initialisation, seeded per fold
+        torch.manual_seed(seed_of(cfg.seed, "init", k))
+        model, weights_info = build_model(cfg.arch, cfg.weights)
+    if k == 0:
+        old_weights = ctx.old_weights
+        if old_weights is not None and old_weights["loaded"] != weights_info["loaded"]:
+            raise ProtocolError(f"{ctx.out} was started with encoder weights loaded={old_weights['loaded']} "
+                                f"but now loaded={weights_info['loaded']}; use another --out")
+        _write_config(ctx.out, cfg, ctx.order, ctx.df, weights_info, ctx.device, ctx.fingerprint)
+    return model, cfg.settings(random_encoders=not weights_info["loaded"])
+
+
+def _read_checkpoint(ckpt_path: Path, k: int, model) -> tuple[list, int, dict | None]:
+    """``(history, last step done, state)`` of fold ``k``'s checkpoint, its weights loaded into ``model``;
+    ``([], -1, None)`` without one."""
+    import torch
+
+    if not ckpt_path.exists():
+        return [], -1, None
+    state = read_back(ckpt_path, lambda p: _checkpoint(torch.load(p, map_location="cpu", weights_only=True)),
+                      f"move it aside and run the same command again: fold {k} is trained again from "
+                      "its start")
+    model.load_state_dict(state["model"])
+    return state["history"], state["step"], state
+
+
+def _fold_method(ctx: _RunContext, k: int, parts: dict, fdir: Path, model, settings, state: dict | None):
+    """The fold's views (and decoy pools, saved) on the run's device and the method's fold context over them,
+    its state restored from the checkpoint ``state``."""
+    cfg, device = ctx.cfg, ctx.device
+    views, pools = _prepare_views(cfg, parts, k, ctx.cache, ctx.prepared, ctx.pkey)
+    if pools is not None:
+        save_pools(fdir / "pools.npz", pools)
+    if device.type == "cuda":
+        views, targets_d = views.to(device), ctx.targets.to(device)
+    else:
+        targets_d = ctx.targets
+    model.to(device)
+    method = fold_method(cfg, model, views, targets_d, ctx.df, device, settings,
+                         trunk_cache=ctx.cache)
+    if state is not None:
+        method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
+    return method
+
+
+def _train_step(ctx: _RunContext, fold: _Fold, s: int) -> None:
+    """Fit step ``s`` of the fold, keep what the method stores after it and write its test predictions
+    (``predictions-step<s>.csv``); a warning when the model predicts the same scores for every test image."""
+    from tqdm import tqdm
+
+    cfg, k, parts, method = ctx.cfg, fold.k, fold.parts, fold.method
+    mask = np.isin(ctx.domain_of, ctx.steps[s])
+    train_idx, val_idx = parts["train"][mask[parts["train"]]], parts["val"][mask[parts["val"]]]
+    name = ctx.through[s]
+    ebar = tqdm(total=cfg.epochs, desc=f"fold {k + 1}/{cfg.folds} {name} ({s + 1}/{len(ctx.steps)})",
+                unit="ep", disable=not ctx.progress, leave=False)
+
+    def on_epoch(row, ebar=ebar):
+        ebar.update(1)
+        ebar.set_postfix(epoch=row["epoch"], val=f"{row['val_loss']:.4f}", best=f"{row['best_val']:.4f}")
+
+    hist = method.fit(train_idx, val_idx, seed_of(cfg.seed, "train", k, s), on_epoch)
+    ebar.close()
+    best = min(h["val_loss"] for h in hist)
+    ctx.log(f"fold {k + 1}/{cfg.folds} {name}: {len(hist)} epochs, best val loss {best:.4f}")
+    fold.history.extend({"fold": k, "step": s, "trained_through": name, **h} for h in hist)
+    method.end_step(name, train_idx, np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
+    test = parts["test"]
+    pred = method.predict(test)
+    if len(test) > 1 and float(pred.std(0).max()) < CONSTANT_PREDICTION:
+        ctx.log(f"WARNING: fold {k + 1} after {name}: the model predicts the same scores for every test "
+                "image (its output does not depend on the input). With encoders from random weights and "
+                "few training steps, BatchNorm's running statistics have not settled; train on more "
+                "images or epochs, or use --weights imagenet.")
+    write_csv(fold.fdir / f"predictions-step{s}.csv", prediction_frame(k, s, name, ctx.df.iloc[test], pred))
+
+
+def _save_checkpoint(ckpt_path: Path, cfg: RunConfig, fold: _Fold, s: int) -> None:
+    """Write the fold's checkpoint after step ``s`` atomically: model, method state, history and seeds."""
+    import torch
+
+    k, model, method = fold.k, fold.model, fold.method
+    state = {"step": s, "model": cpu_state(model.state_dict()), "method": method.state_dict(),
+             "predictor": cpu_state(method.predictor_state() or {}), "history": fold.history,
+             "rng": {"torch": torch.get_rng_state(), "train_seed": seed_of(cfg.seed, "train", k, s),
+                     "buffer_seed": seed_of(cfg.seed, "buffer", k, s)}}
+    write_with(ckpt_path, lambda tmp: torch.save(state, tmp))
 
 
 def _write_config(out: Path, cfg: RunConfig, order, df, weights_info, device, fingerprint: dict) -> None:
