@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from edd_sim.scene.frame import Detections
@@ -169,27 +170,46 @@ def _export(dets_path: Path, df, data, path: Path, log) -> None:
 
 
 def _segment(df, src, out: Path, data, robot, domains, chunk, overwrite, progress, stop_after, log) -> Path | None:
-    from tqdm import tqdm
-
-    from edd_sim.data.detections_io import load_detections, save_detections
-    from edd_sim.io import write_json
-
+    """Run ``src`` on every image of ``df`` not yet in the partial folder, in chunk files, then write ``out``;
+    None when it stopped after ``stop_after`` images."""
     ids = [str(i) for i in df["image_id"]]
     meta = {**source_meta(src), "dataset": str(Path(data).resolve()), "robot": robot,
             "domains": list(domains) if domains else None, "images": len(ids), "edd_sim": _version()}
-    state_dir = partial_dir(out)
-
     if out.exists() and not overwrite:
-        try:
-            old = load_detections(out)
-        except ValueError as exc:
-            raise SegmentError(f"{out} exists and is not a Detections file ({exc}); pass --overwrite") from None
-        diff = _same_run(old.meta, meta)
-        if not diff and set(old) == set(ids):
-            log(f"{out} is up to date ({len(ids)} images, source {meta['source']})")
-            return out
-        raise SegmentError(f"{out} already holds Detections of a different run (differs in: "
-                           f"{', '.join(diff) or 'images'}); pass --overwrite or another --out")
+        return _up_to_date(out, meta, ids, log)
+    state_dir = partial_dir(out)
+    done, chunks = _resume_partial(state_dir, out, meta, len(ids), overwrite, log)
+    todo = [r for r in df.to_dict("records") if str(r["image_id"]) not in done]
+    if not _detect_in_chunks(src, todo, _ChunkWriter(state_dir, meta, chunks), len(ids), chunk, progress,
+                             stop_after, log):
+        return None
+    _write_merged(out, state_dir, chunks, ids, meta, log)
+    return out
+
+
+def _up_to_date(out: Path, meta: dict, ids: list[str], log) -> Path:
+    """``out`` when the Detections file there is this run's (same settings, same images); SegmentError else."""
+    from edd_sim.data.detections_io import load_detections
+
+    try:
+        old = load_detections(out)
+    except ValueError as exc:
+        raise SegmentError(f"{out} exists and is not a Detections file ({exc}); pass --overwrite") from None
+    diff = _same_run(old.meta, meta)
+    if not diff and set(old) == set(ids):
+        log(f"{out} is up to date ({len(ids)} images, source {meta['source']})")
+        return out
+    raise SegmentError(f"{out} already holds Detections of a different run (differs in: "
+                       f"{', '.join(diff) or 'images'}); pass --overwrite or another --out")
+
+
+def _resume_partial(state_dir: Path, out: Path, meta: dict, n_images: int, overwrite: bool,
+                    log) -> tuple[dict[str, Mapping], list[Path]]:
+    """``(image id -> its chunk's Detections, chunk files)`` of an unfinished run of the same settings in
+    ``state_dir`` (an unreadable state, or ``overwrite``, discards it; other settings are a SegmentError);
+    the folder is then (re)started with this run's ``state.json``."""
+    from edd_sim.data.detections_io import load_detections
+    from edd_sim.io import write_json
 
     done: dict[str, Mapping] = {}
     chunks: list[Path] = []
@@ -204,7 +224,7 @@ def _segment(df, src, out: Path, data, robot, domains, chunk, overwrite, progres
             for c in chunks:
                 part = load_detections(c)
                 done.update({k: part for k in part})
-            log(f"resuming {out}: {len(done)} of {len(ids)} images already done")
+            log(f"resuming {out}: {len(done)} of {n_images} images already done")
         elif old is not None and not overwrite:
             raise SegmentError(f"{state_dir} holds an unfinished run with other settings (differs in: "
                                f"{', '.join(_same_run(old, meta))}); pass --overwrite to discard it")
@@ -212,34 +232,58 @@ def _segment(df, src, out: Path, data, robot, domains, chunk, overwrite, progres
             shutil.rmtree(state_dir)
     state_dir.mkdir(parents=True, exist_ok=True)
     write_json(state_dir / "state.json", meta)
+    return done, chunks
 
-    todo = [r for r in df.to_dict("records") if str(r["image_id"]) not in done]
-    bar = tqdm(total=len(ids), initial=len(ids) - len(todo), desc=f"segment {meta['source']}", unit="img",
+
+@dataclass
+class _ChunkWriter:
+    """Detections gathered in ``pending`` and written as the partial folder's next ``chunk-<n>.npz``."""
+
+    folder: Path
+    meta: dict
+    paths: list[Path]  # the chunk files written so far, in order
+    pending: dict[str, Detections] = field(default_factory=dict)
+
+    def flush(self) -> None:
+        """Write the pending Detections (if any) as the next chunk file."""
+        from edd_sim.data.detections_io import save_detections
+
+        if self.pending:
+            path = self.folder / f"chunk-{len(self.paths):05d}.npz"
+            save_detections(path, self.pending, {**self.meta, "chunk": len(self.paths)})
+            self.paths.append(path)
+            self.pending.clear()
+
+
+def _detect_in_chunks(src, todo: list[dict], writer: _ChunkWriter, total: int, chunk: int, progress: bool,
+                      stop_after: int | None, log) -> bool:
+    """Run ``src`` on the rows ``todo``, writing a chunk every ``chunk`` images; False when it stopped after
+    ``stop_after`` images (what was detected is written first)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, initial=total - len(todo), desc=f"segment {writer.meta['source']}", unit="img",
                disable=not progress)
-    pending: dict[str, Detections] = {}
     count = 0
-
-    def flush():
-        if pending:
-            path = state_dir / f"chunk-{len(chunks):05d}.npz"
-            save_detections(path, pending, {**meta, "chunk": len(chunks)})
-            chunks.append(path)
-            pending.clear()
-
     try:
         for image_id, det in run_source(src, todo):
-            pending[image_id] = det
+            writer.pending[image_id] = det
             count += 1
             bar.update(1)
-            if len(pending) >= chunk:
-                flush()
+            if len(writer.pending) >= chunk:
+                writer.flush()
             if stop_after is not None and count >= stop_after:
-                flush()
+                writer.flush()
                 log(f"stopped after {count} image(s) as asked; run again with the same --out to resume")
-                return None
-        flush()
+                return False
+        writer.flush()
     finally:
         bar.close()
+    return True
+
+
+def _write_merged(out: Path, state_dir: Path, chunks: list[Path], ids: list[str], meta: dict, log) -> None:
+    """Merge the chunk files into the Detections file ``out`` (in ``ids``' order) and remove the partial folder."""
+    from edd_sim.data.detections_io import load_detections, save_detections
 
     merged = ChainedDetections(load_detections(c) for c in chunks)
     missing = [i for i in ids if i not in merged]
@@ -248,7 +292,6 @@ def _segment(df, src, out: Path, data, robot, domains, chunk, overwrite, progres
     save_detections(out, _Ordered(merged, ids), meta)
     shutil.rmtree(state_dir)
     log(f"wrote {out}: {len(ids)} images, source {meta['source']} (version {meta['version']})")
-    return out
 
 
 class _Ordered(Mapping):
