@@ -44,7 +44,7 @@ def main() -> None:
     parser.add_argument("--per-domain", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=12)
     args = parser.parse_args()
-    width, height = render.parse_size(args.size)
+    height, width = render.parse_size(args.size)
     configs = [sample_scene(get_spec(d), scene_seed(0, d, i)) for d in spec_files() for i in range(args.per_domain)]
     variants = {"old": old_agent_parts(args.old), "new": render.agent_parts}
     renderer = render.Renderer(width, height)

@@ -67,7 +67,7 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=16, help="with --gpu")
     parser.add_argument("--vector", type=int, default=2, help="CPU: N envs in N processes (0: leave out)")
     args = parser.parse_args()
-    width, height = parse_size(args.size)
+    height, width = parse_size(args.size)
     common = dict(domain=args.domain, width=width, height=height, intent="Carry Drinks")
     if args.gpu:
         sides = {"1 env": 1, f"{args.num_envs} envs": args.num_envs}

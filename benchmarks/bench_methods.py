@@ -54,7 +54,7 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     w, h = (int(v) for v in args.size.lower().split("x"))
     with tempfile.TemporaryDirectory() as tmp:
-        root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), args.images, size=(256, 144), seed=0)
+        root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), args.images, size=(144, 256), seed=0)
         df = load_dataset(root)
         prepared = prepare(df, size=(h, w))
     views = decompose(prepared, "bbox", box_pools(prepared, range(len(prepared))))

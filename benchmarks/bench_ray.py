@@ -104,7 +104,7 @@ def bench_sweep(trials: int, rounds: int) -> str:
     from tests.fixtures import write_fixture_dataset
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
-    data = write_fixture_dataset(tmp / "data", per_domain=12, size=(64, 36))
+    data = write_fixture_dataset(tmp / "data", per_domain=12, size=(36, 64))
     seeds = list(range(42, 42 + trials))
     spec = tmp / "spec.yaml"
     spec.write_text(f"name: bench\ndata: {data}\nfixed: {{domains: [Home, BigOffice-2], folds: 2, epochs: 2, "

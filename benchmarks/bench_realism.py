@@ -44,7 +44,7 @@ def main() -> None:
         if data is None:
             from edd_sim.data.generate import generate
 
-            width, height = parse_size(args.size)
+            height, width = parse_size(args.size)
             t0 = time.perf_counter()
             generate(list(PAPER_DOMAINS), args.per_domain, 0, Path(tmp) / "data", width, height, progress=False)
             print(f"generated {args.per_domain} x {len(PAPER_DOMAINS)} scenes at {args.size} in "

@@ -98,7 +98,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         per_domain = max(16, args.images // 2)
-        root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), per_domain, size=(256, 144), seed=0)
+        root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), per_domain, size=(144, 256), seed=0)
         df = load_dataset(root)
         t = time.perf_counter()
         prepared = prepare(df, size=size)

@@ -87,7 +87,7 @@ def render(
 
     try:
         spec = get_spec(resolve_domain(domain, "--domain"))
-        width, height = parse_size(size)
+        height, width = parse_size(size)
         renderer = Renderer(width, height, style=check_style(style), exposure=check_exposure(exposure))
         written = render_scenes(spec, n, seed, out, width, height, renderer=renderer)
     except USER_ERRORS as exc:
@@ -122,7 +122,7 @@ def generate(
     from edd_sim.scene.spec import resolve_domains
 
     try:
-        width, height = parse_size(size)
+        height, width = parse_size(size)
         chosen = resolve_domains(domains)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
             collection = run(chosen, per_domain, seed, out, width, height, workers, robot, backend=backend,

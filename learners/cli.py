@@ -24,7 +24,7 @@ def _size(text: str) -> tuple[int, int]:
     from edd_sim.scene.render import parse_size
 
     try:
-        w, h = parse_size(text)
+        h, w = parse_size(text)
     except EddSimError as exc:
         _fail(EddSimError(f"--{exc}"))
     return h, w

@@ -278,7 +278,7 @@ def _size(path, where, value) -> tuple[int, int]:
     from edd_sim.scene.render import parse_size
 
     try:
-        w, h = parse_size(str(value))
+        h, w = parse_size(str(value))
     except ValueError as exc:
         raise SweepError(f"{path}: {where}: {exc}") from None
     return h, w

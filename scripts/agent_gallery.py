@@ -54,7 +54,7 @@ def main() -> None:
     parser.add_argument("--size", default="1280x720")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    width, height = parse_size(args.size)
+    height, width = parse_size(args.size)
     frame = Renderer(width, height).render(gallery_scene(args.seed))
     write_png(args.out, frame.rgb)
     print(f"wrote {args.out}")

@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from edd_sim.scene.render import parse_size
 
     recorder = results.start("exposure", code=CODE)
-    width, height = parse_size(args.size)
+    height, width = parse_size(args.size)
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         generate(list(PAPER_DOMAINS), args.per_domain, args.seed, data, width, height, progress=False,

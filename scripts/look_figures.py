@@ -47,7 +47,7 @@ def main() -> None:
     parser.add_argument("--size", default="256x144")
     parser.add_argument("--picture", type=Path, default=None)
     args = parser.parse_args()
-    width, height = parse_size(args.size)
+    height, width = parse_size(args.size)
     renderers = {style: Renderer(width, height, style=style) for style in ("flat", "textured")}
     rows = {style: [] for style in renderers}
     print(f"{'domain':12} {'flat energy':>12} {'textured':>9} {'flat sat':>9} {'textured':>9}")

@@ -86,14 +86,14 @@ def picture(map_image: np.ndarray, first: np.ndarray, last: np.ndarray) -> np.nd
     return np.hstack([map_image, gap, frames[0], gap, frames[1]])
 
 
-def walk(domain: str, seed: int, action: str, steps: int, out: Path, size=(256, 144), candidates: int = 16,
+def walk(domain: str, seed: int, action: str, steps: int, out: Path, size=(144, 256), candidates: int = 16,
          shift: str | None = None, severity: int = 3, model: str | None = None, picture_path: Path | None = None,
          log=print) -> dict:
     import gymnasium as gym
     import rerun as rr
 
     intent = action_index(action)
-    width, height = size
+    height, width = size
     config, spec = pick_scene(domain, seed, shift, severity)
     footprints = Footprints(config)
     rng = np.random.default_rng([seed, intent])

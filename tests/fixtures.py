@@ -24,8 +24,8 @@ def _colour(rng: np.random.Generator) -> np.ndarray:
 
 
 def paint_scene(rng: np.random.Generator, domain: str, size: tuple[int, int]):
-    """(rgb HxWx3 uint8, instances HxW uint16, kinds {id: kind}) for one synthetic scene."""
-    w, h = size
+    """(rgb HxWx3 uint8, instances HxW uint16, kinds {id: kind}) for one synthetic scene of ``size`` (H, W)."""
+    h, w = size
     drng = np.random.default_rng(zlib.crc32(domain.encode()))
     rgb = np.empty((h, w, 3), np.uint8)
     rgb[:] = drng.integers(30, 226, 3)
@@ -47,12 +47,12 @@ def paint_scene(rng: np.random.Generator, domain: str, size: tuple[int, int]):
     return rgb, instances, kinds
 
 
-def write_fixture_dataset(root, domains=("Home", "BigOffice-2"), per_domain: int = 8, size=(128, 72),
+def write_fixture_dataset(root, domains=("Home", "BigOffice-2"), per_domain: int = 8, size=(72, 128),
                           naming: str = "office", seed: int = 0, robot: str = "Pepper",
                           collection: str = "FixtureDB", raters: int = 3, sidecars: bool = True) -> Path:
     """Write a dataset under ``root/collection/robot``; returns ``root``.
 
-    ``size`` is (W, H). ``naming`` "office" names images ``<Domain>_<ref>.png``;
+    ``size`` is (H, W). ``naming`` "office" names images ``<Domain>_<ref>.png``;
     "home" names the Home domain's images ``<ref>_<features>.png`` as MannersDB+
     does (other domains keep the OfficeDB naming, as in the real merged data). ``sidecars``
     writes ``Masks/`` and ``Scenes/`` as rendered data does (real data has none).

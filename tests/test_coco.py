@@ -28,7 +28,7 @@ from edd_sim.segmentation.segment import segment_dataset  # noqa: E402
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    return write_fixture_dataset(tmp_path_factory.mktemp("coco"), ("Home", "BigOffice-2"), 4, size=(96, 54), seed=5)
+    return write_fixture_dataset(tmp_path_factory.mktemp("coco"), ("Home", "BigOffice-2"), 4, size=(54, 96), seed=5)
 
 
 def _invoke(args, code=0):

@@ -20,12 +20,12 @@ CSV = Path("FixtureDB/Pepper/Annotations/annotations.csv")
 
 @pytest.fixture
 def data(tmp_path):
-    return write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 4, size=(32, 18), seed=1)
+    return write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 4, size=(18, 32), seed=1)
 
 
 @pytest.mark.parametrize("naming", ["office", "home"])
 def test_round_trip_both_namings(tmp_path, naming):
-    root = write_fixture_dataset(tmp_path, ("Home", "Hallway"), 5, size=(32, 18), naming=naming, seed=2)
+    root = write_fixture_dataset(tmp_path, ("Home", "Hallway"), 5, size=(18, 32), naming=naming, seed=2)
     df = load_dataset(root)
     assert list(df.columns) == list(COLUMNS)
     assert len(df) == 10 and (df["n_raters"] == 3).all()
@@ -42,15 +42,15 @@ def test_round_trip_both_namings(tmp_path, naming):
 
 
 def test_real_layout_has_no_sidecars(tmp_path):
-    df = load_dataset(write_fixture_dataset(tmp_path, ("Home",), 3, size=(32, 18), sidecars=False))
+    df = load_dataset(write_fixture_dataset(tmp_path, ("Home",), 3, size=(18, 32), sidecars=False))
     assert df["mask_path"].isna().all() and df["scene_path"].isna().all()
     with pytest.raises(DatasetError, match="--detections"):
         gt_detections(df.iloc[0])
 
 
 def test_robot_and_domain_filters(tmp_path):
-    write_fixture_dataset(tmp_path, ("Home", "BigOffice-2"), 3, size=(32, 18), robot="Pepper")
-    write_fixture_dataset(tmp_path, ("Home",), 2, size=(32, 18), robot="NAO", seed=5)
+    write_fixture_dataset(tmp_path, ("Home", "BigOffice-2"), 3, size=(18, 32), robot="Pepper")
+    write_fixture_dataset(tmp_path, ("Home",), 2, size=(18, 32), robot="NAO", seed=5)
     assert len(load_dataset(tmp_path)) == 8
     assert set(load_dataset(tmp_path, robot="pepper")["robot"]) == {"Pepper"}
     assert len(load_dataset(tmp_path, robot="Pepper", domains=["Home"])) == 3
@@ -120,8 +120,8 @@ def test_duplicate_rater_row(data):
 
 
 def test_image_id_in_two_collections(tmp_path):
-    write_fixture_dataset(tmp_path, ("Home",), 2, size=(32, 18), collection="A")
-    write_fixture_dataset(tmp_path, ("Home",), 2, size=(32, 18), collection="B")
+    write_fixture_dataset(tmp_path, ("Home",), 2, size=(18, 32), collection="A")
+    write_fixture_dataset(tmp_path, ("Home",), 2, size=(18, 32), collection="B")
     with pytest.raises(DatasetError, match="IMAGE_ID Pepper_Home_0 is also annotated in .*A/Pepper"):
         load_dataset(tmp_path)
 

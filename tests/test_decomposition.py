@@ -23,7 +23,7 @@ MU = torch.tensor(MU_RGB, dtype=torch.uint8).view(1, 3, 1, 1)
 
 @pytest.fixture(scope="module")
 def df(tmp_path_factory):
-    root = write_fixture_dataset(tmp_path_factory.mktemp("data"), ("Home", "BigOffice-2"), 6, size=(128, 72), seed=3)
+    root = write_fixture_dataset(tmp_path_factory.mktemp("data"), ("Home", "BigOffice-2"), 6, size=(72, 128), seed=3)
     return load_dataset(root)
 
 

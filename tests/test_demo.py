@@ -74,7 +74,7 @@ def test_parallel_demo_runs_equal_sequential_runs(tmp_path):
     from edd_sim.data.scene_jobs import shared_pool
     from edd_sim.demo import _train
 
-    data = write_fixture_dataset(tmp_path / "data", PAPER_DOMAINS, 6, size=(64, 36), seed=3)
+    data = write_fixture_dataset(tmp_path / "data", PAPER_DOMAINS, 6, size=(36, 64), seed=3)
     runs = {}
     for workers in (1, 2):
         cfg = DemoConfig(out=tmp_path / f"w{workers}", **{**TINY, "threads": 1}, train_workers=workers)

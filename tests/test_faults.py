@@ -52,7 +52,7 @@ def files(root: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> Path:
-    return write_fixture_dataset(tmp_path_factory.mktemp("faults"), DOMAINS, 6, size=(64, 36), seed=4)
+    return write_fixture_dataset(tmp_path_factory.mktemp("faults"), DOMAINS, 6, size=(36, 64), seed=4)
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +97,7 @@ def test_out_that_is_a_file_or_cannot_be_written(data, tmp_path):
 
 # ---------------------------------------------------------------- train: a resume on other data is refused
 def test_a_resume_on_other_data_settings_or_threads_is_refused(tmp_path):
-    data = write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=(64, 36), seed=4)
+    data = write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=(36, 64), seed=4)
     run = tmp_path / "run"
     args = ["train", data, *TRAIN, "--out", run, "--stop-after", "1"]
     res = runner.invoke(app, [str(a) for a in args])
@@ -106,7 +106,7 @@ def test_a_resume_on_other_data_settings_or_threads_is_refused(tmp_path):
     assert fingerprint["torch_threads"] == 1 and fingerprint["images"].startswith("12 (")
     before = files(run)
 
-    write_fixture_dataset(tmp_path / "data", DOMAINS, 7, size=(64, 36), seed=4)  # the dataset grows
+    write_fixture_dataset(tmp_path / "data", DOMAINS, 7, size=(36, 64), seed=4)  # the dataset grows
     fails(args, f"{run} holds a run with a different config or data", "2 image(s) added (Pepper_BigOffice-2_6, "
           "Pepper_Home_6)", "add --overwrite", "or use another --out")
     fails([*args[:-2], "--epochs", "2", "--stop-after", "1"], "epochs: 1 -> 2")
@@ -114,7 +114,7 @@ def test_a_resume_on_other_data_settings_or_threads_is_refused(tmp_path):
     fails([*args[:i + 1], "2", *args[i + 2:]], "torch CPU threads: 1 -> 2", "pass --threads 1 to resume")
     assert files(run) == before  # refused before anything was written
 
-    write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=(64, 36), seed=4)  # the same ids, files rewritten
+    write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=(36, 64), seed=4)  # the same ids, files rewritten
     (tmp_path / "data" / "FixtureDB" / "Pepper" / "Images" / "Home_6.png").unlink()
     fails(args, "image, mask or scene files (size or modification time) changed")
 
@@ -246,7 +246,7 @@ def test_names_that_become_paths_are_checked(tmp_path):
               "--robot 'Pep_per'")
     assert list(tmp_path.iterdir()) == []  # nothing written, inside --out or outside it
 
-    data = write_fixture_dataset(tmp_path / "data", ("Home",), 2, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", ("Home",), 2, size=(36, 64))
     csv = data / "FixtureDB" / "Pepper" / "Annotations" / "annotations.csv"
     csv.write_text(csv.read_text().replace("Pepper_Home_1,", "Pepper_Home_../../../etc/passwd,"))
     with pytest.raises(DatasetError, match=r"line \d+: IMAGE_ID 'Pepper_Home_../../../etc/passwd': its ref .* must be "
@@ -256,7 +256,7 @@ def test_names_that_become_paths_are_checked(tmp_path):
 
 # ---------------------------------------------------------------- temporaries are never data
 def test_temporaries_are_never_loaded_and_are_swept(tmp_path):
-    data = write_fixture_dataset(tmp_path / "data", ("Home",), 3, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", ("Home",), 3, size=(36, 64))
     folder = data / "FixtureDB" / "Pepper"
     expected = load_dataset(data)
     # what a kill inside atomic_path leaves (in .tmp/), and what older versions left beside the file
@@ -293,7 +293,7 @@ def test_temporaries_are_never_loaded_and_are_swept(tmp_path):
 
 # ---------------------------------------------------------------- odd images, duplicated rows
 def test_odd_images_are_counted_and_duplicated_rows_refused(tmp_path):
-    data = write_fixture_dataset(tmp_path / "data", ("Home",), 4, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", ("Home",), 4, size=(36, 64))
     images = data / "FixtureDB" / "Pepper" / "Images"
     cv2.imwrite(str(images / "Home_0.png"), np.zeros((36, 64), np.uint8))  # greyscale
     cv2.imwrite(str(images / "Home_1.png"), np.zeros((36, 64, 3), np.uint16))  # 16-bit

@@ -73,7 +73,7 @@ def check_not_mixed(out: Path, seed: int, per_domain: int) -> None:
 
 # ---------------------------------------------------------------- the lock
 def test_a_second_writer_is_refused_with_the_holders_pid(tmp_path):
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
     out = tmp_path / "out"
     holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom edd_sim.guard import output_lock\n"
                                "with output_lock(sys.argv[1], 'edd-sim generate'), "
@@ -147,7 +147,7 @@ def test_ctrl_c_says_how_to_resume(tmp_path, monkeypatch):
     ignore SIGINT and are killed by the parent, which prints the same line)."""
     import learners.runner as P  # the run loop (learners.protocol re-exports run_experiment)
 
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
@@ -182,7 +182,7 @@ def _free_port() -> int:
 
 @pytest.mark.parametrize("bind, expected", [(None, {"0100007F"}), ("0.0.0.0", {"00000000"})])
 def test_the_web_viewer_listens_on_localhost_unless_told(tmp_path, bind, expected):
-    data = write_fixture_dataset(tmp_path / "data", ("Home",), 1, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", ("Home",), 1, size=(36, 64))
     port, grpc = _free_port(), _free_port()
     seen = {}
 

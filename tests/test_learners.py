@@ -288,7 +288,7 @@ def test_r_matrix_and_summary_over_folds():
 # ---------------------------------------------------------------- bad input, before training
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory):
-    return write_fixture_dataset(tmp_path_factory.mktemp("tiny"), ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    return write_fixture_dataset(tmp_path_factory.mktemp("tiny"), ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
 
 
 _cfg = tiny_run_config
@@ -468,8 +468,8 @@ def test_joint_run_on_real_layout_with_a_detections_file(tmp_path):
     from edd_sim.data.detections_io import save_detections
     from learners.runner import run_experiment
 
-    rendered = write_fixture_dataset(tmp_path / "rendered", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
-    real = write_fixture_dataset(tmp_path / "real", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4,
+    rendered = write_fixture_dataset(tmp_path / "rendered", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
+    real = write_fixture_dataset(tmp_path / "real", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4,
                                  sidecars=False)
     dets = {r["image_id"]: gt_detections(r) for _, r in load_dataset(rendered).iterrows()}
     path = save_detections(tmp_path / "dets.npz", dets, {"source": "gt"})

@@ -29,7 +29,7 @@ PLAIN = {
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    return write_fixture_dataset(tmp_path_factory.mktemp("methods"), ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    return write_fixture_dataset(tmp_path_factory.mktemp("methods"), ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
 
 
 def cfg(data, **kw):

@@ -131,7 +131,7 @@ def build_tiny(family: str, out: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    return write_fixture_dataset(tmp_path_factory.mktemp("vlm"), ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    return write_fixture_dataset(tmp_path_factory.mktemp("vlm"), ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
 
 
 def _cfg(data, **opts):

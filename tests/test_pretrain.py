@@ -155,7 +155,7 @@ def test_train_refuses_bad_weights_before_any_work(pretrained, tmp_path):
     from edd_sim.cli import app
 
     _, _, weights = pretrained
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "Kitchen"), 4, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "Kitchen"), 4, size=(36, 64))
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not torch")
     args = ["train", str(data), "--domains", "Home,Kitchen", "--folds", "2", "--epochs", "1", "--size", "64x36",
@@ -195,7 +195,7 @@ def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_pa
     from learners.runner import run_experiment
 
     _, _, weights = pretrained
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
     cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=2,
                     weights=str(weights), size=(36, 64), workers=1, threads=1, freeze_blocks=k)
     run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
@@ -281,7 +281,7 @@ def test_views_without_a_pool_are_cached_once_for_all_folds(tmp_path, pretrained
     from learners.runner import run_experiment
 
     _, _, weights = pretrained
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
     cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1,
                     weights=str(weights), size=(36, 64), workers=1, threads=1, freeze_blocks=19,
                     strategy="silhouette", cache=str(tmp_path / "shared"))

@@ -255,7 +255,7 @@ def test_branch_means_from_a_frozen_runs_cache_equal_the_forward_pass(tmp_path: 
     from learners.protocol import RunConfig
     from learners.runner import run_experiment
 
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=2)
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=2)
     cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1, weights="none",
                     size=(36, 64), workers=1, threads=1, freeze_blocks=19, cache=str(tmp_path / "cache"))
     run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)

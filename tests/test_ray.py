@@ -203,7 +203,7 @@ def test_a_relative_cache_of_a_spec_is_the_drivers(tmp_path, monkeypatch):
     """Tune runs a trial in a working directory of its own: ``prepare`` makes a spec's cache absolute."""
     from learners.sweep import prepare
 
-    data = write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=SIZE)
+    data = write_fixture_dataset(tmp_path / "data", DOMAINS, 6, size=SIZE[::-1])
     spec = _spec(tmp_path, f"""
         data: {data}
         fixed: {{domains: "Home,Hallway", folds: 2, weights: none, cache: shared/cache}}
@@ -268,7 +268,7 @@ def test_sweep_trials_are_train_runs_failures_are_listed_and_finished_ones_skipp
     from learners.protocol import RunConfig
     from learners.runner import run_experiment
 
-    data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(36, 64))
     spec = _spec(tmp_path, f"""
         name: t
         data: {data}
@@ -309,7 +309,7 @@ def test_sweep_trials_are_train_runs_failures_are_listed_and_finished_ones_skipp
 @pytest.mark.slow
 @needs_ray
 def test_sweep_bad_trial_value_is_one_line_before_any_trial(tmp_path):
-    data = write_fixture_dataset(tmp_path / "data", per_domain=4, size=(64, 36))
+    data = write_fixture_dataset(tmp_path / "data", per_domain=4, size=(36, 64))
     spec = _spec(tmp_path, f"data: {data}\nfixed: {{domains: [Home, BigOffice-2], folds: 2}}\ngrid: {{regime: [cl, sideways]}}\n")
     result = _cli("sweep", spec, "--out", tmp_path / "sweep", timeout=120)
     assert result.returncode == 2, result.stdout + result.stderr
@@ -422,7 +422,7 @@ def test_two_node_cluster_generates_the_local_dataset_sweeps_and_survives_lost_n
 
             # a sweep of one-CPU trials: the first two at once, one on each node; the third in the process of
             # whichever ended first (Tune's reuse_actors), and still the run `train` makes
-            data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(64, 36))
+            data = write_fixture_dataset(tmp_path / "data", per_domain=8, size=(36, 64))
             out = tmp_path / "sweep"
             summary = run_sweep(load_sweep(_tiny_sweep(tmp_path, data, ("cl", "ft", "joint"))), out,
                                 address=cluster.address, log=lambda *_: 0, progress=False)

@@ -191,7 +191,7 @@ def test_run_records_its_recipe_and_refuses_another(tmp_path):
 
     from edd_sim.cli import app
 
-    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(64, 36), seed=4)
+    data = write_fixture_dataset(tmp_path / "data", ("Home", "BigOffice-2"), 6, size=(36, 64), seed=4)
     args = ["train", str(data), "--domains", "Home,BigOffice-2", "--folds", "2", "--epochs", "2", "--weights",
             "none", "--size", "32x18", "--workers", "1", "--threads", "1", "--quiet", "--out", str(tmp_path / "r"),
             "--min-delta", "0.001"]

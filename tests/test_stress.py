@@ -22,7 +22,7 @@ from edd_sim.segmentation.segment import SegmentError, partial_dir, segment_data
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    return write_fixture_dataset(tmp_path_factory.mktemp("seg"), ("Home", "BigOffice-2"), 5, size=(96, 54), seed=3)
+    return write_fixture_dataset(tmp_path_factory.mktemp("seg"), ("Home", "BigOffice-2"), 5, size=(54, 96), seed=3)
 
 
 @pytest.fixture(autouse=True)

@@ -115,7 +115,7 @@ def sequence_command(
     from edd_sim.scene.spec import resolve_domains
 
     try:
-        width, height = parse_size(size)
+        height, width = parse_size(size)
         chosen = choose_domains(resolve_domains(domains) if domains is not None else None, sample, seed)
         typer.echo(f"sequence: {' -> '.join(chosen)}")
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):

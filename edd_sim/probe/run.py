@@ -264,7 +264,7 @@ def predict_set(pr: ProbeRun, ps: ProbeSet, cache: Path, workers: int = 2, attri
 # ---------------------------------------------------------------- the probe
 def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str, int]] | None = None,
               per_shift: int = 8, seed: int | None = None, out: str | Path | None = None, pairs: int = 4,
-              domains: Sequence[str] | None = None, data_dir: str | Path | None = None, size: tuple[int, int] = (256, 144),
+              domains: Sequence[str] | None = None, data_dir: str | Path | None = None, size: tuple[int, int] = (144, 256),
               workers: int = 1, threads: int = 0, folds: str = "all", device: str | None = None,
               rrd: bool = True, rrd_images: int = 2, progress: bool = True, log: Callable[[str], None] = print
               ) -> dict[str, Path]:
@@ -286,7 +286,7 @@ def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str,
         domains: The domains to render (None: those of the run's order that have a spec).
         data_dir: Read sets rendered earlier (``edd-sim generate`` of shifted sets) instead of
             rendering them.
-        size: Render size (width, height).
+        size: Render size (height, width).
         workers: Rendering processes.
         threads: torch CPU threads (0: torch's default).
         folds: ``all`` (each fold's final model) or ``last``.
@@ -404,7 +404,7 @@ def _found_sets(opts: _ProbeOptions, known: set[str]) -> _ProbeSets:
 
 def _rendered_sets(pr: ProbeRun, opts: _ProbeOptions, known: set[str]) -> _ProbeSets:
     """The baseline and the requested shifted sets rendered (or reused) under ``OUT/render/<key>``."""
-    width, height = opts.size
+    height, width = opts.size
     robot = pr.cfg.robot or "Pepper"
     domains = list(opts.domains) if opts.domains else [d for d in pr.order if d in known]
     missing = [d for d in domains if d not in known]
@@ -548,12 +548,12 @@ def probe_command(
     from edd_sim.guard import interruptible
 
     try:
-        width, height = parse_size(size)
+        height, width = parse_size(size)
         with interruptible("rendered sets are kept under the report folder's render/: run the same command again "
                            "to resume"):
             written = probe_run(run, shifts, per_shift, seed, out, pairs,
                                 domains=resolve_domains(domains) if domains else None,
-                                data_dir=data_dir, size=(width, height), workers=workers, threads=threads,
+                                data_dir=data_dir, size=(height, width), workers=workers, threads=threads,
                                 folds=folds, device=device, rrd_images=rrd_images, progress=not quiet,
                                 log=typer.echo)
     except USER_ERRORS as exc:

@@ -29,14 +29,15 @@ BESIDE = 0.6  # metres: a wall this close to the camera is seen edge-on
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'256x144' -> (256, 144), with a clear error for anything else."""
+    """A command line's WIDTHxHEIGHT as (height, width), the order of every size tuple in edd-sim:
+    '256x144' -> (144, 256), with a clear error for anything else."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise EddSimError(f"size {text!r}: expected WIDTHxHEIGHT, e.g. 256x144") from None
     if not (16 <= width <= 3840 and 16 <= height <= 2160):
         raise EddSimError(f"size {text!r}: width must be 16-3840 and height 16-2160 pixels")
-    return width, height
+    return height, width
 
 
 def walls_beside(room, camera: Camera) -> set[str]:
