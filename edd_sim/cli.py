@@ -29,13 +29,16 @@ def _fail(message: str) -> None:
 
 
 @app.callback()
-def _options(specs: list[Path] = typer.Option([], "--specs", metavar="DIR",
-                                             help="A folder of your own domain specs, searched before the shipped "
-                                             "ones (repeatable; EDD_SIM_SCENES does the same).")) -> None:
-    from edd_sim.scene.spec import SpecError, add_spec_dirs
+def _options(ctx: typer.Context,
+             specs: list[Path] = typer.Option([], "--specs", metavar="DIR",
+                                              help="A folder of your own domain specs, searched before the shipped "
+                                              "ones (repeatable; EDD_SIM_SCENES does the same).")) -> None:
+    # The command runs with its own spec search (edd_sim.scene.spec.using_specs): the --specs folders, then
+    # EDD_SIM_SCENES, then the shipped specs, plus the spec files its options name; it ends with the command.
+    from edd_sim.scene.spec import SpecError, current_search, using_specs
 
     try:
-        add_spec_dirs(specs)
+        ctx.with_resource(using_specs(current_search().with_dirs(specs)))
     except SpecError as exc:
         _fail(str(exc))
 

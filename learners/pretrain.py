@@ -103,18 +103,18 @@ def check_config(cfg: PretrainConfig) -> None:
 
 
 # ---------------------------------------------------------------- the corpus
-def _render_chunk(domain: str, seed: int, indices: list[int], render_size, size,
+def _render_chunk(spec, seed: int, indices: list[int], render_size, size,
                   style: str = DEFAULT_STYLE) -> dict[str, np.ndarray]:
-    """Render scenes ``indices`` of ``domain`` (in a worker) and reduce them to the training size."""
+    """Render scenes ``indices`` of the domain of ``spec`` (its DomainSpec, resolved by the process that asks; in a
+    worker) and reduce them to the training size."""
     import cv2
 
     from edd_sim.views.decomposition import resize_detections, resize_image
     from edd_sim.scene.frame import Detections
     from edd_sim.data.scene_jobs import shared_renderer
     from edd_sim.scene.sampling import sample_scene, scene_seed
-    from edd_sim.scene.spec import get_spec
 
-    spec = get_spec(domain)
+    domain = spec.domain
     renderer = shared_renderer(render_size[1], render_size[0], style)
     out = {k: [] for k in ("images", "semantic", "depth", "silhouettes", "boxes", "counts", "seeds")}
     for i in indices:
@@ -150,7 +150,9 @@ def build_corpus(cfg: PretrainConfig, out: Path, progress: bool = True) -> list[
 
     from edd_sim.data.scene_jobs import worker_pool
     from edd_sim.io import atomic_path
+    from edd_sim.scene.spec import get_spec
 
+    specs = {d: get_spec(d) for d in cfg.domains}  # resolved here once: the workers get them as data
     folder = out / "corpus"
     folder.mkdir(parents=True, exist_ok=True)
     paths = {(d, c): folder / f"{d}-{c:03d}.npz" for d, c, _ in _chunks(cfg)}
@@ -163,12 +165,12 @@ def build_corpus(cfg: PretrainConfig, out: Path, progress: bool = True) -> list[
 
     if cfg.workers <= 1:
         for d, c, idx in todo:
-            save(d, c, _render_chunk(d, cfg.seed, idx, cfg.render_size, cfg.size, cfg.style))
+            save(d, c, _render_chunk(specs[d], cfg.seed, idx, cfg.render_size, cfg.size, cfg.style))
             bar.update(len(idx))
     elif todo:
         with worker_pool(cfg.workers) as pool:
-            futures = {pool.submit(_render_chunk, d, cfg.seed, idx, cfg.render_size, cfg.size, cfg.style): (d, c, idx)
-                       for d, c, idx in todo}
+            futures = {pool.submit(_render_chunk, specs[d], cfg.seed, idx, cfg.render_size, cfg.size, cfg.style):
+                       (d, c, idx) for d, c, idx in todo}
             for future in as_completed(futures):
                 d, c, idx = futures[future]
                 save(d, c, future.result())

@@ -43,12 +43,15 @@ def _trainable(config: dict, trials: dict) -> None:
     from .protocol import RunConfig
     from .runner import run_experiment
 
+    from edd_sim.scene.spec import using_specs
+
     payload = trials[config["name"]]
     out = Path(payload["out"])
     argv, sys.argv = sys.argv, ["edd-sim", "sweep", payload["spec"], f"(trial {config['name']})"]
-    try:  # the run's config.yaml records the command that made it
-        run_experiment(RunConfig.from_dict(payload["run"]), out, progress=False,
-                       log=lambda line: tune.report({"log": str(line)[:200]}))
+    try:  # the run's config.yaml records the command that made it; domain ids are the driver's
+        with using_specs(payload["specs"]):
+            run_experiment(RunConfig.from_dict(payload["run"]), out, progress=False,
+                           log=lambda line: tune.report({"log": str(line)[:200]}))
     finally:
         sys.argv = argv
     import ray
@@ -137,21 +140,25 @@ def run_sweep(sweep: Sweep, out: str | Path, address: str | None = None, log=pri
     :func:`learners.sweep_report.summarise` (trials, failures, written files)."""
     from edd_sim.data.cluster import describe, session
     from edd_sim.guard import output_lock
+    from edd_sim.scene.spec import current_search, using_specs
 
     from . import sweep_report
 
     out = Path(out).resolve()
-    with output_lock(out, "edd-sim sweep"), session(address, num_cpus=os.cpu_count()) as ray:
-        log(describe(ray))
-        check_resources(sweep, ray)
-        trials = prepare(sweep, out, ray, log, progress)
-        runs = {t.name: out / "runs" / t.name for t in trials}
-        skipped = [t.name for t in trials if finished(runs[t.name], t.config)]
-        todo = [t for t in trials if t.name not in skipped]
-        log(f"{len(trials)} trial(s): {len(skipped)} finished before, {len(todo)} to run "
-            f"({sweep.cpu:g} CPU{f', {sweep.gpu:g} GPU' if sweep.gpu else ''} each)")
-        results = _tune(sweep, out, todo, runs, progress) if todo else {}
-    return sweep_report.summarise(sweep, out, trials, runs, skipped, results, log)
+    # the driver and the trials look domain ids up where the spec's data section did
+    sweep = dataclasses.replace(sweep, specs=sweep.specs or current_search())
+    with using_specs(sweep.specs):
+        with output_lock(out, "edd-sim sweep"), session(address, num_cpus=os.cpu_count()) as ray:
+            log(describe(ray))
+            check_resources(sweep, ray)
+            trials = prepare(sweep, out, ray, log, progress)
+            runs = {t.name: out / "runs" / t.name for t in trials}
+            skipped = [t.name for t in trials if finished(runs[t.name], t.config)]
+            todo = [t for t in trials if t.name not in skipped]
+            log(f"{len(trials)} trial(s): {len(skipped)} finished before, {len(todo)} to run "
+                f"({sweep.cpu:g} CPU{f', {sweep.gpu:g} GPU' if sweep.gpu else ''} each)")
+            results = _tune(sweep, out, todo, runs, progress) if todo else {}
+        return sweep_report.summarise(sweep, out, trials, runs, skipped, results, log)
 
 
 def _tune(sweep: Sweep, out: Path, todo: list[Trial], runs: dict, progress: bool) -> dict:
@@ -161,7 +168,8 @@ def _tune(sweep: Sweep, out: Path, todo: list[Trial], runs: dict, progress: bool
 
     from .sweep_report import LiveTable, one_line, tune_callback
 
-    payloads = {t.name: {"run": t.config.to_dict(), "out": str(runs[t.name]), "spec": str(sweep.path)} for t in todo}
+    payloads = {t.name: {"run": t.config.to_dict(), "out": str(runs[t.name]), "spec": str(sweep.path),
+                         "specs": sweep.specs} for t in todo}
     trainable = tune.with_resources(tune.with_parameters(_trainable, trials=payloads),
                                     {"cpu": sweep.cpu, "gpu": sweep.gpu})
     table = LiveTable([t.name for t in todo], enabled=progress)

@@ -77,6 +77,9 @@ class Sweep:
     gpu: float = 0.0
     max_failures: int = 1
     seeds: tuple[int, ...] = ()  # data seeds: one generated dataset each (empty: one dataset)
+    # where the domain ids of ``generate`` (and of the trials' data) are looked up: an edd_sim.scene.spec.SpecSearch
+    # with the spec files ``generate.domains`` names; None: the current search (edd_sim.scene.spec.current_search)
+    specs: object = None
 
 
 def find_spec(text: str | Path) -> Path:
@@ -110,7 +113,7 @@ def load_sweep(path: str | Path, config_cls=None, data: str | None = None,
     for key in ("data", "grid"):
         if key not in raw and not (key == "data" and data):
             raise SweepError(f"{path}: '{key}' is missing")
-    root, gen = (data, None) if data else _data(path, raw["data"])
+    root, gen, specs = (data, None, None) if data else _data(path, raw["data"])
     resources = raw.get("resources") or {}
     if not isinstance(resources, dict):
         raise SweepError(f"{path}: resources: expected a mapping like {{cpu: 1, gpu: 0.5}}")
@@ -137,7 +140,7 @@ def load_sweep(path: str | Path, config_cls=None, data: str | None = None,
     if seeds:
         trials = [dataclasses.replace(t, name=f"{t.name}_s{s}", axes={**t.axes, "data_seed": str(s)}, seed=s)
                   for s in seeds for t in trials]
-    return Sweep(path, str(raw.get("name") or path.stem), root, gen, trials, cpu, gpu, failures, seeds)
+    return Sweep(path, str(raw.get("name") or path.stem), root, gen, trials, cpu, gpu, failures, seeds, specs)
 
 
 def select(sweep: Sweep, pattern: str) -> Sweep:
@@ -185,28 +188,29 @@ def _number(path, where, value, ok, allowed) -> float:
     return float(value)
 
 
-def _data(path: Path, data) -> tuple[str | None, dict | None]:
+def _data(path: Path, data) -> tuple[str | None, dict | None, object]:
+    """(dataset root, generate arguments, the spec search its domains were resolved in) of the data section."""
     if isinstance(data, str) and data:
-        return data, None
+        return data, None, None
     if isinstance(data, dict) and set(data) == {"path"} and isinstance(data["path"], str):
-        return data["path"], None
+        return data["path"], None, None
     if isinstance(data, dict) and set(data) == {"generate"} and isinstance(data["generate"], dict):
-        gen = dict(data["generate"])
+        gen, specs = dict(data["generate"]), None
         _unknown(path, "data.generate.", gen, GENERATE_KEYS)
         if isinstance(gen.get("domains"), str):
             gen["domains"] = [d.strip() for d in gen["domains"].split(",") if d.strip()]
         if isinstance(gen.get("domains"), list):  # spec files named relative to the sweep file
-            from edd_sim.scene.spec import SpecError, is_spec_path, resolve_domains
+            from edd_sim.scene.spec import SpecError, current_search, is_spec_path
 
             tokens = [str(path.parent / d) if is_spec_path(str(d)) and not Path(str(d)).is_absolute() else str(d)
                       for d in gen["domains"]]
             try:
-                gen["domains"] = resolve_domains(tokens, "data.generate.domains")
+                specs, gen["domains"] = current_search().resolve(tokens, "data.generate.domains")
             except SpecError as exc:
                 raise SweepError(f"{path}: {exc}") from None
         if "size" in gen:
             gen["size"] = _size(path, "data.generate.size", gen["size"])[::-1]  # (W, H) for generate
-        return None, gen
+        return None, gen, specs
     raise SweepError(f"{path}: data: expected a dataset path, {{path: PATH}} or {{generate: {{domains, per_domain, "
                      "seed, size, robot}}}}")
 

@@ -9,25 +9,6 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import pytest  # noqa: E402
 
-
-@pytest.fixture(autouse=True)
-def _own_spec_search_path():
-    """``--specs`` and spec files named on a command line extend the process's search path (so that
-    worker processes see them): each test starts from, and leaves, the shipped specs alone (the folders a
-    test adds are gone once it passes: pytest removes its tmp_path)."""
-    from edd_sim.scene.spec import SPEC_FILES_ENV, get_spec
-
-    names = ("EDD_SIM_SCENES", SPEC_FILES_ENV)
-    kept = {name: os.environ.pop(name, None) for name in names}
-    get_spec.cache_clear()
-    yield
-    for name in names:  # set inside the test by add_spec_dirs, not through monkeypatch
-        os.environ.pop(name, None)
-        if kept[name] is not None:
-            os.environ[name] = kept[name]
-    get_spec.cache_clear()
-
-
 RENDERED_DOMAINS = ("Home", "MeetingRoom")
 
 

@@ -106,3 +106,36 @@ def test_sequence_and_sweep_take_spec_files(tmp_path):
     sweep.write_text(yaml.safe_dump({"data": {"generate": {"domains": "my/crowded.yaml,Home", "per_domain": 6}},
                                      "fixed": {"epochs": 1}, "grid": {"arch": ["single"]}}))
     assert load_sweep(sweep).generate["domains"] == ["Crowded", "Home"]
+
+
+def test_workers_get_the_spec_as_data_and_nothing_is_left_behind(tmp_path):
+    """Spawned workers render a spec file's scenes from the DomainSpec in each job (they cannot look the id
+    up: no environment variable names the file); the command's spec search ends with it."""
+    import os
+    import pickle
+
+    from edd_sim.scene.spec import load_spec, spec_files
+
+    spec = _crowded(tmp_path / "my")
+    out = tmp_path / "data"
+    _ok(["generate", "--out", out, "--domains", str(spec), "--per-domain", "2", "--size", "64x36", "--workers", "2"])
+    assert sorted(p.name for p in (out / "Rendered" / "Pepper" / "Images").iterdir()) == ["Crowded_0.png",
+                                                                                         "Crowded_1.png"]
+    _ok(["--specs", tmp_path / "my", "domains"])
+    assert "Crowded" not in spec_files()
+    assert not {"EDD_SIM_SCENES", "EDD_SIM_SPEC_FILES"} & set(os.environ)
+    parsed = load_spec(spec)
+    assert pickle.loads(pickle.dumps(parsed)) == parsed
+
+
+def test_get_spec_follows_the_folders_it_is_looked_up_in(tmp_path, monkeypatch):
+    """The cached spec of an id is the one of the folders searched now, not of an earlier look-up."""
+    for name, adults in (("a", [1, 1]), ("b", [7, 7])):
+        path = _crowded(tmp_path / name)
+        data = yaml.safe_load(path.read_text())
+        data["population"]["adults"] = adults
+        path.write_text(yaml.safe_dump(data))
+    monkeypatch.setenv("EDD_SIM_SCENES", str(tmp_path / "a"))
+    assert get_spec("Crowded").population.adults == (1, 1)
+    monkeypatch.setenv("EDD_SIM_SCENES", str(tmp_path / "b"))
+    assert get_spec("Crowded").population.adults == (7, 7)

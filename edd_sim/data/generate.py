@@ -44,7 +44,7 @@ from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed
 from edd_sim.scene.surfaces import DEFAULT_STYLE, STYLES, check_exposure, tone_version
 
 from edd_sim.data.scene_jobs import (COLLECTION, N_RATERS, GenerateError, Job, image_name, is_complete, run_job,
-                                     spec_file, worker_pool)
+                                     worker_pool)
 
 
 # ---------------------------------------------------------------- the dataset
@@ -53,8 +53,9 @@ BACKENDS = ("local", "ray")  # ray: edd_sim.data.ray_backend (the [ray] extra); 
 
 def check_request(domains: list[str], per_domain: int, seed: int, width: int, height: int, workers: int,
                   robot: str, scene_fn=None, backend: str = "local", address: str | None = None,
-                  style: str = DEFAULT_STYLE, exposure: float = 0.0) -> None:
-    """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError)."""
+                  style: str = DEFAULT_STYLE, exposure: float = 0.0) -> dict:
+    """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError); returns
+    domain -> its spec (of the current spec search), which the scenes are then made from."""
     from edd_sim.scene.spec import get_spec
 
     if style not in STYLES:
@@ -86,14 +87,16 @@ def check_request(domains: list[str], per_domain: int, seed: int, width: int, he
         check_robot(robot)
     except GuardError as exc:
         raise GenerateError(str(exc)) from None
+    specs = {}
     for domain in domains:
-        spec = get_spec(domain)  # unknown domains and bad specs fail before any work
+        specs[domain] = spec = get_spec(domain)  # unknown domains and bad specs fail before any work
         if scene_fn is None:
             try:  # a spec can be valid and still leave no room for what it asks for
                 sample_scene(spec, scene_seed(seed, domain, 0))
             except SamplingError as exc:
-                raise GenerateError(f"{spec_file(domain)}: the spec is valid but its scenes cannot be sampled "
+                raise GenerateError(f"{spec.path}: the spec is valid but its scenes cannot be sampled "
                                     f"({exc}); loosen it (room size, counts, placement)") from None
+    return specs
 
 
 def _settings(seed: int, width: int, height: int, robot: str, n_raters: int = N_RATERS,
@@ -158,12 +161,13 @@ def _check_resume(manifest_path: Path, previous: dict, folder: Path, domains: li
                                         f"edd-sim's from {settings['raters']}; use another --out")
 
 
-def _check_specs(manifest_path: Path, previous: dict, domains: list[str]) -> dict:
-    """The specs ``domains`` are made from (file, content hash, fields). Refuses a domain whose spec fields changed
-    since the folder's scenes of it were made (two specs mixed in one domain would go unnoticed otherwise)."""
+def _check_specs(manifest_path: Path, previous: dict, specs: dict) -> dict:
+    """What the manifest records of the specs (domain -> DomainSpec) the scenes are made from: file, content hash,
+    fields. Refuses a domain whose spec fields changed since the folder's scenes of it were made (two specs mixed in
+    one domain would go unnoticed otherwise)."""
     from edd_sim.scene.spec import changed_fields, spec_digest
 
-    digests = {d: spec_digest(d) for d in domains}
+    digests = {d: spec_digest(spec) for d, spec in specs.items()}
     for domain, digest in digests.items():
         old = previous.get("specs", {}).get(domain)
         changed = changed_fields(old.get("fields"), digest["fields"]) if old else []
@@ -211,7 +215,8 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
     job; the dataset is the same whatever the number of workers or the backend.
 
     Args:
-        domains: Domain ids or paths of spec files, in order.
+        domains: Domain ids of the current spec search, in order (:func:`edd_sim.scene.spec.resolve_domains`
+            adds spec files to it); each scene's job carries its domain's spec, resolved here once.
         per_domain: Scenes per domain.
         seed: The dataset's base seed (each scene's seed derives from it, the domain and the index).
         out: The dataset root; the images go to ``out/<collection>/<robot>/Images``.
@@ -239,8 +244,8 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         GuardError: Another process is writing into ``out``.
     """
     domains = list(domains)
-    check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address, style,
-                  exposure)
+    domain_specs = check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address,
+                                 style, exposure)
     if isinstance(n_raters, bool) or not isinstance(n_raters, int) or n_raters < 1:
         raise GenerateError(f"--raters must be an integer of at least 1, got {n_raters!r}")
     with output_lock(out, "edd-sim generate"):
@@ -251,13 +256,13 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         exposure = float(exposure)
         settings = _settings(seed, width, height, robot, n_raters, style, exposure)
         _check_resume(manifest_path, previous, folder, domains, per_domain, settings)
-        specs = {**previous.get("specs", {}), **_check_specs(manifest_path, previous, domains)}
+        specs = {**previous.get("specs", {}), **_check_specs(manifest_path, previous, domain_specs)}
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
         manifest = {"generator": f"edd-sim {__version__}", **settings, "domains": previous.get("domains", {}),
                     "specs": specs, "created": previous.get("created", now), "updated": now}
         write_json(manifest_path, {**manifest, "unfinished": {"domains": domains, "per_domain": per_domain}})
         names = {d: [image_name(d, i) for i in range(per_domain)] for d in domains}
-        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters, style, exposure)
+        todo = [Job(d, i, seed, str(folder), robot, width, height, scene_fn, n_raters, style, exposure, domain_specs[d])
                 for d in domains for i in range(per_domain) if not is_complete(folder, image_name(d, i))]
         bar = tqdm(total=len(todo), desc="generate", unit="scene", disable=not progress)
         _run_jobs(todo, workers, bar, backend, address)

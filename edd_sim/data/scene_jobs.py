@@ -24,6 +24,7 @@ from edd_sim.guard import die_with_parent
 from edd_sim.io import atomic_write, encode_png, json_bytes
 from edd_sim.scene.surfaces import DEFAULT_STYLE
 from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed, stage_rng
+from edd_sim.scene.spec import DomainSpec
 from edd_sim.errors import EddSimError
 
 COLLECTION = "Rendered"
@@ -45,6 +46,9 @@ class Job:
     n_raters: int = N_RATERS
     style: str = DEFAULT_STYLE  # the look (edd_sim.scene.surfaces.STYLES); not part of the SceneConfig or its labels
     exposure: float = 0.0  # stops brighter than the look's own (edd_sim.scene.surfaces.EXPOSURE_RANGE); ditto
+    # The domain's spec, resolved by the process that made the job (workers look no domain up by name);
+    # None: the spec of ``domain`` in the process that runs the job.
+    spec: DomainSpec | None = None
 
 
 def image_name(domain: str, index: int) -> str:
@@ -185,11 +189,11 @@ def scene_files(job: Job) -> dict[str, bytes]:
 
     seed = scene_seed(job.seed, job.domain, job.index)
     if job.scene_fn is None:
-        spec = get_spec(job.domain)
+        spec = job.spec or get_spec(job.domain)
         try:
             config = sample_scene(spec, seed)
         except SamplingError as exc:
-            raise GenerateError(f"{spec_file(job.domain)}: scene {job.index} cannot be sampled ({exc}); "
+            raise GenerateError(f"{spec.path or job.domain}: scene {job.index} cannot be sampled ({exc}); "
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
@@ -220,9 +224,3 @@ def instance_table(frame) -> dict[str, dict]:
 
 class GenerateError(EddSimError):
     """Bad generate input or a folder that holds another dataset; raised before any scene is rendered."""
-
-
-def spec_file(domain: str):
-    from edd_sim.scene.spec import spec_files
-
-    return spec_files().get(domain, domain)

@@ -307,9 +307,10 @@ def pairs(domains: Sequence[str], n: int, seed: int, kinds: Sequence[str] = KIND
 
 
 # ---------------------------------------------------------------- rendering pairs
-def _pair_scene(domain: str, index: int, seed: int, table: dict):
-    config = SceneConfig.from_dict(table[(domain, index)])
-    return config, get_spec(config.domain)
+def _pair_scene(domain: str, index: int, seed: int, table: dict, spec: DomainSpec):
+    """:func:`edd_sim.data.generate.generate`'s ``scene_fn`` for one side of the pairs of ``domain``: the scene
+    ``table`` holds, labelled by ``spec`` (the domain's, resolved by the process that made the jobs)."""
+    return SceneConfig.from_dict(table[(domain, index)]), spec
 
 
 def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, height: int = 144, workers: int = 1,
@@ -349,7 +350,8 @@ def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, h
                 # one generate call per (kind, side, domain)
                 generate([domain], len(ids), dataset_seed, out / kind / side, width, height,
                          pool_size(len(ids), workers), robot, progress,
-                         scene_fn=partial(_pair_scene, table={k: v for k, v in table.items() if k[0] == domain}))
+                         scene_fn=partial(_pair_scene, table={k: v for k, v in table.items() if k[0] == domain},
+                                          spec=get_spec(domain)))
     write_json(out / "pairs.json", {"pairs": records, "size": [width, height], "robot": robot})
     return out
 

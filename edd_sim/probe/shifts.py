@@ -432,9 +432,10 @@ def apply_shift(spec: DomainSpec | str, seed: int, shift: str | Shift, severity:
     return shifted_scene(spec, seed, shift, severity)[0]
 
 
-def _job_scene(domain: str, index: int, seed: int, shift: Shift, severity: int):
-    """:func:`edd_sim.data.generate.generate`'s ``scene_fn`` for a shifted dataset (module level: picklable)."""
-    return shifted_scene(domain, seed, shift, severity)
+def _job_scene(domain: str, index: int, seed: int, shift: Shift, severity: int, specs: dict[str, DomainSpec]):
+    """:func:`edd_sim.data.generate.generate`'s ``scene_fn`` for a shifted dataset (module level: picklable); the
+    domains' ``specs`` come with it, resolved by the process that made the jobs."""
+    return shifted_scene(specs[domain], seed, shift, severity)
 
 
 def shifted_domains(domains: Sequence[str], shift: str | Shift, severity: int) -> list[str]:
@@ -476,11 +477,10 @@ def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n:
     elif (marker.parent / "manifest.json").exists():
         raise ShiftError(f"{marker.parent}: holds an unshifted dataset; use another folder for shift {shift.name!r}")
     target = shifted_domains(domains, shift, severity)
+    specs = {domain: get_spec(domain) for domain in target}  # bad domains fail before the marker is written
     scene_fn = None if severity == 0 or shift.level in ("render",) or shift.kind == "domain" else \
-        partial(_job_scene, shift=shift, severity=severity)
+        partial(_job_scene, shift=shift, severity=severity, specs=specs)
     style = shift.params["style"] if shift.level == "render" and severity > 0 else None
-    for domain in target:
-        get_spec(domain)  # bad domains fail before the marker is written
     write_json(marker, record)  # first, so that a half-rendered folder already says what it holds
     return generate(target, n, seed, Path(out), width, height, workers, robot, progress, scene_fn=scene_fn,
                     **({"style": style} if style else {}))

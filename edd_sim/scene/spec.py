@@ -3,17 +3,26 @@
 A spec declares what a domain's rooms look like and who is in them; the sampler
 (:mod:`edd_sim.scene.sampling`) turns a spec and a seed into a SceneConfig. Every error
 names the file, the field and what is allowed.
+
+The dataclasses below are the spec's schema: each field's ``metadata`` (made by :func:`span`,
+:func:`number`, :func:`text`, :func:`palette`, :func:`section`, :func:`rules` or :func:`custom`) says how
+the YAML value is checked and converted, and :func:`read_rule` reads any of them. A parsed
+:class:`DomainSpec` is frozen and picklable: the process that resolves domain names hands it to the
+processes that render (:class:`SpecSearch` says where names are looked up).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import re
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import yaml
 
@@ -26,117 +35,14 @@ FLOOR_MATERIALS = ("wood", "carpet", "tiles", "concrete")
 DOMAIN_ID = re.compile(r"^[A-Z][A-Za-z0-9]*(-[A-Za-z0-9]+)*$")
 # Extra scene terms the norm modifiers may read besides the MannersDB features.
 SCENE_TERMS = ("seated people", "people per 10 m2", "people near robot", "meeting")
+ROBOT_PLACEMENTS = ("near_human", "in_group", "facing_group", "behind_human", "free")
 
 
 class SpecError(EddSimError):
     """A malformed spec: the message names the file, the field and what is allowed."""
 
 
-Range = tuple[float, float]
-
-
-@dataclass(frozen=True)
-class FurnitureRule:
-    kind: str
-    count: tuple[int, int]
-    place: str  # one of PLACEMENTS
-    target: str = ""  # for front/around: the furniture kind they attach to
-    size: tuple[Range, Range, Range] | None = None  # overrides the recipe's size ranges
-    palette: str = ""  # palette name; empty uses the recipe's default
-    seats: int = 0  # number of people who can sit on one item
-
-
-@dataclass(frozen=True)
-class GroupRule:
-    prob: float
-    size: tuple[int, int]
-    radius: Range
-    formation: tuple[str, ...] = ("circle",)
-
-
-@dataclass(frozen=True)
-class Population:
-    adults: tuple[int, int]
-    children: tuple[int, int]
-    dogs: tuple[int, int]
-    cats: tuple[int, int]
-    group: GroupRule
-    seated: float  # probability that a non-group adult sits when a seat is free
-    height_adult: Range = (1.55, 1.95)
-    height_child: Range = (0.95, 1.35)
-    clothes_palette: str = "clothes_casual"
-
-
-@dataclass(frozen=True)
-class RobotRule:
-    model: str
-    # Probabilities of where the robot stands relative to the people (sum to 1).
-    placement: dict[str, float]
-    distance: Range  # distance to the target person / group rim for near placements
-
-
-@dataclass(frozen=True)
-class CameraRule:
-    height: Range
-    fovy: Range
-    pitch: Range  # degrees below horizontal
-    jitter: float  # metres of position jitter
-    mount: str = "corner"  # corner | end (a corridor's far end)
-
-
-@dataclass(frozen=True)
-class LightingRule:
-    ambient: Range
-    sun: Range  # directional light strength
-    color_temperature: Range  # kelvin
-    lamps: tuple[int, int]  # point lights under the ceiling
-
-
-@dataclass(frozen=True)
-class NormTerm:
-    action: str
-    feature: str  # a MannersDB raw feature name or one of SCENE_TERMS
-    coef: float  # added per unit of the feature (binary features: when true)
-
-
-@dataclass(frozen=True)
-class Norms:
-    offsets: dict[str, float] = field(default_factory=dict)
-    terms: tuple[NormTerm, ...] = ()
-
-
-@dataclass(frozen=True)
-class RoomRule:
-    width: Range
-    depth: Range
-    height: Range
-    wall_palette: str
-    floor_palette: str
-    floor_material: str
-    doors: tuple[int, int]
-    windows: tuple[int, int]
-
-
-@dataclass(frozen=True)
-class DomainSpec:
-    domain: str
-    description: str
-    style: str  # home | office
-    room: RoomRule
-    furniture: tuple[FurnitureRule, ...]
-    population: Population
-    robot: RobotRule
-    music: float
-    camera: CameraRule
-    lighting: LightingRule
-    norms: Norms
-    path: str = ""
-
-
-ROBOT_PLACEMENTS = ("near_human", "in_group", "facing_group", "behind_human", "free")
-
-
-# ---------------------------------------------------------------- validation
+# ---------------------------------------------------------------- reading YAML values
 class SpecReader:
     """Reads typed values out of a YAML mapping, naming the file and field on error."""
 
@@ -196,131 +102,293 @@ class SpecReader:
         return tuple(int(v) for v in value) if integer else tuple(float(v) for v in value)
 
 
-def _palette_names() -> set[str]:
-    return set(load_palettes())
+# ---------------------------------------------------------------- field kinds (dataclass metadata)
+# A field's reader: (reader of the enclosing mapping, the field's name, its default or ...) -> the value.
+FieldReader = Callable[[SpecReader, str, Any], Any]
 
 
-def _recipe_kinds() -> set[str]:
-    from edd_sim.scene.assets import furniture_recipes
-
-    return set(furniture_recipes())
-
-
-def _feature_names() -> set[str]:
-    return set(MANNERSDB_FEATURES) | set(SCENE_TERMS)
+def custom(read: FieldReader, default: Any = ...) -> dict:
+    """Metadata of a field read by ``read``; ``default`` (``...``: the dataclass's default, else required)
+    is what an absent field reads as."""
+    return {"spec": read, "default": default}
 
 
-def parse_spec(data: Any, path: str) -> DomainSpec:
-    top = SpecReader(path, data)
-    top.check_keys(("domain", "description", "style", "room", "furniture", "population", "robot", "music",
-                    "camera", "lighting", "norms"))
-    domain = top.text("domain")
-    if not DOMAIN_ID.match(domain):
-        top.fail("domain", f"{domain!r} is not a domain id: CamelCase words joined by '-', no '_' or spaces")
-    palettes = _palette_names()
+def span(lo: float, hi: float, default: Any = ..., integer: bool = False) -> dict:
+    """A ``[min, max]`` pair with ``lo <= min <= max <= hi`` (a single number means min = max)."""
+    return custom(lambda r, name, d: r.span(name, d, lo, hi, integer), default)
 
-    def palette(reader: SpecReader, name: str, default: Any = ...) -> str:
-        value = reader.text(name, default)
-        if value and value not in palettes:
-            reader.fail(name, f"unknown palette {value!r}; defined in assets/palettes.yaml: {', '.join(sorted(palettes))}")
+
+def number(lo: float, hi: float, default: Any = ..., convert: Callable = float) -> dict:
+    """A number in ``[lo, hi]``, passed through ``convert``."""
+    return custom(lambda r, name, d: convert(r.number(name, d, lo, hi)), default)
+
+
+def text(default: Any = ..., choices: tuple[str, ...] | Callable[[], tuple[str, ...]] | None = None,
+         check: Callable[[str], str | None] | None = None) -> dict:
+    """A string, one of ``choices`` (a tuple, or a function giving it when read) when given; ``check(value)``
+    returns what is wrong with it, or None."""
+    def read(r: SpecReader, name: str, d: Any) -> str:
+        value = r.text(name, d, choices() if callable(choices) else choices)
+        problem = check(value) if check else None
+        if problem:
+            r.fail(name, problem)
         return value
 
-    r = top.child("room")
-    r.check_keys(("width", "depth", "height", "wall_palette", "floor_palette", "floor_material", "doors", "windows"))
-    room = RoomRule(
-        width=r.span("width", lo=1.5, hi=60), depth=r.span("depth", lo=1.5, hi=60), height=r.span("height", lo=2, hi=8),
-        wall_palette=palette(r, "wall_palette"), floor_palette=palette(r, "floor_palette"),
-        floor_material=r.text("floor_material", "wood", FLOOR_MATERIALS),
-        doors=r.span("doors", [1, 1], 0, 6, True), windows=r.span("windows", [0, 2], 0, 8, True),
-    )
+    return custom(read, default)
 
-    kinds = _recipe_kinds()
-    items = top.get("furniture")
-    if not isinstance(items, list):
-        top.fail("furniture", "expected a list of furniture rules")
-    furniture = []
-    for i, item in enumerate(items):
-        f = SpecReader(path, item, f"furniture[{i}].")
-        f.check_keys(("kind", "count", "place", "target", "size", "palette", "seats"))
-        kind = f.text("kind")
-        if kind not in kinds:
-            f.fail("kind", f"unknown furniture kind {kind!r}; allowed: {', '.join(sorted(kinds))}")
-        place = f.text("place", "anywhere", PLACEMENTS)
-        target = f.text("target", "")
-        if place in ("front", "around") and target not in {rule.kind for rule in furniture}:
-            f.fail("target", f"placement {place!r} needs the kind of an earlier furniture rule, got {target!r}")
-        size = None
-        if "size" in item:
-            s = f.child("size")
-            s.check_keys(("length", "depth", "height"))
-            size = (s.span("length", lo=0.05, hi=20), s.span("depth", lo=0.05, hi=20), s.span("height", lo=0.005, hi=4))
-        furniture.append(FurnitureRule(kind, f.span("count", lo=0, hi=60, integer=True), place, target, size,
-                                       palette(f, "palette", ""), int(f.number("seats", 0, 0, 12))))
 
-    p = top.child("population")
-    p.check_keys(("adults", "children", "dogs", "cats", "group", "seated", "height_adult", "height_child",
-                  "clothes_palette"))
-    g = p.child("group", {"prob": 0.0, "size": [3, 3], "radius": [0.5, 1.0]})
-    g.check_keys(("prob", "size", "radius", "formation"))
-    formation = g.get("formation", ["circle"])
-    if not isinstance(formation, list) or not formation or any(v not in ("circle", "semicircle") for v in formation):
-        g.fail("formation", f"expected a list of circle/semicircle, got {formation!r}")
-    population = Population(
-        adults=p.span("adults", lo=0, hi=30, integer=True), children=p.span("children", [0, 0], 0, 10, True),
-        dogs=p.span("dogs", [0, 0], 0, 5, True), cats=p.span("cats", [0, 0], 0, 5, True),
-        group=GroupRule(g.number("prob", lo=0, hi=1), g.span("size", lo=2, hi=8, integer=True),
-                        g.span("radius", lo=0.3, hi=2.5), tuple(formation)),
-        seated=p.number("seated", 0.0, 0, 1),
-        height_adult=p.span("height_adult", [1.55, 1.95], 1.3, 2.1), height_child=p.span("height_child", [0.95, 1.35], 0.7, 1.5),
-        clothes_palette=palette(p, "clothes_palette", "clothes_casual"),
-    )
+def palette(default: Any = ...) -> dict:
+    """The name of a palette of ``assets/palettes.yaml`` (empty: the recipe's own)."""
+    return text(default, check=_palette_problem)
 
-    b = top.child("robot")
-    b.check_keys(("model", "placement", "distance"))
+
+def section(parse: type | Callable[[SpecReader], Any], default: Any = ...) -> dict:
+    """A nested mapping, read by ``parse(reader)`` (a rule dataclass: :func:`read_rule` of it). Absent, it
+    reads ``default`` when that is a mapping; any other default (the dataclass's) is used as it is."""
+    def read(r: SpecReader, name: str, d: Any) -> Any:
+        if name not in r.data and d is not ... and not isinstance(d, dict):
+            return d
+        child = r.child(name, d)
+        return read_rule(parse, child) if isinstance(parse, type) else parse(child)
+
+    return custom(read, default)
+
+
+def rules(cls: type, what: str, default: Any = ..., check: Callable | None = None) -> dict:
+    """A list of ``cls`` mappings (``null`` or empty: ``default`` when there is one); ``check(reader, rule,
+    earlier)`` may refuse a rule given the rules before it."""
+    def read(r: SpecReader, name: str, d: Any) -> tuple:
+        items = r.get(name, d)
+        if not items and d is not ...:
+            items = d
+        if not isinstance(items, (list, tuple)):
+            r.fail(name, f"expected a list of {what}")
+        out: list = []
+        for i, item in enumerate(items):
+            reader = SpecReader(r.path, item, f"{r.prefix}{name}[{i}].")
+            rule = read_rule(cls, reader)
+            if check:
+                check(reader, rule, out)
+            out.append(rule)
+        return tuple(out)
+
+    return custom(read, default)
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    if f.metadata["default"] is not ...:
+        return f.metadata["default"]
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return ...
+
+
+def read_rule(cls: type, reader: SpecReader, **extra: Any) -> Any:
+    """A ``cls`` from ``reader``'s mapping: any key that is not one of ``cls``'s spec fields is refused, then
+    each spec field (a field with :func:`custom` metadata), in the dataclass's order, is read as its metadata
+    says; ``extra`` fills fields that are not read from the spec."""
+    spec_fields = [f for f in dataclasses.fields(cls) if "spec" in f.metadata]
+    reader.check_keys(tuple(f.name for f in spec_fields))
+    values = {f.name: f.metadata["spec"](reader, f.name, _field_default(f)) for f in spec_fields}
+    return cls(**values, **extra)
+
+
+def _palette_problem(value: str) -> str | None:
+    palettes = load_palettes()
+    if value and value not in palettes:
+        return f"unknown palette {value!r}; defined in assets/palettes.yaml: {', '.join(sorted(palettes))}"
+    return None
+
+
+def _furniture_kind_problem(kind: str) -> str | None:
+    from edd_sim.scene.assets import furniture_recipes
+
+    kinds = set(furniture_recipes())
+    return None if kind in kinds else f"unknown furniture kind {kind!r}; allowed: {', '.join(sorted(kinds))}"
+
+
+def _feature_problem(feature: str) -> str | None:
+    if feature in set(MANNERSDB_FEATURES) | set(SCENE_TERMS):
+        return None
+    return f"unknown feature {feature!r}; allowed: MannersDB features or {', '.join(SCENE_TERMS)}"
+
+
+def _domain_id_problem(domain: str) -> str | None:
+    if DOMAIN_ID.match(domain):
+        return None
+    return f"{domain!r} is not a domain id: CamelCase words joined by '-', no '_' or spaces"
+
+
+def _robot_models() -> tuple[str, ...]:
     from edd_sim.scene.assets import ROBOT_MODELS
 
-    pl = b.child("placement")
+    return tuple(ROBOT_MODELS)
+
+
+def _furniture_size(r: SpecReader, name: str, default: Any):
+    """``size: {length, depth, height}`` ranges overriding the recipe's (absent: None)."""
+    if name not in r.data:
+        return default
+    s = r.child(name)
+    s.check_keys(("length", "depth", "height"))
+    return (s.span("length", lo=0.05, hi=20), s.span("depth", lo=0.05, hi=20), s.span("height", lo=0.005, hi=4))
+
+
+def _formation(r: SpecReader, name: str, default: Any) -> tuple[str, ...]:
+    formation = r.get(name, list(default))
+    if not isinstance(formation, list) or not formation or any(v not in ("circle", "semicircle") for v in formation):
+        r.fail(name, f"expected a list of circle/semicircle, got {formation!r}")
+    return tuple(formation)
+
+
+def _placement(r: SpecReader, name: str, default: Any) -> dict[str, float]:
+    """Where the robot stands: a probability per :data:`ROBOT_PLACEMENTS` (absent: 0), summing to 1."""
+    pl = r.child(name, default)
     pl.check_keys(ROBOT_PLACEMENTS)
     placement = {k: pl.number(k, 0.0, 0, 1) for k in ROBOT_PLACEMENTS}
     if abs(sum(placement.values()) - 1) > 1e-6:
-        b.fail("placement", f"probabilities must sum to 1, got {sum(placement.values()):g}")
-    robot = RobotRule(b.text("model", "pepper", tuple(ROBOT_MODELS)), placement, b.span("distance", lo=0.3, hi=20))
+        r.fail(name, f"probabilities must sum to 1, got {sum(placement.values()):g}")
+    return placement
 
-    c = top.child("camera")
-    c.check_keys(("height", "fovy", "pitch", "jitter", "mount"))
-    camera = CameraRule(c.span("height", lo=1.0, hi=8), c.span("fovy", lo=20, hi=120), c.span("pitch", lo=0, hi=89),
-                        c.number("jitter", 0.0, 0, 2), c.text("mount", "corner", ("corner", "end")))
 
-    li = top.child("lighting")
-    li.check_keys(("ambient", "sun", "color_temperature", "lamps"))
-    lighting = LightingRule(li.span("ambient", lo=0, hi=2), li.span("sun", lo=0, hi=10),
-                            li.span("color_temperature", lo=1500, hi=12000), li.span("lamps", [0, 0], 0, 12, True))
-
-    n = top.child("norms", {})
-    n.check_keys(("offsets", "terms"))
-    offsets = n.get("offsets", {}) or {}
+def _offsets(r: SpecReader, name: str, default: Any) -> dict[str, float]:
+    """Action -> offset in [-4, 4] added to the norm model's score."""
+    offsets = r.get(name, default) or {}
     if not isinstance(offsets, dict):
-        n.fail("offsets", "expected a mapping from action to offset")
-    for action, value in offsets.items():
+        r.fail(name, "expected a mapping from action to offset")
+    values = SpecReader(r.path, offsets, f"{r.prefix}{name}.")
+    out = {}
+    for action in offsets:
         if action not in ACTIONS:
-            n.fail(f"offsets.{action}", f"unknown action; allowed: {', '.join(ACTIONS)}")
-        n.child("offsets").number(action, lo=-4, hi=4)
-    terms = []
-    features = _feature_names()
-    for i, item in enumerate(n.get("terms", []) or []):
-        t = SpecReader(path, item, f"norms.terms[{i}].")
-        t.check_keys(("action", "feature", "coef"))
-        action, feature = t.text("action", choices=ACTIONS), t.text("feature")
-        if feature not in features:
-            t.fail("feature", f"unknown feature {feature!r}; allowed: MannersDB features or {', '.join(SCENE_TERMS)}")
-        terms.append(NormTerm(action, feature, t.number("coef", lo=-4, hi=4)))
+            r.fail(f"{name}.{action}", f"unknown action; allowed: {', '.join(ACTIONS)}")
+        out[action] = values.number(action, lo=-4, hi=4)
+    return out
 
-    return DomainSpec(
-        domain=domain, description=top.text("description", ""), style=top.text("style", "office", ("home", "office")),
-        room=room, furniture=tuple(furniture), population=population, robot=robot,
-        music=top.number("music", 0.0, 0, 1), camera=camera, lighting=lighting,
-        norms=Norms({k: float(v) for k, v in offsets.items()}, tuple(terms)), path=path,
-    )
+
+def _after_its_target(reader: SpecReader, rule: "FurnitureRule", earlier: list) -> None:
+    """``front``/``around`` rules attach to the kind of an earlier rule."""
+    if rule.place in ("front", "around") and rule.target not in {r.kind for r in earlier}:
+        reader.fail("target", f"placement {rule.place!r} needs the kind of an earlier furniture rule, "
+                              f"got {rule.target!r}")
+
+
+# ---------------------------------------------------------------- the schema
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class FurnitureRule:
+    kind: str = field(metadata=text(check=_furniture_kind_problem))
+    count: tuple[int, int] = field(metadata=span(0, 60, integer=True))
+    place: str = field(metadata=text("anywhere", PLACEMENTS))  # one of PLACEMENTS
+    target: str = field(default="", metadata=text())  # for front/around: the furniture kind they attach to
+    # overrides the recipe's size ranges
+    size: tuple[Range, Range, Range] | None = field(default=None, metadata=custom(_furniture_size))
+    palette: str = field(default="", metadata=palette())  # palette name; empty uses the recipe's default
+    seats: int = field(default=0, metadata=number(0, 12, convert=int))  # number of people who can sit on one item
+
+
+@dataclass(frozen=True)
+class GroupRule:
+    prob: float = field(metadata=number(0, 1))
+    size: tuple[int, int] = field(metadata=span(2, 8, integer=True))
+    radius: Range = field(metadata=span(0.3, 2.5))
+    formation: tuple[str, ...] = field(default=("circle",), metadata=custom(_formation))
+
+
+@dataclass(frozen=True)
+class Population:
+    adults: tuple[int, int] = field(metadata=span(0, 30, integer=True))
+    children: tuple[int, int] = field(metadata=span(0, 10, (0, 0), integer=True))
+    dogs: tuple[int, int] = field(metadata=span(0, 5, (0, 0), integer=True))
+    cats: tuple[int, int] = field(metadata=span(0, 5, (0, 0), integer=True))
+    group: GroupRule = field(metadata=section(GroupRule, {"prob": 0.0, "size": [3, 3], "radius": [0.5, 1.0]}))
+    # probability that a non-group adult sits when a seat is free
+    seated: float = field(metadata=number(0, 1, 0.0))
+    height_adult: Range = field(default=(1.55, 1.95), metadata=span(1.3, 2.1))
+    height_child: Range = field(default=(0.95, 1.35), metadata=span(0.7, 1.5))
+    clothes_palette: str = field(default="clothes_casual", metadata=palette())
+
+
+@dataclass(frozen=True)
+class RobotRule:
+    model: str = field(metadata=text("pepper", _robot_models))
+    # Probabilities of where the robot stands relative to the people (sum to 1).
+    placement: dict[str, float] = field(metadata=custom(_placement))
+    # distance to the target person / group rim for near placements
+    distance: Range = field(metadata=span(0.3, 20))
+
+
+@dataclass(frozen=True)
+class CameraRule:
+    height: Range = field(metadata=span(1.0, 8))
+    fovy: Range = field(metadata=span(20, 120))
+    pitch: Range = field(metadata=span(0, 89))  # degrees below horizontal
+    jitter: float = field(metadata=number(0, 2, 0.0))  # metres of position jitter
+    # corner | end (a corridor's far end)
+    mount: str = field(default="corner", metadata=text(choices=("corner", "end")))
+
+
+@dataclass(frozen=True)
+class LightingRule:
+    ambient: Range = field(metadata=span(0, 2))
+    sun: Range = field(metadata=span(0, 10))  # directional light strength
+    color_temperature: Range = field(metadata=span(1500, 12000))  # kelvin
+    lamps: tuple[int, int] = field(metadata=span(0, 12, (0, 0), integer=True))  # point lights under the ceiling
+
+
+@dataclass(frozen=True)
+class NormTerm:
+    action: str = field(metadata=text(choices=ACTIONS))
+    feature: str = field(metadata=text(check=_feature_problem))  # a MannersDB raw feature name or one of SCENE_TERMS
+    coef: float = field(metadata=number(-4, 4))  # added per unit of the feature (binary features: when true)
+
+
+@dataclass(frozen=True)
+class Norms:
+    offsets: dict[str, float] = field(default_factory=dict, metadata=custom(_offsets))
+    terms: tuple[NormTerm, ...] = field(default=(), metadata=rules(NormTerm, "norm terms"))
+
+
+@dataclass(frozen=True)
+class RoomRule:
+    width: Range = field(metadata=span(1.5, 60))
+    depth: Range = field(metadata=span(1.5, 60))
+    height: Range = field(metadata=span(2, 8))
+    wall_palette: str = field(metadata=palette())
+    floor_palette: str = field(metadata=palette())
+    floor_material: str = field(metadata=text("wood", FLOOR_MATERIALS))
+    doors: tuple[int, int] = field(metadata=span(0, 6, (1, 1), integer=True))
+    windows: tuple[int, int] = field(metadata=span(0, 8, (0, 2), integer=True))
+
+
+@dataclass(frozen=True)
+class DomainSpec:
+    domain: str = field(metadata=text(check=_domain_id_problem))
+    description: str = field(metadata=text(""))
+    style: str = field(metadata=text("office", ("home", "office")))  # home | office
+    room: RoomRule = field(metadata=section(RoomRule))
+    furniture: tuple[FurnitureRule, ...] = field(metadata=rules(FurnitureRule, "furniture rules",
+                                                                check=_after_its_target))
+    population: Population = field(metadata=section(Population))
+    robot: RobotRule = field(metadata=section(RobotRule))
+    music: float = field(metadata=number(0, 1, 0.0))
+    camera: CameraRule = field(metadata=section(CameraRule))
+    lighting: LightingRule = field(metadata=section(LightingRule))
+    norms: Norms = field(metadata=section(Norms, {}))
+    path: str = ""  # the file it was read from
+
+
+def parse_spec(data: Any, path: str) -> DomainSpec:
+    """The :class:`DomainSpec` of a spec's parsed YAML ``data`` (read from ``path``, named in every error).
+
+    Raises:
+        SpecError: The first field that is missing, unknown or out of bounds, naming the file, the field
+            and what is allowed.
+    """
+    return read_rule(DomainSpec, SpecReader(path, data), path=path)
 
 
 def read_yaml(path: Path, error: type[Exception] | None = None):
@@ -335,19 +403,21 @@ def read_yaml(path: Path, error: type[Exception] | None = None):
 
 
 def load_spec(path: str | Path) -> DomainSpec:
+    """The checked spec of one file, read now."""
     return parse_spec(read_yaml(Path(path)), str(path))
 
 
-# ---------------------------------------------------------------- registry
-SPEC_FILES_ENV = "EDD_SIM_SPEC_FILES"  # spec files named on a command line (os.pathsep-separated)
+# ---------------------------------------------------------------- where domain ids are looked up
+SCENES_ENV = "EDD_SIM_SCENES"  # a user's folders of specs (os.pathsep-separated): read when names are looked up
 
 
-def spec_dirs() -> list[Path]:
-    """Folders searched for domain specs: ``EDD_SIM_SCENES`` (os.pathsep-separated; ``--specs`` adds to
-    it) first, then the shipped ``scenes/``."""
-    extra = [Path(p) for p in os.environ.get("EDD_SIM_SCENES", "").split(os.pathsep) if p]
-    shipped = scenes_dir()
-    return [*dict.fromkeys(p for p in extra if p.resolve() != shipped.resolve()), shipped]
+def _file_version(path: Path) -> tuple | None:
+    """(resolved path, mtime, size) of a file, or None when it cannot be read."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return None
+    return (str(Path(path).resolve()), st.st_mtime_ns, st.st_size)
 
 
 _DECLARED: dict[tuple, str] = {}  # (path, mtime, size) -> the domain it declares
@@ -356,11 +426,7 @@ _DECLARED: dict[tuple, str] = {}  # (path, mtime, size) -> the domain it declare
 def _declared_domain(path: Path) -> str:
     """The ``domain`` of a spec file, parsed once per version of the file (a sweep's trials and checks ask
     for every spec's domain each time they load a dataset: two dozen YAML files)."""
-    try:
-        st = Path(path).stat()
-        key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size)
-    except OSError:
-        key = None  # read_yaml says what is wrong with it
+    key = _file_version(path)  # None: read_yaml says what is wrong with it
     if key in _DECLARED:
         return _DECLARED[key]
     data = read_yaml(path) or {}
@@ -372,13 +438,14 @@ def _declared_domain(path: Path) -> str:
     return domain
 
 
-def spec_files(directory: Path | None = None) -> dict[str, Path]:
-    """Domain id -> spec file: every ``*.yaml`` that declares a domain in :func:`spec_dirs` (or in
-    ``directory`` alone), plus the spec files given on the command line. An id declared twice is an error."""
-    paths = [p for d in ([directory] if directory else spec_dirs()) if d.is_dir() for p in sorted(d.glob("*.yaml"))
-             if p.name not in ("sequences.yaml", "shifts.yaml")]
-    if directory is None:
-        paths += [Path(p) for p in os.environ.get(SPEC_FILES_ENV, "").split(os.pathsep) if p]
+def _folder_specs(folders) -> list[Path]:
+    """The spec files of ``folders``: every ``*.yaml`` but the orders and shifts files."""
+    return [p for d in folders if d.is_dir() for p in sorted(d.glob("*.yaml"))
+            if p.name not in ("sequences.yaml", "shifts.yaml")]
+
+
+def _by_domain(paths) -> dict[str, Path]:
+    """Domain id -> the first of ``paths`` declaring it; another file declaring the same id is an error."""
     found: dict[str, Path] = {}
     for path in dict.fromkeys(paths):
         domain = _declared_domain(path)
@@ -389,50 +456,132 @@ def spec_files(directory: Path | None = None) -> dict[str, Path]:
     return found
 
 
-def add_spec_dirs(dirs) -> None:
-    """``--specs DIR``: search these folders for specs too (this process and the workers it starts)."""
-    for d in dirs:
-        if not Path(d).is_dir():
-            raise SpecError(f"--specs {d}: not a folder of domain specs")
-    current = [p for p in os.environ.get("EDD_SIM_SCENES", "").split(os.pathsep) if p]
-    os.environ["EDD_SIM_SCENES"] = os.pathsep.join(dict.fromkeys([*map(str, dirs), *current]))
-    get_spec.cache_clear()
+@lru_cache(maxsize=None)
+def _parsed(path: str, version: tuple | None) -> DomainSpec:
+    return load_spec(path)
+
+
+@dataclass(frozen=True)
+class SpecSearch:
+    """Where domain ids are looked up: the folders ``dirs`` (``--specs``), then those of ``EDD_SIM_SCENES``
+    (read at each look-up), then the shipped ``scenes/``; and the spec ``files`` named on a command line.
+
+    Immutable and picklable. The current one (:func:`current_search`, set for a block by :func:`using_specs`;
+    a command's: its ``--specs`` and the spec files it was given) is what :func:`get_spec` and
+    :func:`spec_files` read; a process that renders gets its DomainSpecs as data, not names."""
+
+    dirs: tuple[str, ...] = ()
+    files: tuple[str, ...] = ()
+
+    def folders(self) -> list[Path]:
+        """The folders searched, in order (the shipped ``scenes/`` last)."""
+        extra = [*map(Path, self.dirs), *(Path(p) for p in os.environ.get(SCENES_ENV, "").split(os.pathsep) if p)]
+        shipped = scenes_dir()
+        return [*dict.fromkeys(p for p in extra if p.resolve() != shipped.resolve()), shipped]
+
+    def spec_files(self) -> dict[str, Path]:
+        """Domain id -> spec file, for every spec of :meth:`folders` and :attr:`files`."""
+        return _by_domain([*_folder_specs(self.folders()), *map(Path, self.files)])
+
+    def get(self, domain: str) -> DomainSpec:
+        """The parsed spec of ``domain`` (the same object while its file is unchanged)."""
+        files = self.spec_files()
+        if domain not in files:
+            where = ", ".join(str(d) for d in self.folders())
+            raise SpecError(f"unknown domain {domain!r}; known: {', '.join(files)} (one YAML per domain in {where}; "
+                            "or give the path of a spec file)")
+        return _parsed(str(files[domain]), _file_version(files[domain]))
+
+    def with_dirs(self, dirs) -> "SpecSearch":
+        """This search with the folders ``dirs`` searched first (``--specs``)."""
+        for d in dirs:
+            if not Path(d).is_dir():
+                raise SpecError(f"--specs {d}: not a folder of domain specs")
+        return dataclasses.replace(self, dirs=tuple(dict.fromkeys([*map(str, dirs), *self.dirs])))
+
+    def with_file(self, token: str, option: str = "--domains") -> "tuple[SpecSearch, str]":
+        """(this search with the spec file ``token``, the domain it declares); the file is checked like a
+        shipped spec, and its domain id must not be another file's."""
+        path = Path(token).expanduser().resolve()
+        if not path.is_file():
+            raise SpecError(f"{option} {token}: no such spec file")
+        spec = load_spec(path)
+        files = self.spec_files()
+        if spec.domain in files and files[spec.domain].resolve() != path:
+            raise SpecError(f"{path}: field 'domain': {spec.domain!r} is already declared by {files[spec.domain]}; "
+                            "give this spec another domain id")
+        return dataclasses.replace(self, files=tuple(dict.fromkeys([*self.files, str(path)]))), spec.domain
+
+    def resolve(self, tokens, option: str = "--domains") -> "tuple[SpecSearch, list[str]]":
+        """(this search with the spec files among ``tokens``, their domain ids in order): each token is a
+        domain id (checked: known, and its spec parses) or the path of a spec file (:meth:`with_file`)."""
+        search, names = self, []
+        for token in (str(t).strip() for t in tokens):
+            if is_spec_path(token):
+                search, name = search.with_file(token, option)
+            else:
+                search.get(token)
+                name = token
+            names.append(name)
+        return search, names
+
+
+_CURRENT: ContextVar[SpecSearch] = ContextVar("edd_sim_spec_search", default=SpecSearch())
+
+
+def current_search() -> SpecSearch:
+    """The :class:`SpecSearch` in force here: the innermost :func:`using_specs` block's, else ``SpecSearch()``
+    (``EDD_SIM_SCENES`` and the shipped specs)."""
+    return _CURRENT.get()
+
+
+@contextmanager
+def using_specs(search: SpecSearch):
+    """Within the block, ``search`` is the current search (and what :func:`resolve_domains` extends); on
+    leaving it, the one before it is again."""
+    token = _CURRENT.set(search)
+    try:
+        yield search
+    finally:
+        _CURRENT.reset(token)
+
+
+def spec_dirs() -> list[Path]:
+    """Folders searched for domain specs (the current search's, :meth:`SpecSearch.folders`)."""
+    return current_search().folders()
+
+
+def spec_files(directory: Path | None = None) -> dict[str, Path]:
+    """Domain id -> spec file: every ``*.yaml`` that declares a domain in the current search (or in
+    ``directory`` alone), with the spec files given on the command line. An id declared twice is an error."""
+    if directory is not None:
+        return _by_domain(_folder_specs([directory]))
+    return current_search().spec_files()
 
 
 def is_spec_path(token: str) -> bool:
     return token.endswith((".yaml", ".yml")) or "/" in token or os.sep in token
 
 
-def resolve_domain(token: str, option: str = "--domains") -> str:
-    """A domain id, or the path of a spec file: the file is validated like a shipped spec, registered for this
-    process and the workers it starts, and its domain id returned."""
-    token = token.strip()
-    if not is_spec_path(token):
-        get_spec(token)
-        return token
-    path = Path(token).expanduser().resolve()
-    if not path.is_file():
-        raise SpecError(f"{option} {token}: no such spec file")
-    spec = load_spec(path)
-    files = spec_files()
-    if spec.domain in files and files[spec.domain].resolve() != path:
-        raise SpecError(f"{path}: field 'domain': {spec.domain!r} is already declared by {files[spec.domain]}; "
-                        "give this spec another domain id")
-    current = [p for p in os.environ.get(SPEC_FILES_ENV, "").split(os.pathsep) if p]
-    os.environ[SPEC_FILES_ENV] = os.pathsep.join(dict.fromkeys([*current, str(path)]))
-    get_spec.cache_clear()
-    return spec.domain
-
-
 def resolve_domains(text, option: str = "--domains") -> list[str]:
-    """``A,B,path/to/c.yaml`` (or a list of such tokens) -> domain ids, in order."""
+    """``A,B,path/to/c.yaml`` (or a list of such tokens) -> domain ids, in order. A spec file is validated like
+    a shipped spec and added to the current search (:func:`current_search`) for the rest of its block (a
+    command's :func:`using_specs` block): its domain is then looked up by id like any other."""
     tokens = [t.strip() for t in (text.split(",") if isinstance(text, str) else text) if str(t).strip()]
-    return [resolve_domain(t, option) for t in tokens]
+    search, names = current_search().resolve(tokens, option)
+    _CURRENT.set(search)
+    return names
 
 
-def spec_digest(domain: str) -> dict:
-    """What a dataset records of the spec it was made from: its file, content hash and parsed fields."""
-    path = spec_files()[domain]
+def resolve_domain(token: str, option: str = "--domains") -> str:
+    """A domain id, or the path of a spec file (see :func:`resolve_domains`): its domain id."""
+    return resolve_domains([token], option)[0]
+
+
+def spec_digest(domain: str | DomainSpec) -> dict:
+    """What a dataset records of the spec it was made from (a domain of the current search, or a spec read
+    from a file): its file, content hash and parsed fields."""
+    path = Path(domain.path) if isinstance(domain, DomainSpec) else spec_files()[domain]
     raw = Path(path).read_bytes()
     return {"file": str(path), "sha256": hashlib.sha256(raw).hexdigest(), "fields": yaml.safe_load(raw)}
 
@@ -445,9 +594,9 @@ def changed_fields(old, new, prefix: str = "") -> list[str]:
     return [] if old == new else [prefix.rstrip(".")]
 
 
-@lru_cache(maxsize=None)
 def get_spec(domain: str) -> DomainSpec:
-    """The parsed, checked spec of a domain (cached: the same object for the same name).
+    """The parsed, checked spec of a domain in the current search (:func:`current_search`; cached per version
+    of its file: the same object while the file is unchanged; ``get_spec.cache_clear()`` forgets them).
 
     Args:
         domain: A domain id with a spec file (``Home``, ``SmallOffice``, ... ; ``edd-sim domains``
@@ -460,12 +609,10 @@ def get_spec(domain: str) -> DomainSpec:
         SpecError: An unknown domain, or a spec file that does not parse (the message names the
             file and field).
     """
-    files = spec_files()
-    if domain not in files:
-        where = ", ".join(str(d) for d in spec_dirs())
-        raise SpecError(f"unknown domain {domain!r}; known: {', '.join(files)} (one YAML per domain in {where}; "
-                        "or give the path of a spec file)")
-    return load_spec(files[domain])
+    return current_search().get(domain)
+
+
+get_spec.cache_clear = _parsed.cache_clear
 
 
 def load_sequences(path: Path | None = None) -> dict[str, tuple[str, ...]]:
