@@ -109,12 +109,14 @@ def test_sequence_and_sweep_take_spec_files(tmp_path):
 
 
 def test_workers_get_the_spec_as_data_and_nothing_is_left_behind(tmp_path):
-    """Spawned workers render a spec file's scenes from the DomainSpec in each job (they cannot look the id
-    up: no environment variable names the file); the command's spec search ends with it."""
+    """Spawned workers render a spec file's scenes (no environment variable names the file: each job carries
+    its DomainSpec); a job renders from its spec where the id is unknown; the command's spec search ends with
+    the command."""
     import os
     import pickle
 
-    from edd_sim.scene.spec import load_spec, spec_files
+    from edd_sim.data.scene_jobs import Job, scene_files
+    from edd_sim.scene.spec import SpecSearch, load_spec, spec_files, using_specs
 
     spec = _crowded(tmp_path / "my")
     out = tmp_path / "data"
@@ -126,6 +128,11 @@ def test_workers_get_the_spec_as_data_and_nothing_is_left_behind(tmp_path):
     assert not {"EDD_SIM_SCENES", "EDD_SIM_SPEC_FILES"} & set(os.environ)
     parsed = load_spec(spec)
     assert pickle.loads(pickle.dumps(parsed)) == parsed
+    job = Job("Crowded", 0, 0, str(tmp_path / "job"), "Pepper", 64, 36, spec=parsed)
+    with using_specs(SpecSearch()):
+        assert "Crowded" not in spec_files()
+        sidecar = json.loads(scene_files(pickle.loads(pickle.dumps(job)))["scene"])
+    assert sidecar == json.loads((out / "Rendered" / "Pepper" / "Scenes" / "Crowded_0.json").read_text())
 
 
 def test_get_spec_follows_the_folders_it_is_looked_up_in(tmp_path, monkeypatch):

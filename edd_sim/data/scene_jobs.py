@@ -24,7 +24,7 @@ from edd_sim.guard import die_with_parent
 from edd_sim.io import atomic_write, encode_png, json_bytes
 from edd_sim.scene.surfaces import DEFAULT_STYLE
 from edd_sim.scene.sampling import SamplingError, sample_scene, scene_seed, stage_rng
-from edd_sim.scene.spec import DomainSpec
+from edd_sim.scene.spec import DomainSpec, SpecSearch, adopt_search, current_search
 from edd_sim.errors import EddSimError
 
 COLLECTION = "Rendered"
@@ -94,17 +94,20 @@ def annotate(config, spec, seed: int, n_raters: int = N_RATERS) -> dict:
 _RENDERER = None
 
 
-def init_worker(workers: int, parent: int | None = None) -> None:
+def init_worker(workers: int, parent: int | None = None, specs: SpecSearch | None = None) -> None:
     """Run in each worker before SAPIEN loads: die with the parent process (also on ``kill -9``)
     and share the cores among workers, since Mesa's software renderer (llvmpipe) otherwise
     starts one thread per core in every worker and they fight over the same cores.
 
     Given its ``parent``'s PID (as :func:`worker_pool` does, which stops the workers itself
     on Ctrl-C) the worker also leaves Ctrl-C to the parent, so that one line, not a
-    traceback per worker, is printed."""
+    traceback per worker, is printed. Given the parent's spec search (``specs``), the worker looks
+    domain ids up as the parent does (a dataset of a user's domain loads in a training worker)."""
     die_with_parent(parent or os.getppid())
     if parent is not None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if specs is not None:
+        adopt_search(specs)
     os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
 
 
@@ -121,7 +124,7 @@ def worker_pool(workers: int):
         yield _SHARED[workers]
         return
     pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=init_worker,
-                               initargs=(workers, os.getpid()))
+                               initargs=(workers, os.getpid(), current_search()))
     try:
         yield pool
     except BaseException:
