@@ -106,3 +106,43 @@ def test_sequence_and_sweep_take_spec_files(tmp_path):
     sweep.write_text(yaml.safe_dump({"data": {"generate": {"domains": "my/crowded.yaml,Home", "per_domain": 6}},
                                      "fixed": {"epochs": 1}, "grid": {"arch": ["single"]}}))
     assert load_sweep(sweep).generate["domains"] == ["Crowded", "Home"]
+
+
+def test_workers_get_the_spec_as_data_and_nothing_is_left_behind(tmp_path):
+    """Spawned workers render a spec file's scenes (no environment variable names the file: each job carries
+    its DomainSpec); a job renders from its spec where the id is unknown; the command's spec search ends with
+    the command."""
+    import os
+    import pickle
+
+    from edd_sim.data.scene_jobs import Job, scene_files
+    from edd_sim.scene.spec import SpecSearch, load_spec, spec_files, using_specs
+
+    spec = _crowded(tmp_path / "my")
+    out = tmp_path / "data"
+    _ok(["generate", "--out", out, "--domains", str(spec), "--per-domain", "2", "--size", "64x36", "--workers", "2"])
+    assert sorted(p.name for p in (out / "Rendered" / "Pepper" / "Images").iterdir()) == ["Crowded_0.png",
+                                                                                         "Crowded_1.png"]
+    _ok(["--specs", tmp_path / "my", "domains"])
+    assert "Crowded" not in spec_files()
+    assert not {"EDD_SIM_SCENES", "EDD_SIM_SPEC_FILES"} & set(os.environ)
+    parsed = load_spec(spec)
+    assert pickle.loads(pickle.dumps(parsed)) == parsed
+    job = Job("Crowded", 0, 0, str(tmp_path / "job"), "Pepper", 64, 36, spec=parsed)
+    with using_specs(SpecSearch()):
+        assert "Crowded" not in spec_files()
+        sidecar = json.loads(scene_files(pickle.loads(pickle.dumps(job)))["scene"])
+    assert sidecar == json.loads((out / "Rendered" / "Pepper" / "Scenes" / "Crowded_0.json").read_text())
+
+
+def test_get_spec_follows_the_folders_it_is_looked_up_in(tmp_path, monkeypatch):
+    """The cached spec of an id is the one of the folders searched now, not of an earlier look-up."""
+    for name, adults in (("a", [1, 1]), ("b", [7, 7])):
+        path = _crowded(tmp_path / name)
+        data = yaml.safe_load(path.read_text())
+        data["population"]["adults"] = adults
+        path.write_text(yaml.safe_dump(data))
+    monkeypatch.setenv("EDD_SIM_SCENES", str(tmp_path / "a"))
+    assert get_spec("Crowded").population.adults == (1, 1)
+    monkeypatch.setenv("EDD_SIM_SCENES", str(tmp_path / "b"))
+    assert get_spec("Crowded").population.adults == (7, 7)
