@@ -40,6 +40,9 @@ lighting:
   sun: [1.0, 1.8]
   color_temperature: [3200, 4800]
   lamps: [2, 4]
+# The camera (docs/look.md, "A domain's look"): fitted on seeds other than 71 so that the domain's frames
+# have the real datasets' pixel mean and SD per channel.
+look: {exposure: -0.1, white_balance: 3600, contrast: 1.15}
 norms:
   offsets: {Vaccum Cleaning: -0.21, Mopping the Floor: -0.41, Carry Warm Food: -0.37, Carry Cold Food: -0.28, Carry Drinks: -0.32, Carry Small Objects: -0.25, Carry Large Objects: -0.12, Cleaning: -0.38, Starting a conversation: -0.22}
   terms:

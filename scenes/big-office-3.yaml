@@ -43,6 +43,9 @@ lighting:
   sun: [1.2, 2.0]
   color_temperature: [3500, 5000]
   lamps: [2, 4]
+# The camera (docs/look.md, "A domain's look"): fitted on seeds other than 71 so that the domain's frames
+# have the real datasets' pixel mean and SD per channel.
+look: {exposure: 0, white_balance: 5000, contrast: 1}
 norms:
   offsets: {Vaccum Cleaning: -0.01, Mopping the Floor: -0.11, Carry Warm Food: -0.26, Carry Cold Food: -0.18, Carry Drinks: -0.17, Carry Small Objects: -0.18, Carry Large Objects: 0.11, Cleaning: -0.22, Starting a conversation: -0.11}
   terms:

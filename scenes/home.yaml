@@ -45,6 +45,9 @@ lighting:
   sun: [1.2, 2.2]
   color_temperature: [2800, 4500]
   lamps: [1, 2]
+# The camera (docs/look.md, "A domain's look"): fitted on seeds other than 71 so that the domain's frames
+# have the real datasets' pixel mean and SD per channel.
+look: {exposure: 0.2, white_balance: 4600, contrast: 1}
 norms:
   offsets: {}
   terms: []

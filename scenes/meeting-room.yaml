@@ -41,6 +41,9 @@ lighting:
   sun: [0.8, 1.6]
   color_temperature: [3200, 4800]
   lamps: [1, 3]
+# The camera (docs/look.md, "A domain's look"): fitted on seeds other than 71 so that the domain's frames
+# have the real datasets' pixel mean and SD per channel.
+look: {exposure: 0.2, white_balance: 4700, contrast: 1}
 norms:
   offsets: {Vaccum Cleaning: -0.28, Mopping the Floor: -0.19, Carry Warm Food: -0.62, Carry Cold Food: -0.54, Carry Drinks: -0.71, Carry Small Objects: -0.56, Carry Large Objects: -0.15, Cleaning: -0.56, Starting a conversation: -0.06}
   terms:

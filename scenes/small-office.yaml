@@ -41,6 +41,9 @@ lighting:
   sun: [1.0, 2.0]
   color_temperature: [3000, 4500]
   lamps: [1, 2]
+# The camera (docs/look.md, "A domain's look"): fitted on seeds other than 71 so that the domain's frames
+# have the real datasets' pixel mean and SD per channel.
+look: {exposure: -0.1, white_balance: 5300, contrast: 1}
 norms:
   offsets: {Vaccum Cleaning: -0.52, Mopping the Floor: -0.49, Carry Warm Food: -0.44, Carry Cold Food: -0.32, Carry Drinks: -0.36, Carry Small Objects: -0.42, Carry Large Objects: -0.47, Cleaning: -0.55, Starting a conversation: -0.03}
   terms:

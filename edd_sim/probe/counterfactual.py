@@ -196,6 +196,7 @@ def environment_swap(config_a: SceneConfig, domain_b: str | DomainSpec, seed: in
     return SceneConfig(
         domain=spec_b.domain, seed=s, room=room, furniture=tuple(furniture), agents=agents, groups=groups,
         music=config_a.music, work_radius=config_a.work_radius, lighting=sample_lighting(spec_b, room, s), camera=camera,
+        look=spec_b.look,
     )
 
 

@@ -190,7 +190,8 @@ class Renderer:
     ``style="flat"`` draws every part in its one colour, the frames of edd-sim before textures.
     Both give the same instance, class and depth maps of the same SceneConfig. ``exposure`` (stops,
     :data:`edd_sim.scene.surfaces.EXPOSURE_RANGE`) doubles every light per stop, in either look; the
-    textured look's camera (white balance, exposure, tone curve) is in :mod:`edd_sim.scene.surfaces`."""
+    textured look's camera (white balance, exposure, tone curve) is in :mod:`edd_sim.scene.surfaces`, and a
+    SceneConfig's ``look`` (its domain spec's) changes it for that scene in the textured look only."""
 
     def __init__(self, width: int = 256, height: int = 144, shader: str = "default", style: str = DEFAULT_STYLE,
                  exposure: float = 0.0):
@@ -323,7 +324,7 @@ class Renderer:
         color = self.camera.get_picture("Color")
         rgb = np.clip(color[..., :3] * 255 + 0.5, 0, 255).astype(np.uint8)
         if self.style == "textured":
-            rgb = tone_map(rgb)
+            rgb = tone_map(rgb, config.look.contrast)
         entity_ids = self.camera.get_picture("Segmentation")[..., 1]
         lookup = np.zeros(max(int(entity_ids.max()), max(instance_of, default=0)) + 1, np.int32)
         for entity_id, k in instance_of.items():

@@ -464,7 +464,8 @@ def retry_seed(seed: int, attempt: int) -> int:
 
 
 def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
-    """Draw one scene of a domain: room, camera, furniture, people, robot, lighting.
+    """Draw one scene of a domain: room, camera, furniture, people, robot, lighting (and the spec's camera
+    look, carried as it is).
 
     Args:
         spec: The domain's spec (:func:`edd_sim.get_spec`).
@@ -496,7 +497,7 @@ def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
     return SceneConfig(
         domain=spec.domain, seed=int(seed), room=room, furniture=tuple(furniture), agents=(robot, *agents),
         groups=tuple(groups), music=music, work_radius=work_radius, lighting=sample_lighting(spec, room, seed),
-        camera=camera,
+        camera=camera, look=spec.look,
     )
 
 

@@ -92,6 +92,18 @@ class Camera:
 
 
 @dataclass(frozen=True)
+class Look:
+    """How the textured look's camera draws a scene (docs/look.md, "A domain's look"): ``exposure`` stops on
+    top of the renderer's own exposure, the colour temperature drawn as white (``white_balance``, kelvin) and
+    the tone curve's ``contrast`` around mid grey (1: unchanged). The defaults are the look of a spec without
+    ``look:``; the flat look draws none of it."""
+
+    exposure: float = 0.0
+    white_balance: float = 4300.0
+    contrast: float = 1.0
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     domain: str
     seed: int
@@ -104,6 +116,7 @@ class SceneConfig:
     lighting: Lighting
     camera: Camera
     schema: int = 1
+    look: Look = Look()  # the domain's camera look (a scene file without one: the default look)
 
     @property
     def robot(self) -> Agent:
@@ -155,6 +168,7 @@ _FIELD_TYPES: dict[tuple[type, str], Any] = {
     (SceneConfig, "groups"): (Group,),
     (SceneConfig, "lighting"): Lighting,
     (SceneConfig, "camera"): Camera,
+    (SceneConfig, "look"): Look,
 }
 
 __all__ = [
@@ -164,6 +178,7 @@ __all__ = [
     "Group",
     "Light",
     "Lighting",
+    "Look",
     "Room",
     "SceneConfig",
 ]

@@ -20,6 +20,7 @@ import yaml
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.resources import assets_dir, scenes_dir
 from edd_sim.errors import EddSimError
+from edd_sim.scene.scene_config import Look
 
 PLACEMENTS = ("wall", "corner", "center", "anywhere", "cluster", "front", "around", "row", "floor")
 FLOOR_MATERIALS = ("wood", "carpet", "tiles", "concrete")
@@ -131,6 +132,7 @@ class DomainSpec:
     lighting: LightingRule
     norms: Norms
     path: str = ""
+    look: Look = Look()  # the camera look its scenes are drawn with (parse_look)
 
 
 ROBOT_PLACEMENTS = ("near_human", "in_group", "facing_group", "behind_human", "free")
@@ -196,6 +198,23 @@ class SpecReader:
         return tuple(int(v) for v in value) if integer else tuple(float(v) for v in value)
 
 
+# The knobs of a spec's ``look:`` and their allowed ranges (docs/scenes.md, docs/look.md).
+LOOK_RANGES: dict[str, tuple[float, float]] = {
+    "exposure": (-2.0, 2.0),  # stops, added to the renderer's (--exposure)
+    "white_balance": (2500.0, 10000.0),  # kelvin drawn as white
+    "contrast": (0.5, 2.0),  # slope of the tone curve around mid grey
+}
+
+
+def parse_look(raw: Any, path: str) -> Look:
+    """The spec's ``look:`` mapping as a :class:`Look` (an empty mapping: the default look); a knob outside
+    :data:`LOOK_RANGES`, an unknown knob or a non-mapping is a SpecError naming ``path`` and the field."""
+    reader = SpecReader(path, raw, "look.")
+    reader.check_keys(tuple(LOOK_RANGES))
+    default = Look()
+    return Look(**{name: reader.number(name, getattr(default, name), lo, hi) for name, (lo, hi) in LOOK_RANGES.items()})
+
+
 def _palette_names() -> set[str]:
     return set(load_palettes())
 
@@ -213,7 +232,7 @@ def _feature_names() -> set[str]:
 def parse_spec(data: Any, path: str) -> DomainSpec:
     top = SpecReader(path, data)
     top.check_keys(("domain", "description", "style", "room", "furniture", "population", "robot", "music",
-                    "camera", "lighting", "norms"))
+                    "camera", "lighting", "norms", "look"))
     domain = top.text("domain")
     if not DOMAIN_ID.match(domain):
         top.fail("domain", f"{domain!r} is not a domain id: CamelCase words joined by '-', no '_' or spaces")
@@ -320,6 +339,7 @@ def parse_spec(data: Any, path: str) -> DomainSpec:
         room=room, furniture=tuple(furniture), population=population, robot=robot,
         music=top.number("music", 0.0, 0, 1), camera=camera, lighting=lighting,
         norms=Norms({k: float(v) for k, v in offsets.items()}, tuple(terms)), path=path,
+        look=parse_look(top.get("look", {}), path),
     )
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from edd_sim.scene.scene_config import Look
 from edd_sim.scene.textures import FLOOR_TEXTURES, MATERIALS, VARIANTS, WALL_TEXTURE, load_texture
 from edd_sim.errors import EddSimError
 
@@ -34,9 +35,11 @@ LAMP_GAIN = 4.0  # a spot light's cone puts the lamp's power on the floor below 
 LAMP_CONE = (math.radians(70), math.radians(150))  # inner, outer full angles
 # The camera of the textured look (docs/look.md, "Exposure and tone"): a fixed white balance, an exposure and a
 # tone curve, set so that the six paper domains' frames have the real datasets' pixel mean and SD per channel.
-WHITE_BALANCE_K = 4300.0  # light of this colour temperature draws white; warmer light stays warm
+# A domain's spec may change exposure, white balance and contrast (its ``look:``, carried on the SceneConfig).
+WHITE_BALANCE_K = Look().white_balance  # 4300 K: light of this colour temperature draws white; warmer stays warm
 EXPOSURE_GAIN = 1.8  # the exposure at --exposure 0, as a factor on every light (the ambient one included)
 TONE_GAMMA = 1.6  # the frames' encoding gamma: linear ** (1 / TONE_GAMMA); SAPIEN's camera encodes with 2.2
+TONE_PIVOT = 0.5  # the level a look's contrast spreads the tone curve around (encoded 0-1: mid grey)
 TONE_VERSION = 2  # of the textured look's white balance, exposure and tone (1: none of them); in the manifest
 EXPOSURE_RANGE = (-4.0, 4.0)  # stops (EV) a user may set: each one doubles or halves every light
 
@@ -249,27 +252,29 @@ def kelvin_to_rgb(kelvin: float) -> tuple[float, float, float]:
     return tuple(float(v) for v in rgb / rgb.max())
 
 
-def camera_gain(exposure: float = 0.0) -> np.ndarray:
+def camera_gain(exposure: float = 0.0, look: Look | None = None) -> np.ndarray:
     """What the textured look's camera does to linear light, per channel, as a factor on every light:
-    ``EXPOSURE_GAIN * 2 ** exposure`` divided by the colour of ``WHITE_BALANCE_K`` (its white balance).
-    Scaling the lights is the same as scaling the linear picture (nothing in a scene glows), and
-    SAPIEN's camera clips only after it."""
-    return EXPOSURE_GAIN * 2.0 ** float(exposure) / np.asarray(kelvin_to_rgb(WHITE_BALANCE_K))
+    ``EXPOSURE_GAIN * 2 ** (exposure + look.exposure)`` divided by the colour of the look's white balance
+    (``WHITE_BALANCE_K`` in the default look). Scaling the lights is the same as scaling the linear picture
+    (nothing in a scene glows), and SAPIEN's camera clips only after it."""
+    look = look or Look()
+    return EXPOSURE_GAIN * 2.0 ** (float(exposure) + look.exposure) / np.asarray(kelvin_to_rgb(look.white_balance))
 
 
 def textured_ambient(config, exposure: float = 0.0) -> list[float]:
-    """The SceneConfig's ambient light as the textured look draws it (its camera's gain included)."""
-    gain = camera_gain(exposure)
+    """The SceneConfig's ambient light as the textured look draws it (its camera's gain, with the
+    SceneConfig's look, included)."""
+    gain = camera_gain(exposure, config.look)
     return [float(AMBIENT_SCALE * c * g) for c, g in zip(config.lighting.ambient, gain)]
 
 
 def add_textured_lights(scene, config, shadow: bool = True, exposure: float = 0.0, **where) -> list:
     """The SceneConfig's lights (not the ambient: :func:`textured_ambient`) as the textured look draws
-    them, its camera's gain (:func:`camera_gain` of ``exposure`` stops) included (the SceneConfig is not
-    changed); ``shadow=False`` leaves the key light's shadow out (to measure its cost); ``where`` goes to
+    them, its camera's gain (:func:`camera_gain` of ``exposure`` stops and the SceneConfig's look) included
+    (the SceneConfig is not changed); ``shadow=False`` leaves the key light's shadow out (to measure its cost); ``where`` goes to
     every ``add_*_light`` call (a ManiSkill scene's ``scene_idxs``)."""
     room = config.room
-    gain = camera_gain(exposure)
+    gain = camera_gain(exposure, config.look)
     lights = []
     for light in config.lighting.lights:
         color = [float(c * g) for c, g in zip(light.color, gain)]
@@ -283,16 +288,20 @@ def add_textured_lights(scene, config, shadow: bool = True, exposure: float = 0.
     return lights
 
 
-@lru_cache(maxsize=1)
-def _tone_table() -> np.ndarray:
-    levels = np.arange(256) / 255.0
-    return np.clip(levels ** (2.2 / TONE_GAMMA) * 255 + 0.5, 0, 255).astype(np.uint8)
+@lru_cache(maxsize=32)
+def _tone_table(contrast: float = 1.0) -> np.ndarray:
+    encoded = (np.arange(256) / 255.0) ** (2.2 / TONE_GAMMA)
+    if contrast != 1.0:
+        encoded = TONE_PIVOT + contrast * (encoded - TONE_PIVOT)
+    return np.clip(encoded * 255 + 0.5, 0, 255).astype(np.uint8)
 
 
-def tone_map(rgb):
+def tone_map(rgb, contrast: float = 1.0):
     """The textured look's tone curve on a frame as SAPIEN's camera gives it (uint8, encoded with gamma 2.2):
-    the same frame encoded with ``TONE_GAMMA``. Takes a numpy array or a torch tensor (a ManiSkill camera's)."""
-    table = _tone_table()
+    the same frame encoded with ``TONE_GAMMA``, then every level moved ``contrast`` times as far from
+    ``TONE_PIVOT`` (a look's contrast; 1 leaves the curve as it is), clipped to 0-255. Takes a numpy array or
+    a torch tensor (a ManiSkill camera's)."""
+    table = _tone_table(float(contrast))
     if isinstance(rgb, np.ndarray):
         return table[rgb]
     import torch

@@ -8,7 +8,8 @@ same :func:`edd_sim.scene.render.scene_items` as the stand-alone renderer, so bo
 same room; on a GPU, ManiSkill's batched rendering applies.
 
 On the CPU use ``sim_backend="physx_cpu", render_backend="cpu"`` (one env at a time).
-``style="textured"`` (the default) or ``"flat"`` draws the look of ``edd-sim generate --style``.
+``style="textured"`` (the default) or ``"flat"`` draws the look of ``edd-sim generate --style``, and
+``exposure`` (stops, -4 to 4) that of ``--exposure``.
 There is no robot to control (``robot_uids="none"``): the Pepper-like robot is a
 static social agent like the others, and actions are ignored. For a robot that moves
 and a reward, see ``EDDSocialWalk-v1`` (:mod:`edd_sim.sim.social_env`), which builds its
@@ -32,8 +33,8 @@ from edd_sim.scene.render import Item, camera_pose_matrix, scene_items, textured
 from edd_sim.scene.sampling import sample_scene
 from edd_sim.scene.scene_config import SceneConfig
 from edd_sim.scene.spec import get_spec
-from edd_sim.scene.surfaces import (DEFAULT_STYLE, Materials, add_textured_lights, check_style, textured_ambient,
-                                    tone_map)
+from edd_sim.scene.surfaces import (DEFAULT_STYLE, Materials, add_textured_lights, check_exposure, check_style,
+                                    textured_ambient, tone_map)
 
 ENV_ID = "EDDSocialScene-v1"
 
@@ -78,25 +79,38 @@ def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[
     return built
 
 
-def set_ambient(scene, config: SceneConfig, style: str = DEFAULT_STYLE) -> None:
-    """``config``'s ambient light in ``style`` (ManiSkill shares it between parallel scenes)."""
-    scene.set_ambient_light(textured_ambient(config) if check_style(style) == "textured"
-                            else list(config.lighting.ambient))
+def set_ambient(scene, config: SceneConfig, style: str = DEFAULT_STYLE, exposure: float = 0.0) -> None:
+    """``config``'s ambient light in ``style``, ``exposure`` stops brighter (ManiSkill shares it between
+    parallel scenes)."""
+    scene.set_ambient_light(textured_ambient(config, exposure) if check_style(style) == "textured"
+                            else [2.0 ** exposure * c for c in config.lighting.ambient])
 
 
-def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None, style: str = DEFAULT_STYLE) -> None:
-    """``config``'s lights in ``style`` (not the ambient light: :func:`set_ambient`)."""
+def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None, style: str = DEFAULT_STYLE,
+               exposure: float = 0.0) -> None:
+    """``config``'s lights in ``style``, ``exposure`` stops brighter (not the ambient light: :func:`set_ambient`),
+    as :class:`edd_sim.scene.render.Renderer` draws them."""
     if check_style(style) == "textured":
-        add_textured_lights(scene, config, scene_idxs=scene_idxs)
+        add_textured_lights(scene, config, scene_idxs=scene_idxs, exposure=exposure)
         return
-    room = config.room
+    room, gain = config.room, 2.0 ** exposure
     for light in config.lighting.lights:
+        color = [gain * c for c in light.color]
         if light.kind == "directional":
-            scene.add_directional_light(list(light.direction), list(light.color), shadow=True,
+            scene.add_directional_light(list(light.direction), color, shadow=True,
                                         shadow_scale=max(room.width, room.depth), shadow_map_size=1024,
                                         scene_idxs=scene_idxs)
         else:
-            scene.add_point_light(list(light.position), list(light.color), scene_idxs=scene_idxs)
+            scene.add_point_light(list(light.position), color, scene_idxs=scene_idxs)
+
+
+def tone_frames(rgb, configs: list[SceneConfig]):
+    """A batch of camera frames (one per parallel scene, torch) through the textured look's tone curve,
+    each with its SceneConfig's contrast."""
+    contrasts = {c.look.contrast for c in configs}
+    if len(contrasts) == 1:
+        return tone_map(rgb, contrasts.pop())
+    return torch.stack([tone_map(rgb[i], c.look.contrast) for i, c in enumerate(configs)])
 
 
 def instance_lookup(instance_of: dict[int, int]) -> np.ndarray:
@@ -127,10 +141,11 @@ class EDDSocialSceneEnv(BaseEnv):
     SUPPORTED_ROBOTS = ["none"]
 
     def __init__(self, *args, config: SceneConfig | None = None, domain: str = "Home", seed: int = 0,
-                 width: int = 256, height: int = 144, style: str = DEFAULT_STYLE, **kwargs):
+                 width: int = 256, height: int = 144, style: str = DEFAULT_STYLE, exposure: float = 0.0, **kwargs):
+        self.style = check_style(style)
+        self.exposure = check_exposure(exposure, "exposure")
         self.config = config or sample_scene(get_spec(domain), seed)
         self.width, self.height = width, height
-        self.style = check_style(style)
         self._textures = None  # the textured look's materials, made once the render device exists
         self.instance_of: dict[int, int] = {}
         kwargs.setdefault("robot_uids", "none")
@@ -151,8 +166,8 @@ class EDDSocialSceneEnv(BaseEnv):
         self.instance_of = {int(actor.per_scene_id[0]): item.agent + 1 for item, actor in built if item.agent >= 0}
 
     def _load_lighting(self, options: dict) -> None:
-        set_ambient(self.scene, self.config, self.style)
-        add_lights(self.scene, self.config, style=self.style)
+        set_ambient(self.scene, self.config, self.style, self.exposure)
+        add_lights(self.scene, self.config, style=self.style, exposure=self.exposure)
 
     @property
     def _default_sensor_configs(self):
@@ -172,7 +187,7 @@ class EDDSocialSceneEnv(BaseEnv):
         if self.style == "textured":
             for sensor in data.values():
                 if "rgb" in sensor:
-                    sensor["rgb"] = tone_map(sensor["rgb"])
+                    sensor["rgb"] = tone_frames(sensor["rgb"], [self.config])
         return data
 
     def _get_obs_agent(self):

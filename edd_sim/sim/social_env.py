@@ -39,6 +39,8 @@ and with ``obs_mode`` ``rgb`` / ``segmentation`` / ``rgb+segmentation`` the elev
 camera's ``rgb`` (uint8 HxWx3) and ``segmentation``, the instance map with the project's
 ids (int32 HxW, ``k = agent index + 1``, 0 = environment). ``obs_mode="state"`` renders
 nothing (unless a model gives the reward).
+``style`` (``textured`` | ``flat``) and ``exposure`` (stops, -4 to 4) draw the look of
+``edd-sim generate --style / --exposure``; each scene's own look (its spec's ``look:``) applies too.
 
 **Reward and info.** After every move the features are recomputed from the robot's new
 pose; ``info["expected"]`` holds the norm model's expected 1-5 scores of all nine
@@ -71,8 +73,9 @@ from edd_sim.sim.appropriateness import RunScorer, ScorerError, action_index
 from edd_sim.sim.base_motion import Footprints, ego_target, with_robot_pose
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.labels.features import scene_features
-from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, check_style, tone_map
-from edd_sim.sim.maniskill_env import add_lights, build_actors, camera_config, instance_lookup, set_ambient, to_instances
+from edd_sim.scene.surfaces import DEFAULT_STYLE, Materials, check_exposure, check_style
+from edd_sim.sim.maniskill_env import (add_lights, build_actors, camera_config, instance_lookup, set_ambient,
+                                       to_instances, tone_frames)
 from edd_sim.scene.render import Item, yaw_quaternion
 from edd_sim.scene.sampling import SamplingError, sample_scene
 from edd_sim.scene.scene_config import SceneConfig
@@ -133,9 +136,10 @@ class SocialWalkEnv(BaseEnv):
     def __init__(self, *args, domain: str = "Home", shift: str | None = None, severity: int = 3,
                  config: SceneConfig | None = None, width: int = 256, height: int = 144, control: str = "delta",
                  intent: str | int | None = None, model: str | None = None, fold: int = 0, max_step: float = 0.25,
-                 max_turn: float = 30.0, style: str = DEFAULT_STYLE, **kwargs):
+                 max_turn: float = 30.0, style: str = DEFAULT_STYLE, exposure: float = 0.0, **kwargs):
         check_scene_request(domain, shift, severity)
         self.style = check_style(style)
+        self.exposure = check_exposure(exposure, "exposure")
         self._textures = None  # the textured look's materials, made once the render device exists
         _check_choice("control", control, CONTROLS)
         obs_mode = kwargs.get("obs_mode") or self.SUPPORTED_OBS_MODES[0]
@@ -256,9 +260,9 @@ class SocialWalkEnv(BaseEnv):
     def _load_lighting(self, options: dict) -> None:
         # ManiSkill's ambient light is one for all parallel scenes: the first scene's
         style = self.look()
-        set_ambient(self.scene, self.configs[0], style)
+        set_ambient(self.scene, self.configs[0], style, self.exposure)
         for i, config in enumerate(self.configs):
-            add_lights(self.scene, config, [i] if self.num_envs > 1 else None, style=style)
+            add_lights(self.scene, config, [i] if self.num_envs > 1 else None, style=style, exposure=self.exposure)
 
     @property
     def _default_sensor_configs(self):
@@ -345,7 +349,7 @@ class SocialWalkEnv(BaseEnv):
         data = self.scene.sensors["camera"].get_obs(rgb=True, depth=False, position=False, segmentation=True)
         ids = data["segmentation"][..., 0].cpu().numpy()
         instances = np.stack([to_instances(lookup, ids[i]) for i, lookup in enumerate(self._lookups)])
-        rgb = tone_map(data["rgb"]) if self.look() == "textured" else data["rgb"]
+        rgb = tone_frames(data["rgb"], self.configs) if self.look() == "textured" else data["rgb"]
         frame = {"rgb": rgb, "segmentation": torch.from_numpy(instances)}
         self._frame_cache = (self._version, frame)
         return frame
