@@ -28,6 +28,7 @@ import yaml
 
 from edd_sim.constants import ACTIONS, MANNERSDB_FEATURES
 from edd_sim.resources import assets_dir, scenes_dir
+from edd_sim.scene.scene_config import Look
 from edd_sim.scene.spec_reader import (SpecError, SpecReader, custom, number, read_rule, read_yaml, rules, section,
                                        span, text)
 
@@ -213,6 +214,22 @@ class RoomRule:
     windows: tuple[int, int] = field(metadata=span(0, 8, (0, 2), integer=True))
 
 
+# The knobs of a spec's ``look:`` and their allowed ranges (docs/scenes.md, docs/look.md).
+LOOK_RANGES: dict[str, tuple[float, float]] = {
+    "exposure": (-2.0, 2.0),  # stops, added to the renderer's (--exposure)
+    "white_balance": (2500.0, 10000.0),  # kelvin drawn as white
+    "contrast": (0.5, 2.0),  # slope of the tone curve around mid grey
+}
+
+
+def parse_look(reader: SpecReader) -> Look:
+    """The spec's ``look:`` mapping as a :class:`Look` (absent or empty: the default look); a knob outside
+    :data:`LOOK_RANGES` or an unknown one is a SpecError naming the file and the field."""
+    reader.check_keys(tuple(LOOK_RANGES))
+    default = Look()
+    return Look(**{name: reader.number(name, getattr(default, name), lo, hi) for name, (lo, hi) in LOOK_RANGES.items()})
+
+
 @dataclass(frozen=True)
 class DomainSpec:
     domain: str = field(metadata=text(check=_domain_id_problem))
@@ -228,6 +245,7 @@ class DomainSpec:
     lighting: LightingRule = field(metadata=section(LightingRule))
     norms: Norms = field(metadata=section(Norms, {}))
     path: str = ""  # the file it was read from
+    look: Look = field(default=Look(), metadata=section(parse_look, {}))  # its camera
 
 
 def parse_spec(data: Any, path: str) -> DomainSpec:
