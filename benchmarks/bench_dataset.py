@@ -47,7 +47,7 @@ def main() -> None:
     size = (h, w)
     ds = EddDataset(a.data, views=a.strategy, size=size, fold=0, folds=a.folds)
     n = len(ds)
-    train = make_folds(ds.frame["domain"].to_numpy(), a.folds)[0]["train"]
+    train = make_folds(ds.frame["domain"].to_numpy(), folds=a.folds)[0]["train"]
 
     def dataloader():
         for batch in DataLoader(ds, batch_size=a.batch, num_workers=2):
@@ -57,7 +57,8 @@ def main() -> None:
         prepared = prepare(ds.frame, size=size, workers=2)
         pools = box_pools(prepared, train)
         for lo in range(0, n, a.batch):
-            decompose(prepared, a.strategy, pools, seed=seed_of(42, "decoys"), indices=np.arange(lo, min(n, lo + a.batch))).sum()
+            decompose(prepared, a.strategy, pools=pools, seed=seed_of(42, "decoys"),
+                      indices=np.arange(lo, min(n, lo + a.batch))).sum()
 
     timings = alternate({"dataloader": dataloader, "learners": learners}, rounds=a.rounds)
     print(f"\n{n} images, views {a.strategy} at {w}x{h}")

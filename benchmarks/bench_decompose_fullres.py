@@ -105,7 +105,7 @@ def dataset(root: Path, n: int):
         per = -(-n // len(DOMAINS))
         print(f"rendering {per * len(DOMAINS)} scenes at 1920x1080 into {root} (once; reused afterwards) ...",
               flush=True)
-        generate(list(DOMAINS), per, 0, root, width=1920, height=1080, progress=False)
+        generate(list(DOMAINS), per, seed=0, out=root, width=1920, height=1080, progress=False)
     df = load_dataset(root)
     df = df[df["scene_path"].notna()].head(n).reset_index(drop=True)
     if df.empty:
@@ -127,7 +127,7 @@ def main() -> None:
     dets = [gt_detections(r) for r in rows]
     h, w = rgbs[0].shape[:2]
     pool = np.concatenate([D.resize_detections(d, SIZE)[1] for d in dets])
-    decoys = D.draw_decoys(df["image_id"], ["pool"] * len(df), {"pool": pool})
+    decoys = D.draw_decoys(df["image_id"], ["pool"] * len(df), pools={"pool": pool})
     print(f"{len(df)} images at {w}x{h}, {np.mean([len(d) for d in dets]):.1f} agents each, "
           f"{decoys.shape[1]} decoys; views at {SIZE[1]}x{SIZE[0]}; torch threads {torch.get_num_threads()}")
 
@@ -168,7 +168,7 @@ def main() -> None:
     pools = {"pool": pool}
 
     def at(threads: int, guarded: bool):
-        run = (lambda: D.decompose(one, "bbox", pools)) if guarded else \
+        run = (lambda: D.decompose(one, "bbox", pools=pools)) if guarded else \
             (lambda: D._decompose(one, "bbox", pools, D.DECOYS, 42, None, 256))
 
         def fn():

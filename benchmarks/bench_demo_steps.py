@@ -92,7 +92,8 @@ def training(rounds: int, epochs: int) -> None:
             replay.add_domain("prior", np.arange(n + n_val, len(trunk)), np.random.default_rng(0))
             train.adam = make
             try:
-                train_step(Tail(model, 19), trunk, targets, np.arange(n), np.arange(n, n + n_val), settings,
+                train_step(Tail(model, 19), trunk, targets=targets, train_idx=np.arange(n),
+                           val_idx=np.arange(n, n + n_val), settings=settings,
                            seed=1, device="cpu", replay=replay)
             finally:
                 train.adam = default_adam
@@ -116,7 +117,7 @@ def renders(rounds: int, scenes: int) -> None:
         def three_calls():
             folder = Path(tmp) / f"r{next(counter)}"
             for name in sets:  # three datasets, as a probe's baseline and two shifted sets
-                generate(["Home", "Hallway"], scenes, 7, folder / name, workers=2, progress=False)
+                generate(["Home", "Hallway"], scenes, seed=7, out=folder / name, workers=2, progress=False)
 
         def shared():
             with shared_pool(2):
@@ -219,7 +220,7 @@ def trunk(rounds: int, images: int) -> None:
         return (x.float() - self.mean) / self.std
 
     def outputs():
-        return trunk_outputs(model, views, BLOCKS, "cpu")
+        return trunk_outputs(model, views, k=BLOCKS, device="cpu")
 
     _compare_trunks({"NCHW": _patched(Normalise, "forward", nchw, outputs), "channels-last": outputs}, "NCHW",
                     "channels-last", rounds, images, "4", "trunk", "channels-last vs NCHW tensors")
@@ -232,7 +233,7 @@ def folded(rounds: int, images: int) -> None:
     model, views = _trunk_inputs(images)
 
     def outputs():
-        return trunk_outputs(model, views, BLOCKS, "cpu")
+        return trunk_outputs(model, views, k=BLOCKS, device="cpu")
 
     apart = _patched(networks, "batchnorms_folded", contextlib.nullcontext, outputs)  # before: run as they are
     _compare_trunks({"BatchNorms apart": apart, "BatchNorms folded": outputs}, "BatchNorms apart", "BatchNorms folded",
@@ -247,7 +248,7 @@ def batch(rounds: int, images: int) -> None:
     new = inference_batch("cpu")
 
     def side(size):
-        return lambda: trunk_outputs(model, views, BLOCKS, "cpu", batch=size)
+        return lambda: trunk_outputs(model, views, k=BLOCKS, device="cpu", batch=size)
 
     _compare_trunks({"batch 64": side(64), f"batch {new}": side(new)}, "batch 64", f"batch {new}", rounds, images,
                     "9", "batch", f"batches of {new} vs 64 images")
@@ -319,7 +320,7 @@ def labels(rounds: int, scenes: int) -> None:
         is_arrow = np.array([N.SCENE_TYPE[a] == "arrow" for a in ACTIONS])
         pred = np.clip(np.where(is_arrow, arrow @ model.coefs.T, circle @ model.coefs.T) + model.intercepts,
                        N.SCORE_MIN, N.SCORE_MAX)
-        return N.apply_modifiers(pred[0], raw, scene_terms(config), spec.norms)
+        return N.apply_modifiers(pred[0], raw, terms_values=scene_terms(config), norms=spec.norms)
 
     def side(score):
         return lambda: np.stack([score(c, s) for c, s in scenes_])

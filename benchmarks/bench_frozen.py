@@ -50,7 +50,7 @@ def main() -> None:
         root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), args.images // 2, size=(144, 256), seed=0)
         df = load_dataset(root)
         prepared = prepare(df, size=(h, w))
-    views = decompose(prepared, "bbox", box_pools(prepared, range(len(prepared))))
+    views = decompose(prepared, "bbox", pools=box_pools(prepared, range(len(prepared))))
     targets = (torch.from_numpy(df[list(ACTIONS)].to_numpy(np.float32)) - 1) / 4
     n = len(views)
     train_idx, val_idx = np.arange(n // 2, n - n // 8), np.arange(n - n // 8, n)
@@ -61,15 +61,17 @@ def main() -> None:
     full, _ = build_model("dual", "none")
 
     def fine_tune_all():
-        train_step(full, views, targets, train_idx, val_idx, settings, seed=0, device="cpu", replay=buffer)
+        train_step(full, views, targets=targets, train_idx=train_idx, val_idx=val_idx, settings=settings, seed=0,
+                   device="cpu", replay=buffer)
 
     sides = {"fine-tune all (paper)": fine_tune_all}
     for k in (int(v) for v in args.blocks.split(",")):
         model, _ = build_model("dual", "none")
 
         def frozen(model=model, k=k):
-            trunk = trunk_outputs(model, views, k, "cpu")
-            train_step(Tail(model, k), trunk, targets, train_idx, val_idx, settings, seed=0, device="cpu",
+            trunk = trunk_outputs(model, views, k=k, device="cpu")
+            train_step(Tail(model, k), trunk, targets=targets, train_idx=train_idx, val_idx=val_idx, settings=settings,
+                       seed=0, device="cpu",
                        replay=buffer)
 
         sides[f"freeze {k} blocks"] = frozen

@@ -56,7 +56,7 @@ def main() -> None:
         from edd_sim.data.generate import generate
 
         print(f"rendering {args.per_domain} scenes per paper domain into {args.data} (once) ...", flush=True)
-        generate(list(PAPER_DOMAINS), args.per_domain, 0, args.data, workers=2, progress=False)
+        generate(list(PAPER_DOMAINS), args.per_domain, seed=0, out=args.data, workers=2, progress=False)
     work = args.data.parent / "malloc-runs"
     print(f"torch threads {args.threads}, {args.rounds} rounds")
     sides = {"glibc default": True, "keep_freed_memory": False}

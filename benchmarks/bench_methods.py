@@ -57,7 +57,7 @@ def main() -> None:
         root = write_fixture_dataset(tmp, ("Home", "BigOffice-2"), args.images, size=(144, 256), seed=0)
         df = load_dataset(root)
         prepared = prepare(df, size=(h, w))
-    views = decompose(prepared, "bbox", box_pools(prepared, range(len(prepared))))
+    views = decompose(prepared, "bbox", pools=box_pools(prepared, range(len(prepared))))
     targets = (torch.from_numpy(df[list(ACTIONS)].to_numpy(np.float32)) - 1) / 4
     domains = df["domain"].to_numpy()
     steps = []
@@ -72,7 +72,7 @@ def main() -> None:
     def side(name):
         def run():
             model = copy.deepcopy(base)
-            to_inputs = (lambda v, m: trunk_outputs(m, v, k, "cpu")) if k else (lambda v, m: v)
+            to_inputs = (lambda v, m: trunk_outputs(m, v, k=k, device="cpu")) if k else (lambda v, m: v)
             ctx = FoldContext(model=model, learner=Tail(model, k) if k else model, inputs=to_inputs(views, model),
                               views=views, targets=targets, rows=df, device=torch.device("cpu"), settings=settings,
                               buffer_size=60, amp=False, wrap=(lambda m: Tail(m, k)) if k else (lambda m: m),

@@ -54,7 +54,8 @@ def main() -> None:
         net.train()
         for lo in range(0, len(views), batch):
             sel = slice(lo, lo + batch)
-            loss, _, _ = dense_loss(*net(views[sel])[:2], semantic[sel], depth[sel], weights, 1.0)
+            loss, _, _ = dense_loss(*net(views[sel])[:2], semantic=semantic[sel], depth=depth[sel], weights=weights,
+                                    depth_weight=1.0)
             opt_net.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)

@@ -71,7 +71,7 @@ def bench_generate(per_domain: int, rounds: int) -> str:
     def side(backend: str, n: int):
         def run():
             out = tmp / f"{backend}-{next(counter)}"
-            generate(DOMAINS, n, 0, out, 256, 144, workers=2, progress=False, backend=backend)
+            generate(DOMAINS, n, seed=0, out=out, width=256, height=144, workers=2, progress=False, backend=backend)
             shutil.rmtree(out)
         return run
 

@@ -46,12 +46,14 @@ def main() -> None:
 
             height, width = parse_size(args.size)
             t0 = time.perf_counter()
-            generate(list(PAPER_DOMAINS), args.per_domain, 0, Path(tmp) / "data", width, height, progress=False)
+            generate(list(PAPER_DOMAINS), args.per_domain, seed=0, out=Path(tmp) / "data", width=width, height=height,
+                     progress=False)
             print(f"generated {args.per_domain} x {len(PAPER_DOMAINS)} scenes at {args.size} in "
                   f"{time.perf_counter() - t0:.0f} s")
             data = Path(tmp) / "data"
         t0 = time.perf_counter()
-        paths = compare(args.real, data, args.out, detectors=parse_detectors(args.detectors), real_boxes=args.real_boxes,
+        paths = compare(args.real, data, out=args.out, detectors=parse_detectors(args.detectors),
+                        real_boxes=args.real_boxes,
                         log=print)
         seconds = time.perf_counter() - t0
     import pandas as pd

@@ -77,7 +77,7 @@ def main() -> None:
     data = args.data
     if data is None:
         data = tmp / "data"
-        generate(DOMAINS, args.per_domain, 11, data, workers=cores(), progress=False)
+        generate(DOMAINS, args.per_domain, seed=11, out=data, workers=cores(), progress=False)
     counter = itertools.count()
 
     def fresh(side: str) -> tuple[Path, Path]:

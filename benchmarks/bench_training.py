@@ -51,7 +51,8 @@ def bench_decomposition(df, rounds: int) -> tuple[dict[str, float], Timings]:
     """ms per image of every strategy on ready masks (batched), strategies alternating over rounds."""
     prepared = prepare(df, size=(144, 256))
     pools = box_pools(prepared, range(len(prepared)))
-    t = alternate({name: (lambda name=name: decompose(prepared, name, pools)) for name in STRATEGIES}, rounds=rounds)
+    t = alternate({name: (lambda name=name: decompose(prepared, name, pools=pools)) for name in STRATEGIES},
+                  rounds=rounds)
     return {name: 1000 * t.median(name) / len(prepared) for name in STRATEGIES}, t
 
 
@@ -114,7 +115,7 @@ def main() -> None:
     # 2. training: a CL step on the current domain with a buffer of the previous one (1:1 mixing)
     strategy = "bbox" if args.arch == "dual" else "nodec"
     pools = box_pools(prepared, range(len(prepared)))
-    views = decompose(prepared, strategy, pools)
+    views = decompose(prepared, strategy, pools=pools)
     n = len(views)
     reps = -(-args.images // n)
     views = views.repeat(reps, 1, 1, 1, 1)[: max(args.images, n)]
@@ -137,7 +138,8 @@ def main() -> None:
     samples = [0]
 
     def pipeline(settings_=settings, key="pipeline"):
-        hist = train_step(model, views, targets, train_idx, val_idx, settings_, seed=0, device=device, replay=buffer)
+        hist = train_step(model, views, targets=targets, train_idx=train_idx, val_idx=val_idx, settings=settings_,
+                          seed=0, device=device, replay=buffer)
         samples[0] = sum(h["samples"] for h in hist)
         train_s[key].append(sum(h["train_s"] for h in hist))
 

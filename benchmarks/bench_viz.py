@@ -49,7 +49,7 @@ def main() -> None:
 
         per = -(-a.n // len(DOMAINS))
         print(f"generating {per * len(DOMAINS)} images into {data} (once; reused afterwards) ...", flush=True)
-        generate(list(DOMAINS), per, 0, data, progress=False)
+        generate(list(DOMAINS), per, seed=0, out=data, progress=False)
     table = load_dataset(data)
     table = table[table["scene_path"].notna()].head(a.n).reset_index(drop=True)
     n = len(table)
@@ -72,7 +72,7 @@ def main() -> None:
 
         rec = new_recording()
         rec.save(Path(tmp) / "first.rrd", default_blueprint=dataset_blueprint(a.strategy))
-        log_dataset(table.head(1), rec, a.strategy)
+        log_dataset(table.head(1), rec, strategy=a.strategy)
         rec.flush()
         log_first = time.perf_counter() - t
         rec.disconnect()
@@ -93,7 +93,7 @@ def main() -> None:
             before = resource.getrusage(resource.RUSAGE_SELF)
             rec = new_recording()
             rec.save(path, default_blueprint=dataset_blueprint(a.strategy))
-            log_dataset(table, rec, a.strategy)
+            log_dataset(table, rec, strategy=a.strategy)
             rec.flush()
             rec.disconnect()
             after = resource.getrusage(resource.RUSAGE_SELF)
@@ -110,7 +110,7 @@ def main() -> None:
         rec = new_recording()
         rec.save(Path(tmp) / "split.rrd", default_blueprint=dataset_blueprint(a.strategy))
         t1 = time.perf_counter()
-        log_dataset(table, rec, a.strategy)
+        log_dataset(table, rec, strategy=a.strategy)
         t2 = time.perf_counter()
         rec.flush()
         t3 = time.perf_counter()

@@ -74,7 +74,7 @@ def domains() -> None:
 @app.command()
 def render(
     domain: str = typer.Option(..., help="Domain id (see `edd-sim domains`) or a spec file."),
-    n: int = typer.Option(4, min=1, help="Number of scenes."),
+    *, n: int = typer.Option(4, min=1, help="Number of scenes."),
     seed: int = typer.Option(0, help="Base seed: scene i uses scene_seed(seed, domain, i)."),
     out: Path = typer.Option(Path("out/render"), help="Output folder."),
     size: str = typer.Option("256x144", help="WIDTHxHEIGHT, up to 1920x1080."),
@@ -92,7 +92,7 @@ def render(
         spec = get_spec(resolve_domain(domain, "--domain"))
         height, width = parse_size(size)
         renderer = Renderer(width, height, style=check_style(style), exposure=check_exposure(exposure))
-        written = render_scenes(spec, n, seed, out, width, height, renderer=renderer)
+        written = render_scenes(spec, n, seed=seed, out=out, width=width, height=height, renderer=renderer)
     except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"wrote {len(written)} scenes to {out}/ (rgb/, instances/, scenes/); contact sheet: {out}/contact-sheet.png")
@@ -101,7 +101,7 @@ def render(
 @app.command()
 def generate(
     out: Path = typer.Option(..., help="Dataset root; written as OUT/Rendered/<Robot>/..."),
-    domains: str = typer.Option("Home,BigOffice-2,BigOffice-3,Hallway,MeetingRoom,SmallOffice",
+    *, domains: str = typer.Option("Home,BigOffice-2,BigOffice-3,Hallway,MeetingRoom,SmallOffice",
                                 help="Comma-separated domain ids or spec files (my/crowded.yaml)."),
     per_domain: int = typer.Option(20, min=1, help="Images per domain."),
     seed: int = typer.Option(0, help="Dataset seed."),
@@ -128,8 +128,9 @@ def generate(
         height, width = parse_size(size)
         chosen = resolve_domains(domains)
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
-            collection = run(chosen, per_domain, seed, out, width, height, workers, robot, backend=backend,
-                             address=address, n_raters=raters, style=style, exposure=exposure)
+            collection = run(chosen, per_domain, seed=seed, out=out, width=width, height=height, workers=workers,
+                             robot=robot, backend=backend, address=address, n_raters=raters, style=style,
+                             exposure=exposure)
     except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"dataset: {collection} (summary: edd-sim info {out}; browse: edd-sim view {out})")
@@ -154,7 +155,7 @@ def info(data: Path = typer.Argument(..., help="Dataset root (real or rendered).
 
 @app.command()
 def export(data: Path = typer.Argument(..., help="Dataset root (real or rendered)."),
-           out: Path = typer.Argument(..., help="An empty or new folder for the shards and the card README.md."),
+           *, out: Path = typer.Argument(..., help="An empty or new folder for the shards and the card README.md."),
            format: str = typer.Option(..., "--format", help="hf (Parquet shards for Hugging Face datasets) or "
                                       "webdataset (tar shards)."),
            shard_mb: float = typer.Option(256.0, help="Close a shard once it would pass this many megabytes."),
@@ -166,7 +167,8 @@ def export(data: Path = typer.Argument(..., help="Dataset root (real or rendered
     from edd_sim.data.export import export as export_data
 
     try:
-        shards = export_data(data, out, format, shard_mb, robot, license, overwrite)
+        shards = export_data(data, out, fmt=format, shard_mb=shard_mb, robot=robot, license=license,
+                             overwrite=overwrite)
     except USER_ERRORS as exc:
         _fail(str(exc))
     typer.echo(f"written: {len(shards)} shard(s) and the card {out / 'README.md'}")
@@ -178,7 +180,7 @@ def realism(
                                     help="Real frames (a MannersDB+/OfficeDB root, or any folder of .png/.jpg; "
                                     "sub-folders = domains), then the rendered dataset root; DATA alone: the "
                                     "rendered frames against --target only."),
-    data: Path = typer.Argument(None, hidden=True),
+    *, data: Path = typer.Argument(None, hidden=True),
     out: Path = typer.Option(Path("out/realism"), help="Where realism.csv, realism-channels.csv, realism-images.csv "
                              "and realism.md go."),
     width: int = typer.Option(256, help="Statistics on images resized to this width (pixels)."),
@@ -196,7 +198,8 @@ def realism(
     if data is None:  # one folder: the rendered dataset, no real frames
         real_dir, data = None, real_dir
     try:
-        paths = compare(real_dir, data, out, width, parse_detectors(detectors), real_boxes, log=typer.echo,
+        paths = compare(real_dir, data, out=out, width=width, detectors=parse_detectors(detectors),
+                        real_boxes=real_boxes, log=typer.echo,
                         target=target)
     except RealismError as exc:
         _fail(str(exc))
@@ -212,7 +215,7 @@ _DEMO = _DemoConfig()
 @app.command()
 def demo(
     out: Path = typer.Option(_DEMO.out, help="Where everything goes."),
-    per_domain: int = typer.Option(_DEMO.per_domain, min=6, help="Rendered images per domain."),
+    *, per_domain: int = typer.Option(_DEMO.per_domain, min=6, help="Rendered images per domain."),
     seed: int = typer.Option(_DEMO.seed, help="Seed of the rendered sequence."),
     workers: int = typer.Option(_DEMO.workers, min=1, help="Render workers."),
     data: Path = typer.Option(None, help="Real MannersDB+/OfficeDB root: train on it instead of rendered data."),

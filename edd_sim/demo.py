@@ -110,7 +110,7 @@ def run_demo(cfg: DemoConfig, log=print, command: str | None = None) -> dict[str
         _steps(cfg, out, written, step, log)
     written["report"] = _report(cfg, out, written, timings)
     setting = _setting(cfg) + (f"; reused from an earlier run in OUT: {', '.join(reused)}" if reused else "")
-    written["results.json"] = demo_results.write(recorder, out, timings, setting)
+    written["results.json"] = demo_results.write(recorder, out, timings=timings, setting=setting)
     return written
 
 
@@ -161,7 +161,7 @@ def _data(cfg: DemoConfig, out: Path, written: dict, log) -> Path:
         written["data"] = Path(cfg.data)
         written["summary"] = atomic_write(out / "data-summary.txt", render_text(summarise(table)).encode())
         return Path(cfg.data)
-    generate(list(PAPER_DOMAINS), cfg.per_domain, cfg.seed, out / "data", workers=cfg.workers)
+    generate(list(PAPER_DOMAINS), cfg.per_domain, seed=cfg.seed, out=out / "data", workers=cfg.workers)
     table = load_dataset(out / "data")
     written["data"] = out / "data"
     written["summary"] = atomic_write(out / "data-summary.txt", render_text(summarise(table)).encode())
@@ -173,7 +173,7 @@ def _contact_sheet(table, path: Path) -> Path:
     """Two scenes per domain with their mask overlays."""
     from viz.plots import scene_sheet
 
-    scene_sheet(table, path, n=2 * table["domain"].nunique(), columns=4, tile_width=256)
+    scene_sheet(table, path=path, n=2 * table["domain"].nunique(), columns=4, tile_width=256)
     return path
 
 
@@ -292,13 +292,13 @@ def _results(runs: dict[str, Path], out: Path, workers: int = 1) -> Path:
 
     summaries = {name: json.loads((run / "metrics.json").read_text()) for name, run in runs.items()}
     first = next(iter(runs.values()))  # every run shares the data, seed and folds, hence the splits
-    refs = reference_summaries(first, tuple(LABELS), workers=workers)  # the two learned ones side by side
+    refs = reference_summaries(first, names=tuple(LABELS), workers=workers)  # the two learned ones side by side
     frame = M.paper_table({label: s["summary"] for label, s in {**summaries, **refs}.items()})
     write_csv(out / "results.csv", frame)
     text = markdown_table(frame.columns, frame.to_numpy()) + "\n"
     floor, ceiling = refs[LABELS["floor"]], refs.get(LABELS["ceiling"])
     if ceiling is not None:
-        gaps = {label: gap_row(s, floor, ceiling) for label, s in {**summaries, **refs}.items()}
+        gaps = {label: gap_row(s, floor, ceiling=ceiling) for label, s in {**summaries, **refs}.items()}
         cols = ["run", "RMSE gap closed", "PCC gap closed", "CCC gap closed", "PCC - floor", "CCC - floor"]
         fpcc, fccc = gaps[LABELS["floor"]]["pcc"], gaps[LABELS["floor"]]["ccc"]
         rows = [[label, *(gap_text(g, m) for m in ("rmse", "pcc", "ccc")),
@@ -330,7 +330,7 @@ def claims_table(summaries: dict[str, dict]):
         if c.run not in summaries or c.base not in summaries:
             continue
         run, base = summaries[c.run]["summary"], summaries[c.base]["summary"]
-        row = interval(fold_differences({0: run}, {0: base}, c.metric), c.expected)
+        row = interval(fold_differences({0: run}, {0: base}, metric=c.metric), c.expected)
         rows.append([c.text, c.run, c.metric.upper(), f"{run['overall'][c.metric]['mean']:.3f}",
                      f"{base['overall'][c.metric]['mean']:.3f}", interval_text(row), f"{row['mde']:.3f}",
                      unit_text(row), row["verdict"], "--" if c.paper is None else f"{c.paper:+.2f}",
@@ -345,7 +345,8 @@ def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
     from edd_sim.segmentation.stress import stress
 
     base = "gt" if cfg.data is None else _segmenter()  # real images: corrupt the segmenter's masks
-    written = stress(runs, data, sources=[base], corruptions=list(cfg.corruptions), severities=list(cfg.severities),
+    written = stress(runs, data=data, sources=[base], corruptions=list(cfg.corruptions),
+                     severities=list(cfg.severities),
                      base=base, seed=cfg.seed, out=out / "stress", threads=cfg.threads,  # 0: torch's (both cores)
                      per_domain=cfg.stress_per_domain)
     return written["compare"] / "summary.md"
@@ -354,7 +355,7 @@ def _stress(cfg: DemoConfig, runs: list[Path], data: Path, out: Path) -> Path:
 def _probe(cfg: DemoConfig, run: Path, out: Path) -> Path:
     from edd_sim.probe.run import probe_run
 
-    return probe_run(run, list(cfg.shifts), per_shift=cfg.per_shift, seed=cfg.seed + 1, out=out / "probe",
+    return probe_run(run, shifts=list(cfg.shifts), per_shift=cfg.per_shift, seed=cfg.seed + 1, out=out / "probe",
                      pairs=cfg.pairs, workers=cfg.workers, threads=cfg.threads)["summary"]
 
 

@@ -67,7 +67,7 @@ def _timings_table(timings: dict[str, dict]) -> dict:
     return results.table(["step", "wall (s)", "cores busy"], rows)
 
 
-def write(recorder: results.Recorder, out: Path, timings: dict[str, dict], setting: str) -> Path:
+def write(recorder: results.Recorder, out: Path, *, timings: dict[str, dict], setting: str) -> Path:
     """Gather the demo's figures from its CSVs in ``out`` and write ``out/results.json``."""
     frame = pd.read_csv(out / "results.csv", dtype=str, keep_default_na=False)  # the demo's own formatting
     tables: dict[str, dict] = {}

@@ -22,7 +22,7 @@ class DamagedFileError(EddSimError):
     """A file a command reads back (a checkpoint, a table, a cache) is truncated or unreadable."""
 
 
-def unknown(what: str, name: object, allowed: Iterable[object], hint: str = "") -> str:
+def unknown(what: str, name: object, *, allowed: Iterable[object], hint: str = "") -> str:
     """The message for a name that is not one of ``allowed``.
 
     Args:

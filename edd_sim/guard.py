@@ -47,7 +47,7 @@ class GuardError(EddSimError):
 
 
 # ---------------------------------------------------------------- names
-def check_name(value: str, what: str, pattern: re.Pattern = COMPONENT, allowed: str | None = None) -> str:
+def check_name(value: str, what: str, *, pattern: re.Pattern = COMPONENT, allowed: str | None = None) -> str:
     """``value`` if it is a safe name for ``what`` (one path component, no ``..``), else GuardError."""
     if not isinstance(value, str) or not pattern.match(value) or ".." in value:
         raise GuardError(f"{what} {value!r}: {allowed or 'letters, digits, and . _ + - (one name, not a path)'}")
@@ -55,7 +55,8 @@ def check_name(value: str, what: str, pattern: re.Pattern = COMPONENT, allowed: 
 
 
 def check_robot(value: str, what: str = "--robot") -> str:
-    return check_name(value, what, ROBOT_NAME, "expected a name of letters, digits and '-' starting with a letter, "
+    return check_name(value, what, pattern=ROBOT_NAME,
+                      allowed="expected a name of letters, digits and '-' starting with a letter, "
                       "e.g. Pepper (it becomes a folder and the first part of every IMAGE_ID)")
 
 
@@ -232,7 +233,7 @@ def file_identity(path: str | Path) -> dict:
     return {"path": str(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
-def changes(old: dict, new: dict, labels: dict[str, str] | None = None, opaque=()) -> list[str]:
+def changes(old: dict, new: dict, *, labels: dict[str, str] | None = None, opaque=()) -> list[str]:
     """``"<label>: <old> -> <new>"`` for every key whose value differs (keys of either side);
     ``"<label> changed"`` for the ``opaque`` keys (digests, file identities)."""
     labels = labels or {}

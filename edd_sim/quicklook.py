@@ -13,7 +13,7 @@ from edd_sim.scene.sampling import sample_scene, scene_seed
 from edd_sim.scene.spec import DomainSpec
 
 
-def render_scenes(spec: DomainSpec, n: int, seed: int, out: Path, width: int = 256, height: int = 144,
+def render_scenes(spec: DomainSpec, n: int, *, seed: int, out: Path, width: int = 256, height: int = 144,
                   renderer: Renderer | None = None) -> list[Path]:
     """Render ``n`` scenes of ``spec``; returns the SceneConfig JSON paths."""
     from viz.contact_sheet import contact_sheet

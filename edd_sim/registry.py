@@ -58,7 +58,7 @@ class Registry(Mapping[str, T], Generic[T]):
         """The entry registered as ``name``; the registry's error naming the allowed names if there is none."""
         entries = self._loaded()
         if name not in entries:
-            raise self.error(unknown(self.what, name, self.names(), self.hint))
+            raise self.error(unknown(self.what, name, allowed=self.names(), hint=self.hint))
         return entries[name]
 
     def names(self) -> list[str]:

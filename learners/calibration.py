@@ -123,7 +123,7 @@ def difference_row(runs: dict, diff: Difference, group: str = "overall") -> dict
         return None
     a = {s: m["summary"] for s, (_, m) in runs[diff.run].items()}
     b = {s: m["summary"] for s, (_, m) in runs[diff.base].items()}
-    diffs = C.fold_differences(a, b, diff.metric, group)
+    diffs = C.fold_differences(a, b, metric=diff.metric, group=group)
     if not any(diffs.values()):
         return None
     paper = {"overall": diff.paper, "home": diff.home, "office": diff.office}[group]

@@ -83,7 +83,7 @@ def seed_means(by_seed: dict) -> dict:
     return {seed: float(np.mean(diffs)) for seed, diffs in by_seed.items() if len(diffs)}
 
 
-def interval(by_seed: dict, expected: int, level: float = LEVEL, power: float = POWER) -> dict:
+def interval(by_seed: dict, expected: int, *, level: float = LEVEL, power: float = POWER) -> dict:
     """The t-interval, verdict and minimum detectable difference of the paired per-fold differences
     ``by_seed`` (seed -> the finite fold differences of that seed's dataset, as :func:`fold_differences`
     gives them); see the module docstring.
@@ -132,7 +132,7 @@ def against_paper(row: dict, paper: float | None) -> str:
     return "same sign" if np.sign(row["mean"]) == np.sign(paper) else "opposite"
 
 
-def fold_differences(runs: dict, bases: dict, metric: str, group: str = "overall") -> dict:
+def fold_differences(runs: dict, bases: dict, *, metric: str, group: str = "overall") -> dict:
     """seed -> the finite per-fold ``run - base`` of ``metric`` (a fold where either run has no value, a
     constant prediction's PCC say, is left out); ``runs`` / ``bases``: seed -> a metrics.json's ``summary``
     part, both on the same folds of that seed's dataset (seeds in only one are skipped)."""

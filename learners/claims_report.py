@@ -60,7 +60,7 @@ def claims_rows(conditions: dict, claims=C.ALL_CLAIMS) -> list[dict]:
         if claim.run not in conditions or claim.base not in conditions:
             continue
         runs, bases = conditions[claim.run], conditions[claim.base]
-        diffs = C.fold_differences(runs, bases, claim.metric)
+        diffs = C.fold_differences(runs, bases, metric=claim.metric)
         value = {name: pooled(by_seed)["overall"][claim.metric]["mean"] for name, by_seed in
                  ((claim.run, runs), (claim.base, bases))}
         rows.append({"claim": claim.text, "run": claim.run, "base": claim.base, "metric": claim.metric,

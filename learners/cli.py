@@ -37,7 +37,7 @@ def _errors() -> tuple:
 
 def train(
     data: Path = typer.Argument(..., help="Dataset root (ROOT/<COLLECTION>/<Robot>/Images|Annotations)."),
-    out: Path = typer.Option(..., "--out", help="Run folder (an existing run of the same config and data resumes)."),
+    *, out: Path = typer.Option(..., "--out", help="Run folder (an existing run of the same config and data resumes)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Start afresh: remove what the run folder --out holds "
                                    "(only a run folder) before training."),
     regime: Optional[str] = typer.Option(None, help="cl (replay) | ft (no replay) | joint (all domains at once); "
@@ -117,7 +117,7 @@ def train(
 
 def evaluate(
     run: Path = typer.Argument(..., help="A finished run folder."),
-    data: Optional[Path] = typer.Option(None, help="Predict this dataset with each fold's final model."),
+    *, data: Optional[Path] = typer.Option(None, help="Predict this dataset with each fold's final model."),
     detections: Optional[Path] = typer.Option(None, help="Detections file for --data (default: GT masks)."),
     mode: Optional[str] = typer.Option(None, help="PCC/CCC mode: image | action (default: the run's)."),
 ) -> None:
@@ -125,7 +125,8 @@ def evaluate(
     from learners.evaluation import evaluate_run
 
     try:
-        summary = evaluate_run(run, str(data) if data else None, str(detections) if detections else None, mode)
+        summary = evaluate_run(run, data=str(data) if data else None,
+                               detections=str(detections) if detections else None, mode=mode)
     except _errors() as exc:
         _fail(exc)
     _print_rows([(run.name, summary)])
@@ -133,7 +134,7 @@ def evaluate(
 
 def table(
     runs: list[Path] = typer.Argument(..., help="Finished run folders (one table row each)."),
-    csv: Optional[Path] = typer.Option(None, help="Also write the table as CSV."),
+    *, csv: Optional[Path] = typer.Option(None, help="Also write the table as CSV."),
     versus: list[Path] = typer.Option([], help="Also print each run minus this run (same data, seed and folds), "
                                       "fold by fold: mean (SD) of the paired differences, and each run's 95 % interval "
                                       "and verdict (docs/claims.md). Runs on several rendered datasets: one --versus "
@@ -170,7 +171,7 @@ def table(
         from learners.references import reference_summaries
 
         try:
-            rows += list(reference_summaries(runs[0], names).items())
+            rows += list(reference_summaries(runs[0], names=names).items())
         except _errors() as exc:
             _fail(exc)
     intervals = None
@@ -222,7 +223,7 @@ def _versus(runs: list[Path], summaries: dict, versus: list[Path]):
     rows = []
     for label, by_seed in conditions.values():
         for metric in METRICS:
-            diffs = fold_differences(by_seed, {s: b for s, (_, b) in bases.items()}, metric)
+            diffs = fold_differences(by_seed, {s: b for s, (_, b) in bases.items()}, metric=metric)
             rows.append({"run": f"{label} - {base_label}", "metric": metric.upper(),
                          **interval(diffs, better_sign(metric))})
     return paired, rows
@@ -290,7 +291,7 @@ def _ints(option: str, text: str) -> list[int]:
 
 def pretrain(
     out: Path = typer.Option(..., "--out", help="Output folder: corpus/, checkpoint.pt, encoder.pt, encoder.json."),
-    domains: str = typer.Option(",".join(EXTRA_DOMAINS),
+    *, domains: str = typer.Option(",".join(EXTRA_DOMAINS),
                                 help="Corpus domains (keep them outside the sequences you evaluate on)."),
     per_domain: int = typer.Option(400, help="Scenes per domain."),
     seed: int = typer.Option(1000, help="Corpus seed (keep it apart from every evaluation set's seed)."),
@@ -331,7 +332,7 @@ def pretrain(
 
 def curve(
     data: Path = typer.Argument(..., help="Dataset root (rendered: with sidecars, for the ceiling and oracle rows)."),
-    out: Path = typer.Option(..., "--out", help="Output folder: runs/<point>/, curve.csv, curve.png."),
+    *, out: Path = typer.Option(..., "--out", help="Output folder: runs/<point>/, curve.csv, curve.png."),
     per_domain: str = typer.Option("60,200,600", help="Images per domain, one point each."),
     sizes: str = typer.Option("128x72", "--size", help="Training sizes WIDTHxHEIGHT, comma-separated."),
     weights: str = typer.Option("none,sim", help="Encoder inits, comma-separated (none | sim | imagenet | PATH)."),
@@ -359,8 +360,9 @@ def curve(
                      order=order, folds=folds, epochs=epochs, patience=patience, min_delta=min_delta, lr=lr,
                      buffer=buffer, seed=seed, threads=threads, freeze_blocks=freeze_blocks)
     try:
-        table = run_curve(base, _ints("--per-domain", per_domain), [_size(s) for s in sizes.split(",") if s.strip()],
-                          [w.strip() for w in weights.split(",") if w.strip()], out, progress=not quiet)
+        table = run_curve(base, _ints("--per-domain", per_domain),
+                          sizes=[_size(s) for s in sizes.split(",") if s.strip()],
+                          weights=[w.strip() for w in weights.split(",") if w.strip()], out=out, progress=not quiet)
     except _errors() as exc:
         _fail(exc)
     typer.echo(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
@@ -369,7 +371,7 @@ def curve(
 def sweep_command(
     spec: str = typer.Argument(..., help="A sweep spec (YAML), or a shipped one by name: demo, paper, claims, "
                                "calibration (scenes/sweeps/)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output folder: runs/<trial>/, trials.csv, results.md "
+    *, out: Optional[Path] = typer.Option(None, "--out", help="Output folder: runs/<trial>/, trials.csv, results.md "
                                        "(default: out/sweeps/<spec name>)."),
     address: Optional[str] = typer.Option(None, help="Ray cluster: HOST:PORT of its head, ray://HOST:PORT or auto "
                                           "(default: a local Ray on this machine's CPUs)."),
@@ -403,7 +405,7 @@ def sweep_command(
         return
     try:
         with interruptible(f"finished trials are kept in {out}: run the same command again to go on"):
-            summary = run_sweep(sweep, out, address, log=typer.echo, progress=not quiet)
+            summary = run_sweep(sweep, out, address=address, log=typer.echo, progress=not quiet)
     except _errors() as exc:
         _fail(exc)
     if summary["failed"]:

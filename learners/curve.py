@@ -38,7 +38,7 @@ def epochs_to_best(run: Path) -> float:
     return float(best.mean())
 
 
-def run_curve(base, per_domain: list[int], sizes: list[tuple[int, int]], weights: list[str], out: str | Path,
+def run_curve(base, per_domain: list[int], *, sizes: list[tuple[int, int]], weights: list[str], out: str | Path,
               references=("floor", "ceiling", *LEARNED), progress: bool = True, log=print) -> pd.DataFrame:
     """Train every (N, size, weights) point of ``base`` (a RunConfig), then tabulate every finished point
     under ``out`` (this invocation's and earlier ones') with the references.
@@ -74,17 +74,17 @@ def curve_table(out: str | Path, references=("floor", "ceiling", *LEARNED), log=
     for run in runs:
         cfg, n = configs[run], configs[run].per_domain
         first = n not in seen_n
-        refs = reference_summaries(run, references if first else ("floor", "ceiling"))
+        refs = reference_summaries(run, names=references if first else ("floor", "ceiling"))
         floor, ceiling = refs[LABELS["floor"]], refs.get(LABELS["ceiling"])
         resolved = _resolved(run)
         common = {"per_domain": n, "size": f"{cfg.size[1]}x{cfg.size[0]}", "regime": cfg.regime}
         history = pd.read_csv(run / "history.csv")
         rows.append({**common, "row": f"EDD ({cfg.arch})", "init": resolved["weights"].get("init", cfg.weights),
                      "frozen_blocks": cfg.freeze_blocks, "precise_bn": resolved.get("precise_bn"),
-                     **gap_row(json.loads((run / "metrics.json").read_text()), floor, ceiling),
+                     **gap_row(json.loads((run / "metrics.json").read_text()), floor, ceiling=ceiling),
                      "epochs_to_best": epochs_to_best(run), "train_s": round(float(history["epoch_s"].sum()), 1)})
         if first:
-            rows += [{**common, "size": "", "row": label, **gap_row(summary, floor, ceiling)}  # any size
+            rows += [{**common, "size": "", "row": label, **gap_row(summary, floor, ceiling=ceiling)}  # any size
                      for label, summary in refs.items()]
         seen_n.add(n)
     table = pd.DataFrame(rows)

@@ -29,7 +29,7 @@ def run_order(run: str | Path) -> list[str]:
 
 
 # ---------------------------------------------------------------- evaluation of a finished run
-def load_fold_model(run: str | Path, k: int, cfg: RunConfig | None = None, device="cpu"):
+def load_fold_model(run: str | Path, k: int, *, cfg: RunConfig | None = None, device="cpu"):
     """Fold k's model after its last completed step."""
     import torch
 
@@ -45,7 +45,7 @@ def load_fold_model(run: str | Path, k: int, cfg: RunConfig | None = None, devic
     return model.to(device), state
 
 
-def predict_with_run(run: str | Path, df: pd.DataFrame, detections=None, detections_id: str = "gt",
+def predict_with_run(run: str | Path, df: pd.DataFrame, *, detections=None, detections_id: str = "gt",
                      progress: bool = False) -> pd.DataFrame:
     """Predictions of each fold's final model on the images of ``df``.
 
@@ -63,27 +63,30 @@ def predict_with_run(run: str | Path, df: pd.DataFrame, detections=None, detecti
     check_detections(df, detections)
     device = torch_device(cfg.device)
     cache = Path(cfg.cache) if cfg.cache else run / "cache"
-    prepared = prepare_cached(df, cache, detections, detections_id, tuple(cfg.size), cfg.workers)
+    prepared = prepare_cached(df, cache, detections=detections, detections_id=detections_id, size=tuple(cfg.size),
+                              workers=cfg.workers)
     splits = pd.read_csv(run / "splits.csv")
     uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     own_pools = box_pools(prepared, np.arange(len(df))) if uses_pool else None
     frames = []
     for k in range(cfg.folds):
-        model, state = load_fold_model(run, k, cfg, device)
+        model, state = load_fold_model(run, k, cfg=cfg, device=device)
         seen = set(splits[(splits["fold"] == k) & (splits["part"] != "test")]["image_id"])
         idx = np.flatnonzero(~df["image_id"].isin(seen).to_numpy())
         pools = None
         if uses_pool:
             pools = dict(own_pools)
             pools.update(load_pools(run / "folds" / f"fold{k}" / "pools.npz"))
-        views = decompose(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), indices=idx)
-        pred = predict(model, views, np.arange(len(idx)), device, amp=cfg.amp)
+        views = decompose(prepared, cfg.strategy, pools=pools, m=cfg.decoys, seed=seed_of(cfg.seed, "decoys"),
+                          indices=idx)
+        pred = predict(model, views, idx=np.arange(len(idx)), device=device, amp=cfg.amp)
         through = state["history"][-1]["trained_through"] if state["history"] else ""
-        frames.append(prediction_frame(k, state["step"], through, df.iloc[idx].reset_index(drop=True), pred))
+        frames.append(prediction_frame(k, state["step"], through=through, rows=df.iloc[idx].reset_index(drop=True),
+                                       pred01=pred))
     return pd.concat(frames, ignore_index=True)
 
 
-def evaluate_run(run: str | Path, data: str | None = None, detections: str | None = None,
+def evaluate_run(run: str | Path, *, data: str | None = None, detections: str | None = None,
                  mode: str | None = None, log=print) -> dict:
     """Recompute a run's metrics from predictions.csv, or predict ``data`` with its final models.
 
@@ -102,7 +105,7 @@ def evaluate_run(run: str | Path, data: str | None = None, detections: str | Non
     with output_lock(run, "edd-sim evaluate"):
         if data is None:
             name = "metrics" if mode == cfg.mode else f"metrics-{mode}"
-            summary = write_metrics(run, read_predictions(run), order, mode, name)
+            summary = write_metrics(run, read_predictions(run), order=order, mode=mode, name=name)
             log(f"wrote {run / (name + '.json')} and {run / (name + '.csv')}")
             return summary
         df = load_dataset(data, robot=cfg.robot)
@@ -114,10 +117,10 @@ def evaluate_run(run: str | Path, data: str | None = None, detections: str | Non
                 raise ProtocolError(f"--detections {exc}") from None
             det_id = f"{Path(detections).resolve()}:{os.stat(detections).st_mtime_ns}"
         with torch_threads(cfg.threads):
-            predictions = predict_with_run(run, df, dets, det_id)
+            predictions = predict_with_run(run, df, detections=dets, detections_id=det_id)
         eval_order = [d for d in order if d in set(df["domain"])] + sorted(set(df["domain"]) - set(order))
         dest = run / "eval" / Path(data).resolve().name
         write_csv(dest / "predictions.csv", predictions)
-        summary = write_metrics(dest, predictions, eval_order, mode)
+        summary = write_metrics(dest, predictions, order=eval_order, mode=mode)
         log(f"wrote {dest}: predictions.csv, metrics.json, metrics.csv")
         return summary

@@ -63,7 +63,7 @@ def data_fingerprint(df: pd.DataFrame, detections: str | None) -> dict:
     }
 
 
-def run_fingerprint(cfg, df: pd.DataFrame, weights_info: dict, device, threads: int) -> dict:
+def run_fingerprint(cfg, df: pd.DataFrame, *, weights_info: dict, device, threads: int) -> dict:
     path = weights_info.get("path")
     weights = {"loaded": bool(weights_info.get("loaded")),
                "file": file_identity(path) if weights_info.get("loaded") and path and Path(path).is_file() else None}
@@ -98,7 +98,7 @@ def _options(cfg: dict) -> dict:
         return given
 
 
-def resume_changes(out: Path, recorded: dict, cfg, fingerprint: dict, df: pd.DataFrame) -> list[str]:
+def resume_changes(out: Path, recorded: dict, *, cfg, fingerprint: dict, df: pd.DataFrame) -> list[str]:
     """Every difference between the run recorded in ``out/config.yaml`` (``recorded``) and this one."""
     old_cfg, new_cfg = dict(recorded.get("config") or {}), cfg.to_dict()
     if "method" not in old_cfg:  # a run from before methods: its regime's method, no options
@@ -115,7 +115,7 @@ def resume_changes(out: Path, recorded: dict, cfg, fingerprint: dict, df: pd.Dat
     if images:  # the digests of the image set, its files and scores change with it: said once above
         implied = dict.fromkeys(("images", "image_files", "scores"))
         old_fp, fingerprint = {**old_fp, **implied}, {**fingerprint, **implied}
-    found += images + changes(old_fp, fingerprint, LABELS, OPAQUE)
+    found += images + changes(old_fp, fingerprint, labels=LABELS, opaque=OPAQUE)
     if old_fp.get("torch_threads") != fingerprint.get("torch_threads"):
         found.append(f"results depend on the thread count: pass --threads {old_fp.get('torch_threads')} to resume")
     return found

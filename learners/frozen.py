@@ -62,7 +62,8 @@ class Tail(nn.Module):
 
 
 @torch.no_grad()
-def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, batch: int | None = None) -> torch.Tensor:
+def view_trunk(model: nn.Module, v: int, *, view: torch.Tensor, k: int, device,
+               batch: int | None = None) -> torch.Tensor:
     """The first ``k`` blocks of encoder ``v`` on its view (uint8 N x 3 x H x W) for every image: float32
     N x C x h x w on ``device`` (float32 so that the tail computes exactly what the whole model does; pooled
     at once when ``k`` is every block). Eval mode: the frozen blocks use their own BatchNorm statistics."""
@@ -80,16 +81,17 @@ def view_trunk(model: nn.Module, v: int, view: torch.Tensor, k: int, device, bat
     return torch.cat(out)
 
 
-def trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, batch: int | None = None) -> torch.Tensor:
+def trunk_outputs(model: nn.Module, views: torch.Tensor, *, k: int, device, batch: int | None = None) -> torch.Tensor:
     """:func:`view_trunk` of every encoder on its view: float32 N x V x C x h x w."""
-    return torch.stack([view_trunk(model, v, views[:, v], k, device, batch) for v in range(len(model.encoders()))], 1)
+    return torch.stack([view_trunk(model, v, view=views[:, v], k=k, device=device,
+                                   batch=batch) for v in range(len(model.encoders()))], 1)
 
 
 TRUNK_VERSION = 5  # of how the trunk is computed and keyed: bump it when the numbers change
 # (2: channels-last convolutions; 3: one file per view, keyed by its pixels; 4: BatchNorms folded; 5: batch 32)
 
 
-def view_trunk_key(model: nn.Module, v: int, view, k: int, device, threads: int | None = None) -> str:
+def view_trunk_key(model: nn.Module, v: int, *, view, k: int, device, threads: int | None = None) -> str:
     """What encoder ``v``'s trunk outputs on ``view`` depend on: the view's pixels, the encoder's first ``k``
     blocks' weights and statistics, and how they are computed (device type, torch threads: ``threads``,
     default this process's)."""
@@ -107,7 +109,8 @@ def trunk_file(cache: str | Path, k: int, key: str) -> Path:
     return Path(cache) / f"trunk-k{k}-{key}.npy"
 
 
-def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, cache: str | Path | dict) -> torch.Tensor:
+def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, *, k: int, device,
+                         cache: str | Path | dict) -> torch.Tensor:
     """:func:`trunk_outputs`, each view's kept in ``cache`` and reused for any model that shows the same frozen
     encoder weights the same pixels (on ``device``). ``cache`` is a folder (a :func:`trunk_file` + .json per view,
     shared by runs and processes) or a dict (this process only: the stress test's runs share a setting's views)."""
@@ -115,10 +118,10 @@ def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, 
 
     out = []
     for v in range(len(model.encoders())):
-        key = view_trunk_key(model, v, views[:, v], k, device)
+        key = view_trunk_key(model, v, view=views[:, v], k=k, device=device)
 
         def compute(v=v):
-            return np.ascontiguousarray(view_trunk(model, v, views[:, v], k, device).cpu().numpy())
+            return np.ascontiguousarray(view_trunk(model, v, view=views[:, v], k=k, device=device).cpu().numpy())
 
         if isinstance(cache, dict):
             out.append(cache[key] if key in cache else cache.setdefault(key, compute()))
@@ -127,7 +130,7 @@ def cached_trunk_outputs(model: nn.Module, views: torch.Tensor, k: int, device, 
     return torch.from_numpy(np.stack(out, 1)).to(device)
 
 
-def stored_trunk_outputs(model: nn.Module, k: int, device, cache: str | Path, views, threads: int | None = None):
+def stored_trunk_outputs(model: nn.Module, k: int, *, device, cache: str | Path, views, threads: int | None = None):
     """The trunk outputs N x V x ... that :func:`cached_trunk_outputs` stored in ``cache`` for ``views``
     (uint8 N x V x 3 x H x W) computed with ``threads`` torch threads (the run's); None where a view's are not
     there. Reads only: a probe of a finished run uses its cache without changing it."""
@@ -135,7 +138,7 @@ def stored_trunk_outputs(model: nn.Module, k: int, device, cache: str | Path, vi
 
     out = []
     for v in range(len(model.encoders())):
-        key = view_trunk_key(model, v, views[:, v], k, device, threads)
+        key = view_trunk_key(model, v, view=views[:, v], k=k, device=device, threads=threads)
         stored = stored_npy(trunk_file(cache, k, key), key, mmap_mode="r")
         if stored is None:
             return None

@@ -45,7 +45,7 @@ class Encoder(nn.Module):
         return self.norm(torch.flatten(self.pool(self.features(x)), 1))
 
 
-def regression_head(in_features: int, hidden=HEAD, outputs: int = len(ACTIONS),
+def regression_head(in_features: int, *, hidden=HEAD, outputs: int = len(ACTIONS),
                     dropout: float = DROPOUT) -> nn.Sequential:
     layers: list[nn.Module] = []
     for width in hidden:
@@ -194,6 +194,6 @@ def load_encoder_weights(model: nn.Module, weights: str = "imagenet") -> dict:
 
 def build_model(arch: str = "dual", weights: str = "imagenet") -> tuple[nn.Module, dict]:
     if arch not in ARCHS:
-        raise EddSimError(unknown("architecture", arch, ARCHS))
+        raise EddSimError(unknown("architecture", arch, allowed=ARCHS))
     model = ARCHS[arch]()
     return model, load_encoder_weights(model, weights)

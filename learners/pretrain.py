@@ -115,7 +115,7 @@ def _render_chunk(spec, seed: int, indices: list[int], render_size, size,
     from edd_sim.scene.sampling import sample_scene, scene_seed
 
     domain = spec.domain
-    renderer = shared_renderer(render_size[1], render_size[0], style)
+    renderer = shared_renderer(render_size[1], render_size[0], style=style)
     out = {k: [] for k in ("images", "semantic", "depth", "silhouettes", "boxes", "counts", "seeds")}
     for i in indices:
         s = scene_seed(seed, domain, i)
@@ -206,7 +206,7 @@ def load_corpus(paths: list[Path], cfg: PretrainConfig) -> Corpus:
                         first=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
                         robot=np.full((len(seeds), 4), np.nan, np.float32))
     pools = box_pools(prepared, np.arange(len(prepared)))
-    social_env = decompose(prepared, "bbox", pools, cfg.decoys, cfg.seed).numpy()  # N x 2 x 3 x H x W
+    social_env = decompose(prepared, "bbox", pools=pools, m=cfg.decoys, seed=cfg.seed).numpy()  # N x 2 x 3 x H x W
     views = np.concatenate([prepared.images[:, None], social_env], 1).reshape(-1, *prepared.images.shape[1:])
     scene_semantic = np.concatenate([a["semantic"] for a in parts])
     scene_depth = np.concatenate([a["depth"] for a in parts])
@@ -267,7 +267,7 @@ def class_weights(semantic: np.ndarray, n_classes: int) -> np.ndarray:
     return w / w[counts > 0].mean()
 
 
-def dense_loss(logits, log_depth, semantic, depth, weights, depth_weight: float):
+def dense_loss(logits, log_depth, *, semantic, depth, weights, depth_weight: float):
     """(total, cross entropy, depth L1) over the pixels that carry a target."""
     import torch
     from torch.nn import functional as F
@@ -287,7 +287,7 @@ def layout_loss(predicted, target, seen):
 
 
 # ---------------------------------------------------------------- training
-def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True, log=print) -> Path:
+def pretrain(cfg: PretrainConfig, out: str | Path, *, progress: bool = True, log=print) -> Path:
     """Render the corpus, train, and write ``encoder.pt`` + ``encoder.json``; resumes what ``out`` holds
     (holding its output lock)."""
     from edd_sim.guard import output_lock
@@ -330,7 +330,8 @@ def _pretrain(cfg: PretrainConfig, out: Path, progress: bool, log) -> Path:
     buffer = io.BytesIO()  # through memory: torch.save names the archive after its file, and the bytes must not vary
     torch.save(features, buffer)
     atomic_write(weights, buffer.getvalue())
-    write_json(out / "encoder.json", card(cfg, corpus, classes, history, render_s, train_s, weights))
+    write_json(out / "encoder.json",
+               card(cfg, corpus, classes=classes, history=history, render_s=render_s, train_s=train_s, weights=weights))
     log(f"wrote {weights} and {out / 'encoder.json'} (use: edd-sim train ... --weights {weights})")
     return weights
 
@@ -375,7 +376,8 @@ def _train(cfg: PretrainConfig, corpus: Corpus, n_classes: int, out: Path, progr
             for lo in range(0, len(order), cfg.batch_size):
                 sel = order[lo : lo + cfg.batch_size]
                 logits, log_depth, predicted = model(views[sel])
-                loss, ce, l1 = dense_loss(logits, log_depth, semantic[sel], depth[sel], weights, cfg.depth_weight)
+                loss, ce, l1 = dense_loss(logits, log_depth, semantic=semantic[sel], depth=depth[sel], weights=weights,
+                                          depth_weight=cfg.depth_weight)
                 # views come three per scene (full, social, environmental); the last hides the agents
                 lay = layout_loss(predicted, layout[sel // 3], sel % 3 != 2)
                 loss = loss + cfg.layout_weight * lay
@@ -407,7 +409,7 @@ def _train(cfg: PretrainConfig, corpus: Corpus, n_classes: int, out: Path, progr
     return history, train_s
 
 
-def card(cfg: PretrainConfig, corpus: Corpus, classes, history, render_s: float, train_s: float,
+def card(cfg: PretrainConfig, corpus: Corpus, *, classes, history, render_s: float, train_s: float,
          weights: Path) -> dict:
     """What the weights were made from: everything ``train`` needs to refuse an overlap."""
     import platform

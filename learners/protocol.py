@@ -205,7 +205,7 @@ def split_sizes(n: int, folds: int, val_fraction: float) -> tuple[int, int, int]
     return rest - val, val, n // folds
 
 
-def make_folds(domains, folds: int = 5, val_fraction: float = 0.25, seed: int = 42) -> list[dict[str, np.ndarray]]:
+def make_folds(domains, *, folds: int = 5, val_fraction: float = 0.25, seed: int = 42) -> list[dict[str, np.ndarray]]:
     """Per fold ``{"train", "val", "test"}`` row positions, stratified by domain.
 
     The test chunks are scikit-learn's ``StratifiedKFold`` (shuffled, ``random_state=seed``)
@@ -424,7 +424,7 @@ def load_config(run: str | Path) -> RunConfig:
     return cfg
 
 
-def prediction_frame(fold, step, through, rows: pd.DataFrame, pred01: np.ndarray) -> pd.DataFrame:
+def prediction_frame(fold, step, *, through, rows: pd.DataFrame, pred01: np.ndarray) -> pd.DataFrame:
     """predictions.csv rows: the model's [0, 1] outputs mapped linearly back to 1-5."""
     out = pd.DataFrame({"fold": fold, "step": step, "trained_through": through,
                         "image_id": rows["image_id"].to_numpy(), "domain": rows["domain"].to_numpy()})

@@ -89,7 +89,7 @@ def _box_features(box: np.ndarray | None, robot: np.ndarray, scale: float) -> li
     return [dx, dy, math.hypot(dx, dy), (box[3] - box[1]) / scale, 1.0]
 
 
-def geometry_row(classes: list[str], boxes: np.ndarray, height: int, width: int) -> list[float]:
+def geometry_row(classes: list[str], boxes: np.ndarray, *, height: int, width: int) -> list[float]:
     """Mask-geometry features of one image's detections (classes, xyxy boxes in pixels)."""
     boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
     counts = [float(sum(c == k for c in classes)) for k in ("human", "robot", "dog", "cat")]
@@ -122,7 +122,7 @@ def geometry_features(table: pd.DataFrame) -> np.ndarray:
     rows = []
     for row in table.to_dict("records"):
         det = gt_detections(row)
-        rows.append(geometry_row(det.classes, det.boxes, *det.shape))
+        rows.append(geometry_row(det.classes, det.boxes, height=det.shape[0], width=det.shape[1]))
     return np.asarray(rows, np.float32)
 
 
@@ -152,7 +152,7 @@ def feature_head(n_features: int, mean: np.ndarray, std: np.ndarray):
     return FeatureHead()
 
 
-def learned_reference(cfg, order: list[str], splits: pd.DataFrame, features: np.ndarray,
+def learned_reference(cfg, order: list[str], *, splits: pd.DataFrame, features: np.ndarray,
                       table: pd.DataFrame) -> pd.DataFrame:
     """predictions.csv of EDD's head trained on ``features`` (rows aligned with ``table``) with the
     regime, buffer (an ER run's refill and mix among them) and optimiser settings of ``cfg`` (a
@@ -191,12 +191,14 @@ def learned_reference(cfg, order: list[str], splits: pd.DataFrame, features: np.
             train_idx, val_idx = part["train"][on[part["train"]]], part["val"][on[part["val"]]]
             if replay is not None:
                 replay.new_domain()
-            train_step(model, x, y, train_idx, val_idx, settings, seed_of(cfg.seed, "reference", k, s), "cpu",
+            train_step(model, x, targets=y, train_idx=train_idx, val_idx=val_idx, settings=settings,
+                       seed=seed_of(cfg.seed, "reference", k, s), device="cpu",
                        hooks=replay)
             if replay is not None:
                 replay.end_step(through[s], train_idx, np.random.default_rng(seed_of(cfg.seed, "buffer", k, s)))
-            pred = predict(model, x, part["test"], "cpu")
-            frames.append(prediction_frame(k, s, through[s], table.iloc[part["test"]].reset_index(drop=True), pred))
+            pred = predict(model, x, idx=part["test"], device="cpu")
+            frames.append(prediction_frame(k, s, through=through[s],
+                                           rows=table.iloc[part["test"]].reset_index(drop=True), pred01=pred))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -248,7 +250,7 @@ def _learned(make: Callable[[pd.DataFrame], np.ndarray], needs: str):
         table = table[table["domain"].isin(order)].reset_index(drop=True)
         splits = pd.read_csv(run / "splits.csv", dtype={"image_id": str})
         features = with_domain(make(table), table["domain"], order)
-        return learned_reference(load_config(run), order, splits, features, table)
+        return learned_reference(load_config(run), order, splits=splits, features=features, table=table)
 
     return reference
 
@@ -270,7 +272,7 @@ def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None
     from .protocol import load_config
 
     if name not in REFERENCES:
-        raise EddSimError(unknown("reference", name, REFERENCES))
+        raise EddSimError(unknown("reference", name, allowed=REFERENCES))
     run = Path(run)
     if table is None:
         cfg = load_config(run)
@@ -278,7 +280,7 @@ def reference_predictions(run: str | Path, name: str, table: pd.DataFrame | None
     return REFERENCES[name](run, table)
 
 
-def reference_summaries(run: str | Path, names=("floor", "ceiling"), table: pd.DataFrame | None = None,
+def reference_summaries(run: str | Path, *, names=("floor", "ceiling"), table: pd.DataFrame | None = None,
                         workers: int = 1) -> dict:
     """label -> :func:`learners.metrics.summarise` result of each applicable reference, cached in
     ``RUN/references/<name>.csv`` (the learned ones take a while: with ``workers`` > 1 those missing are
@@ -353,7 +355,7 @@ def gap_text(row: dict, metric: str) -> str:
     return f"{row[f'gap_{metric}']:.2f} ({row[f'gap_{metric}_sd']:.2f})"
 
 
-def gap_row(summary: dict, floor: dict, ceiling: dict | None, metrics=("rmse", "pcc", "ccc")) -> dict:
+def gap_row(summary: dict, floor: dict, *, ceiling: dict | None, metrics=("rmse", "pcc", "ccc")) -> dict:
     """Overall mean and SD over folds of each metric and, with a ceiling, of the fraction of the
     floor-to-ceiling gap it closes (per fold, with that fold's floor and ceiling): keys ``rmse``,
     ``rmse_sd``, ``gap_rmse``, ``gap_rmse_sd``, ... (``summary``s as :func:`learners.metrics.summarise`)."""

@@ -35,13 +35,14 @@ from .protocol import (CONSTANT_PREDICTION, ProtocolError, RunConfig, load_input
                        read_run_yaml, save_pools, seed_of, write_csv, write_text)
 
 
-def prepared_images(cfg: RunConfig, df, detections, cache: Path, progress=None):
+def prepared_images(cfg: RunConfig, df, *, detections, cache: Path, progress=None):
     """(the images and reduced detections at the training size, their cache key), from the ``cache``
     folder where it holds them (``df`` and ``detections`` as :func:`load_inputs` gives them)."""
     from edd_sim.views.decomposition import dataset_key, prepare_cached
 
     det_id = f"{Path(cfg.detections).resolve()}:{os.stat(cfg.detections).st_mtime_ns}" if cfg.detections else "gt"
-    prepared = prepare_cached(df, cache, detections, det_id, tuple(cfg.size), cfg.workers, progress)
+    prepared = prepare_cached(df, cache, detections=detections, detections_id=det_id, size=tuple(cfg.size),
+                              workers=cfg.workers, progress=progress)
     return prepared, dataset_key(df, det_id, tuple(cfg.size))
 
 
@@ -55,7 +56,7 @@ def read_images_once(inputs) -> None:
         if cfg.cache and key not in read:
             read.add(key)
             with torch_threads(cfg.threads):
-                prepared_images(cfg, df, detections, Path(cfg.cache))
+                prepared_images(cfg, df, detections=detections, cache=Path(cfg.cache))
 
 
 def shared_builds(cfg: RunConfig) -> tuple:
@@ -83,12 +84,12 @@ def _prepare_views(cfg: RunConfig, fold_parts, k, cache: Path, prepared, key: st
     from edd_sim.views.decomposition import box_pools, cached_views, STRATEGIES
 
     pools = box_pools(prepared, fold_parts["train"]) if STRATEGIES.get(cfg.strategy).uses_pool else None
-    views, _ = cached_views(prepared, cfg.strategy, views_file(cfg, k, cache), pools, cfg.decoys,
-                            seed_of(cfg.seed, "decoys"), key=key)
+    views, _ = cached_views(prepared, cfg.strategy, path=views_file(cfg, k, cache), pools=pools, m=cfg.decoys,
+                            seed=seed_of(cfg.seed, "decoys"), key=key)
     return views, pools
 
 
-def run_experiment(cfg: RunConfig, out: str | Path, progress: bool = True, log: Callable[[str], None] = print,
+def run_experiment(cfg: RunConfig, out: str | Path, *, progress: bool = True, log: Callable[[str], None] = print,
                    stop_after: int | None = None, overwrite: bool = False) -> Path | None:
     """Train and evaluate a run config into a run folder, resuming what is already there.
 
@@ -128,7 +129,7 @@ def _resume_check(out: Path, cfg: RunConfig, df, fingerprint: dict, log) -> dict
     if not (out / "config.yaml").exists():
         return None
     recorded = read_run_yaml(out)
-    found = resume_changes(out, recorded, cfg, fingerprint, df)
+    found = resume_changes(out, recorded, cfg=cfg, fingerprint=fingerprint, df=df)
     if found:
         raise ProtocolError(f"{out} holds a run with a different config or data ({'; '.join(found)}); to start "
                             f"afresh add --overwrite (it removes what {out} holds) or use another --out")
@@ -171,7 +172,7 @@ def _run(cfg: RunConfig, out: Path, inputs, progress, log, stop_after) -> Path |
         if n is None:
             return None
         trained += n
-    return finish_run(out, cfg, ctx.order, log)
+    return finish_run(out, cfg, order=ctx.order, log=log)
 
 
 @dataclass(frozen=True)
@@ -220,10 +221,10 @@ def _start_run(cfg: RunConfig, out: Path, inputs, progress, log) -> tuple[_RunCo
     device = torch_device(cfg.device)
     with torch.random.fork_rng():  # what the encoders start from, for the fingerprint (and a bad file fails here)
         _, weights_info = build_model(cfg.arch, cfg.weights)
-    fingerprint = run_fingerprint(cfg, df, weights_info, device, torch.get_num_threads())
+    fingerprint = run_fingerprint(cfg, df, weights_info=weights_info, device=device, threads=torch.get_num_threads())
     old_weights = _resume_check(out, cfg, df, fingerprint, log)
     cache = Path(cfg.cache) if cfg.cache else out / "cache"
-    folds = make_folds(df["domain"].to_numpy(), cfg.folds, cfg.val_fraction, cfg.seed)
+    folds = make_folds(df["domain"].to_numpy(), folds=cfg.folds, val_fraction=cfg.val_fraction, seed=cfg.seed)
     splits = pd.concat([pd.DataFrame({"fold": k, "image_id": df["image_id"].to_numpy()[idx], "domain":
                                       df["domain"].to_numpy()[idx], "part": part})
                         for k, f in enumerate(folds) for part, idx in f.items()], ignore_index=True)
@@ -231,7 +232,7 @@ def _start_run(cfg: RunConfig, out: Path, inputs, progress, log) -> tuple[_RunCo
     write_csv(out / "splits.csv", splits)
 
     bar = tqdm(total=len(df), desc="reading images", unit="img", disable=not progress, leave=False)
-    prepared, pkey = prepared_images(cfg, df, detections, cache, bar.update)
+    prepared, pkey = prepared_images(cfg, df, detections=detections, cache=cache, progress=bar.update)
     bar.close()
     targets = torch.from_numpy(((df[list(ACTIONS)].to_numpy(np.float32)) - 1) / 4)
     steps, through = run_steps(cfg, order)
@@ -312,7 +313,7 @@ def _fold_method(ctx: _RunContext, k: int, parts: dict, fdir: Path, model, setti
     else:
         targets_d = ctx.targets
     model.to(device)
-    method = fold_method(cfg, model, views, targets_d, ctx.df, device, settings,
+    method = fold_method(cfg, model, views=views, targets=targets_d, df=ctx.df, device=device, settings=settings,
                          trunk_cache=ctx.cache)
     if state is not None:
         method.load_state_dict(state.get("method", state))  # checkpoints before methods: the ER buffer
@@ -335,7 +336,7 @@ def _train_step(ctx: _RunContext, fold: _Fold, s: int) -> None:
         ebar.update(1)
         ebar.set_postfix(epoch=row["epoch"], val=f"{row['val_loss']:.4f}", best=f"{row['best_val']:.4f}")
 
-    hist = method.fit(train_idx, val_idx, seed_of(cfg.seed, "train", k, s), on_epoch)
+    hist = method.fit(train_idx, val_idx, seed=seed_of(cfg.seed, "train", k, s), on_epoch=on_epoch)
     ebar.close()
     best = min(h["val_loss"] for h in hist)
     ctx.log(f"fold {k + 1}/{cfg.folds} {name}: {len(hist)} epochs, best val loss {best:.4f}")
@@ -348,7 +349,8 @@ def _train_step(ctx: _RunContext, fold: _Fold, s: int) -> None:
                 "image (its output does not depend on the input). With encoders from random weights and "
                 "few training steps, BatchNorm's running statistics have not settled; train on more "
                 "images or epochs, or use --weights imagenet.")
-    write_csv(fold.fdir / f"predictions-step{s}.csv", prediction_frame(k, s, name, ctx.df.iloc[test], pred))
+    write_csv(fold.fdir / f"predictions-step{s}.csv",
+              prediction_frame(k, s, through=name, rows=ctx.df.iloc[test], pred01=pred))
 
 
 def _save_checkpoint(ckpt_path: Path, cfg: RunConfig, fold: _Fold, s: int) -> None:
@@ -397,7 +399,7 @@ def recipe(cfg: RunConfig) -> dict:
     return out
 
 
-def finish_run(out: Path, cfg: RunConfig, order: list[str], log=print) -> Path:
+def finish_run(out: Path, cfg: RunConfig, *, order: list[str], log=print) -> Path:
     """Gather the folds' files into predictions.csv / history.csv and compute the metrics."""
     steps = len(run_steps(cfg, order)[0])
     preds, hist = [], []
@@ -409,12 +411,12 @@ def finish_run(out: Path, cfg: RunConfig, order: list[str], log=print) -> Path:
     predictions = pd.concat(preds, ignore_index=True)
     write_csv(out / "predictions.csv", predictions)
     write_csv(out / "history.csv", pd.concat(hist, ignore_index=True))
-    write_metrics(out, predictions, order, cfg.mode)
+    write_metrics(out, predictions, order=order, mode=cfg.mode)
     log(f"wrote {out}: predictions.csv, metrics.json, metrics.csv, history.csv, folds/")
     return out
 
 
-def write_metrics(out: Path, predictions: pd.DataFrame, order: list[str], mode: str = "image",
+def write_metrics(out: Path, predictions: pd.DataFrame, *, order: list[str], mode: str = "image",
                   name: str = "metrics") -> dict:
     summary = M.summarise(predictions, order, mode)
     write_text(out / f"{name}.json", json.dumps(summary, indent=1))
@@ -429,7 +431,7 @@ def run_steps(cfg: RunConfig, order: list[str]) -> tuple[list[list[str]], list[s
     return [[d] for d in order], list(order)
 
 
-def fold_method(cfg: RunConfig, model, views, targets, df, device, settings, trunk_cache=None):
+def fold_method(cfg: RunConfig, model, *, views, targets, df, device, settings, trunk_cache=None):
     """The run's method, started on a fold: with ``--freeze-blocks`` it trains the tail on the
     frozen blocks' outputs (computed once per fold; with ``trunk_cache``, a cache folder, kept there
     for other runs and folds of the same views), otherwise the whole model on the views."""
@@ -441,10 +443,10 @@ def fold_method(cfg: RunConfig, model, views, targets, df, device, settings, tru
         return Tail(m, k) if k else m
 
     def to_inputs(v, m):
-        return trunk_outputs(m, v, k, device) if k else v
+        return trunk_outputs(m, v, k=k, device=device) if k else v
 
     if k and trunk_cache is not None:
-        inputs = cached_trunk_outputs(model, views, k, device, trunk_cache)
+        inputs = cached_trunk_outputs(model, views, k=k, device=device, cache=trunk_cache)
     else:
         inputs = to_inputs(views, model)
     method = cfg.build_method()

@@ -70,7 +70,7 @@ def finished(run: Path, cfg) -> bool:
     return recorded == yaml.safe_load(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
 
 
-def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> list[Trial]:
+def prepare(sweep: Sweep, out: Path, *, ray, log=print, progress: bool = True) -> list[Trial]:
     """The data (rendered when the spec says so) and every trial checked; returns the trials with their
     absolute data path. SweepError on the first bad trial."""
     from edd_sim.data.generate import generate
@@ -91,7 +91,8 @@ def prepare(sweep: Sweep, out: Path, ray, log=print, progress: bool = True) -> l
         workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         for seed, folder in folders.items():
             log(f"data: rendering {per_domain} scenes per domain of {', '.join(domains)} (seed {seed}) into {folder}")
-            generate(domains, per_domain, seed, folder, width, height, workers=workers, progress=progress,
+            generate(domains, per_domain, seed=seed, out=folder, width=width, height=height, workers=workers,
+                     progress=progress,
                      backend="ray", **gen)
         data = str(out / "data")
     data = str(Path(data).resolve())
@@ -135,7 +136,7 @@ def check_resources(sweep: Sweep, ray) -> None:
                          "(set gpu: 0 to train on CPUs)")
 
 
-def run_sweep(sweep: Sweep, out: str | Path, address: str | None = None, log=print, progress: bool = True) -> dict:
+def run_sweep(sweep: Sweep, out: str | Path, *, address: str | None = None, log=print, progress: bool = True) -> dict:
     """Run every trial of ``sweep`` not yet finished under ``out``; returns the summary of
     :func:`learners.sweep_report.summarise` (trials, failures, written files)."""
     from edd_sim.data.cluster import describe, session
@@ -151,14 +152,14 @@ def run_sweep(sweep: Sweep, out: str | Path, address: str | None = None, log=pri
         with output_lock(out, "edd-sim sweep"), session(address, num_cpus=os.cpu_count()) as ray:
             log(describe(ray))
             check_resources(sweep, ray)
-            trials = prepare(sweep, out, ray, log, progress)
+            trials = prepare(sweep, out, ray=ray, log=log, progress=progress)
             runs = {t.name: out / "runs" / t.name for t in trials}
             skipped = [t.name for t in trials if finished(runs[t.name], t.config)]
             todo = [t for t in trials if t.name not in skipped]
             log(f"{len(trials)} trial(s): {len(skipped)} finished before, {len(todo)} to run "
                 f"({sweep.cpu:g} CPU{f', {sweep.gpu:g} GPU' if sweep.gpu else ''} each)")
             results = _tune(sweep, out, todo, runs, progress) if todo else {}
-        return sweep_report.summarise(sweep, out, trials, runs, skipped, results, log)
+        return sweep_report.summarise(sweep, out, trials=trials, runs=runs, skipped=skipped, results=results, log=log)
 
 
 def _tune(sweep: Sweep, out: Path, todo: list[Trial], runs: dict, progress: bool) -> dict:

@@ -136,7 +136,7 @@ class LiveTable:
         return False
 
 
-def summarise(sweep, out: Path, trials, runs: dict, skipped: list[str], results: dict, log=print) -> dict:
+def summarise(sweep, out: Path, *, trials, runs: dict, skipped: list[str], results: dict, log=print) -> dict:
     """Write trials.csv, results.md and results.csv; returns {"trials": frame, "failed": {name: error},
     "written": {name: path}}."""
     from .protocol import write_csv
@@ -207,7 +207,7 @@ def write_results(done, runs: dict, out: Path) -> dict:
             "with the no-image floor and the noise-free ceiling on the same splits.\n\n"
             + markdown_table(frame.columns, frame.to_numpy()) + "\n")
     written = {"results": out / "results.md", "results.csv": out / "results.csv"}
-    gaps = gap_table(done, runs, metrics, tables)
+    gaps = gap_table(done, runs, metrics=metrics, tables=tables)
     if gaps is not None:
         write_csv(out / "gap.csv", gaps)
         shown = pd.DataFrame([[r["trial"], *(gap_text(r, m) for m in ("rmse", "pcc", "ccc"))]
@@ -238,7 +238,7 @@ def _pooled_results(done, runs: dict, metrics: dict, out: Path) -> dict:
     return write_report(conditions, references, out)
 
 
-def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None = None) -> pd.DataFrame | None:
+def gap_table(done, runs: dict, *, metrics: dict | None = None, tables: dict | None = None) -> pd.DataFrame | None:
     """Per finished trial, the fraction of the floor-to-ceiling gap closed (RMSE, PCC, CCC; mean and SD
     over folds, :func:`learners.references.gap_row`), or None where the data has no ceiling (real data).
     ``metrics``: the trials' metrics.json already read; ``tables``: datasets read and references made (see
@@ -253,7 +253,7 @@ def gap_table(done, runs: dict, metrics: dict | None = None, tables: dict | None
         if ceiling is None:
             return None
         summary = (metrics or {}).get(t.name) or json.loads((runs[t.name] / "metrics.json").read_text())
-        rows.append({"trial": t.name, **gap_row(summary, refs[LABELS["floor"]], ceiling)})
+        rows.append({"trial": t.name, **gap_row(summary, refs[LABELS["floor"]], ceiling=ceiling)})
     return pd.DataFrame(rows)
 
 
@@ -274,7 +274,7 @@ def run_references(run: Path, tables: dict) -> dict:
     same = ("references", *key, hashlib.sha256((run / "splits.csv").read_bytes()).hexdigest(),
             tuple(run_order(run)), cfg.regime == "joint", cfg.mode)
     if same not in tables:
-        tables[same] = reference_summaries(run, ("floor", "ceiling"), tables[key])
+        tables[same] = reference_summaries(run, names=("floor", "ceiling"), table=tables[key])
     return tables[same]
 
 

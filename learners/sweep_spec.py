@@ -96,7 +96,7 @@ def find_spec(text: str | Path) -> Path:
     raise SweepError(f"{text}: no such spec file (shipped specs: {', '.join(names) or 'none'})")
 
 
-def load_sweep(path: str | Path, config_cls=None, data: str | None = None,
+def load_sweep(path: str | Path, *, config_cls=None, data: str | None = None,
                data_seeds: list[int] | None = None) -> Sweep:
     """Read and expand a spec; ``data`` (a dataset root) replaces the spec's data section, ``data_seeds``
     the seed(s) of its ``generate`` (each trial once per seed)."""

@@ -92,7 +92,8 @@ class EddDataset(torch.utils.data.Dataset):
         if fold is not None and counts.min() < folds:
             raise EddDataError(f"folds={folds}: domain {counts.idxmin()!r} has only {counts.min()} image(s); every "
                                "domain needs at least one image per fold")
-        parts = make_folds(frame["domain"].to_numpy(), folds, val_fraction, seed) if fold is not None else None
+        parts = make_folds(frame["domain"].to_numpy(), folds=folds, val_fraction=val_fraction,
+                           seed=seed) if fold is not None else None
         self.positions = np.arange(len(frame)) if split == "all" else parts[fold][split]
         self.pools = None
         if views != "full" and self.strategy.uses_pool:
@@ -138,7 +139,7 @@ class EddDataset(torch.utils.data.Dataset):
         else:
             one = Prepared(np.array([row["image_id"]]), np.array([row["domain"]]), image.transpose(2, 0, 1)[None],
                            sil[None], boxes, np.array([0, len(boxes)], np.int64), robot[None])
-            pixels = decompose(one, self.views, self.pools, self.decoys, seed_of(self.seed, "decoys"))[0]
+            pixels = decompose(one, self.views, pools=self.pools, m=self.decoys, seed=seed_of(self.seed, "decoys"))[0]
         sample["image" if self.views == "full" else "views"] = self.transform(pixels) if self.transform else pixels
         if self.answers is not None:
             sample["rater_scores"] = torch.from_numpy(self.answers[row["image_id"]].scores)

@@ -83,7 +83,7 @@ def autocast(device: torch.device, amp: bool):
 
 
 @torch.no_grad()
-def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | None = None, amp: bool = True,
+def predict(model: nn.Module, views: torch.Tensor, *, idx, device, batch: int | None = None, amp: bool = True,
             fold: bool = True) -> np.ndarray:
     """Model outputs (on the [0, 1] target scale) for ``views[idx]``, N x 9 float64, with ``fold`` its
     convolutions' BatchNorms folded in (:func:`learners.networks.batchnorms_folded`: a copy of the
@@ -103,14 +103,14 @@ def predict(model: nn.Module, views: torch.Tensor, idx, device, batch: int | Non
     return torch.cat(out).double().numpy() if out else np.zeros((0, 9))
 
 
-def val_loss(model, views, targets, idx, device, amp: bool = True) -> float:
+def val_loss(model, views, *, targets, idx, device, amp: bool = True) -> float:
     """The validation MSE, every epoch: :func:`predict` without folding (not worth its copies)."""
-    pred = predict(model, views, idx, device, amp=amp, fold=False)
+    pred = predict(model, views, idx=idx, device=device, amp=amp, fold=False)
     true = targets[torch.as_tensor(np.asarray(idx, np.int64), device=targets.device)].cpu().numpy()
     return float(np.mean((pred - true) ** 2))
 
 
-def update_bn(model: nn.Module, views: torch.Tensor, idx, device, batch: int) -> None:
+def update_bn(model: nn.Module, views: torch.Tensor, *, idx, device, batch: int) -> None:
     """Recompute every BatchNorm's running mean and variance on ``views[idx]`` (train-mode forward, no grad)."""
     from torch.optim.swa_utils import update_bn as _update_bn
 
@@ -137,12 +137,12 @@ class LoopHooks:
         """Before an epoch's first batch: ``self.rng`` is the epoch's generator (a method's own replay draws)."""
         self.rng = rng
 
-    def loss(self, model: nn.Module, x: torch.Tensor, y: torch.Tensor, sel: torch.Tensor,
+    def loss(self, model: nn.Module, x: torch.Tensor, *, y: torch.Tensor, sel: torch.Tensor,
              out: torch.Tensor) -> torch.Tensor:
         """The training loss of a batch (``out`` = ``model(x)``, float32): MSE on the [0, 1] targets."""
         return self.loss_fn(out, y)
 
-    def after_update(self, model: nn.Module, x, y, sel, out) -> None:
+    def after_update(self, model: nn.Module, x, *, y, sel, out) -> None:
         """After each optimiser step (e.g. reservoir insertion, EMA update)."""
 
     def parameters(self, model: nn.Module):
@@ -199,7 +199,7 @@ def adam(params, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, weight_decay=0.0)
 
 
-def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, train_idx, val_idx,
+def train_step(model: nn.Module, views: torch.Tensor, *, targets: torch.Tensor, train_idx, val_idx,
                settings: TrainSettings, seed: int, device, replay: ReplayBuffer | None = None,
                on_epoch: Callable[[dict], None] | None = None, hooks=None) -> list[dict]:
     """Train ``model`` in place on ``train_idx`` (+ replay) with early stopping on ``val_idx``.
@@ -237,7 +237,7 @@ def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, tra
                 y = targets[sel.to(targets.device)].to(device, non_blocking=True)
                 with autocast(device, settings.amp):
                     out = model(x).float()
-                    loss = hooks.loss(model, x, y, sel, out)
+                    loss = hooks.loss(model, x, y=y, sel=sel, out=out)
                 optimizer.zero_grad(set_to_none=True)
                 scaler.scale(loss).backward()
                 scaler.unscale_(optimizer)
@@ -245,13 +245,13 @@ def train_step(model: nn.Module, views: torch.Tensor, targets: torch.Tensor, tra
                 scaler.step(optimizer)
                 scaler.update()
                 schedule.step()
-                hooks.after_update(model, x, y, sel, out.detach())
+                hooks.after_update(model, x, y=y, sel=sel, out=out.detach())
                 total += float(loss.detach()) * len(sel)
                 seen += len(sel)
             if settings.precise_bn:
-                update_bn(model, views, order, device, settings.batch_size)
+                update_bn(model, views, idx=order, device=device, batch=settings.batch_size)
             train_time = time.perf_counter() - start
-            val = val_loss(hooks.evaluator(model), views, targets, val_idx, device, amp=settings.amp)
+            val = val_loss(hooks.evaluator(model), views, targets=targets, idx=val_idx, device=device, amp=settings.amp)
             improved = val < best - settings.min_delta
             if improved:
                 best, wait = val, 0

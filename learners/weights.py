@@ -129,7 +129,7 @@ def corpus_seeds(card: dict) -> set[int]:
     return {scene_seed(corpus["seed"], d, i) for d in corpus["domains"] for i in range(corpus["per_domain"])}
 
 
-def check_card(card: dict, weights: Path, domains, scene_seeds) -> None:
+def check_card(card: dict, weights: Path, *, domains, scene_seeds) -> None:
     """Refuse weights pretrained on the data they would be evaluated on: a shared domain or scene seed."""
     shared = sorted(set(card["corpus"]["domains"]) & set(domains))
     if shared:
@@ -188,7 +188,7 @@ def check_weights(weights: str, table, order) -> Path | None:
         return None
     card = read_card(path)
     if card is not None:
-        check_card(card, path, order, dataset_scene_seeds(table))
+        check_card(card, path, domains=order, scene_seeds=dataset_scene_seeds(table))
     return path
 
 

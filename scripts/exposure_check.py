@@ -44,9 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     height, width = parse_size(args.size)
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
-        generate(list(PAPER_DOMAINS), args.per_domain, args.seed, data, width, height, progress=False,
+        generate(list(PAPER_DOMAINS), args.per_domain, seed=args.seed, out=data, width=width, height=height,
+                 progress=False,
                  exposure=args.exposure)
-        paths = compare(None, data, Path(tmp) / "realism", detectors=(), target="custom-norm")
+        paths = compare(None, data, out=Path(tmp) / "realism", detectors=(), target="custom-norm")
         channels = pd.read_csv(paths["channels"])
         print(paths["markdown"].read_text().split("\n\n")[-1])
 

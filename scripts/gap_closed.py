@@ -37,14 +37,14 @@ def main(argv: list[str]) -> None:
     out, name = args.out, args.name
     recorder = results.start(name or "gap", code=["learners", "scripts/gap_closed.py"])
     reference, runs = args.reference, args.runs
-    refs = reference_summaries(reference, tuple(LABELS))
+    refs = reference_summaries(reference, names=tuple(LABELS))
     floor, ceiling = refs[LABELS["floor"]], refs[LABELS["ceiling"]]
     first = json.loads((runs[0] / "metrics.json").read_text())["summary"]
     rows = []
     for run in runs:
         metrics = json.loads((run / "metrics.json").read_text())
-        gap = gap_row(metrics, floor, ceiling)
-        diff = interval(fold_differences({0: metrics["summary"]}, {0: first}, "rmse"), -1)
+        gap = gap_row(metrics, floor, ceiling=ceiling)
+        diff = interval(fold_differences({0: metrics["summary"]}, {0: first}, metric="rmse"), -1)
         print(f"{run}: RMSE {metrics['summary']['overall']['rmse']['mean']:.3f}, RMSE gap closed "
               f"{gap_text(gap, 'rmse')}, CCC gap closed {gap_text(gap, 'ccc')}; RMSE minus {runs[0].name}'s "
               f"{interval_text(diff)}")

@@ -48,7 +48,7 @@ def collect(sweeps: list[Path]) -> tuple[dict, dict, list[str]]:
         names = [n for n in listed["trial"] if (sweep / "runs" / n / "metrics.json").exists()]
         if not names:
             raise SystemExit(f"{sweep}: no finished trial")
-        ref = reference_summaries(sweep / "runs" / names[0], ("floor", "ceiling"))
+        ref = reference_summaries(sweep / "runs" / names[0], names=("floor", "ceiling"))
         floor, ceiling = ref[LABELS["floor"]], ref[LABELS["ceiling"]]
         for label, summary in ((LABELS["floor"], floor), (LABELS["ceiling"], ceiling)):
             row = refs.setdefault(label, {"rmse": [], "bwt": []})

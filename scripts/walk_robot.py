@@ -37,7 +37,7 @@ def choose_move(footprints: Footprints, config, spec, pose, intent: int, rng: np
     moves = np.vstack([np.zeros(3), rng.uniform(-1, 1, (candidates, 3))]).astype(np.float32)
     best, best_score = moves[0], -np.inf
     for a in moves:
-        target = ego_target(pose, a[0] * max_step, a[1] * max_step, a[2] * max_turn)
+        target = ego_target(pose, a[0] * max_step, left=a[1] * max_step, turn=a[2] * max_turn)
         end = footprints.move(pose, target).pose
         score = norm_scores(with_robot_pose(config, end), spec)[intent]
         if score > best_score:
@@ -94,7 +94,7 @@ def walk(domain: str, seed: int, action: str, steps: int, out: Path, size=(144, 
 
     intent = action_index(action)
     height, width = size
-    config, spec = pick_scene(domain, seed, shift, severity)
+    config, spec = pick_scene(domain, seed, shift=shift, severity=severity)
     footprints = Footprints(config)
     rng = np.random.default_rng([seed, intent])
     start = footprints.random_pose(rng)

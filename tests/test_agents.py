@@ -42,7 +42,7 @@ def test_the_same_scene_config_gives_the_same_labels_whatever_the_agents_look_li
     assert first == second  # same pixels, masks and labels
     sidecar = json.loads(first["scene"])
     config = SceneConfig.from_dict(sidecar["config"])
-    labels = annotate(config, get_spec(domain), scene_seed(seed, domain, index))
+    labels = annotate(config, get_spec(domain), seed=scene_seed(seed, domain, index))
     for key in ("features", "scene_terms", "expected", "ratings"):
         assert sidecar[key] == json.loads(json.dumps(labels[key])), key
     assert config == sample_scene(get_spec(domain), scene_seed(seed, domain, index))
@@ -59,14 +59,16 @@ def test_each_agent_is_one_instance_id():
 
 def test_postures_sit_on_the_seat_stand_on_the_floor_and_lie_along_the_sofa():
     adult = Agent("adult", 0, 0, 0, 1.0)
-    standing = _points(person(1.0, "standing", 0.0, False, draw_look(adult, 0, 0)))
+    standing = _points(person(1.0, "standing", seat_height=0.0, child=False, look=draw_look(adult, 0, 0)))
     assert abs(standing[:, 2].min()) < 0.01 and abs(standing[:, 2].max() - 1.0) < 0.03
     seat = 0.26
-    sitting = person(1.0, "sitting", seat, False, draw_look(Agent("adult", 0, 0, 0, 1.0, posture="sitting"), 0, 0))
+    sitting = person(1.0, "sitting", seat_height=seat, child=False,
+                     look=draw_look(Agent("adult", 0, 0, 0, 1.0, posture="sitting"), 0, 0))
     hips = _points({"bottom": sitting["bottom"]})
     assert hips[:, 2].max() < 0.82 and _points(sitting)[:, 2].max() < 0.9  # shorter than standing
     assert abs(hips[np.abs(hips[:, 0]) < 0.05][:, 2].min() - seat) < 0.03  # sits on the seat surface
-    lying = _points(person(1.0, "lying", seat, False, draw_look(Agent("adult", 0, 0, 0, 1.0, posture="lying"), 0, 0)))
+    lying = _points(person(1.0, "lying", seat_height=seat, child=False,
+                           look=draw_look(Agent("adult", 0, 0, 0, 1.0, posture="lying"), 0, 0)))
     extent = lying.max(0) - lying.min(0)
     assert extent[1] > 0.9 and extent[2] < 0.35 and lying[:, 2].min() >= seat - 0.01
 
@@ -74,8 +76,8 @@ def test_postures_sit_on_the_seat_stand_on_the_floor_and_lie_along_the_sofa():
 def test_children_have_bigger_heads_for_their_height():
     child = Agent("child", 0, 0, 0, 1.0)
     grown = Agent("adult", 0, 0, 0, 1.0)
-    c = person(1.0, "standing", 0.0, True, draw_look(child, 0, 0))
-    a = person(1.0, "standing", 0.0, False, draw_look(grown, 0, 0))
+    c = person(1.0, "standing", seat_height=0.0, child=True, look=draw_look(child, 0, 0))
+    a = person(1.0, "standing", seat_height=0.0, child=False, look=draw_look(grown, 0, 0))
     head = lambda p: np.ptp(_points({"skin": [m for m in p["skin"] if m.vertices[:, 2].min() > 0.7]})[:, 2])  # noqa: E731
     assert head(c) > head(a)
 
@@ -86,7 +88,7 @@ def test_models_stay_modest_and_use_their_colour_roles():
         hair, pattern, sleeves, legwear = OUTFITS["adult"][outfit_index]
         look = look.__class__(**{**look.__dict__, "hair": hair, "pattern": pattern, "sleeves": sleeves,
                                  "legwear": legwear})
-        pieces = person(1.0, "standing", 0.0, False, look)
+        pieces = person(1.0, "standing", seat_height=0.0, child=False, look=look)
         assert sum(len(m.faces) for ms in pieces.values() for m in ms) < 5000
         if pattern in ("stripes", "checks"):
             assert "top2" in pieces

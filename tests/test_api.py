@@ -80,8 +80,9 @@ def test_one_wording_for_an_unknown_name():
     from edd_sim.errors import unknown
     from edd_sim.views.decomposition import DecompositionError, STRATEGIES
 
-    assert unknown("method", "x", ["er", "ft"]) == "unknown method 'x'; allowed: er, ft"
-    assert unknown("domain", "Y", ("Home",), "or a spec file") == "unknown domain 'Y'; allowed: Home (or a spec file)"
+    assert unknown("method", "x", allowed=["er", "ft"]) == "unknown method 'x'; allowed: er, ft"
+    assert unknown("domain", "Y", allowed=("Home",),
+                   hint="or a spec file") == "unknown domain 'Y'; allowed: Home (or a spec file)"
     with pytest.raises(edd_sim.EddSimError, match=r"^unknown decomposition strategy 'x'; allowed: bbox, ") as err:
         STRATEGIES.get("x")
     assert isinstance(err.value, DecompositionError)

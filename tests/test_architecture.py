@@ -188,3 +188,54 @@ def test_the_checks_can_fail(tmp_path):
     assert sorted(u.split(" ", 1)[1] for u in uses) == ["imports _secret from edd_sim.b", "uses edd_sim.b._other",
                                                   "uses edd_sim.b._third"], uses
     assert len(hidden_imports("edd_sim.b", known["edd_sim.b"])) == 2
+
+
+MAX_FUNCTION_LINES = 80
+MAX_POSITIONAL = 2  # in a public function of four or more parameters; the rest are keyword-only
+
+
+def functions(path: Path):
+    """(qualified name, node, whether it is API-shaped) of every function of ``path``, methods and nested
+    functions included; API-shaped: a module-level function or a method of a module-level class."""
+    def walk(node, prefix, top):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                name = f"{prefix}{child.name}"
+                if not isinstance(child, ast.ClassDef):
+                    yield name, child, top
+                yield from walk(child, name + ".", isinstance(child, ast.ClassDef) and top and not prefix)
+    yield from walk(ast.parse(path.read_text()), "", True)
+
+
+def signature_problems(name: str, path: Path) -> list[str]:
+    """Functions of module ``name`` over MAX_FUNCTION_LINES lines, and public module-level functions or
+    methods of four or more parameters that take more than MAX_POSITIONAL of them positionally."""
+    found = []
+    for qualified, fn, api in functions(path):
+        lines = fn.end_lineno - fn.lineno + 1
+        if lines > MAX_FUNCTION_LINES:
+            found.append(f"{name}.{qualified}: {lines} lines")
+        if not api or any(p.startswith("_") for p in qualified.split(".")):
+            continue
+        args = fn.args
+        positional = [a.arg for a in args.posonlyargs + args.args]
+        if positional[:1] in (["self"], ["cls"]):
+            positional = positional[1:]
+        if args.vararg is None and len(positional) + len(args.kwonlyargs) >= 4 and len(positional) > MAX_POSITIONAL:
+            found.append(f"{name}.{qualified}: {len(positional)} positional parameters")
+    return found
+
+
+def test_functions_are_short_and_take_their_options_by_keyword():
+    found = [hit for name, path in modules().items() for hit in signature_problems(name, path)]
+    assert not found, "\n".join(found)
+
+
+def test_the_signature_check_can_fail(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text("def f(a, b, c, d=1):\n    pass\n\n\ndef g(a, b, *, c, d=1):\n    pass\n\n\n"
+                    "class K:\n    def m(self, a, b, c, d):\n        pass\n\n\ndef _private(a, b, c, d):\n    pass\n\n\n"
+                    "def outer(a, b, c, d):\n    def nested(a, b, c, d):\n        pass\n\n\n"
+                    "def long():\n" + "    x = 1\n" * 80)
+    assert signature_problems("m", path) == ["m.f: 4 positional parameters", "m.K.m: 4 positional parameters",
+                                             "m.outer: 4 positional parameters", "m.long: 81 lines"]

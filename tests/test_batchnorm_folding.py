@@ -98,8 +98,8 @@ def test_predict_folded_gives_the_unfolded_outputs(dual):
     with torch.no_grad():
         want = dual.eval()(views)
     idx = [4, 0, 2]
-    folded = predict(dual, views, idx, "cpu", batch=2, amp=False)
-    plain = predict(dual, views, idx, "cpu", batch=2, amp=False, fold=False)
+    folded = predict(dual, views, idx=idx, device="cpu", batch=2, amp=False)
+    plain = predict(dual, views, idx=idx, device="cpu", batch=2, amp=False, fold=False)
     assert folded.shape == (3, 9)
     _close(plain, want[idx])
     _close(folded, want[idx])
@@ -110,7 +110,7 @@ def test_frozen_trunk_with_folded_blocks_gives_the_unfolded_outputs(dual, k):
     """The trunk outputs (folded blocks) against the unfolded first k blocks, and the tail on them against the
     whole unfolded network."""
     views = _views(2)
-    trunk = trunk_outputs(dual, views, k, "cpu", batch=2)
+    trunk = trunk_outputs(dual, views, k=k, device="cpu", batch=2)
     with torch.no_grad():
         for v, encoder in enumerate(dual.encoders()):
             maps = encoder.features[:k](dual.normalise(views[:, v]))

@@ -67,12 +67,12 @@ def test_fold_differences_pair_folds_and_leave_out_folds_without_a_value():
 
     runs = {11: summary([0.5, None, 0.7]), 12: summary([0.4, 0.6, 0.8]), 13: summary([0.1])}
     bases = {11: summary([0.4, 0.5, float("nan")]), 12: summary([0.5, 0.5, 0.5])}
-    diffs = C.fold_differences(runs, bases, "pcc")  # seed 13 has no base: left out
+    diffs = C.fold_differences(runs, bases, metric="pcc")  # seed 13 has no base: left out
     assert list(diffs) == [11, 12] and diffs[11] == [pytest.approx(0.1)]
     assert diffs[12] == [pytest.approx(-0.1), pytest.approx(0.1), pytest.approx(0.3)]
     assert C.seed_means(diffs) == {11: pytest.approx(0.1), 12: pytest.approx(0.1)}
     with pytest.raises(ValueError, match="same folds"):
-        C.fold_differences({11: summary([0.1, 0.2])}, {11: summary([0.1])}, "pcc")
+        C.fold_differences({11: summary([0.1, 0.2])}, {11: summary([0.1])}, metric="pcc")
 
 
 # ---------------------------------------------------------------- the spec

@@ -245,7 +245,7 @@ def test_stress_runs_on_imported_coco_detections(tmp_path, data):
                  "Home,BigOffice-2", "--folds", "2", "--epochs", "1", "--weights", "none", "--size", "64x36",
                  "--threads", "1", "--workers", "1", "--quiet", "--out", tmp_path / "run"])
         # the segmenter's output: ground truth with every mask dilated, written as COCO results
-        segment_dataset(data, "gt", ["dilate:5"], 0, tmp_path / "seg.npz", progress=False,
+        segment_dataset(data, "gt", corruptions=["dilate:5"], seed=0, out=tmp_path / "seg.npz", progress=False,
                         export_coco=tmp_path / "seg.json", log=lambda *a: None)
         _invoke(["segment", data, "--source", "coco", tmp_path / "seg.json", "--coco-images",
                  tmp_path / "seg.gt.json", "--out", tmp_path / "mine.npz", "--quiet"])

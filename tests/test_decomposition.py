@@ -38,7 +38,7 @@ def _is_mu(views):
 
 def test_bbox_hides_every_agent_pixel_and_social_keeps_only_agents(prepared):
     pools = box_pools(prepared, range(len(prepared)))
-    views = decompose(prepared, "bbox", pools)
+    views = decompose(prepared, "bbox", pools=pools)
     images = torch.from_numpy(prepared.images)
     sil = torch.from_numpy(prepared.silhouettes)
     assert views.shape == (len(prepared), 2, 3, 72, 128) and views.dtype == torch.uint8
@@ -56,7 +56,7 @@ def test_bbox_hides_every_agent_pixel_and_social_keeps_only_agents(prepared):
 
 def test_bbox_at_a_lower_resolution_still_hides_agents(df):
     small = prepare(df.iloc[:4], size=(36, 64))  # 2x area downscale of the 128x72 fixture
-    views = decompose(small, "bbox", box_pools(small, range(4)))
+    views = decompose(small, "bbox", pools=box_pools(small, range(4)))
     sil = torch.from_numpy(small.silhouettes)
     assert _is_mu(views[:, 1])[sil].all() and _is_mu(views[:, 0])[~sil].all()
     images = torch.from_numpy(small.images)
@@ -83,13 +83,13 @@ def test_nodec_and_closeup(prepared):
     close = decompose(prepared, "closeup")
     assert close.shape[1] == 2 and torch.equal(close[:, 1], images)
     robot = torch.from_numpy(prepared.robot)
-    windows = closeup_windows(robot, 72, 128)
+    windows = closeup_windows(robot, 72, width=128)
     centre = (robot[:, :2] + robot[:, 2:]) / 2
     assert ((windows[:, :2] <= centre) & (centre <= windows[:, 2:])).all()
     assert (windows[:, 0] >= 0).all() and (windows[:, 2] <= 128 + 1e-4).all() and (windows[:, 3] <= 72 + 1e-4).all()
     ratio = (windows[:, 2] - windows[:, 0]) / (windows[:, 3] - windows[:, 1])
     assert torch.allclose(ratio, torch.full_like(ratio, 128 / 72))
-    nan = closeup_windows(torch.full((1, 4), float("nan")), 72, 128)  # no robot: centred half-size window
+    nan = closeup_windows(torch.full((1, 4), float("nan")), 72, width=128)  # no robot: centred half-size window
     assert torch.allclose(nan, torch.tensor([[32.0, 18.0, 96.0, 54.0]]))
 
 
@@ -100,16 +100,16 @@ def test_decoys_are_seeded_and_come_from_the_pool(prepared):
     expected = {d: {tuple(b) for i in train if prepared.domains[i] == d
                     for b in prepared.boxes[prepared.first[i]:prepared.first[i + 1]]} for d in pools}
     assert pool_rows == expected
-    a = draw_decoys(prepared.image_ids, prepared.domains, pools, 10, seed=1)
-    b = draw_decoys(prepared.image_ids[::-1], prepared.domains[::-1], pools, 10, seed=1)[::-1]
+    a = draw_decoys(prepared.image_ids, prepared.domains, pools=pools, m=10, seed=1)
+    b = draw_decoys(prepared.image_ids[::-1], prepared.domains[::-1], pools=pools, m=10, seed=1)[::-1]
     assert np.array_equal(a, b), "an image's decoys depend only on (seed, image id)"
-    assert not np.array_equal(a, draw_decoys(prepared.image_ids, prepared.domains, pools, 10, seed=2))
+    assert not np.array_equal(a, draw_decoys(prepared.image_ids, prepared.domains, pools=pools, m=10, seed=2))
     for i, d in enumerate(prepared.domains):
         assert all(tuple(box) in pool_rows[d] for box in a[i])
-    views = decompose(prepared, "bbox", pools, m=10, seed=1)
+    views = decompose(prepared, "bbox", pools=pools, m=10, seed=1)
     decoy_mask = box_mask(torch.from_numpy(a), 72, 128)
     assert _is_mu(views[:, 1])[decoy_mask].all()
-    assert np.all(draw_decoys(["x"], ["Nowhere"], pools, 10) == 0)
+    assert np.all(draw_decoys(["x"], ["Nowhere"], pools=pools, m=10) == 0)
     with pytest.raises(DecompositionError, match="pools"):
         decompose(prepared, "bbox")
 
@@ -139,14 +139,14 @@ def test_detections_file_gives_the_same_views_as_gt(tmp_path, df):
     sub = df.iloc[:4]
     dets = {row["image_id"]: gt_detections(row) for _, row in sub.iterrows()}
     path = save_detections(tmp_path / "d.npz", dets, {"source": "gt"})
-    a, b = prepare(sub, size=(72, 128)), prepare(sub, load_detections(path), size=(72, 128))
+    a, b = prepare(sub, size=(72, 128)), prepare(sub, detections=load_detections(path), size=(72, 128))
     for name in STRATEGIES:
         pools = box_pools(a, range(4))
-        assert torch.equal(decompose(a, name, pools), decompose(b, name, pools))
+        assert torch.equal(decompose(a, name, pools=pools), decompose(b, name, pools=pools))
     missing = dict(dets)
     missing.pop(sub["image_id"].iloc[2])
     with pytest.raises(DecompositionError, match="no entry in the Detections file: Pepper_Home_2"):
-        prepare(sub, missing)
+        prepare(sub, detections=missing)
 
 
 def test_decompose_image_and_view_cache(tmp_path, df, prepared):
@@ -154,12 +154,12 @@ def test_decompose_image_and_view_cache(tmp_path, df, prepared):
     import cv2
 
     rgb = cv2.imread(row["image_path"])[..., ::-1]
-    views = decompose_image(rgb, gt_detections(row), "bbox", pool=np.zeros((0, 4), np.float32),
+    views = decompose_image(rgb, gt_detections(row), strategy="bbox", pool=np.zeros((0, 4), np.float32),
                             size=(72, 128), image_id=row["image_id"], domain="Home")
     assert views.shape == (2, 72, 128, 3)
-    first, key = cached_views(prepared, "silhouette", tmp_path / "v.npy", key="k")
+    first, key = cached_views(prepared, "silhouette", path=tmp_path / "v.npy", key="k")
     stamp = (tmp_path / "v.npy").stat().st_mtime_ns
-    again, same = cached_views(prepared, "silhouette", tmp_path / "v.npy", key="k")
+    again, same = cached_views(prepared, "silhouette", path=tmp_path / "v.npy", key="k")
     assert torch.equal(first, again) and (tmp_path / "v.json").exists()
     assert same == key and (tmp_path / "v.npy").stat().st_mtime_ns == stamp  # reused, not rewritten
 
@@ -167,18 +167,21 @@ def test_decompose_image_and_view_cache(tmp_path, df, prepared):
 def test_empty_detections_leave_the_image(prepared):
     det = Detections.empty(72, 128)
     rgb = prepared.images[0].transpose(1, 2, 0)
-    views = decompose_image(rgb, det, "bbox", pool=None, size=(72, 128))
+    views = decompose_image(rgb, det, strategy="bbox", pool=None, size=(72, 128))
     assert (views[0] == MU_RGB).all() and (views[1] == rgb).all()
 
 
 def test_given_decoys_give_the_views_of_the_drawn_ones(df, prepared):
     pools = box_pools(prepared, range(len(prepared)))
-    drawn = draw_decoys(prepared.image_ids, prepared.domains, pools, 10, 42)
-    assert torch.equal(decompose(prepared, "bbox", pools, decoys=drawn), decompose(prepared, "bbox", pools))
-    assert not torch.equal(decompose(prepared, "bbox", decoys=np.zeros_like(drawn)), decompose(prepared, "bbox", pools))
+    drawn = draw_decoys(prepared.image_ids, prepared.domains, pools=pools, m=10, seed=42)
+    assert torch.equal(decompose(prepared, "bbox", pools=pools, decoys=drawn), decompose(prepared, "bbox", pools=pools))
+    assert not torch.equal(decompose(prepared, "bbox", decoys=np.zeros_like(drawn)),
+                           decompose(prepared, "bbox", pools=pools))
     row = df.iloc[0]
     rgb, det = prepared.images[0].transpose(1, 2, 0), gt_detections(row)
     pool, domain = pools[row["domain"]], row["domain"]
-    want = decompose_image(rgb, det, "bbox", pool, domain, row["image_id"], size=(72, 128))
-    got = decompose_image(rgb, det, "bbox", pool, domain, row["image_id"], size=(72, 128), decoys=drawn[0])
+    want = decompose_image(rgb, det, strategy="bbox", pool=pool, domain=domain, image_id=row["image_id"],
+                           size=(72, 128))
+    got = decompose_image(rgb, det, strategy="bbox", pool=pool, domain=domain, image_id=row["image_id"],
+                          size=(72, 128), decoys=drawn[0])
     np.testing.assert_array_equal(got, want)

@@ -79,7 +79,8 @@ def test_parallel_demo_runs_equal_sequential_runs(tmp_path):
     for workers in (1, 2):
         cfg = DemoConfig(out=tmp_path / f"w{workers}", **{**TINY, "threads": 1}, train_workers=workers)
         with shared_pool(workers):
-            generate(["Home"], 2, 0, tmp_path / f"rendered{workers}", 64, 36, workers=workers, progress=False)
+            generate(["Home"], 2, seed=0, out=tmp_path / f"rendered{workers}", width=64, height=36, workers=workers,
+                     progress=False)
             runs[workers] = _train(cfg, data, cfg.out, log=lambda *a: None)
     assert list(runs[2]) == list(RUNS)
     for name in RUNS:

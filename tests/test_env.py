@@ -50,13 +50,13 @@ def test_the_robot_stops_before_people_and_walls():
 
 
 def test_ego_moves_and_scores_follow_the_pose():
-    x, y, yaw = ego_target((1.0, 1.0, 90.0), 0.5, 0.2, 30.0)
+    x, y, yaw = ego_target((1.0, 1.0, 90.0), 0.5, left=0.2, turn=30.0)
     assert np.allclose((x, y, yaw), (0.8, 1.5, 120.0))
     config = sample_scene(get_spec("MeetingRoom"), 1)
     spec = get_spec("MeetingRoom")
     moved = with_robot_pose(config, (1.0, 1.0, 45.0))
     assert moved.agents[1:] == config.agents[1:] and (moved.robot.x, moved.robot.yaw) == (1.0, 45.0)
-    expected = annotate(moved, spec, config.seed)["expected"]
+    expected = annotate(moved, spec, seed=config.seed)["expected"]
     assert np.allclose(norm_scores(moved, spec), [expected[a] for a in ACTIONS], atol=1e-6)
 
 
@@ -106,7 +106,7 @@ base = env.unwrapped
 assert base.configs[0] == config and tuple(base.poses[0]) == (config.robot.x, config.robot.y, config.robot.yaw)
 action = np.array([1.0, 0.3, 0.5], np.float32)
 start = (config.robot.x, config.robot.y, config.robot.yaw)
-target = ego_target(start, float(action[0]) * 0.25, float(action[1]) * 0.25, float(action[2]) * 30.0)
+target = ego_target(start, float(action[0]) * 0.25, left=float(action[1]) * 0.25, turn=float(action[2]) * 30.0)
 pose = Footprints(config).move(start, target).pose
 obs, reward, term, trunc, info = env.step(action)
 assert np.allclose(base.poses[0], pose) and np.allclose(info["pose"], pose, atol=1e-4), (base.poses[0], pose)
@@ -115,7 +115,7 @@ frame = Renderer(64, 36).render(moved)  # the gym envs draw the textured look by
 assert np.array_equal(obs["segmentation"], frame.instances), "instance maps differ"
 assert 1 in np.unique(obs["segmentation"]), "the robot is not in view"
 assert np.abs(obs["rgb"].astype(int) - frame.rgb.astype(int)).mean() < 2.0, "RGB differs"
-labels = annotate(moved, spec, config.seed)
+labels = annotate(moved, spec, seed=config.seed)
 assert np.allclose(info["expected"], [labels["expected"][a] for a in ACTIONS], atol=1e-5)
 assert np.isclose(reward, labels["expected"]["Carry Drinks"], atol=1e-5)
 assert np.allclose(obs["state"], [*scene_features(moved).values(), *pose], atol=1e-3)
@@ -130,7 +130,7 @@ except SocialEnvError as exc:
 
 # seeded resets over domains and shifts; bad ones are named
 obs, info = env.reset(seed=5, options={"domain": "Hallway", "shift": "crowd", "severity": 4})
-shifted, _ = pick_scene("Hallway", 5, "crowd", 4)
+shifted, _ = pick_scene("Hallway", 5, shift="crowd", severity=4)
 assert base.configs[0] == shifted and obs["state"][2] == len([a for a in shifted.agents if a.kind in ("adult", "child")])
 for options, word in (({"domain": "Nowhere"}, "unknown domain"), ({"shift": "quake"}, "unknown shift"),
                       ({"shift": "crowd", "severity": 9}, "severity")):

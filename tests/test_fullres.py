@@ -75,7 +75,7 @@ def test_views_of_every_strategy_are_todays(frames):
                    fast.boxes, first, fast.robot)
     pools = {"Home": fast.boxes}
     for name in STRATEGIES:
-        assert torch.equal(decompose(fast, name, pools), decompose(old, name, pools)), name
+        assert torch.equal(decompose(fast, name, pools=pools), decompose(old, name, pools=pools)), name
 
 
 def test_random_sizes_match_opencv():
@@ -123,11 +123,11 @@ def test_numpy_views_of_one_image_equal_the_torch_strategies(frames):
         pool = np.concatenate([D.resize_detections(det, (144, 256))[1],
                                rng.uniform(0, 140, (6, 4)).astype(np.float32).cumsum(1) % 256])
         for name in ("bbox", "silhouette", "nodec"):
-            fast = D.decompose_image(rgb, det, name, pool, "Home", "x1")
+            fast = D.decompose_image(rgb, det, strategy=name, pool=pool, domain="Home", image_id="x1")
             sil, boxes, robot = D.resize_detections(det, (144, 256))
             prepared = Prepared(np.array(["x1"]), np.array(["Home"]), D.resize_image(rgb).transpose(2, 0, 1)[None],
                                 sil[None], boxes, np.array([0, len(boxes)]), robot[None])
-            slow = D.decompose(prepared, name, {"Home": pool})[0].permute(0, 2, 3, 1).numpy()
+            slow = D.decompose(prepared, name, pools={"Home": pool})[0].permute(0, 2, 3, 1).numpy()
             assert np.array_equal(fast, slow), name
 
 

@@ -51,7 +51,7 @@ def test_ray_pages_shards_example_reads_exported_shards(rendered_sequence, tmp_p
             pytest.skip(f"the {module} extra (scripts/setup.sh installs it)")
     from edd_sim.data.export import export
 
-    shards = export(rendered_sequence, tmp_path / "out" / "sequence-wds", "webdataset", shard_mb=64)
+    shards = export(rendered_sequence, tmp_path / "out" / "sequence-wds", fmt="webdataset", shard_mb=64)
     code = RAY_EXAMPLE.replace('"out/', f'"{tmp_path}/out/')
     assert code != RAY_EXAMPLE and shards
     script = tmp_path / "read_shards.py"

@@ -160,7 +160,8 @@ def test_early_stopping_restores_the_best_weights():
     model = tiny_net()
     snapshots = []
     settings = TrainSettings(lr=0.5, batch_size=8, epochs=12, patience=3, min_delta=0.0)
-    hist = train_step(model, views, targets, np.arange(30), np.arange(30, 40), settings, seed=0, device="cpu",
+    hist = train_step(model, views, targets=targets, train_idx=np.arange(30), val_idx=np.arange(30, 40),
+                      settings=settings, seed=0, device="cpu",
                       on_epoch=lambda row: snapshots.append({k: v.clone() for k, v in model.state_dict().items()}))
     vals = [h["val_loss"] for h in hist]
     best = int(np.argmin(vals))
@@ -171,15 +172,17 @@ def test_early_stopping_restores_the_best_weights():
     again.load_state_dict(model.state_dict())
     model2 = tiny_net()
     model2.load_state_dict(again.state_dict())
-    h1 = train_step(again, views, targets, np.arange(30), np.arange(30, 40), settings, 5, "cpu")
-    h2 = train_step(model2, views, targets, np.arange(30), np.arange(30, 40), settings, 5, "cpu")
+    h1 = train_step(again, views, targets=targets, train_idx=np.arange(30), val_idx=np.arange(30, 40),
+                    settings=settings, seed=5, device="cpu")
+    h2 = train_step(model2, views, targets=targets, train_idx=np.arange(30), val_idx=np.arange(30, 40),
+                    settings=settings, seed=5, device="cpu")
     assert [h["val_loss"] for h in h1] == [h["val_loss"] for h in h2]
 
 
 # ---------------------------------------------------------------- folds
 def test_folds_are_stratified_disjoint_with_validation():
     domains = np.array(["Home"] * 100 + ["Hallway"] * 20 + ["MeetingRoom"] * 23)
-    folds = make_folds(domains, 5, 0.25, seed=42)
+    folds = make_folds(domains, folds=5, val_fraction=0.25, seed=42)
     tests = np.concatenate([f["test"] for f in folds])
     assert sorted(tests) == list(range(len(domains))), "each image is tested in exactly one fold"
     for f in folds:
@@ -191,8 +194,9 @@ def test_folds_are_stratified_disjoint_with_validation():
             rest = n - test
             assert abs(test - n / 5) < 1
             assert np.sum(domains[f["val"]] == d) == int(np.floor(0.25 * rest + 0.5))
-    assert [len(f["test"]) for f in folds] == [len(f["test"]) for f in make_folds(domains, 5, 0.25, 42)]
-    assert all(np.array_equal(a["val"], b["val"]) for a, b in zip(folds, make_folds(domains, 5, 0.25, 42)))
+    assert [len(f["test"]) for f in folds] == [len(f["test"]) for f in make_folds(domains, folds=5, val_fraction=0.25, seed=42)]
+    assert all(np.array_equal(a["val"], b["val"]) for a,
+               b in zip(folds, make_folds(domains, folds=5, val_fraction=0.25, seed=42)))
     assert split_sizes(200, 5, 0.25) == (120, 40, 40)
     assert split_sizes(3, 5, 0.25)[2] == 0 and split_sizes(6, 2, 0.25) == (2, 1, 3)
 
@@ -204,8 +208,9 @@ def test_folds_are_scikit_learns_stratified_kfold():
     domains = np.array(["Home"] * 31 + ["Hallway"] * 12 + ["MeetingRoom"] * 17)
     expected = [np.sort(test) for _, test in StratifiedKFold(5, shuffle=True, random_state=7)
                 .split(np.zeros(len(domains)), domains)]
-    assert all(np.array_equal(f["test"], t) for f, t in zip(make_folds(domains, 5, 0.25, seed=7), expected))
-    assert not np.array_equal(make_folds(domains, 5, 0.25, seed=8)[0]["test"], expected[0])
+    assert all(np.array_equal(f["test"], t) for f,
+               t in zip(make_folds(domains, folds=5, val_fraction=0.25, seed=7), expected))
+    assert not np.array_equal(make_folds(domains, folds=5, val_fraction=0.25, seed=8)[0]["test"], expected[0])
 
 
 # ---------------------------------------------------------------- metrics
@@ -420,7 +425,7 @@ def test_precise_bn_gives_eval_mode_the_statistics_of_the_samples():
     with torch.no_grad():
         stale = model.encoder(x)
     assert float(stale.std(0).max()) < 1e-3  # untouched statistics (mean 0, var 1): features collapse
-    update_bn(model, views, np.arange(64), "cpu", batch=64)
+    update_bn(model, views, idx=np.arange(64), device="cpu", batch=64)
     with torch.no_grad():
         fresh = model.encoder(x)
         model.train()

@@ -82,7 +82,7 @@ def test_duca_loss_is_the_working_model_shape_learner_and_memory_terms():
     x, y = ctx.inputs[sel], ctx.targets[sel]
     rng_state = m.rng.bit_generator.state
     out = wm(x)
-    loss = m.loss(wm, x, y, sel, out)
+    loss = m.loss(wm, x, y=y, sel=sel, out=out)
 
     m.rng.bit_generator.state = rng_state  # the same buffer draw
     buf = m.reservoir.indices[m.reservoir.sample(4, m.rng)]
@@ -114,12 +114,13 @@ def test_duca_semantic_memory_is_a_stochastic_average_of_the_working_model():
     with torch.no_grad():
         for p in wm.parameters():
             p.add_(1.0)
-    m.after_update(wm, None, None, sel, wm(m.ctx.inputs[sel]).detach())  # t = 0: decay min(0.9, 0) = 0, a copy
+    m.after_update(wm, None, y=None, sel=sel,
+                   out=wm(m.ctx.inputs[sel]).detach())  # t = 0: decay min(0.9, 0) = 0, a copy
     assert all(torch.equal(e, p) for e, p in zip(sm.parameters(), wm.parameters()))
     with torch.no_grad():
         for p in wm.parameters():
             p.add_(1.0)
-    m.after_update(wm, None, None, sel, wm(m.ctx.inputs[sel]).detach())  # t = 1: decay min(0.9, 1/2)
+    m.after_update(wm, None, y=None, sel=sel, out=wm(m.ctx.inputs[sel]).detach())  # t = 1: decay min(0.9, 1/2)
     for e, b in zip(sm.parameters(), before):
         assert torch.allclose(e, b + 0.5 * 1.0 + 0.5 * 2.0)
     assert list(m.reservoir.indices) == [0, 1, 0, 1]  # each update's stream batch enters the reservoir
@@ -128,7 +129,7 @@ def test_duca_semantic_memory_is_a_stochastic_average_of_the_working_model():
     with torch.no_grad():
         for p in never.ctx.model.parameters():
             p.add_(1.0)
-    never.after_update(never.ctx.model, None, None, sel, never.ctx.model(never.ctx.inputs[sel]).detach())
+    never.after_update(never.ctx.model, None, y=None, sel=sel, out=never.ctx.model(never.ctx.inputs[sel]).detach())
     assert all(torch.equal(e, k) for e, k in zip(never.average.model.parameters(), kept))
 
 
@@ -151,7 +152,7 @@ def _darepp(stage_epoch: int | None):
 def _darepp_loss(m) -> float:
     sel = torch.tensor([0, 1, 2])
     x, y = m.ctx.inputs[sel], m.ctx.targets[sel]
-    return m.loss(m.ctx.model, x, y, sel, m.ctx.model(x)).item()
+    return m.loss(m.ctx.model, x, y=y, sel=sel, out=m.ctx.model(x)).item()
 
 
 def test_darepp_loss_by_stage_on_a_hand_computed_case():
@@ -178,15 +179,15 @@ def test_darepp_holds_the_encoders_in_divergence_and_fills_the_buffer_in_adaptat
     assert all(p.requires_grad for p in model.head.parameters())
     sel = torch.tensor([0, 1])
     held = len(m.reservoir)
-    m.after_update(model, None, None, sel, model(m.ctx.inputs[sel]).detach())
+    m.after_update(model, None, y=None, sel=sel, out=model(m.ctx.inputs[sel]).detach())
     assert len(m.reservoir) == held and m.reservoir.seen == 6  # divergence: nothing enters (IRS)
     m.start_epoch(m.rng)  # the second divergence epoch
     m.start_epoch(m.rng)  # adaptation
     assert m.stage() == "adaptation" and all(p.requires_grad for p in model.parameters())
-    m.after_update(model, None, None, sel, model(m.ctx.inputs[sel]).detach())
+    m.after_update(model, None, y=None, sel=sel, out=model(m.ctx.inputs[sel]).detach())
     assert m.reservoir.seen == 8  # adaptation: the stream batch is offered to the reservoir
     m.refining = True
-    m.after_update(model, None, None, sel, model(m.ctx.inputs[sel]).detach())
+    m.after_update(model, None, y=None, sel=sel, out=model(m.ctx.inputs[sel]).detach())
     assert m.reservoir.seen == 8
 
 
@@ -195,11 +196,11 @@ def test_fedlgr_vae_loss_on_hand_computed_cases():
     """Reconstruction sum of squares per sample + the KL divergence to N(0, I) (mean over the batch)."""
     v = torch.rand(5, 17)
     zero = torch.zeros(5, 4)
-    assert vae_loss(v, v, zero, zero).item() == pytest.approx(0.0, abs=1e-7)
-    assert vae_loss(v + 1, v, zero, zero).item() == pytest.approx(17.0)  # 17 unit errors a sample
-    assert vae_loss(v, v, zero + 1, zero).item() == pytest.approx(4 * 0.5)  # KL of N(1, 1): 1/2 a dimension
+    assert vae_loss(v, v, mu=zero, logvar=zero).item() == pytest.approx(0.0, abs=1e-7)
+    assert vae_loss(v + 1, v, mu=zero, logvar=zero).item() == pytest.approx(17.0)  # 17 unit errors a sample
+    assert vae_loss(v, v, mu=zero + 1, logvar=zero).item() == pytest.approx(4 * 0.5)  # KL of N(1, 1): 1/2 a dimension
     logvar = torch.full((5, 4), np.log(2.0))  # KL of N(0, 2): (2 - 1 - ln 2) / 2 a dimension
-    assert vae_loss(v, v, zero, logvar).item() == pytest.approx(4 * (2 - 1 - np.log(2)) / 2, rel=1e-6)
+    assert vae_loss(v, v, mu=zero, logvar=logvar).item() == pytest.approx(4 * (2 - 1 - np.log(2)) / 2, rel=1e-6)
 
 
 def test_fedlgr_trains_the_root_slower_than_the_task_layers():
@@ -218,10 +219,10 @@ def test_fedlgr_loss_adds_the_head_on_generated_features():
     sel = torch.tensor([0, 1, 2])
     x, y = ctx.inputs[sel], ctx.targets[sel]
     out = model(x)
-    assert m.loss(model, x, y, sel, out).item() == pytest.approx(F.mse_loss(out, y).item())
+    assert m.loss(model, x, y=y, sel=sel, out=out).item() == pytest.approx(F.mse_loss(out, y).item())
     m.generator = LatentVAE(8, latent=4).eval()
     torch.manual_seed(5)
-    loss = m.loss(model, x, y, sel, out)
+    loss = m.loss(model, x, y=y, sel=sel, out=out)
     torch.manual_seed(5)
     h, yg = m.generator.sample(3, "cpu")
     assert h.shape == (3, 8) and yg.min() >= 0 and yg.max() <= 1

@@ -69,7 +69,7 @@ def test_online_ewc_importance_and_penalty_match_avalanche(batch):
                                loss=torch.zeros(()))
     plugin.before_backward(strategy)
     out = model(x).float()
-    ours = ewc.loss(model, x, y, torch.arange(12), out) - F.mse_loss(out, y)
+    ours = ewc.loss(model, x, y=y, sel=torch.arange(12), out=out) - F.mse_loss(out, y)
     assert float(strategy.loss.detach()) > 0
     assert abs(float(ours.detach()) - float(strategy.loss.detach())) < 1e-6
 
@@ -88,7 +88,7 @@ def test_lwf_distillation_matches_avalanche():
     _nudge(model, 3)
     model.eval()  # dropout off: both compute the current outputs once, here
     out = model(x).float()
-    ours = (lwf.loss(model, x, y, torch.arange(12), out) - F.mse_loss(out, y)).detach()
+    ours = (lwf.loss(model, x, y=y, sel=torch.arange(12), out=out) - F.mse_loss(out, y)).detach()
     assert float(ours) > 0
     assert abs(float(ours) - float(theirs(x, out, model).detach())) < 1e-6
 
@@ -116,7 +116,8 @@ def test_der_loss_matches_avalanche_der():
             if strategy.replay_loader is not None:
                 m = strategy.batch_size_mem
                 out, yb = strategy.mb_output, strategy.mb_y
-                ours = der_loss(out[m:], yb[m:], out[:m], strategy.batch_logits, out[:m], yb[:m], 0.3, 0.6,
+                ours = der_loss(out[m:], yb[m:], logit_out=out[:m], stored_logits=strategy.batch_logits,
+                                label_out=out[:m], label_y=yb[:m], alpha=0.3, beta=0.6,
                                 label_loss=F.cross_entropy)
                 seen.append((float(ours), float(strategy.loss)))
 

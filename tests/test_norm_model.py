@@ -157,12 +157,12 @@ def test_modifiers_clip_and_skip_absent_agents():
     raw, terms = scene_features(scene()), scene_terms(scene())
     base = predict_raw(raw)[0]
     norms = Norms(offsets={"Carry Drinks": 9.0}, terms=(NormTerm("Mopping the Floor", "Distance to closest human", 1.0),))
-    out = apply_modifiers(base, raw, terms, norms)
+    out = apply_modifiers(base, raw, terms_values=terms, norms=norms)
     assert out[ACTIONS.index("Carry Drinks")] == 5.0  # clipped
     assert out[ACTIONS.index("Mopping the Floor")] == base[ACTIONS.index("Mopping the Floor")]  # 50 = absent
-    assert (apply_modifiers(base, raw, terms, None) == base).all()
+    assert (apply_modifiers(base, raw, terms_values=terms, norms=None) == base).all()
     with pytest.raises(NormModelError, match="'meeting'"):
-        apply_modifiers(base, raw, {}, Norms(terms=(NormTerm("Cleaning", "meeting", 1.0),)))
+        apply_modifiers(base, raw, terms_values={}, norms=Norms(terms=(NormTerm("Cleaning", "meeting", 1.0),)))
 
 
 # ---------------------------------------------------------------- raters

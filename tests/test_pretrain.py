@@ -81,7 +81,8 @@ def test_dense_net_shapes_and_loss():
     assert dense_net(5, 7)(torch.zeros(2, 3, 36, 64, dtype=torch.uint8))[2].shape == (2, 7)
     semantic = torch.full((2, 36, 64), IGNORE, dtype=torch.uint8)
     semantic[:, :10] = 1
-    loss, ce, l1 = dense_loss(logits, depth, semantic, torch.ones(2, 36, 64), torch.ones(5), 1.0)
+    loss, ce, l1 = dense_loss(logits, depth, semantic=semantic, depth=torch.ones(2, 36, 64), weights=torch.ones(5),
+                              depth_weight=1.0)
     assert torch.isfinite(loss) and l1.item() == pytest.approx(depth[:, :10].abs().mean().item(), rel=1e-5)
     w = class_weights(np.array([[0, 0, 0, 1, IGNORE]], np.uint8), 3)
     assert w[2] == 0 and w[1] > w[0]
@@ -113,13 +114,13 @@ def test_weights_of_another_architecture_or_corrupt_are_refused(tmp_path):
 def test_card_overlap_and_mismatch_are_refused(pretrained, tmp_path):
     cfg, out, weights = pretrained
     card = W.read_card(weights)
-    W.check_card(card, weights, ["Home", "BigOffice-2"], [1, 2, 3])  # disjoint: fine
+    W.check_card(card, weights, domains=["Home", "BigOffice-2"], scene_seeds=[1, 2, 3])  # disjoint: fine
     with pytest.raises(W.WeightsError, match="pretrained on Kitchen"):
-        W.check_card(card, weights, ["Home", "Kitchen"], [])
+        W.check_card(card, weights, domains=["Home", "Kitchen"], scene_seeds=[])
     from edd_sim.scene.sampling import scene_seed
 
     with pytest.raises(W.WeightsError, match="scene seed"):
-        W.check_card(card, weights, ["Home"], [scene_seed(7, "Lobby", 2)])
+        W.check_card(card, weights, domains=["Home"], scene_seeds=[scene_seed(7, "Lobby", 2)])
     other = tmp_path / "encoder.pt"  # a card that describes another file
     other.write_bytes(weights.read_bytes() + b"x")
     (tmp_path / "encoder.json").write_text(json.dumps(card))
@@ -199,13 +200,13 @@ def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_pa
     cfg = RunConfig(data=str(data), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=2,
                     weights=str(weights), size=(36, 64), workers=1, threads=1, freeze_blocks=k)
     run = run_experiment(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
-    model, _ = load_fold_model(run, 0, cfg)
+    model, _ = load_fold_model(run, 0, cfg=cfg)
     state = torch.load(weights, map_location="cpu", weights_only=True)
     for encoder in model.encoders():  # the frozen blocks kept their pretrained weights and BatchNorm statistics
         frozen = {n: t for n, t in encoder.features.state_dict().items() if int(n.split(".")[0]) < k}
         assert frozen and all(torch.equal(t, state[n]) for n, t in frozen.items())
     assert not torch.equal(model.head[0].weight, build_fresh_head(cfg, k))  # and the head trained
-    evaluate_run(run, str(data), log=lambda *_: None)  # the whole network on the views, as stress and probe use it
+    evaluate_run(run, data=str(data), log=lambda *_: None)  # the whole network on the views, as stress and probe use it
     preds = pd.read_csv(run / "predictions.csv")
     again = pd.read_csv(run / "eval" / "data" / "predictions.csv").sort_values(["fold", "image_id"])
     final = preds[preds["step"] == 1].sort_values(["fold", "image_id"])

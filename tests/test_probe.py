@@ -102,13 +102,13 @@ def test_branch_attribution_is_zero_for_a_branch_the_head_ignores(ignored: int):
     views = torch.randint(0, 256, (5, 2, 3, 36, 64), dtype=torch.uint8)
     means = feature_means(model, train)
     assert [m.shape for m in means] == [(1280,), (1280,)]
-    pred, delta = predict_and_attribute(model, views, means)
+    pred, delta = predict_and_attribute(model, views, means=means)
     assert pred.shape == (5, len(ACTIONS)) and delta.shape == (5, len(BRANCHES))
     with torch.no_grad():
         assert np.allclose(pred, model(views).double().numpy(), atol=1e-6)
     assert np.all(delta[:, ignored] == 0)
     assert np.all(delta[:, 1 - ignored] > 0)
-    _, none = predict_and_attribute(model, views, None)
+    _, none = predict_and_attribute(model, views, means=None)
     assert none is None
 
 
@@ -160,10 +160,10 @@ def test_shift_metrics_and_change_vs_baseline():
 def test_sim_to_real_labels_and_gap():
     base = _predictions({"baseline": 0.5})
     test = _predictions({"test": 0.0}).drop(columns=["set"])
-    gap = sim_to_real(test, base, ["Home", "Hallway"], rendered_train=False)
+    gap = sim_to_real(test, base, order=["Home", "Hallway"], rendered_train=False)
     assert list(gap["domain"]) == ["Home", "Hallway", "overall"] and set(gap["comparison"]) == {"sim-to-real"}
     assert gap["gap_rmse"].to_numpy() == pytest.approx([0.5, 0.5, 0.5])
-    assert set(sim_to_real(test, base, ["Home"], rendered_train=True)["comparison"]) == {"rendered-vs-rendered"}
+    assert set(sim_to_real(test, base, order=["Home"], rendered_train=True)["comparison"]) == {"rendered-vs-rendered"}
 
 
 # ---------------------------------------------------------------- end to end

@@ -77,7 +77,7 @@ def test_sampled_home_meets_mannersdb_answer_shares_and_disagreement(home):
     assert rep.tv_pooled() <= 0.03  # the 3 raters generate would draw for these scenes
     assert abs(rep.sd_mean_3 - people.sd_mean_3) <= 0.05 and abs(people.sd_mean_3 - 1.04) < 0.01
     assert abs(rep.sd_median_15 - people.sd_median_all) <= 0.05 and abs(people.sd_median_all - 1.18) < 0.01
-    sampled_sd3 = RS.within_sd(RS.simulate(scores, seeds, 3)).mean()
+    sampled_sd3 = RS.within_sd(RS.simulate(scores, seeds, n_raters=3)).mean()
     assert abs(sampled_sd3 - rep.sd_mean_3) < 0.04  # the exact mean SD at 3 raters is what sampling gives
     assert "worst action TV" in RS.format_report(rep)
 
@@ -102,14 +102,14 @@ def test_other_domains_use_the_same_model_with_their_modifiers():
     spec = get_spec("MeetingRoom")
     seed = scene_seed(0, "MeetingRoom", 0)
     config = sample_scene(spec, seed)
-    labels = annotate(config, spec, seed)
+    labels = annotate(config, spec, seed=seed)
     scores = expected_scores(config, spec)
     assert np.allclose([labels["norm_scores"][a] for a in ACTIONS], scores, atol=1e-6)
     assert np.allclose([labels["expected"][a] for a in ACTIONS], expected_label(scores), atol=1e-6)
     assert labels["raters"] == version() and len(labels["ratings"]) == 3
     home = expected_label(expected_scores(config, get_spec("Home")))
     assert expected_label(scores)[0] <= home[0]  # a meeting-room's vacuuming norm, through the same raters
-    assert len(annotate(config, spec, seed, n_raters=7)["ratings"]) == 7
+    assert len(annotate(config, spec, seed=seed, n_raters=7)["ratings"]) == 7
 
 
 # ---------------------------------------------------------------- the manifest's rater model
@@ -146,7 +146,7 @@ def _write_labelled(root: Path, domain: str, n: int, seed: int, legacy: bool = F
     names = []
     for i in range(n):
         s = scene_seed(seed, domain, i)
-        sidecar = {"image_id": f"Pepper_{domain}_{i}", "seed": s, **annotate(sample_scene(spec, s), spec, s)}
+        sidecar = {"image_id": f"Pepper_{domain}_{i}", "seed": s, **annotate(sample_scene(spec, s), spec, seed=s)}
         if legacy:  # what the rounded Gaussian raters wrote: no norm_scores, no rater version
             sidecar.pop("norm_scores")
             sidecar.pop("raters")

@@ -29,12 +29,12 @@ def rendered(tmp_path_factory):
 
 def test_geometry_row_reads_boxes_relative_to_the_robot():
     boxes = np.array([[10, 10, 20, 30], [40, 10, 50, 30], [22, 10, 28, 30], [0, 25, 4, 30]], float)
-    row = R.geometry_row(["robot", "human", "human", "dog"], boxes, 36, 64)
+    row = R.geometry_row(["robot", "human", "human", "dog"], boxes, height=36, width=64)
     assert row[:4] == [2.0, 1.0, 1.0, 0.0]  # humans, robots, dogs, cats
     nearest = row[9:14]  # the closest human: bottom centre 25 px right of the robot's = 1.25 robot heights
     assert nearest[0] == pytest.approx(10 / 20) and nearest[1] == 0 and nearest[3] == 1.0 and nearest[4] == 1.0
-    assert R.geometry_row(["human"], boxes[:1], 36, 64)[1] == 0  # no robot: no geometry, same length
-    assert len(R.geometry_row(["human"], boxes[:1], 36, 64)) == len(row)
+    assert R.geometry_row(["human"], boxes[:1], height=36, width=64)[1] == 0  # no robot: no geometry, same length
+    assert len(R.geometry_row(["human"], boxes[:1], height=36, width=64)) == len(row)
 
 
 def test_fraction_of_gap():
@@ -70,7 +70,7 @@ def test_curve_with_every_reference(rendered, tmp_path):
 
     base = RunConfig(data=str(rendered), domains=("Home", "BigOffice-2"), order=None, folds=2, epochs=1,
                      workers=1, threads=1, regime="cl")
-    table = run_curve(base, [8], [(18, 32)], ["none"], tmp_path, progress=False, log=lambda *_: None)
+    table = run_curve(base, [8], sizes=[(18, 32)], weights=["none"], out=tmp_path, progress=False, log=lambda *_: None)
     rows = dict(zip(table["row"], table.to_dict("records")))
     assert set(rows) == {"EDD (dual)", *R.LABELS.values()}
     assert rows[R.LABELS["floor"]]["gap_rmse"] == pytest.approx(0, abs=1e-9)
@@ -138,7 +138,7 @@ def test_sweep_gap_table_is_each_folds_fraction_of_its_own_gap(rendered, tmp_pat
     assert res.exit_code == 0, res.output
     assert yaml.safe_load((run / "config.yaml").read_text())["config"]["min_delta"] == 0.0
     row = gap_table([types.SimpleNamespace(name="a")], {"a": run}).iloc[0]
-    refs = R.reference_summaries(run, ("floor", "ceiling"))
+    refs = R.reference_summaries(run, names=("floor", "ceiling"))
     folds = json.loads((run / "metrics.json").read_text())["summary"]["overall"]["rmse"]["folds"]
     floor, ceiling = (refs[R.LABELS[k]]["summary"]["overall"]["rmse"]["folds"] for k in ("floor", "ceiling"))
     expected = [R.fraction_of_gap(v, f, c) for v, f, c in zip(folds, floor, ceiling)]
@@ -174,11 +174,11 @@ def test_learned_references_in_worker_processes_equal_those_trained_here(rendere
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        R.reference_summaries(run, R.LEARNED)
+        R.reference_summaries(run, names=R.LEARNED)
     finally:
         torch.set_num_threads(threads)
     stored = {name: (run / "references" / f"{name}.csv").read_bytes() for name in R.LEARNED}
     shutil.rmtree(run / "references")
-    pooled = R.reference_summaries(run, R.LEARNED, workers=2)
+    pooled = R.reference_summaries(run, names=R.LEARNED, workers=2)
     assert {name: (run / "references" / f"{name}.csv").read_bytes() for name in R.LEARNED} == stored
     assert set(pooled) == {R.LABELS[name] for name in R.LEARNED}

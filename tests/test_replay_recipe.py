@@ -145,7 +145,8 @@ def test_train_step_reuses_the_domain_mix(monkeypatch):
     monkeypatch.setattr(hooks, "epoch_indices", lambda idx, r: seen.append(original(idx, r)) or seen[-1])
     settings = TrainSettings(batch_size=16, epochs=4, patience=10, min_delta=0.0, amp=False)
     hooks.new_domain()
-    hist = train_step(tiny_net(), views, targets, np.arange(200, 230), np.arange(230, 240), settings, 0, "cpu",
+    hist = train_step(tiny_net(), views, targets=targets, train_idx=np.arange(200, 230), val_idx=np.arange(230, 240),
+                      settings=settings, seed=0, device="cpu",
                       hooks=hooks)
     assert [h["samples"] for h in hist] == [120] * 4  # 60 current (30 drawn again to match the buffer's 60) + 60
     assert all(np.array_equal(np.sort(s), np.sort(seen[0])) for s in seen)
@@ -164,7 +165,8 @@ def test_best_weights_restored_at_the_last_epoch(monkeypatch, min_delta, best_ep
     model, snapshots = tiny_net(), []
     _scripted(monkeypatch, [0.030, 0.0295, 0.028, 0.029, 0.0285])
     settings = TrainSettings(lr=0.5, batch_size=8, epochs=5, patience=15, min_delta=min_delta, amp=False)
-    hist = train_step(model, views, targets, np.arange(30), np.arange(30, 40), settings, seed=0, device="cpu",
+    hist = train_step(model, views, targets=targets, train_idx=np.arange(30), val_idx=np.arange(30, 40),
+                      settings=settings, seed=0, device="cpu",
                       on_epoch=lambda row: snapshots.append({k: v.clone() for k, v in model.state_dict().items()}))
     assert len(hist) == 5 and [h["improved"] for h in hist].count(True) == (1 if min_delta == 0.003 else 2)
     final = model.state_dict()
@@ -176,13 +178,13 @@ def test_resume_with_other_replay_options_is_refused(tmp_path):
     df = pd.DataFrame({"image_id": []})
     text = tiny_run_config(tmp_path, regime="cl")
     recorded = {"config": tiny_run_config(tmp_path, regime="cl", method_options={"refill": "full"}).to_dict()}
-    found = resume_changes(tmp_path, recorded, text, {}, df)
+    found = resume_changes(tmp_path, recorded, cfg=text, fingerprint={}, df=df)
     assert len(found) == 1 and "method_options" in found[0] and "full" in found[0]
     recorded = {"config": tiny_run_config(tmp_path, regime="cl", min_delta=0.001).to_dict()}
-    assert any("min_delta" in f for f in resume_changes(tmp_path, recorded, text, {}, df))
+    assert any("min_delta" in f for f in resume_changes(tmp_path, recorded, cfg=text, fingerprint={}, df=df))
     # an option given at its default is the same run; a run recorded before the options resumes
     explicit = tiny_run_config(tmp_path, regime="cl", method_options={"refill": "kept", "mix": "epoch"})
-    assert resume_changes(tmp_path, {"config": text.to_dict()}, explicit, {}, df) == []
+    assert resume_changes(tmp_path, {"config": text.to_dict()}, cfg=explicit, fingerprint={}, df=df) == []
 
 
 def test_run_records_its_recipe_and_refuses_another(tmp_path):

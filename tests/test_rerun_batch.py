@@ -15,7 +15,7 @@ def table(tmp_path_factory):
     from edd_sim.data.generate import generate
 
     root = tmp_path_factory.mktemp("batch-data")
-    generate(["Home", "Hallway"], 2, 0, root, progress=False)
+    generate(["Home", "Hallway"], 2, seed=0, out=root, progress=False)
     return load_dataset(root)
 
 
@@ -172,13 +172,13 @@ def test_sidecar_boxes_are_the_ground_truth_boxes_and_give_the_same_decoy_pools(
         assert shape == det.shape
         assert ids == present_ids(D.read_instance_map(row["mask_path"]), D.instance_kinds(row["scene_path"]))
         np.testing.assert_array_equal(boxes, det.boxes)
-    from_sidecars = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], None, (144, 256))
+    from_sidecars = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], detections=None, size=(144, 256))
     scene = D.read_scene(rows[0]["scene_path"])
     older = {**scene, "instances": {k: {key: v for key, v in info.items() if key != "box"}
                                     for k, info in scene["instances"].items()}}
     assert D.sidecar_boxes(older) is None and D.sidecar_boxes({"instances": scene["instances"]}) is None
     monkeypatch.setattr(D, "sidecar_boxes", lambda scene: None)  # a dataset written before the boxes: from the masks
-    from_masks = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], None, (144, 256))
+    from_masks = RL.domain_pools(rows, [RL.scene_info(r) for r in rows], detections=None, size=(144, 256))
     assert from_sidecars.keys() == from_masks.keys()
     for domain in from_masks:
         np.testing.assert_array_equal(from_sidecars[domain], from_masks[domain])

@@ -51,7 +51,8 @@ def _solid_shapes(config: SceneConfig):
     for i, f in enumerate(config.furniture):
         recipe = recipes[f.kind]
         if recipe.solid and not recipe.wall:
-            shapes.append((f"furniture {i} {f.kind}", footprint(f.x, f.y, f.yaw, f.size[1], f.size[0])))
+            shapes.append((f"furniture {i} {f.kind}",
+                           footprint(f.x, f.y, yaw=f.yaw, depth=f.size[1], length=f.size[0])))
     for i, a in enumerate(config.agents):
         if a.posture == "standing":
             shapes.append((f"agent {i} {a.kind}", Point(a.x, a.y).buffer(AGENT_RADIUS[a.kind] * 0.99)))
@@ -83,7 +84,8 @@ def test_seated_agents_sit_on_seats_and_groups_face_their_centre(domain):
             if a.posture in ("sitting", "lying"):
                 seat = config.furniture[a.seat]
                 assert recipes[seat.kind].seats > 0
-                assert footprint(seat.x, seat.y, seat.yaw, seat.size[1], seat.size[0]).buffer(1e-3).contains(Point(a.x, a.y))
+                assert footprint(seat.x, seat.y, yaw=seat.yaw, depth=seat.size[1],
+                                 length=seat.size[0]).buffer(1e-3).contains(Point(a.x, a.y))
                 assert a.seat_height == recipes[seat.kind].seat_height
             if a.group >= 0 and a.kind != "robot":
                 g = config.groups[a.group]
@@ -97,7 +99,8 @@ def test_robot_is_in_view(domain):
     spec = get_spec(domain)
     for seed in SEEDS:
         config = sample_scene(spec, seed)
-        u, v, depth = project(config.camera, 256, 144, np.array([[config.robot.x, config.robot.y, 0.7]]))[0]
+        u, v, depth = project(config.camera, 256, height=144,
+                              points=np.array([[config.robot.x, config.robot.y, 0.7]]))[0]
         assert depth > 0 and 0 <= u < 256 and 0 <= v < 144
 
 
@@ -156,7 +159,8 @@ def test_each_agent_owns_its_pixels_and_a_hidden_agent_is_reported(renderer):
     for k in (1, 2):  # the robot and the adult are visible, and their pixels are theirs alone
         assert frame.table[k].pixels > 20
         ys, xs = np.nonzero(frame.instances == k)
-        u, v, _ = project(config.camera, 256, 144, np.array([[config.agents[k - 1].x, config.agents[k - 1].y, 0.6]]))[0]
+        u, v, _ = project(config.camera, 256, height=144,
+                          points=np.array([[config.agents[k - 1].x, config.agents[k - 1].y, 0.6]]))[0]
         assert xs.min() - 3 <= u <= xs.max() + 3 and ys.min() - 3 <= v <= ys.max() + 3
 
 
@@ -234,8 +238,9 @@ def _robot_placements(monkeypatch, reject_first: bool = False) -> list[dict]:
     calls: list[dict] = []
     place = sampling.place_robot
 
-    def recording(spec, agents, groups, layout, camera, room, seed):
-        robot = None if reject_first and not calls else place(spec, agents, groups, layout, camera, room, seed)
+    def recording(spec, agents, *, groups, layout, camera, room, seed):
+        robot = None if reject_first and not calls else place(spec, agents, groups=groups, layout=layout,
+                                                              camera=camera, room=room, seed=seed)
         calls.append({"agents": tuple(agents), "seed": seed, "placed": robot is not None})
         return robot
 

@@ -305,7 +305,7 @@ def test_hog_source_types():
 
 def test_detections_from_boxes_nms_and_silhouettes():
     boxes = np.array([[10, 10, 50, 100], [12, 12, 52, 102], [100, 20, 130, 90], [240, 100, 300, 200]], np.float32)
-    d = detections_from_boxes(boxes, np.array([0.9, 0.8, 0.7, 0.6]), (H, W))
+    d = detections_from_boxes(boxes, np.array([0.9, 0.8, 0.7, 0.6]), shape=(H, W))
     assert len(d) == 3 and list(d.scores) == pytest.approx([0.9, 0.7, 0.6])
     assert d.boxes[2].tolist() == [240, 100, 256, 144]  # clipped
     assert d.masks[0].sum() == 40 * 90 and d.masks[0][10:100, 10:50].all()
@@ -375,7 +375,7 @@ def test_grounded_sam_conversion():
     f.mask = None
     d = gs.from_supervision(f, (H, W))
     assert d.masks[0].sum() == 30 * 60
-    assert len(gs.convert_grounded_sam(np.zeros((0, 4)), None, None, None, (H, W))) == 0
+    assert len(gs.convert_grounded_sam(np.zeros((0, 4)), None, confidence=None, class_id=None, shape=(H, W))) == 0
 
 
 def test_grounded_sam_missing_weights_message(tmp_path, monkeypatch):
@@ -467,6 +467,6 @@ def test_ground_truth_detections_take_known_boxes_of_the_right_length_only():
     kinds = {1: "adult", 2: "dog"}
     computed = Detections.from_instances(instances, kinds).boxes
     known = np.array([[9, 9, 10, 10], [8, 8, 9, 9]], np.float32)
-    np.testing.assert_array_equal(Detections.from_instances(instances, kinds, known).boxes, known)
-    np.testing.assert_array_equal(Detections.from_instances(instances, kinds, known[:1]).boxes, computed)
+    np.testing.assert_array_equal(Detections.from_instances(instances, kinds, boxes=known).boxes, known)
+    np.testing.assert_array_equal(Detections.from_instances(instances, kinds, boxes=known[:1]).boxes, computed)
     np.testing.assert_array_equal(computed, [[1, 0, 3, 1], [2, 1, 4, 3]])

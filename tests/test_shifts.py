@@ -79,7 +79,7 @@ ALLOWED = {  # what a config-level shift may change: predicates on diff paths
 def test_config_shift_changes_what_it_says_and_nothing_else(shift: Shift):
     changed = set()
     for domain, _, base in CASES:
-        shifted = apply_shift(get_spec(domain), base.seed, shift, _max_severity(shift))
+        shifted = apply_shift(get_spec(domain), base.seed, shift=shift, severity=_max_severity(shift))
         diff = _diff(base, shifted)
         assert all(ALLOWED[shift.kind](p) for p in diff), (shift.name, sorted(diff))
         changed |= diff
@@ -90,25 +90,25 @@ def test_config_shift_changes_what_it_says_and_nothing_else(shift: Shift):
 
 def test_config_shifts_do_what_their_parameters_say():
     domain, _, base = CASES[0]
-    dim = apply_shift(domain, base.seed, "dim", 5)
+    dim = apply_shift(domain, base.seed, shift="dim", severity=5)
     assert np.allclose(dim.lighting.ambient, np.array(base.lighting.ambient) * 0.25, atol=1e-4)
     assert np.allclose(dim.lighting.lights[0].color, np.array(base.lighting.lights[0].color) * 0.25, atol=1e-4)
-    warm = apply_shift(domain, base.seed, "warm-light", 5).lighting.ambient
+    warm = apply_shift(domain, base.seed, shift="warm-light", severity=5).lighting.ambient
     assert warm[0] > warm[1] > warm[2]  # a warm cast
     for model in ("nao", "pr2"):
-        robot = apply_shift(domain, base.seed, model, 1).robot
+        robot = apply_shift(domain, base.seed, shift=model, severity=1).robot
         assert robot.model == model and robot.height == ROBOT_HEIGHT[model]
         assert (robot.x, robot.y, robot.yaw) == (base.robot.x, base.robot.y, base.robot.yaw)
-    wide = apply_shift(domain, base.seed, "camera-wide", 5).camera
+    wide = apply_shift(domain, base.seed, shift="camera-wide", severity=5).camera
     assert wide.fovy == pytest.approx(base.camera.fovy + 30) and wide.position == base.camera.position
-    low = apply_shift(domain, base.seed, "camera-low", 5).camera
+    low = apply_shift(domain, base.seed, shift="camera-low", severity=5).camera
     assert low.position[2] == pytest.approx(base.camera.position[2] - 1.2)
     # looking the same way: the view direction is unchanged
     assert np.allclose(np.subtract(low.look_at, low.position), np.subtract(base.camera.look_at, base.camera.position),
                        atol=1e-3)
-    heights = [apply_shift(domain, base.seed, "camera-pitch", s).camera.look_at[2] for s in range(6)]
+    heights = [apply_shift(domain, base.seed, shift="camera-pitch", severity=s).camera.look_at[2] for s in range(6)]
     assert heights == sorted(heights, reverse=True)  # more severity, steeper down
-    ambient = [apply_shift(domain, base.seed, "dim", s).lighting.ambient[0] for s in range(6)]
+    ambient = [apply_shift(domain, base.seed, shift="dim", severity=s).lighting.ambient[0] for s in range(6)]
     assert ambient == sorted(ambient, reverse=True) and ambient[0] == base.lighting.ambient[0]
 
 
@@ -129,7 +129,7 @@ def test_spec_shift_changes_what_it_says_and_nothing_else(shift: Shift):
         assert changed <= {SPEC_FIELD[shift.kind]}
     changed_agents = False
     for domain, _, base in CASES:
-        config = apply_shift(domain, base.seed, shift, 5)
+        config = apply_shift(domain, base.seed, shift=shift, severity=5)
         if config.seed != base.seed:  # re-drawn: the shifted spec left no place for the robot
             continue
         for name in KEEPS[shift.kind]:
@@ -152,35 +152,38 @@ def test_spec_shifts_do_what_their_parameters_say():
     placement = shift_spec(home, "robot-in-group", 5).robot.placement
     assert placement["in_group"] == pytest.approx(0.4) and placement["free"] == 0
     n_people = [sum(a.kind in ("adult", "child") for a in c.agents) for _, _, c in CASES]
-    n_crowd = [sum(a.kind in ("adult", "child") for a in apply_shift(d, c.seed, "crowd", 5).agents) for d, _, c in CASES]
+    n_crowd = [sum(a.kind in ("adult", "child") for a in apply_shift(d, c.seed, shift="crowd",
+                                                                     severity=5).agents) for d, _, c in CASES]
     assert sum(n_crowd) > sum(n_people)
 
 
 def test_domain_shift_samples_and_labels_the_new_domain():
-    config, spec = shifted_scene("Home", 3, "kitchen", 1)
+    config, spec = shifted_scene("Home", 3, shift="kitchen", severity=1)
     assert config.domain == spec.domain == "Kitchen" and config == sample_scene(get_spec("Kitchen"), 3)
-    assert shifted_scene("Home", 3, "kitchen", 0)[0] == sample_scene(get_spec("Home"), 3)
+    assert shifted_scene("Home", 3, shift="kitchen", severity=0)[0] == sample_scene(get_spec("Home"), 3)
 
 
 @pytest.mark.parametrize("shift", list_shifts(), ids=lambda s: s.name)
 def test_severity_zero_is_identity_and_same_seed_same_scene(shift: Shift):
     domain, _, base = CASES[1]
     spec = get_spec(domain)
-    assert apply_shift(spec, base.seed, shift, 0) == base
-    assert shift_spec(spec, shift, 0) is spec and shift_config(base, shift, 0) is base
+    assert apply_shift(spec, base.seed, shift=shift, severity=0) == base
+    assert shift_spec(spec, shift, 0) is spec and shift_config(base, shift, severity=0) is base
     top = _max_severity(shift)
-    assert apply_shift(spec, base.seed, shift, top) == apply_shift(spec, base.seed, shift.name, top)
+    assert apply_shift(spec, base.seed, shift=shift,
+                       severity=top) == apply_shift(spec, base.seed, shift=shift.name, severity=top)
     if shift.name == "camera-move":  # the seed picks the direction
-        moves = {tuple(np.subtract(shift_config(base, shift, top, seed).camera.position, base.camera.position).round(3))
+        moves = {tuple(np.subtract(shift_config(base, shift, severity=top, seed=seed).camera.position,
+                                   base.camera.position).round(3))
                  for seed in range(4)}
         assert len(moves) > 1
 
 
 def test_bad_severity():
     with pytest.raises(ShiftError, match=r"severity 6 .* allowed: 0, 1, 2, 3, 4, 5"):
-        apply_shift("Home", 0, "dim", 6)
+        apply_shift("Home", 0, shift="dim", severity=6)
     with pytest.raises(ShiftError, match=r"severity 3 .* allowed: 0, 1"):
-        apply_shift("Home", 0, "nao", 3)
+        apply_shift("Home", 0, shift="nao", severity=3)
     with pytest.raises(ShiftError, match="unknown shift 'fog'"):
         get_shift("fog")
 
@@ -262,7 +265,7 @@ def test_environment_swap_keeps_the_arrangement_exactly():
         assert (b.music, b.work_radius) == (a.music, a.work_radius)
         spec = get_spec(target)
         assert spec.room.width[0] <= b.room.width <= spec.room.width[1]
-        assert _fits(b) and in_view(b.camera, b.robot.x, b.robot.y, b.robot.height / 2)
+        assert _fits(b) and in_view(b.camera, b.robot.x, y=b.robot.y, z=b.robot.height / 2)
         assert b == environment_swap(a, target, 100 + i)  # seeded
     assert swapped >= 3, f"only {swapped} of {len(sources)} arrangements could be swapped"  # 4 of 5 here
 
@@ -292,7 +295,7 @@ def test_pairs_and_true_change():
             assert (p.a.room, p.a.furniture, p.a.camera, p.a.lighting) == (p.b.room, p.b.furniture, p.b.camera,
                                                                           p.b.lighting)
     with pytest.raises(ValueError, match="kinds from environment, social"):
-        pairs(["Home"], 1, 0, kinds=("weather",))
+        pairs(["Home"], 1, seed=0, kinds=("weather",))
 
 
 # ---------------------------------------------------------------- rendering (one renderer per process)
@@ -300,13 +303,14 @@ def test_render_shifted_writes_the_dataset_layout(tmp_path: Path):
     from edd_sim.data.dataset import load_dataset
     from edd_sim.data.generate import generate
 
-    base = generate(["Home"], 1, 3, tmp_path / "base", *SIZE, progress=False)
-    collection = render_shifted(["Home"], "crowd", 4, 1, 3, tmp_path / "crowd", *SIZE, progress=False)
+    base = generate(["Home"], 1, seed=3, out=tmp_path / "base", width=SIZE[0], height=SIZE[1], progress=False)
+    collection = render_shifted(["Home"], "crowd", severity=4, n=1, seed=3, out=tmp_path / "crowd", width=SIZE[0],
+                                height=SIZE[1], progress=False)
     table = load_dataset(tmp_path / "crowd")
     assert list(table["image_id"]) == ["Pepper_Home_0"]
     sidecar = json.loads((collection / "Pepper" / "Scenes" / "Home_0.json").read_text())
     seed = scene_seed(3, "Home", 0)
-    config, spec = shifted_scene("Home", seed, "crowd", 4)
+    config, spec = shifted_scene("Home", seed, shift="crowd", severity=4)
     assert SceneConfig.from_dict(sidecar["config"]) == config
     assert sidecar["norm_scores"] == dict(zip(ACTIONS, np.round(expected_scores(config, spec), 6).tolist()))
     assert np.allclose([sidecar["expected"][a] for a in ACTIONS], norm_scores(config, spec), atol=1e-6)
@@ -314,10 +318,13 @@ def test_render_shifted_writes_the_dataset_layout(tmp_path: Path):
     plain = json.loads((base / "Pepper" / "Scenes" / "Home_0.json").read_text())
     assert plain["config"]["room"] == sidecar["config"]["room"]  # the same scene, shifted
     with pytest.raises(ValueError, match="holds shift 'crowd' at severity 4"):
-        render_shifted(["Home"], "dim", 2, 1, 3, tmp_path / "crowd", *SIZE, progress=False)
+        render_shifted(["Home"], "dim", severity=2, n=1, seed=3, out=tmp_path / "crowd", width=SIZE[0], height=SIZE[1],
+                       progress=False)
     with pytest.raises(ValueError, match="holds an unshifted dataset"):
-        render_shifted(["Home"], "dim", 2, 1, 3, tmp_path / "base", *SIZE, progress=False)
-    kitchen = render_shifted(["Home", "Hallway"], "kitchen", 1, 1, 3, tmp_path / "kitchen", *SIZE, progress=False)
+        render_shifted(["Home"], "dim", severity=2, n=1, seed=3, out=tmp_path / "base", width=SIZE[0], height=SIZE[1],
+                       progress=False)
+    kitchen = render_shifted(["Home", "Hallway"], "kitchen", severity=1, n=1, seed=3, out=tmp_path / "kitchen",
+                             width=SIZE[0], height=SIZE[1], progress=False)
     assert sorted(p.name for p in (kitchen / "Pepper" / "Images").iterdir()) == ["Kitchen_0.png"]
 
 
@@ -325,7 +332,7 @@ def test_render_pairs(tmp_path: Path):
     from edd_sim.data.dataset import load_dataset
 
     found = pairs(["Home", "Hallway"], 1, seed=2)
-    out = render_pairs(found, tmp_path / "pairs", *SIZE, progress=False)
+    out = render_pairs(found, tmp_path / "pairs", width=SIZE[0], height=SIZE[1], progress=False)
     records = json.loads((out / "pairs.json").read_text())["pairs"]
     assert len(records) == 2
     for record, p in zip(records, found):
@@ -365,7 +372,8 @@ def test_a_style_shift_draws_the_same_scenes_and_labels_another_way(tmp_path):
     only the pixels differ, so a score difference between them is the look's alone."""
     from edd_sim.probe.shifts import render_shifted
 
-    sets = {s: render_shifted(["Home"], "flat-look", s, 2, 5, tmp_path / f"s{s}", width=64, height=36,
+    sets = {s: render_shifted(["Home"], "flat-look", severity=s, n=2, seed=5, out=tmp_path / f"s{s}", width=64,
+                              height=36,
                               progress=False) for s in (0, 1)}
     base, flat = (sets[s] / "Pepper" for s in (0, 1))
     for name in ("Home_0", "Home_1"):

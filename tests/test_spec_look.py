@@ -124,7 +124,7 @@ def test_the_flat_look_and_the_dim_shift_keep_their_meaning(renderer: Renderer):
     config = _config(Look(exposure=1.0, white_balance=6000, contrast=1.4))
     flat = Renderer(W, H, style="flat")
     assert np.array_equal(flat.render(config).rgb, flat.render(config.replace(look=Look())).rgb)
-    dim = shift_config(config, "dim", 5)
+    dim = shift_config(config, "dim", severity=5)
     assert dim.look == config.look and dim.lighting != config.lighting
     assert renderer.render(dim).rgb.mean() + 5 < renderer.render(config).rgb.mean()
 

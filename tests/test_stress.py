@@ -82,19 +82,23 @@ def test_segment_cli_writes_a_file_the_loader_and_learner_read(tmp_path, data):
 
 
 def test_segment_resumes_after_an_interruption(tmp_path, data):
-    full = segment_dataset(data, "gt", ["jitter:3", "spurious:4"], 7, tmp_path / "full.npz", progress=False,
+    full = segment_dataset(data, "gt", corruptions=["jitter:3", "spurious:4"], seed=7, out=tmp_path / "full.npz",
+                           progress=False,
                            log=lambda *a: None)
     out = tmp_path / "part.npz"
     logs = []
-    assert segment_dataset(data, "gt", ["jitter:3", "spurious:4"], 7, out, chunk=2, stop_after=3, progress=False,
+    assert segment_dataset(data, "gt", corruptions=["jitter:3", "spurious:4"], seed=7, out=out, chunk=2, stop_after=3,
+                           progress=False,
                            log=logs.append) is None
     state = partial_dir(out)
     assert not out.exists() and len(list(state.glob("chunk-*.npz"))) == 2  # 2 + 1 images
     # another seed in the unfinished folder is refused, nothing lost
     with pytest.raises(SegmentError, match="unfinished run with other settings.*seed"):
-        segment_dataset(data, "gt", ["jitter:3", "spurious:4"], 8, out, progress=False, log=logs.append)
+        segment_dataset(data, "gt", corruptions=["jitter:3", "spurious:4"], seed=8, out=out, progress=False,
+                        log=logs.append)
     assert len(list(state.glob("chunk-*.npz"))) == 2
-    segment_dataset(data, "gt", ["jitter:3", "spurious:4"], 7, out, chunk=2, progress=False, log=logs.append)
+    segment_dataset(data, "gt", corruptions=["jitter:3", "spurious:4"], seed=7, out=out, chunk=2, progress=False,
+                    log=logs.append)
     assert any("3 of 10 images already done" in line for line in logs)
     assert not state.exists()
     a, b = load_detections(full), load_detections(out)
@@ -104,7 +108,8 @@ def test_segment_resumes_after_an_interruption(tmp_path, data):
 
 
 def test_corrupted_source_file_differs_from_gt_as_documented(tmp_path, data):
-    gt = load_detections(segment_dataset(data, "gt", [], 0, tmp_path / "gt.npz", progress=False, log=print))
+    gt = load_detections(segment_dataset(data, "gt", corruptions=[], seed=0, out=tmp_path / "gt.npz", progress=False,
+                                         log=print))
     _invoke(["segment", data, "--source", "gt", "--corrupt", "missed:5", "--seed", "3", "--out", tmp_path / "m.npz",
              "--quiet"])
     missed = load_detections(tmp_path / "m.npz")
@@ -130,8 +135,10 @@ def test_corrupted_source_file_differs_from_gt_as_documented(tmp_path, data):
             assert m1.sum() <= (w + 2 * r) * (h + 2 * r) + 1
 
     # the same seed gives the same file; another seed another corruption
-    again = segment_dataset(data, "gt", ["missed:5"], 3, tmp_path / "m2.npz", progress=False, log=print)
-    other = segment_dataset(data, "gt", ["missed:5"], 4, tmp_path / "m3.npz", progress=False, log=print)
+    again = segment_dataset(data, "gt", corruptions=["missed:5"], seed=3, out=tmp_path / "m2.npz", progress=False,
+                            log=print)
+    other = segment_dataset(data, "gt", corruptions=["missed:5"], seed=4, out=tmp_path / "m3.npz", progress=False,
+                            log=print)
     assert [len(missed[i]) for i in missed] == [len(load_detections(again)[i]) for i in missed]
     assert [len(missed[i]) for i in missed] != [len(load_detections(other)[i]) for i in missed]
 
@@ -164,7 +171,7 @@ def test_parsing_settings():
     assert S.parse_corruptions("all")[:2] == ["missed", "spurious"] and S.parse_corruptions("none") == []
     with pytest.raises(S.StressError, match="unknown kind"):
         S.parse_corruptions("missed,blur")
-    settings = S.build_settings(["gt", "hog"], ["missed"], [1, 3], "gt")
+    settings = S.build_settings(["gt", "hog"], ["missed"], severities=[1, 3], base="gt")
     assert [s.label for s in settings] == ["gt", "hog", "gt+missed:1", "gt+missed:3", "none"]
 
 
@@ -190,7 +197,7 @@ def _table(runs=("bbox", "silhouette"), folds=2):
 
 def test_mce_summary_and_plot_table(tmp_path):
     table = _table()
-    mce = SR.mce_table(table, "gt", [1, 3], ["missed", "dilate"], ["bbox", "silhouette"])
+    mce = SR.mce_table(table, "gt", levels=[1, 3], kinds=["missed", "dilate"], runs=["bbox", "silhouette"])
     row = mce[(mce["run"] == "bbox") & (mce["corruption"] == "missed")].iloc[0]
     assert row["rmse_increase"] == pytest.approx(0.1 * 2)  # mean of 0.1 and 0.3
     assert row["rmse_mean"] == pytest.approx(1.2 + 0.005)  # folds differ by 0.01
@@ -208,7 +215,7 @@ def test_mce_summary_and_plot_table(tmp_path):
     both = SR.plot_table(table, "gt", several=True)
     assert {"bbox/gt", "silhouette/gt", "bbox/hog"} <= set(both["source"])
 
-    fig = SR.robustness_figure(table, "gt", path=tmp_path / "r.png")
+    fig = SR.robustness_figure(table, base="gt", path=tmp_path / "r.png")
     assert (tmp_path / "r.png").stat().st_size > 10_000 and len(fig.axes) == 4
     from viz.plots import robustness_curves  # the viewer's plot reads robustness.csv as it is
 
@@ -222,7 +229,7 @@ def test_stress_end_to_end_on_a_rendered_dataset(tmp_path):
     from learners import metrics as M
 
     data = tmp_path / "data"
-    generate(["Home", "Hallway"], 6, 0, data, width=128, height=72, progress=False)
+    generate(["Home", "Hallway"], 6, seed=0, out=data, width=128, height=72, progress=False)
     train = ["train", data, "--regime", "cl", "--arch", "dual", "--domains", "Home,Hallway", "--folds", "2",
              "--epochs", "1", "--weights", "none", "--size", "64x36", "--threads", "1", "--workers", "1", "--quiet"]
     _invoke([*train, "--strategy", "bbox", "--out", tmp_path / "bbox"])
@@ -301,7 +308,7 @@ def test_runs_with_frozen_blocks_share_the_views_they_are_both_shown(tmp_path, m
     from edd_sim.views.decomposition import resize_image
 
     data = tmp_path / "data"
-    generate(["Home", "Hallway"], 6, 0, data, width=128, height=72, progress=False)
+    generate(["Home", "Hallway"], 6, seed=0, out=data, width=128, height=72, progress=False)
     train = ["train", data, "--domains", "Home,Hallway", "--folds", "2", "--epochs", "1", "--weights", "none",
              "--freeze-blocks", "19", "--size", "64x36", "--threads", "1", "--workers", "1", "--quiet"]
     _invoke([*train, "--strategy", "bbox", "--out", tmp_path / "bbox"])
@@ -311,14 +318,15 @@ def test_runs_with_frozen_blocks_share_the_views_they_are_both_shown(tmp_path, m
     rows = states[0].rows
     assert rows["image_id"].tolist() == states[1].rows["image_id"].tolist()  # the same folds
     gt = S.Setting("gt")
-    reduced, _, _ = S.detect_all(rows, [gt], {"gt": source_from_spec("gt")}, {(36, 64)}, 0, progress=False)
+    reduced, _, _ = S.detect_all(rows, [gt], sources={"gt": source_from_spec("gt")}, sizes={(36, 64)}, seed=0,
+                                 progress=False)
     images = np.stack([resize_image(read_rgb(p), (36, 64)).transpose(2, 0, 1) for p in rows["image_path"]])
     computed = []
     real = frozen.view_trunk
     monkeypatch.setattr(frozen, "view_trunk", lambda *a, **k: computed.append(1) or real(*a, **k))
     trunks: dict = {}
     for state in states:
-        shared = S.predict_setting(state, images, reduced[gt][(36, 64)], trunks)
-        whole = S.predict_setting(state, images, reduced[gt][(36, 64)])  # every view through the whole network
+        shared = S.predict_setting(state, images, reduced=reduced[gt][(36, 64)], trunks=trunks)
+        whole = S.predict_setting(state, images, reduced=reduced[gt][(36, 64)])  # every view through the whole network
         np.testing.assert_allclose(shared[M.PRED].to_numpy(), whole[M.PRED].to_numpy(), atol=1e-5)
     assert len(computed) == 2 * 3  # per fold: bbox's two views, then silhouette's environmental view only

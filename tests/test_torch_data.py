@@ -21,8 +21,8 @@ def test_bbox_views_are_the_learners_view_cache(rendered_sequence, tmp_path):
 
     cfg = tiny_run_config(rendered_sequence, domains=RENDERED_DOMAINS, size=SIZE, cache=str(tmp_path))
     df, order, detections = load_inputs(cfg)
-    prepared, key = prepared_images(cfg, df, detections, tmp_path)
-    folds = make_folds(df["domain"].to_numpy(), cfg.folds, cfg.val_fraction, cfg.seed)
+    prepared, key = prepared_images(cfg, df, detections=detections, cache=tmp_path)
+    folds = make_folds(df["domain"].to_numpy(), folds=cfg.folds, val_fraction=cfg.val_fraction, seed=cfg.seed)
     for k in range(cfg.folds):
         views, _ = _prepare_views(cfg, folds[k], k, tmp_path, prepared, key)
         for split in ("train", "val", "test"):

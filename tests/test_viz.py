@@ -28,7 +28,7 @@ def data(tmp_path_factory):
     from edd_sim.data.generate import generate
 
     root = tmp_path_factory.mktemp("viz-data")
-    generate(DOMAINS, 2, 0, root, progress=False)
+    generate(DOMAINS, 2, seed=0, out=root, progress=False)
     return root
 
 
@@ -61,7 +61,8 @@ def _write_run(run, data, table, M, RunConfig, prediction_frame, write_csv, writ
         test = table.groupby("domain", sort=False).nth(k)  # one test image per domain and fold
         fold = []
         for s, name in enumerate(DOMAINS):
-            fold.append(prediction_frame(k, s, name, test.reset_index(drop=True), rng.uniform(0, 1, (len(test), 9))))
+            fold.append(prediction_frame(k, s, through=name, rows=test.reset_index(drop=True),
+                                         pred01=rng.uniform(0, 1, (len(test), 9))))
             for e in range(3):
                 hist.append({"fold": k, "step": s, "trained_through": name, "epoch": e + 1,
                              "train_loss": 0.3 / (e + 1 + s), "val_loss": 0.2 / (e + 1) + 0.01 * s,
@@ -76,7 +77,7 @@ def _write_run(run, data, table, M, RunConfig, prediction_frame, write_csv, writ
     predictions = pd.concat(preds, ignore_index=True)
     write_csv(run / "predictions.csv", predictions)
     write_csv(run / "history.csv", pd.DataFrame(hist))
-    write_metrics(run, predictions, DOMAINS)
+    write_metrics(run, predictions, order=DOMAINS)
     return run
 
 
@@ -153,7 +154,7 @@ def test_difference_image_and_iou_show_what_the_source_missed(table):
     assert (diff[~union] == 0).all()
     rec = new_recording()
     rec.memory_recording()  # keep it off disk
-    counts = log_dataset(table.head(1), rec, "silhouette", detections={"gt": {row["image_id"]: gt}})
+    counts = log_dataset(table.head(1), rec, strategy="silhouette", detections={"gt": {row["image_id"]: gt}})
     assert counts == {"images": 1, "views": 1, "compared": 1, "predicted": 0}
 
 
@@ -244,7 +245,7 @@ def test_metrics_markdown_has_the_groups_and_r(run_dir):
     from viz.rerun_run import metrics_markdown, read_run
 
     run = read_run(run_dir)
-    text = metrics_markdown(run.metrics, run.R, run.order, run.config)
+    text = metrics_markdown(run.metrics, run.R, order=run.order, config=run.config)
     for word in ("overall", "home", "office", "BWT", "Home → Hallway", "trained through"):
         assert word in text, word
 
@@ -259,8 +260,8 @@ def test_plots_write_pngs(run_dir, tmp_path):
     run = read_run(run_dir)
     written = run_report(run_dir, tmp_path / "plots")
     assert [p.name for p in written] == ["training-curves.png", "R-matrix.png"]
-    training_curves(run.history, tmp_path / "t.png")
-    r_matrix_heatmap(mean_r(run.R, run.order), tmp_path / "r.png")
+    training_curves(run.history, path=tmp_path / "t.png")
+    r_matrix_heatmap(mean_r(run.R, run.order), path=tmp_path / "r.png")
     stress = pd.DataFrame([{"source": s, "corruption": c, "severity": v, "rmse": 0.8 + 0.05 * v, "pcc": 0.5 - 0.04 * v,
                             "rmse_sd": 0.02} for s in ("gt", "hog") for c in ("erode", "missed") for v in range(4)])
     robustness_curves(stress, path=tmp_path / "rob.png")

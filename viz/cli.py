@@ -70,7 +70,7 @@ def _check_bind(address: str) -> str:
     return LOOPBACK if address == "localhost" else address
 
 
-def serve_web(exe: str, bind: str, port: int, grpc_port: int, origins=(), timeout: float = 20.0
+def serve_web(exe: str, bind: str, *, port: int, grpc_port: int, origins=(), timeout: float = 20.0
               ) -> tuple[subprocess.Popen, str]:
     """Start the rerun binary as web viewer + gRPC server bound to ``bind``; returns (process, gRPC URL to log to).
 
@@ -111,7 +111,8 @@ def serve_web(exe: str, bind: str, port: int, grpc_port: int, origins=(), timeou
 
 def view(
     target: Path = typer.Argument(..., help="A dataset root (real or rendered) or a run folder (config.yaml, ...)."),
-    save: Optional[Path] = typer.Option(None, "--save", help="Write a recording (.rrd) instead of opening a viewer."),
+    *, save: Optional[Path] = typer.Option(None, "--save",
+                                           help="Write a recording (.rrd) instead of opening a viewer."),
     web: bool = typer.Option(False, "--web", help="Serve the web viewer on localhost and print its address."),
     bind: str = typer.Option(LOOPBACK, "--bind", help="--web: the address to listen on (default 127.0.0.1: this "
                              "machine only; 0.0.0.0 serves the data to the network)."),
@@ -265,7 +266,8 @@ def _connect_web(rec, blueprint, bind: str, port: int, grpc_port: int) -> subpro
     host = f"[{host}]" if ":" in host else host
     page = f"http://{host}:{port}"
     try:
-        server, uri = serve_web(exe, bind, port, grpc_port, origins=() if _is_loopback(bind) else (page,))
+        server, uri = serve_web(exe, bind, port=port, grpc_port=grpc_port,
+                                origins=() if _is_loopback(bind) else (page,))
     except RuntimeError as exc:  # port in use, no web viewer in this build
         _fail(f"cannot serve the web viewer: {exc}")
     rec.connect_grpc(uri, default_blueprint=blueprint)
@@ -311,7 +313,7 @@ def _log_target(rec, what: str, run, table, strategy: str, dets: dict, limit: in
             counts = log_run(run, rec, limit=limit, progress=bar.update, log=typer.echo)
             counts.pop("run", None)
         else:
-            counts = log_dataset(table, rec, strategy, detections=dets, progress=bar.update)
+            counts = log_dataset(table, rec, strategy=strategy, detections=dets, progress=bar.update)
     except (DatasetError, OSError) as exc:  # a corrupt or vanished image, mask or sidecar
         bar.close()
         rec.disconnect()

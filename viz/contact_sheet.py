@@ -37,7 +37,7 @@ def overlay(frame: Frame, alpha: float = 0.55) -> np.ndarray:
     return out
 
 
-def contact_sheet(frames: list[Frame], labels: list[str], columns: int = 2, tile_width: int = 384) -> np.ndarray:
+def contact_sheet(frames: list[Frame], labels: list[str], *, columns: int = 2, tile_width: int = 384) -> np.ndarray:
     """Tiles of (RGB | overlay) pairs, each captioned, ``columns`` pairs per row."""
     tiles = []
     for frame, label in zip(frames, labels):

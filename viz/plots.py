@@ -52,7 +52,7 @@ def _finish(fig, path):
 
 
 # ---------------------------------------------------------------- training curves
-def training_curves(history: pd.DataFrame, path: str | Path | None = None, folds=None, order=None):
+def training_curves(history: pd.DataFrame, *, path: str | Path | None = None, folds=None, order=None):
     """Train and validation loss per epoch, one panel per fold, coloured by domain.
 
     The x axis counts epochs across the fold's domain sequence (as the ``step``
@@ -85,7 +85,7 @@ def training_curves(history: pd.DataFrame, path: str | Path | None = None, folds
 
 
 # ---------------------------------------------------------------- R matrix
-def r_matrix_heatmap(R, path: str | Path | None = None, title: str = "R: RMSE after training row on column",
+def r_matrix_heatmap(R, *, path: str | Path | None = None, title: str = "R: RMSE after training row on column",
                      rows=None, columns=None, cmap: str = "viridis_r"):
     """Heat map of an R matrix (DataFrame, or array with ``rows``/``columns``), values annotated.
 
@@ -121,7 +121,7 @@ def r_matrix_heatmap(R, path: str | Path | None = None, title: str = "R: RMSE af
 
 
 # ---------------------------------------------------------------- robustness
-def robustness_curves(table: pd.DataFrame, metrics=None, path: str | Path | None = None,
+def robustness_curves(table: pd.DataFrame, *, metrics=None, path: str | Path | None = None,
                       title: str = "metric vs corruption severity"):
     """One panel per metric; a line per (source, corruption) over severity.
 
@@ -185,7 +185,7 @@ def dataset_frames(table: pd.DataFrame):
     return frames, labels
 
 
-def scene_sheet(table: pd.DataFrame, path: str | Path | None = None, n: int = 8, columns: int = 2,
+def scene_sheet(table: pd.DataFrame, *, path: str | Path | None = None, n: int = 8, columns: int = 2,
                 tile_width: int = 320) -> np.ndarray:
     """Contact sheet (RGB | overlay) of the first ``n`` images of each domain in turn; returns the array."""
     from edd_sim.io import write_png

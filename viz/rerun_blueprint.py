@@ -24,7 +24,7 @@ def panels(timeline: str):
             rrb.TimePanel(state="collapsed", timeline=timeline, play_state="paused")]
 
 
-def dataset_layout(strategy: str = "bbox", sources=(), predicted: bool = False, name: str = "Images"):
+def dataset_layout(strategy: str = "bbox", *, sources=(), predicted: bool = False, name: str = "Images"):
     """The per-image layout: frame + masks + boxes, views, scores, scene text (a container)."""
     import rerun.blueprint as rrb
 
@@ -61,7 +61,8 @@ def dataset_layout(strategy: str = "bbox", sources=(), predicted: bool = False, 
 def dataset_blueprint(strategy: str = "bbox", sources=(), predicted: bool = False):
     import rerun.blueprint as rrb
 
-    return rrb.Blueprint(dataset_layout(strategy, sources, predicted), *panels("image"), collapse_panels=False)
+    return rrb.Blueprint(dataset_layout(strategy, sources=sources, predicted=predicted), *panels("image"),
+                         collapse_panels=False)
 
 
 def training_layout(run: RunFiles):
@@ -92,7 +93,7 @@ def run_blueprint(run: RunFiles, images: bool = True, sources=()):
 
     tabs = [training_layout(run)]
     if images:
-        tabs.append(dataset_layout(run.config.get("strategy", "bbox"), sources, predicted=True,
+        tabs.append(dataset_layout(run.config.get("strategy", "bbox"), sources=sources, predicted=True,
                                    name="Images (switch the timeline to 'image')"))
     if run.stress is not None:
         tabs.append(rrb.TimeSeriesView(origin="/stress", name="robustness (timeline 'severity')"))

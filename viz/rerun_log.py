@@ -173,7 +173,7 @@ class ViewSettings:
     pools: Mapping[str, np.ndarray] | Callable[[str, str], np.ndarray] | None = None
 
 
-def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: str, image_id: str):
+def decompose_views(rgb: np.ndarray, det, *, settings: ViewSettings, pool, domain: str, image_id: str):
     """(views {name: uint8 HxWx3}, decoys float32 m x 4 or None) of one image.
 
     The adapter over :mod:`edd_sim.views.decomposition`: ``draw_decoys`` once (as training draws
@@ -182,10 +182,11 @@ def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: 
     from edd_sim.views import decomposition as D
     strat = D.STRATEGIES.get(settings.strategy)
     pool = pool if pool is not None else np.zeros((0, 4), np.float32)
-    drawn = D.draw_decoys([image_id], [domain], {domain: pool}, settings.decoys, settings.seed)[0] \
+    drawn = D.draw_decoys([image_id], [domain], pools={domain: pool}, m=settings.decoys, seed=settings.seed)[0] \
         if strat.uses_pool else None
-    views = D.decompose_image(rgb, det, settings.strategy, pool if strat.uses_pool else None, domain, image_id,
-                              tuple(settings.size), settings.decoys, settings.seed, decoys=drawn)
+    views = D.decompose_image(rgb, det, strategy=settings.strategy, pool=pool if strat.uses_pool else None,
+                              domain=domain, image_id=image_id,
+                              size=tuple(settings.size), m=settings.decoys, seed=settings.seed, decoys=drawn)
     decoys = None
     if drawn is not None and settings.decoys:
         decoys = drawn[(drawn[:, 2] > drawn[:, 0]) & (drawn[:, 3] > drawn[:, 1])]
@@ -193,7 +194,7 @@ def decompose_views(rgb: np.ndarray, det, settings: ViewSettings, pool, domain: 
     return dict(zip(names, views)), decoys
 
 
-def domain_pools(rows: list[dict], infos: list[dict | None], detections: Mapping | None,
+def domain_pools(rows: list[dict], infos: list[dict | None], *, detections: Mapping | None,
                  size: tuple[int, int]) -> dict[str, np.ndarray]:
     """Per domain, the agent boxes (training size) of the given rows: the default decoy pool.
 
@@ -396,7 +397,7 @@ def _log_compare(rec, source: str, rgb: np.ndarray, det, gt_union: np.ndarray | 
 
 
 # ---------------------------------------------------------------- datasets
-def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions: pd.DataFrame | None = None,
+def log_dataset(table: pd.DataFrame, rec, *, strategy: str = "bbox", predictions: pd.DataFrame | None = None,
                 detections: Mapping[str, Mapping] | None = None, views: ViewSettings | None = None,
                 progress: Callable[[int], None] | None = None, start: int = 0) -> dict:
     """Log every row of ``table`` (from :func:`edd_sim.data.dataset.load_dataset`) on the ``image`` timeline.
@@ -426,7 +427,7 @@ def log_dataset(table: pd.DataFrame, rec, strategy: str = "bbox", *, predictions
             pools = {}
             if STRATEGIES.get(settings.strategy).uses_pool:  # every sidecar is read for the pools: keep what is logged
                 infos = [scene_info(row) for row in rows]
-                pools = domain_pools(rows, infos, first_source, tuple(settings.size))
+                pools = domain_pools(rows, infos, detections=first_source, size=tuple(settings.size))
         if predictions is not None and "image_id" in predictions.columns:
             predictions = predictions.set_index("image_id")
         rec.log("/", kind_context(), static=True)
@@ -475,7 +476,7 @@ def _image_data(row: dict, files: tuple, settings: ViewSettings, pools, first_so
             ids, boxes = recorded.ids, recorded.boxes
         else:
             ids, boxes = present_ids(instances, kinds), None
-        det = Detections.from_instances(instances, kinds, boxes, ids)  # = gt_detections(row), without reading again
+        det = Detections.from_instances(instances, kinds, boxes=boxes, ids=ids)  # = gt_detections(row), unread
         out.update(instances=instances, kinds=kinds, expected=info["expected"], features=info["features"],
                    ids=ids, boxes=det.boxes)
     else:
@@ -483,7 +484,8 @@ def _image_data(row: dict, files: tuple, settings: ViewSettings, pools, first_so
         det = _view_detections(row, first_source)
     if det is not None:
         pool = pools(row["image_id"], row["domain"]) if callable(pools) else (pools or {}).get(row["domain"])
-        out["views"], out["decoys"] = decompose_views(rgb, det, settings, pool, row["domain"], row["image_id"])
+        out["views"], out["decoys"] = decompose_views(rgb, det, settings=settings, pool=pool, domain=row["domain"],
+                                                      image_id=row["image_id"])
     return out
 
 

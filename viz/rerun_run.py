@@ -108,7 +108,7 @@ def fold_shade(color, k: int, n: int):
     return tuple(int(round(c + (255 - c) * t)) for c in color)
 
 
-def log_training(rec, history: pd.DataFrame, R: Mapping[int, pd.DataFrame], order: list[str]) -> dict:
+def log_training(rec, history: pd.DataFrame, *, R: Mapping[int, pd.DataFrame], order: list[str]) -> dict:
     """Loss/validation curves per fold and domain on ``step``; R rows as each domain ends."""
     rr = rerun_sdk()
     counts = {"epochs": 0}
@@ -150,7 +150,7 @@ def log_training(rec, history: pd.DataFrame, R: Mapping[int, pd.DataFrame], orde
     return counts
 
 
-def metrics_markdown(metrics: dict | None, R: Mapping[int, pd.DataFrame], order: list[str], config: dict) -> str:
+def metrics_markdown(metrics: dict | None, R: Mapping[int, pd.DataFrame], *, order: list[str], config: dict) -> str:
     """The run's metrics table, per-domain scores and mean R as markdown."""
     lines = [f"## run: {config.get('arch', '?')}-branch, {config.get('regime', '?')}, strategy "
              f"{config.get('strategy', '?')}", "", f"order: {' → '.join(order)}", ""]
@@ -267,10 +267,10 @@ def log_run(run_dir: str | Path | RunFiles, rec, *, images: bool = True, limit: 
     counts: dict = {"run": run}
     rec.log("/", kind_context(), static=True)
     if run.history is not None and not run.history.empty:
-        counts.update(log_training(rec, run.history, run.R, run.order))
+        counts.update(log_training(rec, run.history, R=run.R, order=run.order))
     if run.R:
         _log_r(rec, "eval/R/mean", mean_r(run.R, run.order), run.order, static=True)
-    rec.log("eval/metrics", rr.TextDocument(metrics_markdown(run.metrics, run.R, run.order, run.config),
+    rec.log("eval/metrics", rr.TextDocument(metrics_markdown(run.metrics, run.R, order=run.order, config=run.config),
                                             media_type=rr.MediaType.MARKDOWN), static=True)
     if run.stress is not None:
         counts["stress_points"] = log_robustness(rec, run.stress)

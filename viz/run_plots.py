@@ -15,11 +15,11 @@ def run_report(run_dir: str | Path, out: str | Path | None = None) -> list[Path]
     plt = pyplot()
     written = []
     if run.history is not None and not run.history.empty:
-        fig = training_curves(run.history, out / "training-curves.png")
+        fig = training_curves(run.history, path=out / "training-curves.png")
         plt.close(fig)
         written.append(out / "training-curves.png")
     if run.R:
-        fig = r_matrix_heatmap(mean_r(run.R, run.order), out / "R-matrix.png",
+        fig = r_matrix_heatmap(mean_r(run.R, run.order), path=out / "R-matrix.png",
                                title=f"R (mean over {len(run.R)} folds): RMSE after training row on column")
         plt.close(fig)
         written.append(out / "R-matrix.png")

@@ -116,7 +116,7 @@ def _check_out(out: Path, overwrite: bool) -> None:
         shutil.rmtree(out)
 
 
-def export(data: str | Path, out: str | Path, fmt: str = "hf", shard_mb: float = 256.0, robot: str | None = None,
+def export(data: str | Path, out: str | Path, *, fmt: str = "hf", shard_mb: float = 256.0, robot: str | None = None,
            license: str | None = None, overwrite: bool = False) -> list[Path]:
     """Write the images of ``data`` to ``out`` as ``fmt`` shards plus the card ``README.md``.
 
@@ -165,7 +165,7 @@ def export(data: str | Path, out: str | Path, fmt: str = "hf", shard_mb: float =
             for r in rows:
                 writer.write({"__key__": r["image_id"].replace(".", "_"), "png": r.pop("image"), "json": r})
         written = sorted(out.glob("shard-*.tar"))
-    (out / "README.md").write_text(card(data, df, fmt, written, license))
+    (out / "README.md").write_text(card(data, df, fmt=fmt, shards=written, license=license))
     return written
 
 
@@ -178,7 +178,7 @@ def _manifests(df) -> dict[str, dict]:
     return found
 
 
-def card(data, df, fmt: str, shards: list[Path], license: str | None = None) -> str:
+def card(data, df, *, fmt: str, shards: list[Path], license: str | None = None) -> str:
     """The dataset card: YAML metadata (licence, configs, the generating specs' digests, seeds, versions)
     and what the data is."""
     manifests = _manifests(df)

@@ -51,7 +51,7 @@ from edd_sim.data.scene_jobs import (COLLECTION, N_RATERS, GenerateError, Job, i
 BACKENDS = ("local", "ray")  # ray: edd_sim.data.ray_backend (the [ray] extra); local never imports it
 
 
-def check_request(domains: list[str], per_domain: int, seed: int, width: int, height: int, workers: int,
+def check_request(domains: list[str], per_domain: int, *, seed: int, width: int, height: int, workers: int,
                   robot: str, scene_fn=None, backend: str = "local", address: str | None = None,
                   style: str = DEFAULT_STYLE, exposure: float = 0.0) -> dict:
     """Every input of :func:`generate`, checked before anything is written (GenerateError / SpecError); returns
@@ -182,7 +182,7 @@ def _run_jobs(todo: list[Job], workers: int, bar, backend: str = "local", addres
     if backend == "ray":
         from edd_sim.data.ray_backend import run_jobs
 
-        return run_jobs(todo, workers, bar, address)
+        return run_jobs(todo, workers, bar=bar, address=address)
     if workers <= 1:
         for job in todo:
             run_job(job)
@@ -205,7 +205,7 @@ def _annotation_csv(folder: Path, domain: str, names: list[str]) -> bytes:
     return out.getvalue().encode()
 
 
-def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: int = 256, height: int = 144,
+def generate(domains: list[str], per_domain: int, *, seed: int, out: Path, width: int = 256, height: int = 144,
              workers: int = 1, robot: str = "Pepper", progress: bool = True, scene_fn: Callable | None = None, backend: str = "local",
              address: str | None = None, n_raters: int = N_RATERS, style: str = DEFAULT_STYLE,
              exposure: float = 0.0) -> Path:
@@ -244,8 +244,9 @@ def generate(domains: list[str], per_domain: int, seed: int, out: Path, width: i
         GuardError: Another process is writing into ``out``.
     """
     domains = list(domains)
-    domain_specs = check_request(domains, per_domain, seed, width, height, workers, robot, scene_fn, backend, address,
-                                 style, exposure)
+    domain_specs = check_request(domains, per_domain, seed=seed, width=width, height=height, workers=workers,
+                                 robot=robot, scene_fn=scene_fn, backend=backend, address=address,
+                                 style=style, exposure=exposure)
     if isinstance(n_raters, bool) or not isinstance(n_raters, int) or n_raters < 1:
         raise GenerateError(f"--raters must be an integer of at least 1, got {n_raters!r}")
     with output_lock(out, "edd-sim generate"):

@@ -117,7 +117,8 @@ def norm_shift(table: pd.DataFrame) -> pd.DataFrame | None:
             raws.append(scene_features(config))
             terms.append(scene_terms(config))
         base = predict_raw(pd.DataFrame(raws))  # the home model on every scene at once; the norms per scene
-        shifts = [apply_modifiers(b, r, t, spec.norms) - apply_modifiers(b, r, t, home.norms)
+        shifts = [apply_modifiers(b, r, terms_values=t,
+                                  norms=spec.norms) - apply_modifiers(b, r, terms_values=t, norms=home.norms)
                   for b, r, t in zip(base, raws, terms)]
         rows[domain] = pd.Series(sum(shifts) / len(shifts), index=list(ACTIONS))
     return pd.DataFrame(rows).T

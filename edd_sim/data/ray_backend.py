@@ -32,7 +32,7 @@ def _scene(job: Job) -> dict[str, bytes]:
     return scene_files(job)
 
 
-def run_jobs(todo: list[Job], workers: int, bar, address: str | None = None) -> None:
+def run_jobs(todo: list[Job], workers: int, *, bar, address: str | None = None) -> None:
     """Render ``todo`` on the Ray cluster at ``address`` (None: a local Ray of ``workers`` CPUs), writing
     each scene as it arrives; ``bar.update()`` per written scene."""
     if not todo:

@@ -68,7 +68,7 @@ def is_complete(folder: Path, name: str) -> bool:
 
 
 # ---------------------------------------------------------------- one scene
-def annotate(config, spec, seed: int, n_raters: int = N_RATERS) -> dict:
+def annotate(config, spec, *, seed: int, n_raters: int = N_RATERS) -> dict:
     """Features, norm scores, the label's exact expectation and simulated raters of one scene.
 
     ``norm_scores`` are the norm model's (the raters' latent scores, the domain's modifiers
@@ -160,7 +160,7 @@ def pool_size(scenes: int, workers: int) -> int:
     return workers if workers in _SHARED or scenes >= 8 * workers else 1
 
 
-def shared_renderer(width: int, height: int, style: str = DEFAULT_STYLE, exposure: float = 0.0):
+def shared_renderer(width: int, height: int, *, style: str = DEFAULT_STYLE, exposure: float = 0.0):
     """This process's one :class:`edd_sim.scene.render.Renderer`, made again only when the size, style or
     exposure changes."""
     global _RENDERER
@@ -200,14 +200,14 @@ def scene_files(job: Job) -> dict[str, bytes]:
                                 "loosen the spec (room size, counts, placement)") from None
     else:
         config, spec = job.scene_fn(job.domain, job.index, seed)
-    frame = shared_renderer(job.width, job.height, job.style, job.exposure).render(config)
+    frame = shared_renderer(job.width, job.height, style=job.style, exposure=job.exposure).render(config)
     sidecar = {
         "image_id": f"{job.robot}_{image_name(job.domain, job.index)}",
         "seed": seed,
         "config": config.to_dict(),
         "image_size": list(frame.instances.shape),
         "instances": instance_table(frame),
-        **annotate(config, spec, seed, job.n_raters),
+        **annotate(config, spec, seed=seed, n_raters=job.n_raters),
     }
     return {"image": encode_png(frame.rgb), "mask": encode_png(frame.instances.astype(np.uint16)),
             "scene": json_bytes(sidecar)}

@@ -84,7 +84,7 @@ def train_command(out: str | Path, domains: Sequence[str]) -> str:
                                                   ",".join(domains)))
 
 
-def make_sequence(domains: Sequence[str], per_domain: int, seed: int, out: str | Path, width: int = 256,
+def make_sequence(domains: Sequence[str], per_domain: int, *, seed: int, out: str | Path, width: int = 256,
                   height: int = 144, workers: int = 1, robot: str = "Pepper", progress: bool = True) -> tuple[Path, Path]:
     """Render and label ``domains`` into ``out`` and write its ``sequence.yaml``; returns both paths.
 
@@ -92,15 +92,17 @@ def make_sequence(domains: Sequence[str], per_domain: int, seed: int, out: str |
     from edd_sim.data.generate import check_request, generate
     from edd_sim.guard import output_lock
 
-    check_request(list(domains), per_domain, seed, width, height, workers, robot)  # before the folder is made
+    check_request(list(domains), per_domain, seed=seed, width=width, height=height, workers=workers,
+                  robot=robot)  # before the folder is made
     with output_lock(out, "edd-sim sequence"):
-        collection = generate(list(domains), per_domain, seed, Path(out), width, height, workers, robot, progress)
+        collection = generate(list(domains), per_domain, seed=seed, out=Path(out), width=width, height=height,
+                              workers=workers, robot=robot, progress=progress)
         return collection, write_sequence(out, domains)
 
 
 def sequence_command(
     out: Path = typer.Option(..., help="Dataset root; written as OUT/Rendered/<Robot>/... with OUT/sequence.yaml."),
-    domains: Optional[str] = typer.Option(None, help="Comma-separated domain ids, in sequence order."),
+    *, domains: Optional[str] = typer.Option(None, help="Comma-separated domain ids, in sequence order."),
     sample: Optional[int] = typer.Option(None, min=1, help="Instead of --domains: K domains drawn from all specs."),
     seed: int = typer.Option(0, help="Dataset seed (and the seed of --sample's draw)."),
     per_domain: int = typer.Option(20, min=1, help="Images per domain."),
@@ -119,7 +121,8 @@ def sequence_command(
         chosen = choose_domains(resolve_domains(domains) if domains is not None else None, sample, seed)
         typer.echo(f"sequence: {' -> '.join(chosen)}")
         with interruptible(f"finished scenes are kept in {out}: run the same command again to resume"):
-            collection, path = make_sequence(chosen, per_domain, seed, out, width, height, workers, robot)
+            collection, path = make_sequence(chosen, per_domain, seed=seed, out=out, width=width, height=height,
+                                             workers=workers, robot=robot)
     except USER_ERRORS as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2)

@@ -175,7 +175,7 @@ class NormModel:
         raw = scene_features(config)
         scores = self.predict_raw(raw)[0]
         norms = spec.norms if isinstance(spec, DomainSpec) else spec
-        return apply_modifiers(scores, raw, scene_terms(config), norms) if norms else scores
+        return apply_modifiers(scores, raw, terms_values=scene_terms(config), norms=norms) if norms else scores
 
     def label_table(self, table: pd.DataFrame, norms: Norms | None = None, normalised: bool = False) -> pd.DataFrame:
         """Expected scores for a table of MannersDB features (one row per configuration).
@@ -191,7 +191,8 @@ class NormModel:
         if norms:
             extra = table.to_dict("records")
             raw_rows = raw.to_dict("records")
-            scores = np.stack([apply_modifiers(s, r, e, norms) for s, r, e in zip(scores, raw_rows, extra)])
+            scores = np.stack([apply_modifiers(s, r, terms_values=e, norms=norms) for s, r,
+                               e in zip(scores, raw_rows, extra)])
         return pd.DataFrame(scores, columns=list(ACTIONS), index=table.index)
 
     def denormalise(self, table: pd.DataFrame) -> pd.DataFrame:
@@ -248,7 +249,7 @@ def raw_table(raw: Mapping[str, float] | pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def apply_modifiers(scores: np.ndarray, raw: Mapping[str, float], terms_values: Mapping[str, float],
+def apply_modifiers(scores: np.ndarray, raw: Mapping[str, float], *, terms_values: Mapping[str, float],
                     norms: Norms | None) -> np.ndarray:
     """One scene's scores (9,) shifted by a domain's norms (:func:`modifier_shift`), the declared actions
     clipped to [1, 5]; undeclared actions are left as they are."""

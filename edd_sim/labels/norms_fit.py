@@ -145,7 +145,7 @@ def measure(spec: DomainSpec, scenes: Scenes, real: np.ndarray) -> dict:
     s = scores(scenes, spec.norms)
     raters = default_raters()
     exact = pooled_shares(s)
-    three = simulate(s, scenes.seeds, 3)
+    three = simulate(s, scenes.seeds, n_raters=3)
     sampled = answer_shares(three).mean(axis=0)
     out = {"scenes": len(s),
            "shares": np.round(exact, 4).tolist(), "mean": round(float(exact @ LEVELS), 4),

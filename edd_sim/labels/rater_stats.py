@@ -111,7 +111,7 @@ def expected_shares(scores: np.ndarray, model: RaterModel | None = None) -> np.n
     return (model or default_model()).answer_probs(scores).reshape(-1, len(ACTIONS), N_LEVELS).mean(axis=0)
 
 
-def simulate(scores: np.ndarray, seeds, n_raters: int, stage: str = "raters",
+def simulate(scores: np.ndarray, seeds, *, n_raters: int, stage: str = "raters",
              model: RaterModel | None = None) -> np.ndarray:
     """Ratings (n, n_raters, 9) of scenes with norm scores (n, 9) and scene seeds (n,), each scene's raters
     drawn from ``stage_rng(scene seed, stage)``: with the default stage, the very answers ``generate`` writes
@@ -147,8 +147,8 @@ def report(scores: np.ndarray, seeds, model: RaterModel | None = None) -> Report
     median SD at 15 raters per scene (sampled, from another stage of the scene seed)."""
     model = model or default_model()
     scores = np.asarray(scores, float)
-    three = simulate(scores, seeds, 3, model=model)
-    fifteen = within_sd(simulate(scores, seeds, 15, "raters-15", model))
+    three = simulate(scores, seeds, n_raters=3, model=model)
+    fifteen = within_sd(simulate(scores, seeds, n_raters=15, stage="raters-15", model=model))
     return Report(answer_shares(three), expected_shares(scores, model),
                   float(mean_sd_3_exact(model.answer_probs(scores)).mean()), float(within_sd(three).mean()),
                   float(np.median(fifteen)),
@@ -219,7 +219,7 @@ def _met(ok: bool) -> str:
     return "met" if ok else "not met"
 
 
-def results_tables(rep: Report, scores: np.ndarray, seeds, model: RaterModel | None = None) -> tuple[dict, dict]:
+def results_tables(rep: Report, scores: np.ndarray, *, seeds, model: RaterModel | None = None) -> tuple[dict, dict]:
     """The results file's tables and values (:mod:`edd_sim.results`): ``actions`` (:func:`format_report`'s
     per-action table), ``targets`` (each target, the figure it judges and whether that figure as written meets
     it), ``cuts`` (the shipped fit's cut points) and the page's inline figures: MannersDB's, the fit's, how close
@@ -252,7 +252,7 @@ def results_tables(rep: Report, scores: np.ndarray, seeds, model: RaterModel | N
     fit = json.loads(Path(model.source or raters_file()).read_text()).get("fit", {})
 
     expected, scores = model.expected(scores), np.asarray(scores, float)
-    label = simulate(scores, seeds, 3, model=model).mean(axis=1)
+    label = simulate(scores, seeds, n_raters=3, model=model).mean(axis=1)
     rmse = np.sqrt(((label - expected) ** 2).mean(axis=0))
     values = {
         "version": model.version, "scenes": str(rep.n_scenes),
@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.domain}, dataset seed {args.seed}, rater model {default_model().version}")
     print(format_report(rep))
     if args.out:
-        tables, values = results_tables(rep, scores, seeds)
+        tables, values = results_tables(rep, scores, seeds=seeds)
         recorder.write(args.out, tables, values, domain=args.domain, dataset_seed=args.seed)
         print(f"wrote {args.out}")
     return 0

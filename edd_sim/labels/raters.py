@@ -166,7 +166,8 @@ def answer_probs(scores: np.ndarray, model: RaterModel | None = None) -> np.ndar
     return (model or default_model()).answer_probs(scores)
 
 
-def rate(scores: np.ndarray, rng: np.random.Generator, n_raters: int = 3, model: RaterModel | None = None) -> np.ndarray:
+def rate(scores: np.ndarray, rng: np.random.Generator, *, n_raters: int = 3,
+         model: RaterModel | None = None) -> np.ndarray:
     """Integer ratings (n_raters, 9) in 1..5 from a scene's norm scores (9,), drawn with ``rng``."""
     return (model or default_model()).rate(scores, rng, n_raters)
 

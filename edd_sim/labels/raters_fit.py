@@ -86,7 +86,7 @@ def cut_points(scores: np.ndarray, cumulative: np.ndarray, sigma: float) -> np.n
     return tau
 
 
-def disagreement(scores: np.ndarray, tau: np.ndarray, sigma: float, uniforms: np.ndarray) -> tuple[float, float]:
+def disagreement(scores: np.ndarray, tau: np.ndarray, *, sigma: float, uniforms: np.ndarray) -> tuple[float, float]:
     """(exact mean SD at 3 raters, median SD at ``uniforms.shape[1]`` raters simulated from ``uniforms``)."""
     from edd_sim.labels.rater_stats import mean_sd_3_exact
 
@@ -105,7 +105,7 @@ def fit(scores: np.ndarray, figures: dict, seed: int) -> dict:
 
     def loss(sigma: float) -> tuple[float, np.ndarray, tuple[float, float]]:
         tau = cut_points(scores, cumulative, sigma)
-        got = disagreement(scores, tau, sigma, uniforms)
+        got = disagreement(scores, tau, sigma=sigma, uniforms=uniforms)
         return float((((np.array(got) - goal) / TOLERANCE) ** 2).sum()), tau, got
 
     coarse = np.round(np.arange(0.5, 2.0001, 0.05), 4)
@@ -116,7 +116,7 @@ def fit(scores: np.ndarray, figures: dict, seed: int) -> dict:
     return {"sigma": float(sigma), "thresholds": tau, "loss": value, "sd_mean_3": got[0], "sd_median_15": got[1]}
 
 
-def model_file(result: dict, figures: dict, leniency: float, n_scenes: int, seed: int) -> dict:
+def model_file(result: dict, figures: dict, *, leniency: float, n_scenes: int, seed: int) -> dict:
     sigma = result["sigma"]
     if leniency >= sigma:
         raise FitError(f"--leniency {leniency:g} is not below the fitted latent SD {sigma:g}: no per-answer noise left")
@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
 
     figures = read_figures(args.answers)
     scores = home_scores(args.scenes, args.seed)
-    data = model_file(fit(scores, figures, args.seed), figures, args.leniency, args.scenes, args.seed)
+    data = model_file(fit(scores, figures, args.seed), figures, leniency=args.leniency, n_scenes=args.scenes,
+                      seed=args.seed)
     out = args.out or raters_file()
     write_json(out, data)
     model = RaterModel.load(out)  # what was written loads

@@ -84,10 +84,11 @@ def layout_of(config: SceneConfig):
         length, depth, _ = item.size
         if item.kind == "door":
             yaw = math.radians(item.yaw)
-            clearance = footprint(item.x + math.cos(yaw) * 0.5, item.y + math.sin(yaw) * 0.5, item.yaw, 0.9, length)
+            clearance = footprint(item.x + math.cos(yaw) * 0.5, item.y + math.sin(yaw) * 0.5, yaw=item.yaw, depth=0.9,
+                                  length=length)
             layout.add(clearance.intersection(layout.inside), "solid")
         layer = "wall" if recipe.wall else ("solid" if recipe.solid else "flat")
-        layout.add(footprint(item.x, item.y, item.yaw, depth, length), layer)
+        layout.add(footprint(item.x, item.y, yaw=item.yaw, depth=depth, length=length), layer)
     return layout
 
 
@@ -151,7 +152,7 @@ def _place(arrangement: SceneConfig, room, camera, layout, rng: np.random.Genera
         group_points = centres @ np.array([[c, s], [-s, c]]) + [ox, oy]
         if not all(layout.fits(Point(x, y).buffer(0.1)) for x, y in group_points):
             continue
-        seen = [in_view(camera, x, y, z=a.height / 2) for (x, y), a in zip(points, arrangement.agents)]
+        seen = [in_view(camera, x, y=y, z=a.height / 2) for (x, y), a in zip(points, arrangement.agents)]
         if not seen[0]:
             continue
         if best is None or sum(seen) > best[2]:
@@ -183,7 +184,7 @@ def environment_swap(config_a: SceneConfig, domain_b: str | DomainSpec, seed: in
         camera = sample_camera(spec_b, room, stage_rng(s, "camera"))
         layout = Layout(room)
         layout.add(Point(camera.position[0], camera.position[1]).buffer(0.7))
-        furniture, _ = sample_furniture(furnish, room, camera, layout, s)
+        furniture, _ = sample_furniture(furnish, room, camera=camera, layout=layout, seed=s)
         placed = _place(arrangement, room, camera, layout, stage_rng(s, "environment-swap"))
         if placed is not None and (best is None or placed[2] > best[0][2]):
             best = (placed, s, room, camera, furniture)
@@ -212,8 +213,9 @@ def social_swap(config_a: SceneConfig, seed: int, spec: DomainSpec | None = None
     for k in range(ROOM_ATTEMPTS):
         s = int(seed) if k == 0 else _derived(seed, "social-swap", k)
         layout = layout_of(config_a)
-        agents, groups = sample_people(spec, config_a.room, furniture, layout, s)
-        robot = place_robot(spec, agents, groups, layout, config_a.camera, config_a.room, s)
+        agents, groups = sample_people(spec, config_a.room, furniture=furniture, layout=layout, seed=s)
+        robot = place_robot(spec, agents, groups=groups, layout=layout, camera=config_a.camera, room=config_a.room,
+                            seed=s)
         if robot is not None:
             work_radius = round(float(stage_rng(s, "work-radius").uniform(0.5, 3.0)), 3)
             return config_a.replace(seed=s, agents=(robot, *agents), groups=tuple(groups), work_radius=work_radius)
@@ -222,7 +224,7 @@ def social_swap(config_a: SceneConfig, seed: int, spec: DomainSpec | None = None
 
 
 # ---------------------------------------------------------------- pairs
-def true_change(config_a: SceneConfig, config_b: SceneConfig, spec_a: DomainSpec | None = None,
+def true_change(config_a: SceneConfig, config_b: SceneConfig, *, spec_a: DomainSpec | None = None,
                 spec_b: DomainSpec | None = None) -> np.ndarray:
     """(9,) change of each action's expected label from ``a`` to ``b`` (ACTIONS order)."""
     from edd_sim.labels.norm_model import norm_scores
@@ -273,7 +275,7 @@ def _environment_pair(index: int, source: SceneConfig, target: str, seed: int) -
                               "alone finds no place in view")
 
 
-def pairs(domains: Sequence[str], n: int, seed: int, kinds: Sequence[str] = KINDS,
+def pairs(domains: Sequence[str], n: int, *, seed: int, kinds: Sequence[str] = KINDS,
           targets: Sequence[str] | None = None) -> list[Pair]:
     """``n`` pairs of each kind; pair ``i``'s source is scene ``i`` of ``domains[i % len(domains)]``
     (the scene :func:`edd_sim.data.generate.generate` would make with ``seed``).
@@ -314,7 +316,7 @@ def _pair_scene(domain: str, index: int, seed: int, table: dict, spec: DomainSpe
     return SceneConfig.from_dict(table[(domain, index)]), spec
 
 
-def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, height: int = 144, workers: int = 1,
+def render_pairs(pair_list: Sequence[Pair], out: str | Path, *, width: int = 256, height: int = 144, workers: int = 1,
                  robot: str = "Pepper", progress: bool = True) -> Path:
     """Render both sides of every pair as datasets in the real layout and write ``OUT/pairs.json``.
 
@@ -349,8 +351,8 @@ def render_pairs(pair_list: Sequence[Pair], out: str | Path, width: int = 256, h
                 ids.append(i)
             for domain, ids in by_domain.items():
                 # one generate call per (kind, side, domain)
-                generate([domain], len(ids), dataset_seed, out / kind / side, width, height,
-                         pool_size(len(ids), workers), robot, progress,
+                generate([domain], len(ids), seed=dataset_seed, out=out / kind / side, width=width, height=height,
+                         workers=pool_size(len(ids), workers), robot=robot, progress=progress,
                          scene_fn=partial(_pair_scene, table={k: v for k, v in table.items() if k[0] == domain},
                                           spec=get_spec(domain)))
     write_json(out / "pairs.json", {"pairs": records, "size": [width, height], "robot": robot})

@@ -178,7 +178,7 @@ def consistency_table(changes: pd.DataFrame) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------- sim-to-real
-def sim_to_real(run_predictions: pd.DataFrame, baseline_predictions: pd.DataFrame, order: Sequence[str],
+def sim_to_real(run_predictions: pd.DataFrame, baseline_predictions: pd.DataFrame, *, order: Sequence[str],
                 rendered_train: bool | None, mode: str = "image") -> pd.DataFrame:
     """Per domain (and ``overall``: mean over the shared domains): the run's test metrics (each fold's
     last step in ``predictions.csv``) beside the rendered baseline's, ``gap_m = rendered - test``

@@ -39,7 +39,7 @@ def _autocast(device, amp: bool):
     return autocast(device, amp)
 
 
-def feature_means(model, views, batch: int = 64, device="cpu", amp: bool = True) -> list:
+def feature_means(model, views, *, batch: int = 64, device="cpu", amp: bool = True) -> list:
     """Each branch's mean feature (1280-d, float32, CPU) over ``views`` (uint8 N x V x 3 x H x W)."""
     import torch
 
@@ -59,7 +59,7 @@ def feature_means(model, views, batch: int = 64, device="cpu", amp: bool = True)
     return [s / n for s in sums]
 
 
-def predict_and_attribute(model, views, means: Sequence | None = None, batch: int = 64, device="cpu",
+def predict_and_attribute(model, views, *, means: Sequence | None = None, batch: int = 64, device="cpu",
                           amp: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """(predictions on the [0, 1] scale N x 9, attribution N x branches or None).
 

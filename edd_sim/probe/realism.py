@@ -406,7 +406,7 @@ def make_detectors(names: Iterable[str]) -> dict[str, Callable]:
     return out
 
 
-def compare(real_dir: Path | None, data: Path, out: Path, width: int = 256, detectors: Iterable[str] = DETECTORS,
+def compare(real_dir: Path | None, data: Path, *, out: Path, width: int = 256, detectors: Iterable[str] = DETECTORS,
             real_boxes: Path | None = None, log: Callable[[str], None] = lambda _: None,
             target: str = "custom-norm") -> dict[str, Path]:
     """Measure both folders (``real_dir`` None: the rendered frames alone) and write ``realism.csv`` (per

@@ -363,7 +363,7 @@ def _gap_md(gap: pd.DataFrame) -> str:
                            "PCC", "CCC"], rows)
 
 
-def summary_markdown(info: dict, metrics, attribution, consistency, gap, pictures: dict) -> str:
+def summary_markdown(info: dict, metrics, *, attribution, consistency, gap, pictures: dict) -> str:
     lines = [f"# Probe of `{info['run']}`", "",
              f"{info['arch']}-branch · {info['regime']} · {info['strategy']} · order {', '.join(info['order'])} · "
              f"fold models {info['folds']} · rendered {info['per_shift']} scenes per domain per set "
@@ -400,9 +400,9 @@ def summary_markdown(info: dict, metrics, attribution, consistency, gap, picture
         lines += ["Not computed: single-branch run.", ""]
     if gap is not None and not gap.empty:
         label = gap["comparison"].iloc[0]
-        title = {"sim-to-real": "Sim-to-real gap",
-                 "rendered-vs-rendered": "Rendered-vs-rendered check (the run trained on rendered data)"}.get(label,
-                                                                                                           "Gap")
+        titles = {"sim-to-real": "Sim-to-real gap",
+                  "rendered-vs-rendered": "Rendered-vs-rendered check (the run trained on rendered data)"}
+        title = titles.get(label, "Gap")
         what = ("the run's test metrics on the real data" if label == "sim-to-real" else
                 "the run's test metrics on its own rendered training data (test split)")
         lines += [f"## {title}", "", f"Per domain: {what} → the same fold models on the freshly rendered "
@@ -416,7 +416,7 @@ def summary_markdown(info: dict, metrics, attribution, consistency, gap, picture
 
 
 # ---------------------------------------------------------------- Rerun
-def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, robustness: pd.DataFrame,
+def write_recording(path: Path, info: dict, *, sets, predictions: pd.DataFrame, robustness: pd.DataFrame,
                     per_domain: int, pools: dict | None, summary: str) -> dict:
     """``probe.rrd``: the first ``per_domain`` images per domain of every set with the fold-mean
     prediction (``viz.rerun_log.log_dataset``), ``probe/set`` naming each image's set, the metric
@@ -449,7 +449,8 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
         pred = predictions[predictions["set"] == ps.name].groupby("image_id")[pred_cols].mean()
         settings = ViewSettings(info["strategy"], tuple(info["train_size"]), int(info["decoys"]),
                                 seed_of(info["run_seed"], "decoys"), (pools or {}).get(ps.name))
-        c = log_dataset(table, rec, info["strategy"], predictions=pred.reset_index(), views=settings, start=start)
+        c = log_dataset(table, rec, strategy=info["strategy"], predictions=pred.reset_index(), views=settings,
+                        start=start)
         text = (f"**{ps.name}** · kind {ps.kind} · severity {ps.severity} · prediction = mean over fold models "
                 f"{info['folds']}")
         for i in range(len(table)):
@@ -468,7 +469,7 @@ def write_recording(path: Path, info: dict, sets, predictions: pd.DataFrame, rob
 
 
 # ---------------------------------------------------------------- the folder
-def write_report(out: str | Path, info: dict, sets, predictions: pd.DataFrame, metrics: pd.DataFrame,
+def write_report(out: str | Path, info: dict, *, sets, predictions: pd.DataFrame, metrics: pd.DataFrame,
                  attribution: pd.DataFrame | None, changes: pd.DataFrame | None, consistency: pd.DataFrame | None,
                  gap: pd.DataFrame | None, rrd_images: int = 2, pools: dict | None = None, log=print
                  ) -> dict[str, Path]:
@@ -500,13 +501,15 @@ def write_report(out: str | Path, info: dict, sets, predictions: pd.DataFrame, m
         pictures["sim_to_real"] = plot_sim_to_real(gap, out / "sim_to_real.png")
     written.update({f"{k}_png": v for k, v in pictures.items()})
 
-    summary = summary_markdown(info, metrics, attribution, consistency, gap, pictures)
+    summary = summary_markdown(info, metrics, attribution=attribution, consistency=consistency, gap=gap,
+                               pictures=pictures)
     written["summary"] = out / "summary.md"
     written["summary"].write_text(summary)
     if rrd_images:
         log(f"  writing {out / 'probe.rrd'} ({rrd_images} image(s) per domain per set)")
-        info["rrd_counts"] = write_recording(out / "probe.rrd", info, sets, predictions, robustness, rrd_images,
-                                             pools, summary)
+        info["rrd_counts"] = write_recording(out / "probe.rrd", info, sets=sets, predictions=predictions,
+                                             robustness=robustness, per_domain=rrd_images,
+                                             pools=pools, summary=summary)
         written["rrd"] = out / "probe.rrd"
     headline = metrics[metrics["domain"] == "overall"][["set", "rmse", "pcc", "ccc", "d_rmse", "d_pcc", "d_ccc"]]
     info["headline"] = {"metrics": json.loads(headline.to_json(orient="records"))}

@@ -120,7 +120,7 @@ def load_probe_run(run: str | Path, folds: str = "all", device: str | None = Non
     uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     for k in ks:
         try:
-            model, state = load_fold_model(run, k, cfg, dev)
+            model, state = load_fold_model(run, k, cfg=cfg, device=dev)
         except ProtocolError as exc:
             raise ProbeError(str(exc)) from None
         model.eval()
@@ -156,7 +156,8 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
     if not pr.dual:
         return True
     log(f"  branch means over the training images ({len(df)} images in {cfg.data})")
-    prepared = prepare_cached(df, cache, detections, det_id, tuple(cfg.size), workers)
+    prepared = prepare_cached(df, cache, detections=detections, detections_id=det_id, size=tuple(cfg.size),
+                              workers=workers)
     position = {i: n for n, i in enumerate(df["image_id"])}
     uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     for k in pr.folds:
@@ -168,7 +169,8 @@ def _training_means(pr: ProbeRun, workers: int, log) -> bool:
         pools = pr.pools.get(k) if uses_pool else None
         pr.means[k] = _stored_means(pr, k, prepared, pools, dataset_key(df, det_id, tuple(cfg.size)), idx)
         if pr.means[k] is None:  # the whole network on each training image's views
-            views = decompose(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), indices=idx)
+            views = decompose(prepared, cfg.strategy, pools=pools, m=cfg.decoys, seed=seed_of(cfg.seed, "decoys"),
+                              indices=idx)
             pr.means[k] = feature_means(pr.models[k], views, device=pr.device, amp=cfg.amp)
     pr.mean_source = "training images of each fold (splits.csv part train)"
     return True
@@ -191,10 +193,11 @@ def _stored_means(pr: ProbeRun, k: int, prepared, pools, key: str, idx) -> list 
     cfg, model = pr.cfg, pr.models[k]
     if cfg.freeze_blocks != BLOCKS or not cfg.cache or pr.device.type != "cpu":
         return None
-    key = views_key(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), key)
+    key = views_key(prepared, cfg.strategy, pools=pools, m=cfg.decoys, seed=seed_of(cfg.seed, "decoys"), key=key)
     views = stored_npy(views_file(cfg, k, Path(cfg.cache)), key, mmap_mode="r")
-    trunk = None if views is None else stored_trunk_outputs(model, BLOCKS, pr.device, cfg.cache, views,
-                                                            cfg.threads or None)
+    trunk = None if views is None else stored_trunk_outputs(model, BLOCKS, device=pr.device, cache=cfg.cache,
+                                                            views=views,
+                                                            threads=cfg.threads or None)
     if trunk is None:
         return None
     x = torch.from_numpy(np.ascontiguousarray(trunk[idx]))
@@ -208,7 +211,8 @@ def _baseline_means(pr: ProbeRun, prepared, pools_for) -> None:
     from edd_sim.views.decomposition import decompose
 
     for k in pr.folds:
-        views = decompose(prepared, pr.cfg.strategy, pools_for(k), pr.cfg.decoys, seed_of(pr.cfg.seed, "decoys"))
+        views = decompose(prepared, pr.cfg.strategy, pools=pools_for(k), m=pr.cfg.decoys,
+                          seed=seed_of(pr.cfg.seed, "decoys"))
         pr.means[k] = feature_means(pr.models[k], views, device=pr.device, amp=pr.cfg.amp)
     pr.mean_source = "the probe's unshifted baseline (training data not readable)"
 
@@ -230,7 +234,7 @@ def _set_pools(pr: ProbeRun, prepared):
     return pools_for
 
 
-def predict_set(pr: ProbeRun, ps: ProbeSet, cache: Path, workers: int = 2, attribute: bool = True,
+def predict_set(pr: ProbeRun, ps: ProbeSet, *, cache: Path, workers: int = 2, attribute: bool = True,
                 prepared=None) -> pd.DataFrame:
     """Rows: set, shift, kind, severity, fold, step, image_id, domain, pred:* , true:* (1-5) and, for
     dual-branch runs with branch means, ``delta:<branch>`` (attribution, 1-5 scale)."""
@@ -242,13 +246,14 @@ def predict_set(pr: ProbeRun, ps: ProbeSet, cache: Path, workers: int = 2, attri
 
     df = ps.table
     cfg = pr.cfg
-    prepared = prepared if prepared is not None else prepare_cached(df, cache, None, "gt", tuple(cfg.size), workers)
+    prepared = prepared if prepared is not None else prepare_cached(df, cache, detections=None, detections_id="gt",
+                                                                    size=tuple(cfg.size), workers=workers)
     pools_for = _set_pools(pr, prepared)
     frames = []
     for k in pr.folds:
-        views = decompose(prepared, cfg.strategy, pools_for(k), cfg.decoys, seed_of(cfg.seed, "decoys"))
+        views = decompose(prepared, cfg.strategy, pools=pools_for(k), m=cfg.decoys, seed=seed_of(cfg.seed, "decoys"))
         means = pr.means.get(k) if attribute and pr.dual else None
-        pred, delta = predict_and_attribute(pr.models[k], views, means, device=pr.device, amp=cfg.amp)
+        pred, delta = predict_and_attribute(pr.models[k], views, means=means, device=pr.device, amp=cfg.amp)
         frame = pd.DataFrame({"set": ps.name, "shift": ps.shift, "kind": ps.kind, "severity": ps.severity, "fold": k,
                               "step": pr.states[k]["step"], "image_id": df["image_id"].to_numpy(),
                               "domain": df["domain"].to_numpy()})
@@ -262,7 +267,7 @@ def predict_set(pr: ProbeRun, ps: ProbeSet, cache: Path, workers: int = 2, attri
 
 
 # ---------------------------------------------------------------- the probe
-def probe_run(run: str | Path, shifts: str | Sequence[str] | Sequence[tuple[str, int]] | None = None,
+def probe_run(run: str | Path, *, shifts: str | Sequence[str] | Sequence[tuple[str, int]] | None = None,
               per_shift: int = 8, seed: int | None = None, out: str | Path | None = None, pairs: int = 4,
               domains: Sequence[str] | None = None, data_dir: str | Path | None = None, size: tuple[int, int] = (144, 256),
               workers: int = 1, threads: int = 0, folds: str = "all", device: str | None = None,
@@ -390,15 +395,16 @@ def _found_sets(opts: _ProbeOptions, known: set[str]) -> _ProbeSets:
     found = find_sets(opts.data_dir, opts.requested)
     seed, (width, height), robot = found["seed"], found["size"], found["robot"]
     domains = [d for d in found["domains"] if d in known]
-    folder = opts.out / "render" / render_key(seed, width, height, robot, domains)
+    folder = opts.out / "render" / render_key(seed, width, height=height, robot=robot, domains=domains)
     sets = [load_set_table(ps, None, None) for ps in found["shifted"]]
     if found["baseline"] is not None:
         sets = [ProbeSet(BASELINE, BASELINE, "none", 0, found["baseline"]), *sets]
     else:
         n = max(int(ps.table["domain"].value_counts().max()) for ps in sets)
         opts.log(f"  no unshifted baseline of seed {seed} in {opts.data_dir}: rendering {n} per domain")
-        sets = [*render_sets(domains, [], n, seed, folder, width, height, opts.workers, robot, opts.progress,
-                             opts.log), *sets]
+        sets = [*render_sets(domains, [], per_shift=n, seed=seed, folder=folder, width=width, height=height,
+                             workers=opts.workers, robot=robot, progress=opts.progress,
+                             log=opts.log), *sets]
     return _ProbeSets(sets, domains, seed, width, height, robot, folder, found["pairs"])
 
 
@@ -414,9 +420,10 @@ def _rendered_sets(pr: ProbeRun, opts: _ProbeOptions, known: set[str]) -> _Probe
     if skipped:
         pr.notes.append(f"run domains without a scene spec, not rendered: {', '.join(skipped)}")
     seed = _probe_seed(pr, opts.seed, domains)
-    folder = opts.out / "render" / render_key(seed, width, height, robot, domains)
-    sets = render_sets(domains, opts.requested, opts.per_shift, seed, folder, width, height, opts.workers, robot,
-                       opts.progress, opts.log)
+    folder = opts.out / "render" / render_key(seed, width, height=height, robot=robot, domains=domains)
+    sets = render_sets(domains, opts.requested, per_shift=opts.per_shift, seed=seed, folder=folder, width=width,
+                       height=height, workers=opts.workers, robot=robot,
+                       progress=opts.progress, log=opts.log)
     return _ProbeSets(sets, domains, seed, width, height, robot, folder, None)
 
 
@@ -443,12 +450,14 @@ def _predict_and_report(pr: ProbeRun, opts: _ProbeOptions, found: _ProbeSets, rr
         pr.notes.append(f"the run was trained on the detections in {cfg.detections}; the rendered probe "
                         "images are decomposed with their ground-truth masks")
     cache = opts.out / "cache"
-    prepared = {ps.name: prepare_cached(ps.table, cache, None, "gt", tuple(cfg.size), max(1, opts.workers))
+    prepared = {ps.name: prepare_cached(ps.table, cache, detections=None, detections_id="gt", size=tuple(cfg.size),
+                                        workers=max(1, opts.workers))
                 for ps in sets}
     if pr.dual and not pr.means:
         _baseline_means(pr, prepared[BASELINE], _set_pools(pr, prepared[BASELINE]))
     opts.log(f"  predicting {sum(len(ps.table) for ps in sets)} images x {len(pr.folds)} fold model(s)")
-    predictions = pd.concat([predict_set(pr, ps, cache, opts.workers, prepared=prepared[ps.name]) for ps in sets],
+    predictions = pd.concat([predict_set(pr, ps, cache=cache, workers=opts.workers,
+                                         prepared=prepared[ps.name]) for ps in sets],
                             ignore_index=True)
     metrics = shift_metrics(predictions, cfg.mode)
     attribution = attribution_table(predictions) if pr.dual else None
@@ -456,7 +465,8 @@ def _predict_and_report(pr: ProbeRun, opts: _ProbeOptions, found: _ProbeSets, rr
     gap = _sim_to_real_gap(pr, opts.run, predictions)
     info = _report_info(pr, opts, found, pairs_dir)
     view_pools = {ps.name: _set_pools(pr, prepared[ps.name])(pr.folds[-1]) for ps in sets}
-    return write_report(opts.out, info, sets, predictions, metrics, attribution, changes, consistency, gap,
+    return write_report(opts.out, info, sets=sets, predictions=predictions, metrics=metrics, attribution=attribution,
+                        changes=changes, consistency=consistency, gap=gap,
                         rrd_images=rrd_images, pools=view_pools, log=opts.log)
 
 
@@ -475,10 +485,10 @@ def _pair_consistency(pr: ProbeRun, opts: _ProbeOptions, found: _ProbeSets, cach
         pairs_dir = found.folder / f"pairs-n{pairs}"
         opts.log(f"  counterfactual pairs: {pairs} environment + {pairs} social swaps -> {pairs_dir}")
         if not (pairs_dir / "pairs.json").exists():
-            render_pairs(make_pairs(found.domains, pairs, found.seed), pairs_dir, found.width, found.height,
-                         opts.workers, found.robot, opts.progress)
+            render_pairs(make_pairs(found.domains, pairs, seed=found.seed), pairs_dir, width=found.width,
+                         height=found.height, workers=opts.workers, robot=found.robot, progress=opts.progress)
     records = read_pairs(pairs_dir)
-    pair_pred = pd.concat([predict_set(pr, ps, cache, opts.workers, attribute=False)
+    pair_pred = pd.concat([predict_set(pr, ps, cache=cache, workers=opts.workers, attribute=False)
                            for ps in pair_sets(pairs_dir, records)], ignore_index=True)
     changes = pair_changes(records, pair_pred)
     return pairs_dir, changes, consistency_table(changes)
@@ -489,8 +499,8 @@ def _sim_to_real_gap(pr: ProbeRun, run: Path, predictions: pd.DataFrame):
     from learners.evaluation import read_predictions
 
     try:
-        return sim_to_real(read_predictions(run), predictions[predictions["set"] == BASELINE], pr.order,
-                           pr.train_rendered, pr.cfg.mode)
+        return sim_to_real(read_predictions(run), predictions[predictions["set"] == BASELINE], order=pr.order,
+                           rendered_train=pr.train_rendered, mode=pr.cfg.mode)
     except Exception as exc:  # a run without predictions.csv still gets the rest of the probe
         pr.notes.append(f"sim-to-real gap not computed: {exc}")
         return None
@@ -519,7 +529,7 @@ __all__ = [
 # ---------------------------------------------------------------- the command
 def probe_command(
     run: Path = typer.Argument(..., help="A finished run folder (config.yaml, splits.csv, folds/, predictions.csv)."),
-    shifts: Optional[str] = typer.Option(None, help="Shifts to render: name[:severity[,severity...]],... e.g. "
+    *, shifts: Optional[str] = typer.Option(None, help="Shifts to render: name[:severity[,severity...]],... e.g. "
                                          "dim:3,camera-low:1,3 (see `edd-sim shifts`; no severity: the shift's "
                                          "own list)."),
     per_shift: int = typer.Option(8, min=1, help="Scenes per domain in each (shift, severity) set and the baseline."),
@@ -551,7 +561,7 @@ def probe_command(
         height, width = parse_size(size)
         with interruptible("rendered sets are kept under the report folder's render/: run the same command again "
                            "to resume"):
-            written = probe_run(run, shifts, per_shift, seed, out, pairs,
+            written = probe_run(run, shifts=shifts, per_shift=per_shift, seed=seed, out=out, pairs=pairs,
                                 domains=resolve_domains(domains) if domains else None,
                                 data_dir=data_dir, size=(height, width), workers=workers, threads=threads,
                                 folds=folds, device=device, rrd_images=rrd_images, progress=not quiet,

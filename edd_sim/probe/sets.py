@@ -127,7 +127,7 @@ def norm_model_predictions(sets: Sequence[ProbeSet]) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------- rendering / finding sets
-def render_key(seed: int, width: int, height: int, robot: str, domains: Sequence[str]) -> str:
+def render_key(seed: int, width: int, *, height: int, robot: str, domains: Sequence[str]) -> str:
     """The folder name under ``OUT/render`` of the sets rendered with these settings."""
     joined = "+".join(domains)
     if len(joined) > 48:
@@ -141,7 +141,7 @@ def _shift_kind(name: str) -> str:
     return get_shift(name).kind
 
 
-def render_sets(domains: Sequence[str], shifts: Sequence[tuple[str, int]], per_shift: int, seed: int, folder: Path,
+def render_sets(domains: Sequence[str], shifts: Sequence[tuple[str, int]], *, per_shift: int, seed: int, folder: Path,
                 width: int, height: int, workers: int, robot: str, progress: bool, log) -> list[ProbeSet]:
     """Render (or resume) the baseline and each (shift, severity) set under ``folder``."""
     from edd_sim.data.generate import generate
@@ -149,11 +149,13 @@ def render_sets(domains: Sequence[str], shifts: Sequence[tuple[str, int]], per_s
 
     sets = [ProbeSet(BASELINE, BASELINE, "none", 0, folder / BASELINE)]
     log(f"  rendering the unshifted baseline: {per_shift} per domain of {', '.join(domains)} -> {sets[0].root}")
-    generate(list(domains), per_shift, seed, sets[0].root, width, height, workers, robot, progress)
+    generate(list(domains), per_shift, seed=seed, out=sets[0].root, width=width, height=height, workers=workers,
+             robot=robot, progress=progress)
     for name, severity in shifts:
         root = folder / f"{name}-s{severity}"
         log(f"  rendering shift {name} at severity {severity} -> {root}")
-        render_shifted(list(domains), name, severity, per_shift, seed, root, width, height, workers, robot, progress)
+        render_shifted(list(domains), name, severity=severity, n=per_shift, seed=seed, out=root, width=width,
+                       height=height, workers=workers, robot=robot, progress=progress)
         sets.append(ProbeSet(set_label(name, severity), name, _shift_kind(name), severity, root))
     return sets
 

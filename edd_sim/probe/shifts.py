@@ -174,7 +174,7 @@ def parse_shifts(data: Any, path: str) -> dict[str, Shift]:
             elif typ == "placement":
                 p = r.child(key)
                 p.check_keys(ROBOT_PLACEMENTS)
-                mix = {k: p.number(k, 0.0, 0, 1) for k in ROBOT_PLACEMENTS}
+                mix = {k: p.number(k, default=0.0, lo=0, hi=1) for k in ROBOT_PLACEMENTS}
                 if abs(sum(mix.values()) - 1) > 1e-6:
                     r.fail(key, f"probabilities must sum to 1, got {sum(mix.values()):g}")
                 params[key] = mix
@@ -226,7 +226,7 @@ def get_shift(shift: str | Shift) -> Shift:
         return shift
     shifts = load_shifts()
     if shift not in shifts:
-        raise ShiftError(unknown("shift", shift, shifts, f"declared in {default_shifts_path()}"))
+        raise ShiftError(unknown("shift", shift, allowed=shifts, hint=f"declared in {default_shifts_path()}"))
     return shifts[shift]
 
 
@@ -346,7 +346,7 @@ def _shift_camera(config: SceneConfig, p: dict, t: float, rng: np.random.Generat
                   look_at=tuple(round(float(v), 4) for v in new + forward), fovy=round(fovy, 2))
 
 
-def shift_config(config: SceneConfig, shift: str | Shift, severity: int, seed: int | None = None) -> SceneConfig:
+def shift_config(config: SceneConfig, shift: str | Shift, *, severity: int, seed: int | None = None) -> SceneConfig:
     """``config`` with a config-level shift applied (unchanged for spec-level kinds).
 
     ``seed`` (default ``config.seed``) seeds the shift's random choices."""
@@ -397,7 +397,8 @@ def shift_config(config: SceneConfig, shift: str | Shift, severity: int, seed: i
 
 
 # ---------------------------------------------------------------- whole scenes
-def shifted_scene(spec: DomainSpec | str, seed: int, shift: str | Shift, severity: int) -> tuple[SceneConfig, DomainSpec]:
+def shifted_scene(spec: DomainSpec | str, seed: int, *, shift: str | Shift,
+                  severity: int) -> tuple[SceneConfig, DomainSpec]:
     """(scene, the spec whose norm model labels it) of ``spec`` for ``seed`` under ``shift`` at ``severity``.
 
     When a shifted spec leaves the robot no place (much clutter or crowding in a small room),
@@ -417,7 +418,7 @@ def shifted_scene(spec: DomainSpec | str, seed: int, shift: str | Shift, severit
         except SamplingError:
             if shifted is spec or attempt == RESAMPLE_ATTEMPTS:  # unshifted specs fail as generate would
                 raise
-    return shift_config(config, shift, severity, seed), shifted
+    return shift_config(config, shift, severity=severity, seed=seed), shifted
 
 
 def derived_seed(seed: int, purpose: str, k: int) -> int:
@@ -427,15 +428,15 @@ def derived_seed(seed: int, purpose: str, k: int) -> int:
     return int(np.random.SeedSequence([int(seed), zlib.crc32(purpose.encode()), int(k)]).generate_state(1)[0])
 
 
-def apply_shift(spec: DomainSpec | str, seed: int, shift: str | Shift, severity: int) -> SceneConfig:
+def apply_shift(spec: DomainSpec | str, seed: int, *, shift: str | Shift, severity: int) -> SceneConfig:
     """The scene of ``spec`` for ``seed`` with ``shift`` at ``severity`` (0 = :func:`sample_scene`)."""
-    return shifted_scene(spec, seed, shift, severity)[0]
+    return shifted_scene(spec, seed, shift=shift, severity=severity)[0]
 
 
 def _job_scene(domain: str, index: int, seed: int, shift: Shift, severity: int, specs: dict[str, DomainSpec]):
     """:func:`edd_sim.data.generate.generate`'s ``scene_fn`` for a shifted dataset (module level: picklable); the
     domains' ``specs`` come with it, resolved by the process that made the jobs."""
-    return shifted_scene(specs[domain], seed, shift, severity)
+    return shifted_scene(specs[domain], seed, shift=shift, severity=severity)
 
 
 def shifted_domains(domains: Sequence[str], shift: str | Shift, severity: int) -> list[str]:
@@ -446,7 +447,7 @@ def shifted_domains(domains: Sequence[str], shift: str | Shift, severity: int) -
     return list(domains)
 
 
-def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n: int, seed: int, out: str | Path,
+def render_shifted(domains: Sequence[str], shift: str | Shift, *, severity: int, n: int, seed: int, out: str | Path,
                    width: int = 256, height: int = 144, workers: int = 1, robot: str = "Pepper",
                    progress: bool = True) -> Path:
     """Render ``n`` shifted scenes per domain in the datasets' layout; returns the collection folder.
@@ -482,7 +483,8 @@ def render_shifted(domains: Sequence[str], shift: str | Shift, severity: int, n:
         partial(_job_scene, shift=shift, severity=severity, specs=specs)
     style = shift.params["style"] if shift.level == "render" and severity > 0 else None
     write_json(marker, record)  # first, so that a half-rendered folder already says what it holds
-    return generate(target, n, seed, Path(out), width, height, workers, robot, progress, scene_fn=scene_fn,
+    return generate(target, n, seed=seed, out=Path(out), width=width, height=height, workers=workers, robot=robot,
+                    progress=progress, scene_fn=scene_fn,
                     **({"style": style} if style else {}))
 
 

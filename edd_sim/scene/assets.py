@@ -351,7 +351,8 @@ def agent_parts(agent: Agent, look: Look | None = None) -> list[Part]:
     else:  # built at unit height with the seat at its share of the person's height (to 2 %)
         seat = round(round(agent.seat_height / height * 50) / 50, 2) if agent.posture != "standing" else 0.0
         meshes = _cached_parts(("person", MODEL_VERSION, agent.kind, agent.posture, seat, look.geometry_key()),
-                               lambda: person(1.0, agent.posture, seat, agent.kind == "child", look))
+                               lambda: person(1.0, agent.posture, seat_height=seat, child=agent.kind == "child",
+                                              look=look))
         colors = person_colors(agent, look)
     return [Part(path, colors[role], SHINY.get(role, 0.85), scale=height) for role, path in meshes.items()]
 

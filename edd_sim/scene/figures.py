@@ -268,7 +268,7 @@ def _knee(hip, ankle, thigh: float, shin: float, bend) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- people
-def person(height: float, posture: str, seat_height: float, child: bool, look: Look) -> Pieces:
+def person(height: float, posture: str, *, seat_height: float, child: bool, look: Look) -> Pieces:
     """A person standing (idle, walking or talking), sitting on a seat of ``seat_height`` or lying on it."""
     b = _body(height, posture, child, look)
     u = b.u

@@ -75,7 +75,7 @@ class Detections:
         return cls([], np.zeros((0, 4), np.float32), np.zeros((0, height, width), bool), np.zeros(0, np.float32))
 
     @classmethod
-    def from_instances(cls, instances: np.ndarray, kinds: dict[int, str], boxes: np.ndarray | None = None,
+    def from_instances(cls, instances: np.ndarray, kinds: dict[int, str], *, boxes: np.ndarray | None = None,
                        ids: list[int] | None = None) -> "Detections":
         """Ground truth: one detection per instance id present in the map.
 

@@ -61,7 +61,7 @@ def camera_pose_matrix(camera: Camera) -> np.ndarray:
     return pose
 
 
-def project(camera: Camera, width: int, height: int, points: np.ndarray) -> np.ndarray:
+def project(camera: Camera, width: int, *, height: int, points: np.ndarray) -> np.ndarray:
     """Pixel coordinates (u, v) and depth of world points Nx3 (depth <= 0 is behind)."""
     pose = camera_pose_matrix(camera)
     local = (np.asarray(points, float) - pose[:3, 3]) @ pose[:3, :3]
@@ -141,7 +141,7 @@ def _scaled(mesh: tuple, scale: float) -> tuple:
                                                             uvs * np.float32(scale))
 
 
-def textured_body(sapien, item: Item, config: SceneConfig, materials, plain):
+def textured_body(sapien, item: Item, *, config: SceneConfig, materials, plain):
     """``item``'s RenderBodyComponent in the textured look: meshes with real-world UVs and the
     procedural materials of ``materials`` (:class:`edd_sim.scene.surfaces.Materials`); parts that
     name no material get ``plain(color, roughness)``, as in the flat look. Shared by the
@@ -255,7 +255,7 @@ class Renderer:
 
     def _add_textured(self, item: Item, config: SceneConfig):
         """One item of the textured look: meshes with real-world UVs and their materials."""
-        body = textured_body(self._sapien, item, config, self._textured, self._material)
+        body = textured_body(self._sapien, item, config=config, materials=self._textured, plain=self._material)
         x, y, z, yaw = item.pose
         entity = self._sapien.Entity()
         entity.name = item.name
@@ -305,7 +305,7 @@ class Renderer:
             if item.agent >= 0:
                 instance_of[entity.per_scene_id] = item.agent + 1
         self.scene.set_ambient_light(textured_ambient(config, self.exposure))
-        self._lights = add_textured_lights(self.scene, config, self.key_shadow, self.exposure)
+        self._lights = add_textured_lights(self.scene, config, shadow=self.key_shadow, exposure=self.exposure)
         self._place_camera(config)
         return instance_of
 
@@ -344,7 +344,7 @@ class Renderer:
                      depth=depth.astype(np.float32))
 
 
-def render(config: SceneConfig, width: int = 256, height: int = 144, style: str = DEFAULT_STYLE,
+def render(config: SceneConfig, *, width: int = 256, height: int = 144, style: str = DEFAULT_STYLE,
            exposure: float = 0.0) -> Frame:
     """Render one scene with a fresh SAPIEN renderer (use :class:`Renderer` for many scenes).
 

@@ -54,7 +54,7 @@ def _count(rng: np.random.Generator, span) -> int:
     return int(rng.integers(span[0], span[1] + 1))
 
 
-def footprint(x: float, y: float, yaw: float, depth: float, length: float) -> Polygon:
+def footprint(x: float, y: float, *, yaw: float, depth: float, length: float) -> Polygon:
     """Rotated rectangle: ``depth`` along the heading, ``length`` across it."""
     rect = box(-depth / 2, -length / 2, depth / 2, length / 2)
     return affinity.translate(affinity.rotate(rect, yaw, origin=(0, 0)), x, y)
@@ -157,12 +157,13 @@ class FurniturePlacer:
         recipe = furniture_recipes()[rule.kind]
         length, depth, _ = size
         x, y, yaw = pose
-        shape = footprint(x, y, yaw, depth, length)
+        shape = footprint(x, y, yaw=yaw, depth=depth, length=length)
         layer = "wall" if recipe.wall else ("solid" if recipe.solid else "flat")
         if not self.layout.fits(shape, layer, ignore):
             return False
         if rule.kind == "door":  # keep the floor in front of a door clear
-            clearance = footprint(x + math.cos(math.radians(yaw)) * 0.5, y + math.sin(math.radians(yaw)) * 0.5, yaw, 0.9, length)
+            clearance = footprint(x + math.cos(math.radians(yaw)) * 0.5, y + math.sin(math.radians(yaw)) * 0.5,
+                                  yaw=yaw, depth=0.9, length=length)
             if not self.layout.fits(clearance.intersection(self.layout.inside), "solid"):
                 return False
             self.layout.add(clearance, "solid")
@@ -223,7 +224,8 @@ class FurniturePlacer:
             for _ in range(ATTEMPTS):
                 yaw0 = float(rng.choice([0.0, 90.0]))
                 cx, cy = rng.uniform(0, room.width), rng.uniform(0, room.depth)
-                block = footprint(cx, cy, yaw0, depth * rows + 1.6, length * per_row + 0.2)  # chairs' room
+                block = footprint(cx, cy, yaw=yaw0, depth=depth * rows + 1.6,
+                                  length=length * per_row + 0.2)  # chairs' room
                 if self.layout.fits(block):
                     break
             else:
@@ -271,7 +273,8 @@ class FurniturePlacer:
 SPEAKER = FurnitureRule("speaker", (1, 1), "wall", palette="office_grey")
 
 
-def sample_furniture(spec: DomainSpec, room: Room, camera: Camera, layout: Layout, seed: int) -> tuple[list[Furniture], bool]:
+def sample_furniture(spec: DomainSpec, room: Room, *, camera: Camera, layout: Layout,
+                     seed: int) -> tuple[list[Furniture], bool]:
     rng = stage_rng(seed, "furniture")
     placer = FurniturePlacer(spec, room, camera, layout, rng)
     doors = FurnitureRule("door", spec.room.doors, "wall")
@@ -323,7 +326,7 @@ def _free_point(layout: Layout, radius: float, rng: np.random.Generator, room: R
     return None
 
 
-def sample_people(spec: DomainSpec, room: Room, furniture: list[Furniture], layout: Layout, seed: int):
+def sample_people(spec: DomainSpec, room: Room, *, furniture: list[Furniture], layout: Layout, seed: int):
     """Adults, children and pets: a group formation, seated people, people standing about."""
     rng = stage_rng(seed, "people")
     p = spec.population
@@ -384,13 +387,13 @@ def sample_people(spec: DomainSpec, room: Room, furniture: list[Furniture], layo
 
 
 # ---------------------------------------------------------------- the robot
-def in_view(camera: Camera, x: float, y: float, z: float = 0.7, margin: float = 0.06) -> bool:
+def in_view(camera: Camera, x: float, *, y: float, z: float = 0.7, margin: float = 0.06) -> bool:
     """Whether the point (x, y, z) lies in front of ``camera`` and inside its frame, ``margin`` (a fraction) from each edge."""
-    u, v, depth = project(camera, 16, 9, np.array([[x, y, z]]))[0]
+    u, v, depth = project(camera, 16, height=9, points=np.array([[x, y, z]]))[0]
     return depth > 0.8 and 16 * margin <= u <= 16 * (1 - margin) and 9 * margin <= v <= 9 * (1 - margin)
 
 
-def place_robot(spec: DomainSpec, agents: list[Agent], groups: list[Group], layout: Layout, camera: Camera,
+def place_robot(spec: DomainSpec, agents: list[Agent], *, groups: list[Group], layout: Layout, camera: Camera,
                 room: Room, seed: int) -> Agent | None:
     """Put the robot where the spec's placement mix says: near a person, in or facing a group, ..."""
     rng = stage_rng(seed, "robot")
@@ -426,7 +429,7 @@ def place_robot(spec: DomainSpec, agents: list[Agent], groups: list[Group], layo
         else:
             x, y, yaw = rng.uniform(0, room.width), rng.uniform(0, room.depth), rng.uniform(0, 360)
         shape = Point(x, y).buffer(ROBOT_RADII.get(rule.model, ROBOT_RADIUS), quad_segs=6)
-        if layout.fits(shape) and in_view(camera, x, y, z=height / 2):
+        if layout.fits(shape) and in_view(camera, x, y=y, z=height / 2):
             layout.add(shape)
             return Agent("robot", round(float(x), 3), round(float(y), 3), round(float(yaw) % 360, 2), height=height,
                          model=rule.model, top=(0.93, 0.93, 0.92), bottom=(0.55, 0.56, 0.58))
@@ -481,13 +484,13 @@ def sample_scene(spec: DomainSpec, seed: int) -> SceneConfig:
     camera = sample_camera(spec, room, stage_rng(seed, "camera"))
     layout = Layout(room)
     layout.add(Point(camera.position[0], camera.position[1]).buffer(0.7))  # keep the lens clear
-    furniture, music = sample_furniture(spec, room, camera, layout, seed)
+    furniture, music = sample_furniture(spec, room, camera=camera, layout=layout, seed=seed)
     robot, placed = None, layout
     for attempt in range(PEOPLE_ATTEMPTS):  # a crowd can leave the robot no room: draw the people again
         placed = Layout(room, list(layout.solid), list(layout.flat), list(layout.wall))
         people_seed = seed if attempt == 0 else retry_seed(seed, attempt)  # attempt 0: scenes as they always were
-        agents, groups = sample_people(spec, room, furniture, placed, people_seed)
-        robot = place_robot(spec, agents, groups, placed, camera, room, people_seed)
+        agents, groups = sample_people(spec, room, furniture=furniture, layout=placed, seed=people_seed)
+        robot = place_robot(spec, agents, groups=groups, layout=placed, camera=camera, room=room, seed=people_seed)
         if robot is not None:
             break
     if robot is None:

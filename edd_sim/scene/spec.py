@@ -97,7 +97,7 @@ def _placement(r: SpecReader, name: str, default: Any) -> dict[str, float]:
     """Where the robot stands: a probability per :data:`ROBOT_PLACEMENTS` (absent: 0), summing to 1."""
     pl = r.child(name, default)
     pl.check_keys(ROBOT_PLACEMENTS)
-    placement = {k: pl.number(k, 0.0, 0, 1) for k in ROBOT_PLACEMENTS}
+    placement = {k: pl.number(k, default=0.0, lo=0, hi=1) for k in ROBOT_PLACEMENTS}
     if abs(sum(placement.values()) - 1) > 1e-6:
         r.fail(name, f"probabilities must sum to 1, got {sum(placement.values()):g}")
     return placement
@@ -151,12 +151,12 @@ class GroupRule:
 @dataclass(frozen=True)
 class Population:
     adults: tuple[int, int] = field(metadata=span(0, 30, integer=True))
-    children: tuple[int, int] = field(metadata=span(0, 10, (0, 0), integer=True))
-    dogs: tuple[int, int] = field(metadata=span(0, 5, (0, 0), integer=True))
-    cats: tuple[int, int] = field(metadata=span(0, 5, (0, 0), integer=True))
+    children: tuple[int, int] = field(metadata=span(0, 10, default=(0, 0), integer=True))
+    dogs: tuple[int, int] = field(metadata=span(0, 5, default=(0, 0), integer=True))
+    cats: tuple[int, int] = field(metadata=span(0, 5, default=(0, 0), integer=True))
     group: GroupRule = field(metadata=section(GroupRule, {"prob": 0.0, "size": [3, 3], "radius": [0.5, 1.0]}))
     # probability that a non-group adult sits when a seat is free
-    seated: float = field(metadata=number(0, 1, 0.0))
+    seated: float = field(metadata=number(0, 1, default=0.0))
     height_adult: Range = field(default=(1.55, 1.95), metadata=span(1.3, 2.1))
     height_child: Range = field(default=(0.95, 1.35), metadata=span(0.7, 1.5))
     clothes_palette: str = field(default="clothes_casual", metadata=palette())
@@ -176,7 +176,7 @@ class CameraRule:
     height: Range = field(metadata=span(1.0, 8))
     fovy: Range = field(metadata=span(20, 120))
     pitch: Range = field(metadata=span(0, 89))  # degrees below horizontal
-    jitter: float = field(metadata=number(0, 2, 0.0))  # metres of position jitter
+    jitter: float = field(metadata=number(0, 2, default=0.0))  # metres of position jitter
     # corner | end (a corridor's far end)
     mount: str = field(default="corner", metadata=text(choices=("corner", "end")))
 
@@ -186,7 +186,7 @@ class LightingRule:
     ambient: Range = field(metadata=span(0, 2))
     sun: Range = field(metadata=span(0, 10))  # directional light strength
     color_temperature: Range = field(metadata=span(1500, 12000))  # kelvin
-    lamps: tuple[int, int] = field(metadata=span(0, 12, (0, 0), integer=True))  # point lights under the ceiling
+    lamps: tuple[int, int] = field(metadata=span(0, 12, default=(0, 0), integer=True))  # point lights under the ceiling
 
 
 @dataclass(frozen=True)
@@ -210,8 +210,8 @@ class RoomRule:
     wall_palette: str = field(metadata=palette())
     floor_palette: str = field(metadata=palette())
     floor_material: str = field(metadata=text("wood", FLOOR_MATERIALS))
-    doors: tuple[int, int] = field(metadata=span(0, 6, (1, 1), integer=True))
-    windows: tuple[int, int] = field(metadata=span(0, 8, (0, 2), integer=True))
+    doors: tuple[int, int] = field(metadata=span(0, 6, default=(1, 1), integer=True))
+    windows: tuple[int, int] = field(metadata=span(0, 8, default=(0, 2), integer=True))
 
 
 # The knobs of a spec's ``look:`` and their allowed ranges (docs/scenes.md, docs/look.md).
@@ -227,7 +227,8 @@ def parse_look(reader: SpecReader) -> Look:
     :data:`LOOK_RANGES` or an unknown one is a SpecError naming the file and the field."""
     reader.check_keys(tuple(LOOK_RANGES))
     default = Look()
-    return Look(**{name: reader.number(name, getattr(default, name), lo, hi) for name, (lo, hi) in LOOK_RANGES.items()})
+    return Look(**{name: reader.number(name, default=getattr(default, name), lo=lo, hi=hi) for name,
+                   (lo, hi) in LOOK_RANGES.items()})
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ class DomainSpec:
                                                                 check=_after_its_target))
     population: Population = field(metadata=section(Population))
     robot: RobotRule = field(metadata=section(RobotRule))
-    music: float = field(metadata=number(0, 1, 0.0))
+    music: float = field(metadata=number(0, 1, default=0.0))
     camera: CameraRule = field(metadata=section(CameraRule))
     lighting: LightingRule = field(metadata=section(LightingRule))
     norms: Norms = field(metadata=section(Norms, {}))

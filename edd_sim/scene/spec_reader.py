@@ -59,7 +59,7 @@ class SpecReader:
         if unknown:
             self.fail(unknown[0], f"unknown field; allowed: {', '.join(allowed)}")
 
-    def number(self, name: str, default: Any = ..., lo: float = -1e9, hi: float = 1e9) -> float:
+    def number(self, name: str, *, default: Any = ..., lo: float = -1e9, hi: float = 1e9) -> float:
         value = self.get(name, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
             self.fail(name, f"expected a number in [{lo:g}, {hi:g}], got {value!r}")
@@ -72,7 +72,7 @@ class SpecReader:
             self.fail(name, f"expected {allowed}, got {value!r}")
         return value
 
-    def span(self, name: str, default: Any = ..., lo: float = -1e9, hi: float = 1e9, integer: bool = False) -> tuple:
+    def span(self, name: str, *, default: Any = ..., lo: float = -1e9, hi: float = 1e9, integer: bool = False) -> tuple:
         """A [min, max] pair (a single number means min = max)."""
         value = self.get(name, default)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -101,14 +101,14 @@ def custom(read: FieldReader, default: Any = ...) -> dict:
     return {"spec": read, "default": default}
 
 
-def span(lo: float, hi: float, default: Any = ..., integer: bool = False) -> dict:
+def span(lo: float, hi: float, *, default: Any = ..., integer: bool = False) -> dict:
     """A ``[min, max]`` pair with ``lo <= min <= max <= hi`` (a single number means min = max)."""
-    return custom(lambda r, name, d: r.span(name, d, lo, hi, integer), default)
+    return custom(lambda r, name, d: r.span(name, default=d, lo=lo, hi=hi, integer=integer), default)
 
 
-def number(lo: float, hi: float, default: Any = ..., convert: Callable = float) -> dict:
+def number(lo: float, hi: float, *, default: Any = ..., convert: Callable = float) -> dict:
     """A number in ``[lo, hi]``, passed through ``convert``."""
-    return custom(lambda r, name, d: convert(r.number(name, d, lo, hi)), default)
+    return custom(lambda r, name, d: convert(r.number(name, default=d, lo=lo, hi=hi)), default)
 
 
 def text(default: Any = ..., choices: tuple[str, ...] | Callable[[], tuple[str, ...]] | None = None,

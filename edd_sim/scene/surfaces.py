@@ -223,7 +223,7 @@ class Materials:
             return self._cache[key]
         spec = MATERIALS[material]
         render = self._sapien.render
-        texture = render.RenderTexture2D(load_texture(material, key[1], variant), "R8G8B8A8Unorm",
+        texture = render.RenderTexture2D(load_texture(material, key[1], variant=variant), "R8G8B8A8Unorm",
                                          mipmap_levels=MIPMAP_LEVELS, srgb=True)
         mat = render.RenderMaterial(base_color=[*key[1], 1.0], roughness=spec.roughness, metallic=spec.metallic)
         mat.base_color_texture = texture
@@ -268,7 +268,7 @@ def textured_ambient(config, exposure: float = 0.0) -> list[float]:
     return [float(AMBIENT_SCALE * c * g) for c, g in zip(config.lighting.ambient, gain)]
 
 
-def add_textured_lights(scene, config, shadow: bool = True, exposure: float = 0.0, **where) -> list:
+def add_textured_lights(scene, config, *, shadow: bool = True, exposure: float = 0.0, **where) -> list:
     """The SceneConfig's lights (not the ambient: :func:`textured_ambient`) as the textured look draws
     them, its camera's gain (:func:`camera_gain` of ``exposure`` stops and the SceneConfig's look) included
     (the SceneConfig is not changed); ``shadow=False`` leaves the key light's shadow out (to measure its cost); ``where`` goes to

@@ -34,7 +34,7 @@ RGB = tuple[float, float, float]
 
 
 # ---------------------------------------------------------------- noise
-def noise(rng: np.random.Generator, size: int, sigma_u: float, sigma_v: float | None = None) -> np.ndarray:
+def noise(rng: np.random.Generator, size: int, *, sigma_u: float, sigma_v: float | None = None) -> np.ndarray:
     """Periodic Gaussian-filtered noise (mean 0, std 1); ``sigma_*`` in texels along u (columns) and v (rows)."""
     sigma_v = sigma_u if sigma_v is None else sigma_v
     fy, fx = np.fft.fftfreq(size)[:, None], np.fft.fftfreq(size)[None, :]
@@ -43,9 +43,9 @@ def noise(rng: np.random.Generator, size: int, sigma_u: float, sigma_v: float | 
     return (out - out.mean()) / (out.std() + 1e-12)
 
 
-def fbm(rng: np.random.Generator, size: int, sigmas: tuple[float, ...], falloff: float = 0.6) -> np.ndarray:
+def fbm(rng: np.random.Generator, size: int, *, sigmas: tuple[float, ...], falloff: float = 0.6) -> np.ndarray:
     """A sum of noise octaves (coarsest first, each ``falloff`` times the last), std 1."""
-    out = sum(falloff ** i * noise(rng, size, s) for i, s in enumerate(sigmas))
+    out = sum(falloff ** i * noise(rng, size, sigma_u=s) for i, s in enumerate(sigmas))
     return out / out.std()
 
 
@@ -68,8 +68,8 @@ def _emboss(height: np.ndarray, strength: float) -> np.ndarray:
 def _planks(rng, base: RGB, n: int) -> np.ndarray:
     """Floor boards along u: 8 rows of 15 cm in a 1.2 m tile, staggered joints, grain and rings."""
     rows, row_px = 8, n // 8
-    grain = 0.55 * noise(rng, n, 48, 1.2) + 0.45 * noise(rng, n, 14, 0.7)
-    warp = noise(rng, n, 60, 20)
+    grain = 0.55 * noise(rng, n, sigma_u=48, sigma_v=1.2) + 0.45 * noise(rng, n, sigma_u=14, sigma_v=0.7)
+    warp = noise(rng, n, sigma_u=60, sigma_v=20)
     out = np.zeros((n, n, 3))
     for r in range(rows):
         lo, hi = r * row_px, (r + 1) * row_px
@@ -96,7 +96,7 @@ def _planks(rng, base: RGB, n: int) -> np.ndarray:
 def _tiles(rng, base: RGB, n: int) -> np.ndarray:
     """Square 30 cm tiles (4x4 in a 1.2 m tile) with light grout, per-tile shade and fine speckle."""
     cells, cell = 4, n // 4
-    speckle = 0.05 * noise(rng, n, 0.7) + 0.05 * noise(rng, n, 18)
+    speckle = 0.05 * noise(rng, n, sigma_u=0.7) + 0.05 * noise(rng, n, sigma_u=18)
     out = np.zeros((n, n, 3))
     edge = np.minimum(np.arange(cell), np.arange(cell)[::-1])
     for i in range(cells):
@@ -115,9 +115,9 @@ def _tiles(rng, base: RGB, n: int) -> np.ndarray:
 
 def _carpet(rng, base: RGB, n: int) -> np.ndarray:
     """Office carpet squares (2x2 of 50 cm in 1 m), quarter-turned, with tufted pile and mottling."""
-    tufts = 0.14 * noise(rng, n, 0.6)
-    rows_u, rows_v = 0.10 * noise(rng, n, 5, 0.6), 0.10 * noise(rng, n, 0.6, 5)
-    mottle = 0.04 * noise(rng, n, 26)
+    tufts = 0.14 * noise(rng, n, sigma_u=0.6)
+    rows_u, rows_v = 0.10 * noise(rng, n, sigma_u=5, sigma_v=0.6), 0.10 * noise(rng, n, sigma_u=0.6, sigma_v=5)
+    mottle = 0.04 * noise(rng, n, sigma_u=26)
     half = n // 2
     out = np.zeros((n, n, 3))
     for i in range(2):
@@ -133,23 +133,23 @@ def _carpet(rng, base: RGB, n: int) -> np.ndarray:
 
 def _concrete(rng, base: RGB, n: int) -> np.ndarray:
     """Polished concrete (2 m tile): cloudy mottling, fine grit and sparse pores."""
-    lum = 1 + 0.06 * noise(rng, n, 40) + 0.04 * noise(rng, n, 6) + 0.05 * noise(rng, n, 0.7)
-    pores = noise(rng, n, 0.8) > 3.0
+    lum = 1 + 0.06 * noise(rng, n, sigma_u=40) + 0.04 * noise(rng, n, sigma_u=6) + 0.05 * noise(rng, n, sigma_u=0.7)
+    pores = noise(rng, n, sigma_u=0.8) > 3.0
     lum[pores] *= 0.7
     return np.asarray(base) * lum[..., None]
 
 
 def _plaster(rng, base: RGB, n: int) -> np.ndarray:
     """Rough painted plaster (1 m tile): an embossed height field, faint cloudiness."""
-    height = fbm(rng, n, (5.0, 2.0, 0.9), 0.75)
-    lum = _emboss(height, 0.13) * (1 + 0.03 * noise(rng, n, 60)) + 0.035 * height
+    height = fbm(rng, n, sigmas=(5.0, 2.0, 0.9), falloff=0.75)
+    lum = _emboss(height, 0.13) * (1 + 0.03 * noise(rng, n, sigma_u=60)) + 0.035 * height
     return np.asarray(base) * lum[..., None]
 
 
 def _wood(rng, base: RGB, n: int) -> np.ndarray:
     """Furniture wood (1 m tile): grain along u with ring figure, 25 cm boards of slightly different shade."""
-    grain = 0.6 * noise(rng, n, 50, 1.0) + 0.4 * noise(rng, n, 12, 0.6)
-    warp = noise(rng, n, 70, 25)
+    grain = 0.6 * noise(rng, n, sigma_u=50, sigma_v=1.0) + 0.4 * noise(rng, n, sigma_u=12, sigma_v=0.6)
+    warp = noise(rng, n, sigma_u=70, sigma_v=25)
     rings = np.sin(2 * np.pi * (np.arange(n)[:, None] / n * 7 + 1.5 * warp)) ** 10
     lum = 1 + 0.12 * grain - 0.14 * rings
     boards = np.stack([_shade(base, rng, 0.07, 0.03) for _ in range(4)])
@@ -165,26 +165,26 @@ def _fabric(rng, base: RGB, n: int) -> np.ndarray:
     weft = np.cos(np.pi * x / period)[:, None] ** 2 + 0 * x[None, :]
     over = ((x[:, None] // period + x[None, :] // period) % 2).astype(bool)
     weave = np.where(over, warp, weft)
-    lum = 0.88 + 0.2 * weave + 0.07 * noise(rng, n, 0.6) + 0.06 * noise(rng, n, 30)
+    lum = 0.88 + 0.2 * weave + 0.07 * noise(rng, n, sigma_u=0.6) + 0.06 * noise(rng, n, sigma_u=30)
     return _shade(base, rng, 0.04, 0.02) * lum[..., None]
 
 
 def _leather(rng, base: RGB, n: int) -> np.ndarray:
     """Leather (40 cm tile): crinkled grain of small cells, slight sheen variation."""
-    cells = np.abs(noise(rng, n, 2.2))
-    lum = 1 - 0.12 * np.exp(-cells * 3) + 0.05 * noise(rng, n, 25)
+    cells = np.abs(noise(rng, n, sigma_u=2.2))
+    lum = 1 - 0.12 * np.exp(-cells * 3) + 0.05 * noise(rng, n, sigma_u=25)
     return np.asarray(base) * lum[..., None]
 
 
 def _metal(rng, base: RGB, n: int) -> np.ndarray:
     """Brushed metal or painted steel (50 cm tile): long fine streaks along u."""
-    lum = 1 + 0.09 * noise(rng, n, 90, 0.5) + 0.04 * noise(rng, n, 30)
+    lum = 1 + 0.09 * noise(rng, n, sigma_u=90, sigma_v=0.5) + 0.04 * noise(rng, n, sigma_u=30)
     return np.asarray(base) * lum[..., None]
 
 
 def _plastic(rng, base: RGB, n: int) -> np.ndarray:
     """Laminate or painted surfaces (50 cm tile): a faint orange-peel and cloudiness."""
-    lum = 1 + 0.035 * noise(rng, n, 1.0) + 0.04 * noise(rng, n, 35)
+    lum = 1 + 0.035 * noise(rng, n, sigma_u=1.0) + 0.04 * noise(rng, n, sigma_u=35)
     return np.asarray(base) * lum[..., None]
 
 
@@ -193,7 +193,7 @@ def _foliage(rng, base: RGB, n: int) -> np.ndarray:
     out = np.zeros((n, n, 3))
     lum = np.full((n, n), 0.45)
     for _ in range(3):
-        field = noise(rng, n, 5)
+        field = noise(rng, n, sigma_u=5)
         leaf = field > 0.3
         out[leaf] = _shade(base, rng, 0.25, 0.12)
         lum[leaf] = 0.9 + 0.35 * np.clip(field[leaf] - 0.3, 0, 1)
@@ -203,7 +203,7 @@ def _foliage(rng, base: RGB, n: int) -> np.ndarray:
 
 def _paper(rng, base: RGB, n: int) -> np.ndarray:
     """Paper, boards and cork (50 cm tile): fine fibres."""
-    lum = 1 + 0.05 * noise(rng, n, 0.7) + 0.03 * noise(rng, n, 12)
+    lum = 1 + 0.05 * noise(rng, n, sigma_u=0.7) + 0.03 * noise(rng, n, sigma_u=12)
     return np.asarray(base) * lum[..., None]
 
 
@@ -220,7 +220,7 @@ def _books(rng, base: RGB, n: int) -> np.ndarray:
         out[band:band + 4, x:x + w] *= 0.6  # a band on the spine
         out[:, x] *= 0.35  # the gap between two books
         x += w
-    return out * (1 + 0.04 * noise(rng, n, 0.8))[..., None]
+    return out * (1 + 0.04 * noise(rng, n, sigma_u=0.8))[..., None]
 
 
 BOOK_COLOURS = ((0.55, 0.16, 0.14), (0.14, 0.25, 0.45), (0.85, 0.8, 0.68), (0.2, 0.35, 0.22), (0.75, 0.55, 0.2),
@@ -230,7 +230,7 @@ BOOK_COLOURS = ((0.55, 0.16, 0.14), (0.14, 0.25, 0.45), (0.85, 0.8, 0.68), (0.2,
 def _glass(rng, base: RGB, n: int) -> np.ndarray:
     """Window glass (2 m tile): a brighter and a darker band of sky and faint reflections."""
     v = np.arange(n)[:, None] / n
-    lum = 1 + 0.1 * np.cos(2 * np.pi * v) + 0.05 * noise(rng, n, 40, 8) + 0 * v.T
+    lum = 1 + 0.1 * np.cos(2 * np.pi * v) + 0.05 * noise(rng, n, sigma_u=40, sigma_v=8) + 0 * v.T
     return np.asarray(base) * lum[..., None]
 
 
@@ -287,30 +287,30 @@ def _seed(material: str, color: RGB, variant: int) -> np.random.Generator:
     return np.random.default_rng(int.from_bytes(hashlib.sha1(key.encode()).digest()[:8], "little"))
 
 
-def make_texture(material: str, color: RGB, variant: int = 0, size: int | None = None) -> np.ndarray:
+def make_texture(material: str, color: RGB, *, variant: int = 0, size: int | None = None) -> np.ndarray:
     """The texture of ``material`` in ``color`` as HxWx3 uint8 sRGB (the same arguments give the same texels)."""
     if material not in MATERIALS:
-        raise EddSimError(unknown("material", material, MATERIALS))
+        raise EddSimError(unknown("material", material, allowed=MATERIALS))
     size = size or MATERIALS[material].size
     image = MATERIALS[material].make(_seed(material, color, variant), tuple(float(c) for c in color), size)
     return np.clip(image * 255 + 0.5, 0, 255).astype(np.uint8)
 
 
-def texture_path(material: str, color: RGB, variant: int = 0, size: int | None = None) -> Path:
+def texture_path(material: str, color: RGB, *, variant: int = 0, size: int | None = None) -> Path:
     """The cached PNG of :func:`make_texture` (made on first use)."""
     size = size or MATERIALS[material].size
     key = f"{material}-{'-'.join(f'{c:.4f}' for c in color)}-{variant}-{size}-v{TEXTURE_VERSION}"
     path = cache_dir() / "textures" / f"{material}-{hashlib.sha1(key.encode()).hexdigest()[:16]}.png"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        _, data = cv2.imencode(".png", make_texture(material, color, variant, size)[..., ::-1])
+        _, data = cv2.imencode(".png", make_texture(material, color, variant=variant, size=size)[..., ::-1])
         atomic_write(path, data.tobytes(), tidy=False)
     return path
 
 
-def load_texture(material: str, color: RGB, variant: int = 0, size: int | None = None) -> np.ndarray:
+def load_texture(material: str, color: RGB, *, variant: int = 0, size: int | None = None) -> np.ndarray:
     """HxWx4 uint8 RGBA of the cached texture (what SAPIEN's RenderTexture2D takes)."""
-    bgr = cv2.imread(str(texture_path(material, color, variant, size)), cv2.IMREAD_COLOR)
+    bgr = cv2.imread(str(texture_path(material, color, variant=variant, size=size)), cv2.IMREAD_COLOR)
     rgba = np.empty((*bgr.shape[:2], 4), np.uint8)
     rgba[..., :3], rgba[..., 3] = bgr[..., ::-1], 255
     return rgba

@@ -89,7 +89,7 @@ def check_rgb(rgb: np.ndarray, who: str) -> None:
 # --- mask and box helpers shared by sources, corruptions and quality ----------------------------
 
 
-def make_detections(classes, masks, scores, boxes=None, shape=None) -> Detections:
+def make_detections(classes, masks, *, scores, boxes=None, shape=None) -> Detections:
     """Detections from lists; drops empty masks; boxes default to the masks' tight boxes."""
     masks = [np.asarray(m, bool) for m in masks]
     if boxes is None:

@@ -34,7 +34,7 @@ def _settings(items: list[str]) -> dict:
 
 def segment(
     data: Path = typer.Argument(..., help="Dataset root (rendered or real)."),
-    results: Optional[Path] = typer.Argument(None, help="With --source coco: the segmenter's COCO results (or "
+    *, results: Optional[Path] = typer.Argument(None, help="With --source coco: the segmenter's COCO results (or "
                                              "COCO dataset) JSON file."),
     source: str = typer.Option(..., "--source", help="Segmentation source: gt | hog | mediapipe | grounded-sam | "
                                "coco (a COCO file: --source coco RESULTS.json)."),
@@ -75,7 +75,7 @@ def segment(
         _fail(EddSimError(f"{given} is only for --source coco (a COCO results file), not --source {source}"))
     try:
         with interruptible(f"finished chunks are kept beside {out}: run the same command again to resume"):
-            segment_dataset(data, source, corrupt or [], seed, out, robot=robot,
+            segment_dataset(data, source, corruptions=corrupt or [], seed=seed, out=out, robot=robot,
                             domains=[d.strip() for d in domains.split(",") if d.strip()] if domains else None,
                             settings=settings, chunk=chunk, overwrite=overwrite, progress=not quiet,
                             stop_after=stop_after, export_coco=export_coco, log=typer.echo)
@@ -86,7 +86,7 @@ def segment(
 def stress(
     runs: List[Path] = typer.Argument(..., help="Trained run folder(s); several (e.g. a bbox and a silhouette "
                                       "run) are compared side by side."),
-    data: Optional[Path] = typer.Option(None, help="Dataset the runs were trained on (default: the first run's)."),
+    *, data: Optional[Path] = typer.Option(None, help="Dataset the runs were trained on (default: the first run's)."),
     sources: Optional[str] = typer.Option(None, help="Sources evaluated as they are: names or Detections files "
                                           "(DETS.npz, e.g. imported COCO results) (default gt,hog,mediapipe; "
                                           "unavailable defaults are skipped)."),
@@ -108,7 +108,8 @@ def stress(
 
     try:
         with interruptible("stress writes its results at the end, so nothing was written: run it again"):
-            written = run(runs, data, sources, corruptions, severities, base, seed, out, threads,
+            written = run(runs, data=data, sources=sources, corruptions=corruptions, severities=severities, base=base,
+                          seed=seed, out=out, threads=threads,
                           progress=not quiet, log=typer.echo, per_domain=per_domain)
     except USER_ERRORS as exc:
         _fail(exc)

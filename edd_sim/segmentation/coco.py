@@ -94,7 +94,7 @@ def parse_categories(spec: str | Mapping | None) -> dict[int | str, str]:
     return out
 
 
-def resolve_categories(mapping: Mapping[int | str, str], names: Mapping[int, str], ids: set,
+def resolve_categories(mapping: Mapping[int | str, str], names: Mapping[int, str], *, ids: set,
                        where: str) -> dict[int, str]:
     """category_id -> class for the ``ids`` seen, from ``mapping`` (ids or names) or, without one, the names."""
     if mapping:
@@ -288,8 +288,8 @@ class CocoSource(Source):
         results, listing = read_coco(self.path, self.images)
         self.sizes = {}
         mapping = parse_categories(categories)
-        self.categories = resolve_categories(mapping, listing.names, {r["category_id"] for r in results},
-                                             f"COCO file {self.path}")
+        self.categories = resolve_categories(mapping, listing.names, ids={r["category_id"] for r in results},
+                                             where=f"COCO file {self.path}")
         self.dropped: Counter = Counter()  # category id -> instances of unmapped categories
         self.by_image: dict[str, list[tuple[int, dict]]] = {}
         for i, r in enumerate(results):
@@ -336,7 +336,7 @@ class CocoSource(Source):
                 scores.append(score)
         if not masks:
             return Detections.empty(*shape)
-        return make_detections(classes, masks, scores, boxes=np.stack(boxes), shape=shape)
+        return make_detections(classes, masks, scores=scores, boxes=np.stack(boxes), shape=shape)
 
     def match_report(self, rows) -> list[str]:
         """Lines saying how the file's images and categories matched the dataset ``rows``; fails if none did."""
@@ -385,7 +385,7 @@ def _xywh(box) -> list[float]:
     return [round(x1, 2), round(y1, 2), round(x2 - x1, 2), round(y2 - y1, 2)]
 
 
-def export_coco(detections: Mapping[str, Detections], rows, out: str | Path, ids: Mapping[str, int] | None = None,
+def export_coco(detections: Mapping[str, Detections], rows, *, out: str | Path, ids: Mapping[str, int] | None = None,
                 ground_truth: bool = True) -> tuple[Path, Path, int, int]:
     """Write ``out`` (COCO results) and ``out``'s ``.gt.json`` (images, categories, GT annotations where known).
 

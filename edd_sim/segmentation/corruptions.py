@@ -227,7 +227,7 @@ def _per_mask(dets: Detections, margin: int, fn) -> Detections:
             win = _window(m, margin)
             new[win] = fn(m[win], win)
         out.append(new)
-    return make_detections(dets.classes, out, dets.scores, shape=dets.shape)
+    return make_detections(dets.classes, out, scores=dets.scores, shape=dets.shape)
 
 
 def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], corr: float, clip: bool = True) -> np.ndarray:
@@ -249,7 +249,7 @@ def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], corr: float,
                      levels=(0.1, 0.2, 0.3, 0.45, 0.6))
 def _missed(dets, p, rng, rgb):
     keep = rng.random(len(dets)) >= p
-    return make_detections([c for c, k in zip(dets.classes, keep) if k], dets.masks[keep], dets.scores[keep],
+    return make_detections([c for c, k in zip(dets.classes, keep) if k], dets.masks[keep], scores=dets.scores[keep],
                            boxes=dets.boxes[keep], shape=dets.shape)
 
 
@@ -303,7 +303,7 @@ def _spurious(dets, lam, rng, rgb):
         masks.append(m.astype(bool))
         scores.append(score)
         boxes.append(boxes_from_masks(m[None].astype(bool))[0])
-    return make_detections(classes, masks, scores, boxes=np.array(boxes), shape=dets.shape)
+    return make_detections(classes, masks, scores=scores, boxes=np.array(boxes), shape=dets.shape)
 
 
 def _box_sums(integral: np.ndarray, ys: np.ndarray, xs: np.ndarray, hh: int, ww: int) -> np.ndarray:
@@ -365,7 +365,7 @@ def _box(dets, sd, rng, rgb):
             masks.append(m)
     if not keep:
         return Detections.empty(h, w)
-    return make_detections([dets.classes[i] for i in keep], masks, dets.scores[keep], boxes=np.array(boxes),
+    return make_detections([dets.classes[i] for i in keep], masks, scores=dets.scores[keep], boxes=np.array(boxes),
                            shape=dets.shape)
 
 
@@ -413,7 +413,7 @@ def _merge(dets, g, rng, rgb):
         classes.append(dets.classes[max(members, key=lambda k: areas[k])])
         masks.append(dets.masks[members].any(0))
         scores.append(float(dets.scores[members].max()))
-    return make_detections(classes, masks, scores, shape=dets.shape)
+    return make_detections(classes, masks, scores=scores, shape=dets.shape)
 
 
 @register_corruption("split", summary="cuts an agent into equal-area parts along a random direction",
@@ -437,7 +437,7 @@ def _split(dets, level, rng, rgb):
     if not out:
         return dets
     classes, masks, scores = zip(*out)
-    return make_detections(list(classes), list(masks), list(scores), shape=dets.shape)
+    return make_detections(list(classes), list(masks), scores=list(scores), shape=dets.shape)
 
 
 SWAP = {"human": "robot", "robot": "human", "dog": "cat", "cat": "dog"}

@@ -80,7 +80,7 @@ def grounded_sam_requirements(root: str | None = None) -> str | None:
 def convert_grounded_sam(
     xyxy: np.ndarray,
     mask: np.ndarray | None,
-    confidence: np.ndarray | None,
+    *, confidence: np.ndarray | None,
     class_id: np.ndarray | None,
     shape: tuple[int, int],
     prompts: dict[str, str] = PAPER_PROMPTS,
@@ -112,12 +112,13 @@ def convert_grounded_sam(
     xyxy = xyxy[order].copy()
     xyxy[:, [0, 2]] = xyxy[:, [0, 2]].clip(0, w)
     xyxy[:, [1, 3]] = xyxy[:, [1, 3]].clip(0, h)
-    return make_detections([classes[ids[i]] for i in order], masks[order], conf[order], boxes=xyxy, shape=shape)
+    return make_detections([classes[ids[i]] for i in order], masks[order], scores=conf[order], boxes=xyxy, shape=shape)
 
 
 def from_supervision(dets, shape: tuple[int, int], **kwargs) -> Detections:
     """Convert any object with supervision's ``xyxy, mask, confidence, class_id`` attributes."""
-    return convert_grounded_sam(dets.xyxy, dets.mask, dets.confidence, dets.class_id, shape, **kwargs)
+    return convert_grounded_sam(dets.xyxy, dets.mask, confidence=dets.confidence, class_id=dets.class_id, shape=shape,
+                                **kwargs)
 
 
 @register_source("grounded-sam")

@@ -68,7 +68,7 @@ def match_agents(gt: Detections, pred: Detections, iou_threshold: float = 0.5):
     return pairs, iou, inter, area_g, area_p
 
 
-def error_counts(gt: Detections, pred: Detections, iou_threshold: float = 0.5, cover: float = 0.5):
+def error_counts(gt: Detections, pred: Detections, *, iou_threshold: float = 0.5, cover: float = 0.5):
     """TIDE-style counts of one image: ({class: {count: n}}, [(gt class, iou) of matched agents])."""
     counts: dict[str, dict[str, float]] = defaultdict(lambda: dict.fromkeys(COUNTS, 0))
     for c in gt.classes:
@@ -174,7 +174,7 @@ class QualityAccumulator:
         if gt.shape != pred.shape:
             raise EddSimError(f"mask quality, domain {domain!r}: prediction {pred.shape} vs ground truth {gt.shape}")
         self._pq[domain] = self._pq.get(domain, 0) + pq_states(gt, pred, self.backend)
-        counts, ious = error_counts(gt, pred, self.iou_threshold)
+        counts, ious = error_counts(gt, pred, iou_threshold=self.iou_threshold)
         for c, row in counts.items():
             for k, v in row.items():
                 self._counts[domain, c][k] += v

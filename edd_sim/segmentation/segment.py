@@ -108,8 +108,8 @@ def _same_run(a: dict, b: dict) -> list[str]:
     return sorted(k for k in keys if a.get(k) != b.get(k))
 
 
-def segment_dataset(data: str | Path, source: str | Source, corruptions: Iterable = (), seed: int = 0,
-                    out: str | Path = "detections.npz", *, robot: str | None = None, domains=None,
+def segment_dataset(data: str | Path, source: str | Source, *, corruptions: Iterable = (), seed: int = 0,
+                    out: str | Path = "detections.npz", robot: str | None = None, domains=None,
                     settings: dict | None = None, chunk: int = 32, overwrite: bool = False, progress: bool = True,
                     stop_after: int | None = None, export_coco: str | Path | None = None,
                     log=print) -> Path | None:
@@ -160,7 +160,7 @@ def _export(dets_path: Path, df, data, path: Path, log) -> None:
     from edd_sim.segmentation.coco import coco_evaluate, coco_image_ids, export_coco
 
     ids = coco_image_ids(load_dataset(data)["image_id"])  # ids of the whole dataset: the same for every subset
-    results, gt, n_results, n_gt = export_coco(load_detections(dets_path), df, path, ids)
+    results, gt, n_results, n_gt = export_coco(load_detections(dets_path), df, out=path, ids=ids)
     log(f"wrote {results} ({n_results} COCO results) and {gt} (COCO images and categories"
         f"{f', {n_gt} ground-truth instances' if n_gt else '; no ground truth: real data'})")
     if n_gt and n_results:

@@ -76,7 +76,7 @@ class DetectionsFileSource(Source):
 
 
 def detections_from_boxes(
-    boxes: np.ndarray, scores: np.ndarray, shape: tuple[int, int], cls: str = "human", nms_iou: float = 0.4
+    boxes: np.ndarray, scores: np.ndarray, *, shape: tuple[int, int], cls: str = "human", nms_iou: float = 0.4
 ) -> Detections:
     """Box-only detector output -> Detections: NMS on box IoU, clip to the image, silhouette = box."""
     h, w = shape
@@ -88,7 +88,7 @@ def detections_from_boxes(
     boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
     keep = nms(box_iou_matrix(boxes, boxes), scores, nms_iou)
     boxes, scores = boxes[keep], scores[keep]
-    return make_detections([cls] * len(keep), box_masks(boxes, shape), scores, boxes=boxes, shape=shape)
+    return make_detections([cls] * len(keep), box_masks(boxes, shape), scores=scores, boxes=boxes, shape=shape)
 
 
 @register_source("hog")
@@ -126,11 +126,11 @@ class HOGSource(Source):
         rects = np.asarray(rects, np.float32).reshape(-1, 4)
         boxes = np.column_stack([rects[:, :2], rects[:, :2] + rects[:, 2:]]) / f
         scores = 1.0 / (1.0 + np.exp(-np.asarray(weights, np.float32).reshape(-1)))
-        return detections_from_boxes(boxes, scores, (h, w), "human", self.nms_iou)
+        return detections_from_boxes(boxes, scores, shape=(h, w), cls="human", nms_iou=self.nms_iou)
 
 
 def detections_from_semantic(
-    prob: np.ndarray, threshold: float = 0.5, min_area: float = 0.0005, cls: str = "human"
+    prob: np.ndarray, *, threshold: float = 0.5, min_area: float = 0.0005, cls: str = "human"
 ) -> Detections:
     """A semantic foreground probability map HxW -> one detection per 8-connected component.
 
@@ -145,7 +145,7 @@ def detections_from_semantic(
     keep = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_area * h * w]
     masks = [labels == k for k in keep]
     scores = [float(prob[m].mean()) for m in masks]
-    return make_detections([cls] * len(keep), masks, scores, shape=(h, w))
+    return make_detections([cls] * len(keep), masks, scores=scores, shape=(h, w))
 
 
 @register_source("mediapipe")
@@ -178,7 +178,7 @@ class MediapipeSource(Source):
         prob = result.segmentation_mask
         if prob is None:
             return Detections.empty(*rgb.shape[:2])
-        return detections_from_semantic(prob, self.threshold, self.min_area)
+        return detections_from_semantic(prob, threshold=self.threshold, min_area=self.min_area)
 
     def close(self) -> None:
         self._seg.close()

@@ -133,7 +133,7 @@ def parse_corruptions(text: str | Iterable[str]) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def build_settings(sources: list[str], corruptions: list[str], severities: list[int], base: str) -> list[Setting]:
+def build_settings(sources: list[str], corruptions: list[str], *, severities: list[int], base: str) -> list[Setting]:
     settings = [Setting(s) for s in sources]
     settings += [Setting(base, c, s) for c in corruptions for s in severities]
     if NONE not in sources:
@@ -188,7 +188,7 @@ def _load_run(run: Path, df: pd.DataFrame, per_domain: int | None = None) -> Run
     uses_pool = STRATEGIES.get(cfg.strategy).uses_pool
     for k in range(cfg.folds):
         try:
-            model, state = load_fold_model(run, k, cfg, device)
+            model, state = load_fold_model(run, k, cfg=cfg, device=device)
         except ProtocolError as exc:
             raise StressError(str(exc)) from None
         if not (run / "folds" / f"fold{k}" / "R.csv").exists():
@@ -231,7 +231,7 @@ def _sources(names: list[str], explicit: bool, log) -> dict[str, Source]:
     return built
 
 
-def detect_all(rows: pd.DataFrame, settings: list[Setting], sources: dict[str, Source], sizes: set, seed: int,
+def detect_all(rows: pd.DataFrame, settings: list[Setting], *, sources: dict[str, Source], sizes: set, seed: int,
                progress: bool = True):
     """Run every setting on every image once.
 
@@ -297,7 +297,7 @@ def _prepared(images: np.ndarray, rows: pd.DataFrame, reduced: list):
         first=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), robot=np.stack([r[2] for r in reduced]))
 
 
-def predict_setting(state: RunState, images: np.ndarray, reduced: list, trunks: dict | None = None) -> pd.DataFrame:
+def predict_setting(state: RunState, images: np.ndarray, *, reduced: list, trunks: dict | None = None) -> pd.DataFrame:
     """Every test image of the run predicted by its test fold's model, decomposed from ``reduced``. A run with
     frozen blocks (``--freeze-blocks``) keeps each view's frozen-trunk outputs in ``trunks`` and takes those
     already there: the runs of one setting share a fold's images and, from the same initial weights, their
@@ -322,14 +322,17 @@ def predict_setting(state: RunState, images: np.ndarray, reduced: list, trunks: 
             if own is None:
                 own = box_pools(prepared, np.arange(len(prepared)))
             pools = {**own, **state.pools[k]}
-        views = decompose(prepared, cfg.strategy, pools, cfg.decoys, seed_of(cfg.seed, "decoys"), indices=idx)
+        views = decompose(prepared, cfg.strategy, pools=pools, m=cfg.decoys, seed=seed_of(cfg.seed, "decoys"),
+                          indices=idx)
         if cfg.freeze_blocks and trunks is not None:
-            trunk = cached_trunk_outputs(model, views, cfg.freeze_blocks, state.device, trunks)
-            pred = predict(Tail(model, cfg.freeze_blocks), trunk, np.arange(len(idx)), state.device, amp=cfg.amp)
+            trunk = cached_trunk_outputs(model, views, k=cfg.freeze_blocks, device=state.device, cache=trunks)
+            pred = predict(Tail(model, cfg.freeze_blocks), trunk, idx=np.arange(len(idx)), device=state.device,
+                           amp=cfg.amp)
         else:
-            pred = predict(model, views, np.arange(len(idx)), state.device, amp=cfg.amp)
+            pred = predict(model, views, idx=np.arange(len(idx)), device=state.device, amp=cfg.amp)
         step, through = state.steps[k]
-        frames.append(prediction_frame(k, step, through, state.rows.iloc[idx].reset_index(drop=True), pred))
+        frames.append(prediction_frame(k, step, through=through, rows=state.rows.iloc[idx].reset_index(drop=True),
+                                       pred01=pred))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -345,7 +348,7 @@ def fold_scores(pred: pd.DataFrame, mode: str) -> dict[int, dict]:
 
 
 # ---------------------------------------------------------------- the command
-def stress(runs: list[str | Path], data: str | Path | None = None, sources: str | list | None = None,
+def stress(runs: list[str | Path], *, data: str | Path | None = None, sources: str | list | None = None,
            corruptions: str | list = "all", severities: str | list = "1-5", base: str = "gt", seed: int = 0,
            out: str | Path | None = None, threads: int | None = None, progress: bool = True,
            log: Callable[[str], None] = print, per_domain: int | None = None) -> dict[str, Path]:
@@ -383,7 +386,8 @@ def stress(runs: list[str | Path], data: str | Path | None = None, sources: str 
     """
     opts = _stress_options(runs, data, sources, corruptions, severities, base, seed, out, per_domain)
     inputs = _stress_inputs(opts, per_domain, log)
-    reduced, quality, stats = detect_all(inputs.union, inputs.settings, inputs.built, inputs.sizes, seed, progress)
+    reduced, quality, stats = detect_all(inputs.union, inputs.settings, sources=inputs.built, sizes=inputs.sizes,
+                                         seed=seed, progress=progress)
     for src in inputs.built.values():
         src.close()
     images = _resized_images(inputs.union, inputs.sizes)
@@ -456,14 +460,14 @@ def _stress_inputs(opts: _StressOptions, per_domain: int | None, log) -> _Stress
     kinds, levels, base = opts.kinds, opts.levels, opts.base
     if kinds and base not in built:
         raise StressError(f"--base {base!r} cannot run here, so corruptions have nothing to wrap")
-    settings = [s for s in build_settings(opts.source_names, kinds, levels, base) if s.source in built]
+    settings = [s for s in build_settings(opts.source_names, kinds, severities=levels, base=base) if s.source in built]
     union = df[df["image_id"].isin(set().union(*[s.test_fold for s in states]))].reset_index(drop=True)
     sizes = {tuple(s.cfg.size) for s in states}
     log(f"stress: {len(states)} run(s), {len(union)} test images, {len(settings)} settings "
         f"({', '.join(dict.fromkeys(s.source for s in settings))}; corruptions {', '.join(kinds) or 'none'} at "
         f"severities {','.join(map(str, levels))})")
-    reference = Setting("gt") if "gt" in built and Setting("gt") in settings else Setting(base if kinds else
-                                                                                          settings[0].source)
+    first = base if kinds else settings[0].source
+    reference = Setting("gt") if "gt" in built and Setting("gt") in settings else Setting(first)
     return _StressInputs(states, built, settings, union, sizes, reference)
 
 
@@ -496,7 +500,8 @@ def _predict_settings(inputs: _StressInputs, images: dict, reduced: dict, thread
             sel = np.array([pos[i] for i in state.rows["image_id"]])
             size = tuple(cfg.size)
             with torch_threads(threads if threads is not None else cfg.threads):
-                pred = predict_setting(state, images[size][sel], [reduced[s][size][i] for i in sel], trunks)
+                pred = predict_setting(state, images[size][sel], reduced=[reduced[s][size][i] for i in sel],
+                                       trunks=trunks)
             fold_values[state.label][s] = fold_scores(pred, cfg.mode)
             predictions[state.label].append(pred.assign(run=state.label, source=s.source, corruption=s.corruption,
                                                         severity=s.severity))
@@ -545,7 +550,7 @@ def _write_stress(opts: _StressOptions, inputs: _StressInputs, table: pd.DataFra
     from edd_sim.segmentation.stress_report import mce_table, quality_table, write_outputs
 
     states, settings, runs, out = inputs.states, inputs.settings, opts.runs, opts.out
-    mce = mce_table(table, opts.base, opts.levels, opts.kinds, [s.label for s in states])
+    mce = mce_table(table, opts.base, levels=opts.levels, kinds=opts.kinds, runs=[s.label for s in states])
     qual = quality_table(quality, settings) if quality is not None else pd.DataFrame()
     preds = pd.concat([p for state in states for p in predictions[state.label]], ignore_index=True)  # run by run
     meta = {"runs": [str(s.path) for s in states], "labels": [s.label for s in states], "data": str(opts.data),
@@ -556,16 +561,17 @@ def _write_stress(opts: _StressOptions, inputs: _StressInputs, table: pd.DataFra
     written = {}
     if len(states) == 1:
         dest = Path(out) if out is not None else states[0].path / "stress"
-        write_outputs(dest, table, mce, qual, preds, meta, log)
+        write_outputs(dest, table, mce=mce, quality=qual, predictions=preds, meta=meta, log=log)
         written[states[0].label] = dest
         return written
     for state in states:
         dest = state.path / "stress"
         part = table[table["run"] == state.label]
-        write_outputs(dest, part, mce[mce["run"] == state.label], qual, preds[preds["run"] == state.label],
-                      {**meta, "runs": [str(state.path)], "labels": [state.label]}, log)
+        write_outputs(dest, part, mce=mce[mce["run"] == state.label], quality=qual,
+                      predictions=preds[preds["run"] == state.label],
+                      meta={**meta, "runs": [str(state.path)], "labels": [state.label]}, log=log)
         written[state.label] = dest
     dest = Path(out) if out is not None else runs[0].parent / ("stress-" + "-vs-".join(r.name for r in runs))
-    write_outputs(dest, table, mce, qual, preds, meta, log)
+    write_outputs(dest, table, mce=mce, quality=qual, predictions=preds, meta=meta, log=log)
     written["compare"] = dest
     return written

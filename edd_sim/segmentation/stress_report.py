@@ -20,7 +20,7 @@ from edd_sim.segmentation.stress_settings import MIN_DAMAGE, MODEL_METRICS, NONE
 
 
 # ---------------------------------------------------------------- tables
-def mce_table(table: pd.DataFrame, base: str, levels: list[int], kinds: list[str], runs: list[str]) -> pd.DataFrame:
+def mce_table(table: pd.DataFrame, base: str, *, levels: list[int], kinds: list[str], runs: list[str]) -> pd.DataFrame:
     """The mCE-style summary (see :mod:`.stress`'s docstring), one row per run and kind plus a 'mean' row."""
     rows = []
     folds = sorted(int(c[len("rmse_fold"):]) for c in table.columns if c.startswith("rmse_fold"))
@@ -108,7 +108,7 @@ PANEL_TITLES = {"rmse": "RMSE (1-5 scale, lower is better)", "pcc": "PCC (higher
                 "pq": "mask PQ vs ground truth", "miou": "mIoU of matched agents"}
 
 
-def robustness_figure(table: pd.DataFrame, base: str = "gt", metrics=("rmse", "d_rmse", "d_ccc", "pq"),
+def robustness_figure(table: pd.DataFrame, *, base: str = "gt", metrics=("rmse", "d_rmse", "d_ccc", "pq"),
                       path: str | Path | None = None, title: str | None = None):
     """Metric against severity: a colour per corruption, a line style per run; the base source's clean
     value at severity 0; other sources (hog, mediapipe, no masks) as horizontal lines. Model metrics
@@ -215,7 +215,7 @@ def summary_markdown(table: pd.DataFrame, mce: pd.DataFrame, meta: dict) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: pd.DataFrame,
+def write_outputs(dest: Path, table: pd.DataFrame, *, mce: pd.DataFrame, quality: pd.DataFrame,
                   predictions: pd.DataFrame, meta: dict, log=print) -> None:
     from learners.protocol import write_csv, write_text
 
@@ -235,7 +235,7 @@ def write_outputs(dest: Path, table: pd.DataFrame, mce: pd.DataFrame, quality: p
         doc = {"meta": meta, "rows": _jsonable(table), "mce": _jsonable(mce)}
         write_text(dest / "robustness.json", json.dumps(doc, indent=1, allow_nan=False))
         write_text(dest / "summary.md", summary_markdown(table, mce, meta))
-        fig = robustness_figure(table, meta["base"], path=dest / "robustness.png")
+        fig = robustness_figure(table, base=meta["base"], path=dest / "robustness.png")
         pyplot().close(fig)
     log(f"wrote {dest}: robustness.csv, robustness.json, robustness.png, summary.md, details/")
 

@@ -48,7 +48,7 @@ class RunScorer:
             self.cfg = load_config(self.run)
             if not 0 <= fold < self.cfg.folds:
                 raise ScorerError(f"model run {run}: fold {fold} does not exist; allowed: 0-{self.cfg.folds - 1}")
-            model, _ = load_fold_model(self.run, fold, self.cfg, "cpu")
+            model, _ = load_fold_model(self.run, fold, cfg=self.cfg, device="cpu")
             self.model = inference_copy(model)  # BatchNorms folded once: every frame is predicted alone
         except (ProtocolError, RuntimeError, KeyError, OSError) as exc:
             raise ScorerError(f"model run {run}: cannot be loaded ({str(exc).splitlines()[0]})") from None
@@ -67,11 +67,11 @@ class RunScorer:
 
         kinds = {i + 1: a.kind for i, a in enumerate(config.agents)}
         det = Detections.from_instances(np.asarray(instances), kinds)
-        views = decompose_image(np.asarray(rgb), det, self.cfg.strategy, self.pools.get(config.domain),
+        views = decompose_image(np.asarray(rgb), det, strategy=self.cfg.strategy, pool=self.pools.get(config.domain),
                                 domain=config.domain, image_id=f"{config.domain}_{config.seed}",
                                 size=tuple(self.cfg.size), m=self.cfg.decoys, seed=seed_of(self.cfg.seed, "decoys"))
         batch = torch.from_numpy(np.ascontiguousarray(views.transpose(0, 3, 1, 2)))[None]
-        pred01 = predict(self.model, batch, [0], "cpu", amp=False, fold=False)[0]  # folded already
+        pred01 = predict(self.model, batch, idx=[0], device="cpu", amp=False, fold=False)[0]  # folded already
         return 1 + 4 * pred01
 
 

@@ -41,7 +41,7 @@ class Footprints:
         self.config = config
         self.radius = ROBOT_RADII.get(config.robot.model, ROBOT_RADIUS)
         recipes = furniture_recipes()
-        shapes = [footprint(f.x, f.y, f.yaw, f.size[1], f.size[0]) for f in config.furniture
+        shapes = [footprint(f.x, f.y, yaw=f.yaw, depth=f.size[1], length=f.size[0]) for f in config.furniture
                   if recipes[f.kind].solid and not recipes[f.kind].wall]
         shapes += [Point(a.x, a.y).buffer(AGENT_RADIUS.get(a.kind, ROBOT_RADIUS), quad_segs=6) for a in config.agents[1:]]
         shapes.append(Point(*config.camera.position[:2]).buffer(CAMERA_CLEARANCE))  # as the sampler keeps the lens clear
@@ -78,7 +78,8 @@ class Footprints:
         return robot.x, robot.y, robot.yaw
 
 
-def ego_target(pose: tuple[float, float, float], forward: float, left: float, turn: float) -> tuple[float, float, float]:
+def ego_target(pose: tuple[float, float, float], forward: float, *, left: float,
+               turn: float) -> tuple[float, float, float]:
     """The pose ``forward`` metres ahead and ``left`` metres to the left of ``pose``, turned by ``turn`` degrees."""
     x, y, yaw = pose
     c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))

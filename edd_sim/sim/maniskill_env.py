@@ -39,7 +39,7 @@ from edd_sim.scene.surfaces import (DEFAULT_STYLE, Materials, add_textured_light
 ENV_ID = "EDDSocialScene-v1"
 
 
-def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[int] | None = None,
+def build_actors(scene, config: SceneConfig, *, suffix: str = "", scene_idxs: list[int] | None = None,
                  kinematic: Callable[[Item], bool] = lambda item: False, style: str = DEFAULT_STYLE,
                  textures: Materials | None = None) -> list[tuple[Item, object]]:
     """Every :func:`scene_items` item of ``config`` as a ManiSkill actor: ``[(item, actor)]``.
@@ -74,19 +74,19 @@ def build_actors(scene, config: SceneConfig, suffix: str = "", scene_idxs: list[
         actor = builder.build_kinematic(name=name) if kinematic(item) else builder.build_static(name=name)
         if textured:  # one entity per parallel scene that holds the actor
             for entity in actor._objs:
-                entity.add_component(textured_body(sapien, item, config, textures, material))
+                entity.add_component(textured_body(sapien, item, config=config, materials=textures, plain=material))
         built.append((item, actor))
     return built
 
 
-def set_ambient(scene, config: SceneConfig, style: str = DEFAULT_STYLE, exposure: float = 0.0) -> None:
+def set_ambient(scene, config: SceneConfig, *, style: str = DEFAULT_STYLE, exposure: float = 0.0) -> None:
     """``config``'s ambient light in ``style``, ``exposure`` stops brighter (ManiSkill shares it between
     parallel scenes)."""
     scene.set_ambient_light(textured_ambient(config, exposure) if check_style(style) == "textured"
                             else [2.0 ** exposure * c for c in config.lighting.ambient])
 
 
-def add_lights(scene, config: SceneConfig, scene_idxs: list[int] | None = None, style: str = DEFAULT_STYLE,
+def add_lights(scene, config: SceneConfig, *, scene_idxs: list[int] | None = None, style: str = DEFAULT_STYLE,
                exposure: float = 0.0) -> None:
     """``config``'s lights in ``style``, ``exposure`` stops brighter (not the ambient light: :func:`set_ambient`),
     as :class:`edd_sim.scene.render.Renderer` draws them."""
@@ -166,7 +166,7 @@ class EDDSocialSceneEnv(BaseEnv):
         self.instance_of = {int(actor.per_scene_id[0]): item.agent + 1 for item, actor in built if item.agent >= 0}
 
     def _load_lighting(self, options: dict) -> None:
-        set_ambient(self.scene, self.config, self.style, self.exposure)
+        set_ambient(self.scene, self.config, style=self.style, exposure=self.exposure)
         add_lights(self.scene, self.config, style=self.style, exposure=self.exposure)
 
     @property

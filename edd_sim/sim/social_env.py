@@ -100,14 +100,14 @@ def _check_choice(name: str, value, allowed) -> None:
         raise SocialEnvError(f"{name} {value!r}: allowed: {', '.join(map(str, allowed))}")
 
 
-def pick_scene(domain: str, seed: int, shift: str | None = None, severity: int = 3):
+def pick_scene(domain: str, seed: int, *, shift: str | None = None, severity: int = 3):
     """(SceneConfig, DomainSpec labelling it) for ``seed`` of ``domain``, shifted when asked.
 
     A seed whose scene cannot be sampled is replaced by derived seeds (as shifted sets do)."""
     from edd_sim.probe.shifts import derived_seed, shifted_scene
 
     if shift:
-        return shifted_scene(domain, int(seed), shift, severity)
+        return shifted_scene(domain, int(seed), shift=shift, severity=severity)
     spec = get_spec(domain)
     for attempt in range(RESAMPLE_ATTEMPTS + 1):
         try:
@@ -213,7 +213,7 @@ class SocialWalkEnv(BaseEnv):
             self.specs = [get_spec(config.domain)] * self.num_envs
         else:
             seeds = [int(options["seed"])] * self.num_envs if "seed" in options else [int(s) for s in self._episode_seed]
-            picked = [pick_scene(domain, s, shift, severity) for s in seeds]
+            picked = [pick_scene(domain, s, shift=shift, severity=severity) for s in seeds]
             self.configs, self.specs = [c for c, _ in picked], [s for _, s in picked]
         self.footprints = [Footprints(c) for c in self.configs]
         self.starts = [self._start_pose(i, options.get("robot_pose")) for i in range(self.num_envs)]
@@ -248,7 +248,8 @@ class SocialWalkEnv(BaseEnv):
             self._textures = Materials(sapien)
         for i, config in enumerate(self.configs):
             several = self.num_envs > 1
-            built = build_actors(self.scene, config, f"-env{i}" if several else "", [i] if several else None,
+            built = build_actors(self.scene, config, suffix=f"-env{i}" if several else "",
+                                 scene_idxs=[i] if several else None,
                                  kinematic=_moves, style=style, textures=self._textures)
             self._lookups.append(instance_lookup({int(actor.per_scene_id[0]): item.agent + 1
                                                   for item, actor in built if item.agent >= 0}))
@@ -260,9 +261,10 @@ class SocialWalkEnv(BaseEnv):
     def _load_lighting(self, options: dict) -> None:
         # ManiSkill's ambient light is one for all parallel scenes: the first scene's
         style = self.look()
-        set_ambient(self.scene, self.configs[0], style, self.exposure)
+        set_ambient(self.scene, self.configs[0], style=style, exposure=self.exposure)
         for i, config in enumerate(self.configs):
-            add_lights(self.scene, config, [i] if self.num_envs > 1 else None, style=style, exposure=self.exposure)
+            add_lights(self.scene, config, scene_idxs=[i] if self.num_envs > 1 else None, style=style,
+                       exposure=self.exposure)
 
     @property
     def _default_sensor_configs(self):
@@ -311,7 +313,8 @@ class SocialWalkEnv(BaseEnv):
 
     def _target(self, i: int, a: np.ndarray) -> tuple[float, float, float]:
         if self.control == "delta":
-            return ego_target(tuple(self.poses[i]), a[0] * self.max_step, a[1] * self.max_step, a[2] * self.max_turn)
+            return ego_target(tuple(self.poses[i]), a[0] * self.max_step, left=a[1] * self.max_step,
+                              turn=a[2] * self.max_turn)
         room = self.configs[i].room
         return a[0] * room.width, a[1] * room.depth, a[2] * 360.0
 

@@ -183,7 +183,7 @@ def reduce_image(row, detections: Mapping[str, Detections] | None = None, size: 
     return resize_image(rgb, size), *resize_detections(det, size), det
 
 
-def prepare(df, detections: Mapping[str, Detections] | None = None, size: tuple[int, int] = SIZE,
+def prepare(df, *, detections: Mapping[str, Detections] | None = None, size: tuple[int, int] = SIZE,
             workers: int = 2, progress: Callable[[int], None] | None = None) -> Prepared:
     """Read and reduce every image of ``df`` (rows of :func:`edd_sim.data.dataset.load_dataset`).
 
@@ -227,7 +227,7 @@ def dataset_key(df, detections_id: str, size: tuple[int, int]) -> str:
     return h.hexdigest()[:16]
 
 
-def prepare_cached(df, cache: str | Path, detections: Mapping[str, Detections] | None = None,
+def prepare_cached(df, cache: str | Path, *, detections: Mapping[str, Detections] | None = None,
                    detections_id: str = "gt", size: tuple[int, int] = SIZE, workers: int = 2,
                    progress=None) -> Prepared:
     """:func:`prepare`, stored in ``cache/prepared-<key>.npz`` and reused while the inputs are unchanged."""
@@ -236,7 +236,7 @@ def prepare_cached(df, cache: str | Path, detections: Mapping[str, Detections] |
         prepared = Prepared.load(path)
         if list(prepared.image_ids) == list(df["image_id"]):
             return prepared
-    prepared = prepare(df, detections, size, workers, progress)
+    prepared = prepare(df, detections=detections, size=size, workers=workers, progress=progress)
     prepared.save(path)
     return prepared
 
@@ -250,7 +250,7 @@ def box_pools(prepared: Prepared, indices) -> dict[str, np.ndarray]:
     return {d: np.concatenate(v).astype(np.float32) for d, v in pools.items()}
 
 
-def draw_decoys(image_ids, domains, pools: Mapping[str, np.ndarray], m: int = DECOYS, seed: int = 42) -> np.ndarray:
+def draw_decoys(image_ids, domains, *, pools: Mapping[str, np.ndarray], m: int = DECOYS, seed: int = 42) -> np.ndarray:
     """B x m x 4 decoy boxes, each image's drawn from its domain's pool with rng(seed, image id).
 
     Without replacement when the pool is large enough; all-zero (empty) boxes where a
@@ -349,7 +349,7 @@ def _silhouette(b: ViewBatch, out) -> None:
     hide(b.images, b.silhouettes, out=out[:, 1])
 
 
-def closeup_windows(robot, height: int, width: int, factor: float = 2.0):
+def closeup_windows(robot, height: int, *, width: int, factor: float = 2.0):
     """Crop windows (xyxy, float B x 4) centred on the robot box, with the image's aspect ratio.
 
     Height = ``factor`` x the robot box height, clamped to [H/3, H], shifted inside
@@ -376,7 +376,7 @@ def _closeup(b: ViewBatch, out) -> None:
     import torch.nn.functional as F
 
     h, w = b.images.shape[-2:]
-    windows = closeup_windows(b.robot.float(), h, w).round().int().tolist()
+    windows = closeup_windows(b.robot.float(), h, width=w).round().int().tolist()
     for i, (x0, y0, x1, y1) in enumerate(windows):  # one small resize per image (crop sizes differ)
         crop = b.images[i : i + 1, :, y0 : max(y1, y0 + 1), x0 : max(x1, x0 + 1)]
         out[i, 0] = F.interpolate(crop, size=(h, w), mode="bilinear", align_corners=False)[0]
@@ -410,7 +410,7 @@ def single_threaded():
             torch.set_num_threads(before)
 
 
-def decompose(prepared: Prepared, strategy: str, pools: Mapping[str, np.ndarray] | None = None,
+def decompose(prepared: Prepared, strategy: str, *, pools: Mapping[str, np.ndarray] | None = None,
               m: int = DECOYS, seed: int = 42, indices=None, batch: int = 256, decoys: np.ndarray | None = None):
     """Views (uint8 torch tensor N x V x 3 x H x W) of the images at ``indices`` (default all), on one thread.
 
@@ -441,7 +441,7 @@ def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indi
             decoys = np.zeros((len(sel), 0, 4), np.float32)
         else:
             decoys = given[sel] if given is not None else draw_decoys(prepared.image_ids[sel], prepared.domains[sel],
-                                                                      pools, m, seed)
+                                                                      pools=pools, m=m, seed=seed)
         vb = ViewBatch(images=torch.from_numpy(prepared.images[sel]),
                        silhouettes=torch.from_numpy(prepared.silhouettes[sel]), boxes=torch.from_numpy(boxes),
                        robot=torch.from_numpy(prepared.robot[sel]), decoys=torch.from_numpy(decoys))
@@ -449,7 +449,7 @@ def _decompose(prepared: Prepared, strategy: str, pools, m: int, seed: int, indi
     return out
 
 
-def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.ndarray | None = None,
+def decompose_image(rgb: np.ndarray, det: Detections, *, strategy: str, pool: np.ndarray | None = None,
                     domain: str = "", image_id: str = "", size: tuple[int, int] = SIZE, m: int = DECOYS,
                     seed: int = 42, decoys: np.ndarray | None = None):
     """One image's views as uint8 V x H x W x 3 numpy arrays (for viewers and notebooks).
@@ -466,17 +466,19 @@ def decompose_image(rgb: np.ndarray, det: Detections, strategy: str, pool: np.nd
     if strategy in single_views.NUMPY_STRATEGIES:
         strat = STRATEGIES.get(strategy)
         if decoys is None:
-            decoys = draw_decoys([image_id], [domain], pools, m, seed)[0] if strat.uses_pool else np.zeros((0, 4))
-        return single_views.views(strategy, resize_image(rgb, size), sil, boxes, decoys, strat.n_views)
+            decoys = draw_decoys([image_id], [domain], pools=pools, m=m,
+                                 seed=seed)[0] if strat.uses_pool else np.zeros((0, 4))
+        return single_views.views(strategy, resize_image(rgb, size), sil=sil, boxes=boxes, decoys=decoys,
+                                  n_views=strat.n_views)
     image = resize_image(rgb, size).transpose(2, 0, 1)[None]
     prepared = Prepared(np.array([image_id]), np.array([domain]), image, sil[None],
                         boxes, np.array([0, len(boxes)]), robot[None])
     given = None if decoys is None else np.asarray(decoys, np.float32).reshape(1, -1, 4)
-    return decompose(prepared, strategy, pools, m, seed, decoys=given)[0].permute(0, 2, 3, 1).numpy()
+    return decompose(prepared, strategy, pools=pools, m=m, seed=seed, decoys=given)[0].permute(0, 2, 3, 1).numpy()
 
 
 # ---------------------------------------------------------------- view cache
-def views_key(prepared: Prepared, strategy: str, pools=None, m: int = DECOYS, seed: int = 42, key: str = "") -> str:
+def views_key(prepared: Prepared, strategy: str, *, pools=None, m: int = DECOYS, seed: int = 42, key: str = "") -> str:
     """What :func:`cached_views` keys its file by: the prepared data (``key``, image ids), the strategy, m,
     the seed and the pools."""
     h = hashlib.sha256(f"{key}|{strategy}|{m}|{seed}|{len(prepared)}".encode())
@@ -486,7 +488,7 @@ def views_key(prepared: Prepared, strategy: str, pools=None, m: int = DECOYS, se
     return h.hexdigest()[:16]
 
 
-def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None, m: int = DECOYS,
+def cached_views(prepared: Prepared, strategy: str, *, path: str | Path, pools=None, m: int = DECOYS,
                  seed: int = 42, key: str = ""):
     """:func:`decompose` all images, stored as ``path`` (.npy) + ``path.json`` (its key,
     :func:`views_key`) and reused while the key matches. Returns (views, key)."""
@@ -494,7 +496,7 @@ def cached_views(prepared: Prepared, strategy: str, path: str | Path, pools=None
 
     from edd_sim.io import cached_npy
 
-    digest = views_key(prepared, strategy, pools, m, seed, key)
-    views = cached_npy(path, digest, lambda: decompose(prepared, strategy, pools, m, seed).numpy(),
+    digest = views_key(prepared, strategy, pools=pools, m=m, seed=seed, key=key)
+    views = cached_npy(path, digest, lambda: decompose(prepared, strategy, pools=pools, m=m, seed=seed).numpy(),
                        strategy=strategy, m=m, seed=seed, n=len(prepared))
     return torch.from_numpy(views), digest

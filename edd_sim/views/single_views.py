@@ -71,7 +71,7 @@ def _nodec(image, sil, boxes, decoys, out):
 NUMPY_STRATEGIES: dict[str, Callable] = {"bbox": _bbox, "silhouette": _silhouette, "nodec": _nodec}
 
 
-def views(strategy: str, image: np.ndarray, sil: np.ndarray, boxes: np.ndarray, decoys: np.ndarray,
+def views(strategy: str, image: np.ndarray, *, sil: np.ndarray, boxes: np.ndarray, decoys: np.ndarray,
           n_views: int) -> np.ndarray:
     """uint8 V x H x W x 3 views (V = the strategy's ``n_views``) of one image (H x W x 3) from its
     silhouette union, boxes and decoys."""

@@ -117,9 +117,10 @@ class Method(LoopHooks):
         self.ctx = ctx
         self.rng: np.random.Generator | None = None
 
-    def fit(self, train_idx, val_idx, seed: int, on_epoch=None) -> list[dict]:
+    def fit(self, train_idx, val_idx, *, seed: int, on_epoch=None) -> list[dict]:
         ctx = self.ctx
-        return train_step(ctx.learner, ctx.inputs, ctx.targets, train_idx, val_idx, ctx.settings, seed, ctx.device,
+        return train_step(ctx.learner, ctx.inputs, targets=ctx.targets, train_idx=train_idx, val_idx=val_idx,
+                          settings=ctx.settings, seed=seed, device=ctx.device,
                           on_epoch=on_epoch, hooks=self)
 
     def end_step(self, domain: str, train_idx: np.ndarray, rng: np.random.Generator) -> None:
@@ -134,7 +135,7 @@ class Method(LoopHooks):
         return None
 
     def predict(self, idx) -> np.ndarray:
-        return predict(self.predictor(), self.ctx.inputs, idx, self.ctx.device, amp=self.ctx.amp)
+        return predict(self.predictor(), self.ctx.inputs, idx=idx, device=self.ctx.device, amp=self.ctx.amp)
 
     def state_dict(self) -> dict:
         return {}

@@ -67,9 +67,9 @@ class DAREpp(PredictsWithAverage, Method):
         """The stage of the epoch being trained."""
         return "refinement" if self.refining else self.current
 
-    def fit(self, train_idx, val_idx, seed, on_epoch=None):
+    def fit(self, train_idx, val_idx, *, seed, on_epoch=None):
         self.epoch = 0
-        history = super().fit(train_idx, val_idx, seed, on_epoch)
+        history = super().fit(train_idx, val_idx, seed=seed, on_epoch=on_epoch)
         self._hold_encoders(False)
         if not self.first and self.opts["refine"] and len(self.reservoir):
             from ..train import train_step
@@ -81,8 +81,9 @@ class DAREpp(PredictsWithAverage, Method):
             stored = np.unique(self.reservoir.indices)
             rng = np.random.default_rng(seed + 1)
             pick = rng.choice(train_idx, min(len(train_idx), len(stored)), replace=False)
-            refine = train_step(ctx.learner, ctx.inputs, ctx.targets, np.concatenate([stored, pick]), val_idx,
-                                settings, seed + 1, ctx.device, hooks=self)
+            refine = train_step(ctx.learner, ctx.inputs, targets=ctx.targets, train_idx=np.concatenate([stored, pick]),
+                                val_idx=val_idx,
+                                settings=settings, seed=seed + 1, device=ctx.device, hooks=self)
             history += [{**row, "epoch": len(history) + row["epoch"], "stage": "refinement"} for row in refine]
             self.refining = False
         self.first = False
@@ -95,7 +96,7 @@ class DAREpp(PredictsWithAverage, Method):
         self._hold_encoders(self.stage() == "divergence")
 
     # ---------------------------------------------------------------- losses
-    def loss(self, model, x, y, sel, out):
+    def loss(self, model, x, *, y, sel, out):
         loss = F.mse_loss(out, y)
         if self.refining or not len(self.reservoir):
             return loss
@@ -109,7 +110,7 @@ class DAREpp(PredictsWithAverage, Method):
             loss = loss + self.opts["alpha"] * F.mse_loss(model(x1).float(), z1)
         return loss
 
-    def after_update(self, model, x, y, sel, out) -> None:
+    def after_update(self, model, x, *, y, sel, out) -> None:
         self.average.update(self.ctx.model, self.rng)
         if self.stage() == "adaptation":  # IRS: intermediate states only
             self.reservoir.add(sel.numpy(), out.cpu().numpy(), self.rng)

@@ -23,7 +23,7 @@ from . import register
 from .base import Method, Option
 
 
-def der_loss(stream_out, stream_y, logit_out, stored_logits, label_out, label_y, alpha: float, beta: float,
+def der_loss(stream_out, stream_y, *, logit_out, stored_logits, label_out, label_y, alpha: float, beta: float,
              label_loss=F.mse_loss) -> torch.Tensor:
     """The DER++ objective from the network's outputs on the stream batch and the two buffer batches."""
     loss = label_loss(stream_out, stream_y)
@@ -47,7 +47,7 @@ class DERpp(Method):
         super().start_fold(ctx)
         self.reservoir = ReservoirBuffer(ctx.buffer_size)
 
-    def loss(self, model, x, y, sel, out):
+    def loss(self, model, x, *, y, sel, out):
         n = len(sel)
         first, second = self.reservoir.sample(n, self.rng), self.reservoir.sample(n, self.rng)
         x1, _ = self.batch(self.reservoir.indices[first])
@@ -55,9 +55,10 @@ class DERpp(Method):
         z1 = torch.from_numpy(self.reservoir.outputs[first]).to(out.device)
         o1 = model(x1).float() if len(first) else z1
         o2 = model(x2).float() if len(second) else y2
-        return der_loss(out, y, o1, z1, o2, y2, self.opts["alpha"], self.opts["beta"])
+        return der_loss(out, y, logit_out=o1, stored_logits=z1, label_out=o2, label_y=y2, alpha=self.opts["alpha"],
+                        beta=self.opts["beta"])
 
-    def after_update(self, model, x, y, sel, out) -> None:
+    def after_update(self, model, x, *, y, sel, out) -> None:
         self.reservoir.add(sel.numpy(), out.cpu().numpy(), self.rng)
 
     def state_dict(self) -> dict:

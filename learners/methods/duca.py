@@ -58,7 +58,7 @@ class DUCA(PredictsWithAverage, Method):
     def extra_modules(self):
         return [self.ibl]
 
-    def loss(self, model, x, y, sel, out):
+    def loss(self, model, x, *, y, sel, out):
         o = self.opts
         buf = self.reservoir.indices[self.reservoir.sample(len(sel), self.rng)]
         xb, yb = self.batch(buf)
@@ -79,7 +79,7 @@ class DUCA(PredictsWithAverage, Method):
         share = F.mse_loss(out, ibl_out.detach()) + F.mse_loss(ibl_out, out.detach())
         return wm_loss + ibl_loss + o["share"] * share
 
-    def after_update(self, model, x, y, sel, out) -> None:
+    def after_update(self, model, x, *, y, sel, out) -> None:
         self.average.update(self.ctx.model, self.rng)
         self.reservoir.add(sel.numpy(), out.cpu().numpy(), self.rng)
 

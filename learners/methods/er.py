@@ -68,9 +68,9 @@ class ER(ReplayHooks, Method):
         """Forget the once-per-domain mix: the next epoch draws the next domain's."""
         self._mix = None
 
-    def fit(self, train_idx, val_idx, seed: int, on_epoch=None) -> list[dict]:
+    def fit(self, train_idx, val_idx, *, seed: int, on_epoch=None) -> list[dict]:
         self.new_domain()
-        return super().fit(train_idx, val_idx, seed, on_epoch)
+        return super().fit(train_idx, val_idx, seed=seed, on_epoch=on_epoch)
 
     def epoch_indices(self, train_idx, rng):
         if self.opts["mix"] == "epoch":

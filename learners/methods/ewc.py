@@ -18,7 +18,7 @@ from . import register
 from .base import Method, Option, cpu_state
 
 
-def fisher_diagonal(model: nn.Module, inputs, targets, idx, batch: int, device, loss_fn=None) -> dict:
+def fisher_diagonal(model: nn.Module, inputs, *, targets, idx, batch: int, device, loss_fn=None) -> dict:
     """Mean over batches of ``batch`` samples of the squared gradient of the batch loss, per parameter."""
     loss_fn = loss_fn or nn.MSELoss()
     params = {n: p for n, p in model.named_parameters() if p.requires_grad}
@@ -58,7 +58,7 @@ class OnlineEWC(Method):
         super().start_fold(ctx)
         self.importance, self.anchor = {}, {}
 
-    def loss(self, model, x, y, sel, out):
+    def loss(self, model, x, *, y, sel, out):
         loss = self.loss_fn(out, y)
         if self.importance:
             loss = loss + self.opts["lambda"] * ewc_penalty(model, self.importance, self.anchor)
@@ -66,8 +66,9 @@ class OnlineEWC(Method):
 
     def end_step(self, domain, train_idx, rng) -> None:
         ctx = self.ctx
-        fisher = fisher_diagonal(ctx.learner, ctx.inputs, ctx.targets, train_idx, self.opts["fisher_batch"],
-                                 ctx.device)
+        fisher = fisher_diagonal(ctx.learner, ctx.inputs, targets=ctx.targets, idx=train_idx,
+                                 batch=self.opts["fisher_batch"],
+                                 device=ctx.device)
         gamma = self.opts["gamma"]
         self.importance = {n: gamma * self.importance[n] + f if n in self.importance else f for n, f in fisher.items()}
         self.anchor = {n: p.detach().clone() for n, p in ctx.learner.named_parameters() if n in fisher}

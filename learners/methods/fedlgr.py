@@ -45,7 +45,7 @@ class LatentVAE(nn.Module):
         return v[:, : self.width], v[:, self.width :].clamp(0, 1)
 
 
-def vae_loss(recon, v, mu, logvar) -> torch.Tensor:
+def vae_loss(recon, v, *, mu, logvar) -> torch.Tensor:
     return F.mse_loss(recon, v, reduction="sum") / len(v) - 0.5 * torch.mean(
         torch.sum(1 + logvar - mu.pow(2) - logvar.exp(), dim=1))
 
@@ -84,7 +84,7 @@ class FedLGR(Method):
     def extra_modules(self):
         return [self.generator] if self.generator is not None else []
 
-    def loss(self, model, x, y, sel, out):
+    def loss(self, model, x, *, y, sel, out):
         loss = F.mse_loss(out, y)
         if self.generator is not None:
             self.generator.eval()
@@ -126,7 +126,7 @@ class FedLGR(Method):
                 for b in torch.randperm(len(data), generator=g).split(ctx.settings.batch_size):
                     v = data[b.to(data.device)]
                     recon, mu, logvar = vae(v)
-                    loss = vae_loss(recon, v, mu, logvar)
+                    loss = vae_loss(recon, v, mu=mu, logvar=logvar)
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
                     opt.step()

@@ -21,7 +21,7 @@ from . import register
 from .base import Method, Option, cpu_state
 
 
-def distillation(out: torch.Tensor, old: torch.Tensor, kind: str = "mse", temperature: float = 2.0) -> torch.Tensor:
+def distillation(out: torch.Tensor, old: torch.Tensor, *, kind: str = "mse", temperature: float = 2.0) -> torch.Tensor:
     if kind == "mse":
         return F.mse_loss(out, old)
     log_p = torch.log_softmax(out / temperature, dim=1)
@@ -41,12 +41,13 @@ class LwF(Method):
         super().start_fold(ctx)
         self.old = None
 
-    def loss(self, model, x, y, sel, out):
+    def loss(self, model, x, *, y, sel, out):
         loss = self.loss_fn(out, y)
         if self.old is not None:
             with torch.no_grad():
                 old = self.old(x).float()
-            loss = loss + self.opts["lambda"] * distillation(out, old, self.opts["loss"], self.opts["temperature"])
+            loss = loss + self.opts["lambda"] * distillation(out, old, kind=self.opts["loss"],
+                                                             temperature=self.opts["temperature"])
         return loss
 
     def _freeze(self):

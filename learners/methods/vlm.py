@@ -97,7 +97,7 @@ class VLM(Method):
         self.scorer = None
         self.unparsed = 0
 
-    def fit(self, train_idx, val_idx, seed, on_epoch=None) -> list[dict]:
+    def fit(self, train_idx, val_idx, *, seed, on_epoch=None) -> list[dict]:
         return [{"epoch": 0, "train_loss": math.nan, "val_loss": math.nan, "best_val": math.nan, "improved": False,
                  "lr": 0.0, "samples": 0, "train_s": 0.0, "epoch_s": 0.0}]  # zero-shot: nothing to train
 
