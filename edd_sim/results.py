@@ -56,6 +56,11 @@ class ResultsError(EddSimError):
 # ---- provenance --------------------------------------------------------------------------------
 
 
+def pages() -> list[Path]:
+    """The pages that show figures: the README and every page of the documentation site."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
 def machine() -> dict[str, Any]:
     """This machine: CPU model, cores, memory, GPU (``None`` where torch is absent or sees none)."""
     cpu = platform.processor() or platform.machine()

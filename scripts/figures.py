@@ -20,7 +20,7 @@ from pathlib import Path
 from edd_sim import results
 from edd_sim.io import atomic_write, write_json
 
-PAGES = [results.ROOT / "README.md", *sorted((results.ROOT / "docs").glob("*.md"))]
+PAGES = results.pages()
 
 
 def status() -> int:

@@ -14,7 +14,7 @@ import pytest
 from edd_sim import results
 
 ROOT = Path(__file__).resolve().parent.parent
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PAGES = results.pages()
 sys.path.insert(0, str(ROOT / "scripts"))
 import figures  # noqa: E402
 
