@@ -95,7 +95,7 @@ def prepared_images(cfg: RunConfig, df: pd.DataFrame):
         prepared = Prepared.load(path)
         if list(prepared.image_ids) == list(df["image_id"]):
             return prepared, key
-    return prepare(df, None, tuple(cfg.size), cfg.workers), key
+    return prepare(df, size=tuple(cfg.size), workers=cfg.workers), key
 
 
 def fold_views(cfg: RunConfig, run: Path, prepared, pkey: str, parts: dict, fold: int) -> np.ndarray:
@@ -105,11 +105,11 @@ def fold_views(cfg: RunConfig, run: Path, prepared, pkey: str, parts: dict, fold
 
     pools = box_pools(prepared, parts["train"]) if STRATEGIES.get(cfg.strategy).uses_pool else None
     seed = seed_of(cfg.seed, "decoys")
-    key = views_key(prepared, cfg.strategy, pools, cfg.decoys, seed, pkey)
+    key = views_key(prepared, cfg.strategy, pools=pools, m=cfg.decoys, seed=seed, key=pkey)
     stored = stored_npy(views_file(cfg, fold, Path(cfg.cache or run / "cache")), key, mmap_mode="r")
     if stored is not None:
         return np.asarray(stored)
-    return decompose(prepared, cfg.strategy, pools, cfg.decoys, seed).numpy()
+    return decompose(prepared, cfg.strategy, pools=pools, m=cfg.decoys, seed=seed).numpy()
 
 
 # ---------------------------------------------------------------- features and ridge
