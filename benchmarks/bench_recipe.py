@@ -47,7 +47,7 @@ def main() -> None:
     ap.add_argument("--run", default="edd-cl", help="the sweep's run label (edd-cl, single-cl, ...)")
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
-    if not Path(args.data, "index.csv").exists() and not Path(args.data).is_dir():
+    if not Path(args.data).is_dir():
         sys.exit(f"--data {args.data}: not a dataset folder (run `make demo` or `edd-sim generate` first)")
 
     from learners.runner import run_experiment
