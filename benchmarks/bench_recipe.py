@@ -10,6 +10,13 @@ recipe has a view cache of its own, shared by its trials as a sweep's trials sha
 of each builds it (timed once, "cold"), the rounds after reuse it ("warm", the sweep's steady state).
 The sides alternate over ``--rounds`` rounds; the headline is the median of the per-round ratios of trial
 time (paper-like / demo), which the sweep's target wants at most 5.
+
+A second row says how much faster the paper-like trial could get without changing its recipe: one training
+step of its trainable tail (blocks K..18 of both encoders and the head, on a batch of cached block outputs at
+144×256, one torch thread as the trial) beside a float32 matrix product of the same floating-point work on
+the same thread, alternating. Their speed ratio is the share of the core's attainable matmul rate the tail
+reaches; its inverse bounds what any layout or kernel change could gain. Work is counted from the layers'
+shapes (2 × multiply-adds of every convolution and linear layer, forward; training as 3 × forward).
 """
 
 from __future__ import annotations
@@ -38,6 +45,65 @@ def trials(data: str, run: str, per_domain: int) -> dict:
     found = {t.name: t.config for t in sweep.trials}
     return {recipe: dataclasses.replace(found[f"{recipe}_{run}"], per_domain=per_domain)
             for recipe in ("demo", "paper")}
+
+
+def tail_step(config):
+    """One training step of ``config``'s trainable tail on random block outputs: (step, forward FLOPs)."""
+    import torch
+    from learners.frozen import Tail
+    from learners.networks import build_model
+
+    model, _ = build_model(config.arch, config.weights)
+    k, (h, w) = config.freeze_blocks, config.size
+    with torch.no_grad():
+        shape = model.encoders()[0].features[:k](torch.zeros(1, 3, h, w)).shape[1:]
+    tail = Tail(model, k).train()
+    trunk = torch.randn(config.batch_size, len(model.encoders()), *shape)
+    flops = []
+
+    def count(module, inputs, out):
+        if isinstance(module, torch.nn.Conv2d):
+            kh, kw = module.kernel_size
+            flops.append(2 * out.numel() * module.in_channels // module.groups * kh * kw)
+        elif isinstance(module, torch.nn.Linear):
+            flops.append(2 * out.numel() * module.in_features)
+
+    hooks = [m.register_forward_hook(count) for m in tail.modules()]
+    with torch.no_grad():
+        tail(trunk)
+    for hook in hooks:
+        hook.remove()
+    optimizer = torch.optim.Adam(tail.parameters(), lr=config.lr)
+
+    def step():
+        optimizer.zero_grad()
+        torch.nn.functional.mse_loss(tail(trunk), torch.zeros(len(trunk), 9)).backward()
+        optimizer.step()
+    return step, sum(flops)
+
+
+def compute_bound(config, rounds: int) -> str:
+    """The tail step's share of a same-work float32 matmul's speed, one thread (see the module's docstring)."""
+    import torch
+
+    torch.set_num_threads(config.threads or 1)
+    step, forward = tail_step(config)
+    n = 512
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    repeats = max(1, round(3 * forward / (2 * n**3)))
+
+    def matmul():
+        for _ in range(repeats):
+            torch.mm(a, b)
+    timings = alternate({"tail step": step, "same-work matmul": matmul}, rounds=max(rounds, 10))
+    print(timings.report("tail step", "same-work matmul"))
+    share = statistics.median(timings.ratios("tail step", "same-work matmul"))
+    rate = 3 * forward / timings.median("tail step") / 1e9
+    return (f"the paper-like tail's training step (blocks {config.freeze_blocks}..18 of {config.arch}, batch "
+            f"{config.batch_size}, {3 * forward / 1e9:.1f} GFLOP) runs at {rate:.0f} GFLOP/s, "
+            f"{timings.headline('tail step', 'same-work matmul')} the speed of a float32 matmul of the same work "
+            f"on the same {torch.get_num_threads()} thread: layout or kernels could make it at most "
+            f"{1 / share:.1f}× faster; {timings.load_text()}")
 
 
 def main() -> None:
@@ -85,6 +151,8 @@ def main() -> None:
             f"{timings.load_text()}")
     record("bench_recipe.py", "one calibration-sweep trial, paper-like recipe (144×256, last 5 blocks trained, "
            "60 epochs) vs the demo's (128×72, frozen trunk)", line)
+    record("bench_recipe.py (compute)", "the paper-like trial's training step vs a same-work float32 matmul, one "
+           "thread: how far from the core's attainable rate it runs", compute_bound(configs["paper"], args.rounds))
 
 
 if __name__ == "__main__":

@@ -232,8 +232,29 @@ def tables(found: dict) -> tuple[dict, dict]:
                 row.append(text if text == NOT_RUN else f"{text} ({verdict})")
         by_domain.append(row)
     out = {"differences": results.table(columns, rows, note),
-           "differences-by-domain": results.table(by_domain_columns, by_domain, note)}
+           "differences-by-domain": results.table(by_domain_columns, by_domain, note),
+           "tally": tally(found, values)}
     return out, values
+
+
+VERDICTS = ("agrees", "same sign", "no difference detected", "opposite")
+
+
+def tally(found: dict, values: dict) -> dict:
+    """Per recipe, how many of the overall differences got each verdict (and ``{recipe}.tally.*`` values)."""
+    from edd_sim import results
+
+    rows = []
+    for recipe, label in RECIPES.items():
+        verdicts = [cell(difference_row(found.get(recipe, {}), diff))[1] for diff in DIFFERENCES]
+        counts = [verdicts.count(v) for v in (*VERDICTS, NOT_RUN)]
+        near = counts[0] + counts[1]
+        rows.append([label, *counts, f"{near} of {len(verdicts)}"])
+        values[f"{recipe}.tally.agrees-or-same-sign"] = str(near)
+        values[f"{recipe}.tally.run"] = str(len(verdicts) - counts[-1])
+    return results.table(["recipe", *VERDICTS, NOT_RUN, "agrees or same sign"], rows,
+                         f"Verdicts of the {len(DIFFERENCES)} overall differences above (the silhouette's RMSE and "
+                         "BWT are two).")
 
 
 def write(out: Path, command: str, spec: str | Path = "calibration") -> Path:

@@ -1,11 +1,12 @@
 """What an encoder's pooled features carry: ridge regression from frozen MobileNetV2 features to the
 ratings, beside the same ridge on ground-truth mask geometry; and where the labels' variance comes from.
 
-Usage: python scripts/linear_probe.py RUN [RUN ...] [--weights W] [--folds 0,1,2] [--out FILE]
+Usage: python scripts/linear_probe.py RUN [RUN ...] [--weights W[,W ...]] [--folds 0,1,2] [--out FILE]
 
 Each RUN is a finished ``edd-sim train`` run (its data, splits and views are reused, read only: a views
 file in the cache whose key is not the run's is rebuilt in memory). ``--weights`` is ``run`` (default:
-each run's own ``weights``), ``sim``, a weights file or a ``pretrain`` checkpoint. Per fold (default every
+each run's own ``weights``), ``sim``, a weights file or a ``pretrain`` checkpoint; several, comma-separated,
+probe every run with each (the table's *encoder* column names them). Per fold (default every
 fold of the run) it fits scikit-learn's RidgeCV on the fold's training + validation images (all domains at
 once) and scores the test images: for a dual run the globally pooled features of the social view, of the
 environmental view and of both, for a single run those of its one view (the full image), each after
@@ -201,7 +202,15 @@ def mean_sd(values) -> str:
     return f"{values.mean():.3f} ({sd:.3f})" if not math.isnan(sd) else f"{values.mean():.3f}"
 
 
-def run_rows(name: str, cfg: RunConfig, folds: pd.DataFrame) -> list[list[str]]:
+def encoder_name(weights: str, cfg: RunConfig) -> str:
+    """What the probe's encoder is called in the table: the run's weights for ``run``, a file's name without its
+    suffix (a pretrain checkpoint's folder), ``sim`` as given."""
+    chosen = cfg.weights if weights == "run" else weights
+    path = Path(chosen)
+    return path.parent.name if path.name == "checkpoint.pt" else path.stem if path.suffix else chosen
+
+
+def run_rows(name: str, cfg: RunConfig, folds: pd.DataFrame, *, encoder: str) -> list[list[str]]:
     """Table rows of one run: per probe row the RMSE and the gap closed, mean (SD over folds)."""
     floor = folds["no-image floor (train mean)"].to_numpy()
     ceiling = folds.get("noise-free ceiling (norm model)")
@@ -210,7 +219,7 @@ def run_rows(name: str, cfg: RunConfig, folds: pd.DataFrame) -> list[list[str]]:
     for column in [c for c in folds.columns if c != "fold"]:
         rmse = folds[column].to_numpy()
         gap = mean_sd((floor - rmse) / (floor - ceiling.to_numpy())) if ceiling is not None else "--"
-        rows.append([name, size, f"{cfg.arch} {cfg.strategy}", column, mean_sd(rmse), gap])
+        rows.append([name, size, f"{cfg.arch} {cfg.strategy}", encoder, column, mean_sd(rmse), gap])
     return rows
 
 
@@ -325,7 +334,7 @@ def split_rows(name: str, df: pd.DataFrame) -> list[list[str]]:
 
 
 # ---------------------------------------------------------------- the command
-PROBE_COLUMNS = ("run", "size", "arch", "row", "test RMSE", "gap closed")
+PROBE_COLUMNS = ("run", "size", "arch", "encoder", "row", "test RMSE", "gap closed")
 
 
 def print_table(table: dict) -> None:
@@ -344,7 +353,8 @@ def run_name(run: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path)
-    parser.add_argument("--weights", default="run", help="run (each run's own), sim, a file or a pretrain checkpoint")
+    parser.add_argument("--weights", default="run", help="run (each run's own), sim, a file or a pretrain checkpoint; "
+                        "several comma-separated: each run probed with each")
     parser.add_argument("--folds", default="", help="comma-separated folds (default: every fold of each run)")
     parser.add_argument("--out", type=Path, default=None, help="write the results file here")
     args = parser.parse_args(argv)
@@ -352,11 +362,11 @@ def main(argv: list[str] | None = None) -> int:
     recorder = results.start("linear-probe", code=CODE)
     wanted = [int(k) for k in args.folds.split(",")] if args.folds else None
     probe, datasets = [], {}
-    for run in args.runs:
+    for run, weights in itertools.product(args.runs, args.weights.split(",")):
         cfg = load_config(run)
         folds = None if wanted is None else [k for k in wanted if k < cfg.folds]
-        cfg, df, table = probe_run(run, args.weights, folds)
-        probe += run_rows(run_name(run), cfg, table)
+        cfg, df, table = probe_run(run, weights, folds)
+        probe += run_rows(run_name(run), cfg, table, encoder=encoder_name(weights, cfg))
         datasets[cfg.data] = df
     folds_text = f"folds {args.folds}" if args.folds else "every fold"
     tables = {"probe": results.table(PROBE_COLUMNS, probe, (

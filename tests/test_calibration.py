@@ -153,6 +153,12 @@ def test_report_has_every_difference_with_the_interval_and_not_run(tiny_sweep):
     gap = np.mean((f - _folds(runs["edd-cl"], "rmse")) / (f - c))
     assert rows["floor-to-ceiling gap closed by EDD-CL"][2].startswith(f"{gap:.2f} (")
     assert "folds only: not independent" in table["note"]
+    tally = {r[0]: r for r in data["tables"]["tally"]["rows"]}
+    demo, paper = (tally[label] for label in K.RECIPES.values())
+    verdicts = [r[3] for r in table["rows"][:len(K.DIFFERENCES)]]
+    assert demo[1:6] == [str(verdicts.count(v)) for v in (*K.VERDICTS, K.NOT_RUN)]
+    assert paper[5] == str(len(K.DIFFERENCES)) and paper[6] == f"0 of {len(K.DIFFERENCES)}"
+    assert data["values"]["demo.tally.agrees-or-same-sign"] == demo[6].split()[0]
     by_domain = {r[0]: r for r in data["tables"]["differences-by-domain"]["rows"]}
     sil = by_domain["silhouette - bbox (RMSE)"]
     home = _folds(runs["edd-sil-cl"], "rmse", "home") - _folds(runs["edd-cl"], "rmse", "home")
