@@ -185,6 +185,19 @@ def test_shipped_weights_are_listed():
     assert names[0] == "imagenet" and "sim" in names
 
 
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "assets" / "weights").glob("*.pt")),
+                         ids=lambda p: p.name)
+def test_every_shipped_encoder_has_the_card_that_describes_it(path):
+    """Each file under assets/weights is what its card says: its sha256, the size in its name, a corpus outside
+    the paper's domains, and the card's own settings (so `edd-sim train --weights FILE` accepts it)."""
+    card = json.loads(W.card_path(path).read_text())
+    assert card["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    h, w = card["corpus"]["size"]
+    assert path.stem.endswith(f"-{h}x{w}") and card["settings"]["size"] == [h, w]
+    assert card["paper_domains_in_corpus"] == []
+    W.features_state(path)  # a strict load into mobilenet_v2().features
+
+
 # ---------------------------------------------------------------- frozen blocks
 @pytest.mark.parametrize("k", [14, 19])
 def test_frozen_blocks_train_only_the_tail_and_predict_as_the_whole_model(tmp_path, pretrained, k):
