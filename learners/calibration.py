@@ -193,11 +193,13 @@ def tables(found: dict) -> tuple[dict, dict]:
     for label in RECIPES.values():
         columns += [f"{label}: edd-sim [95 % interval]", f"{label}: against the paper"]
     rows, values = [], {}
+    verdicts: dict[str, list[str]] = {recipe: [] for recipe in RECIPES}
     for diff in DIFFERENCES:
         row = [diff.text, f"{diff.paper:+.2f}"]
         for recipe in RECIPES:
             r = difference_row(found.get(recipe, {}), diff)
             row += list(cell(r))
+            verdicts[recipe].append(cell(r)[1])
             if r is not None:
                 values[f"{recipe}.{diff.key}"] = f"{r['mean']:+.3f}"
                 values[f"{recipe}.{diff.key}.verdict"] = r["against"]
@@ -233,25 +235,25 @@ def tables(found: dict) -> tuple[dict, dict]:
         by_domain.append(row)
     out = {"differences": results.table(columns, rows, note),
            "differences-by-domain": results.table(by_domain_columns, by_domain, note),
-           "tally": tally(found, values)}
+           "tally": tally(verdicts, values)}
     return out, values
 
 
 VERDICTS = ("agrees", "same sign", "no difference detected", "opposite")
 
 
-def tally(found: dict, values: dict) -> dict:
-    """Per recipe, how many of the overall differences got each verdict (and ``{recipe}.tally.*`` values)."""
+def tally(verdicts: dict[str, list[str]], values: dict) -> dict:
+    """Per recipe, how many of its overall differences' ``verdicts`` (recipe -> one per :data:`DIFFERENCES`,
+    :func:`cell`'s) are each verdict; adds the ``{recipe}.tally.*`` values."""
     from edd_sim import results
 
     rows = []
     for recipe, label in RECIPES.items():
-        verdicts = [cell(difference_row(found.get(recipe, {}), diff))[1] for diff in DIFFERENCES]
-        counts = [verdicts.count(v) for v in (*VERDICTS, NOT_RUN)]
+        counts = [verdicts[recipe].count(v) for v in (*VERDICTS, NOT_RUN)]
         near = counts[0] + counts[1]
-        rows.append([label, *counts, f"{near} of {len(verdicts)}"])
+        rows.append([label, *counts, f"{near} of {len(verdicts[recipe])}"])
         values[f"{recipe}.tally.agrees-or-same-sign"] = str(near)
-        values[f"{recipe}.tally.run"] = str(len(verdicts) - counts[-1])
+        values[f"{recipe}.tally.run"] = str(len(verdicts[recipe]) - counts[-1])
     return results.table(["recipe", *VERDICTS, NOT_RUN, "agrees or same sign"], rows,
                          f"Verdicts of the {len(DIFFERENCES)} overall differences above (the silhouette's RMSE and "
                          "BWT are two).")

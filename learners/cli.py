@@ -380,7 +380,7 @@ def sweep_command(
                                              "one dataset per seed (OUT/data-s<S>, replacing the spec's generate "
                                              "seed) and run every trial on each (<trial>_s<S>)."),
     only: Optional[str] = typer.Option(None, "--only", help="Only the trials whose name matches this shell pattern "
-                                       "(demo_*, *edd-cl_s51): one part of a large sweep."),
+                                       "(demo_*, *edd-cl_s61): one part of a large sweep."),
     dry_run: bool = typer.Option(False, "--dry-run", help="List the trials and their settings, run nothing."),
     quiet: bool = typer.Option(False, help="No progress output."),
 ) -> None:

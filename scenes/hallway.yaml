@@ -39,9 +39,9 @@ lighting:
   sun: [0.6, 1.2]
   color_temperature: [3200, 4800]
   lamps: [2, 4]
-# The camera (docs/look.md, "A domain's look"): fitted on seeds other than 71 so that the domain's frames
+# The camera (docs/look.md, "A domain's look"): fitted on seeds other than the check's (91) so that the domain's frames
 # have the real datasets' pixel mean and SD per channel.
-look: {exposure: -0.1, white_balance: 3700, contrast: 1.2}
+look: {exposure: -0.2, white_balance: 3700, contrast: 1.2}
 norms:
   offsets: {Vaccum Cleaning: -0.56, Mopping the Floor: -0.64, Carry Warm Food: -0.44, Carry Cold Food: -0.34, Carry Drinks: -0.33, Carry Small Objects: -0.37, Carry Large Objects: -0.43, Cleaning: -0.66, Starting a conversation: -0.17}
   terms:

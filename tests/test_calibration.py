@@ -29,14 +29,14 @@ RUNS = {"edd-cl": ("dual", "cl", "bbox", "default"), "edd-ft": ("dual", "ft", "b
 
 def test_spec_has_every_condition_of_the_papers_tables_under_both_recipes():
     sweep = load_sweep("calibration")
-    assert sweep.seeds == (51,) and len(sweep.trials) == 2 * len(RUNS)
+    assert sweep.seeds == (61,) and len(sweep.trials) == 2 * len(RUNS)
     trials = {t.name: t.config for t in sweep.trials}
     for recipe in ("demo", "paper"):
         for run, (arch, regime, strategy, order) in RUNS.items():
-            c = trials[f"{recipe}_{run}_s51"]
+            c = trials[f"{recipe}_{run}_s61"]
             assert (c.arch, c.regime, c.strategy, c.order, c.folds, c.weights) == (arch, regime, strategy, order, 5,
                                                                                     "sim"), (recipe, run)
-    demo, paper = trials["demo_edd-cl_s51"], trials["paper_edd-cl_s51"]
+    demo, paper = trials["demo_edd-cl_s61"], trials["paper_edd-cl_s61"]
     assert (demo.size, demo.freeze_blocks, demo.lr, demo.epochs, demo.patience, demo.min_delta, demo.buffer) == (
         (72, 128), 19, 0.0003, 30, 10, 0.0, 300)  # the demo's (claims.yaml's fixed block)
     assert (paper.size, paper.freeze_blocks, paper.lr, paper.warmup, paper.epochs, paper.patience,
@@ -59,12 +59,12 @@ def test_dry_run_lists_every_condition_and_only_selects():
     res = runner.invoke(app, ["sweep", "calibration", "--dry-run"])
     assert res.exit_code == 0, res.output
     listed = [line.split()[0] for line in res.output.splitlines()[:-1]]
-    assert sorted(listed) == sorted(f"{r}_{run}_s51" for r in ("demo", "paper") for run in RUNS)
+    assert sorted(listed) == sorted(f"{r}_{run}_s61" for r in ("demo", "paper") for run in RUNS)
     assert "24 trial(s)" in res.output.splitlines()[-1]
     demo = runner.invoke(app, ["sweep", "calibration", "--dry-run", "--only", "demo_*"])
     assert demo.exit_code == 0 and "12 trial(s)" in demo.output and "paper_" not in demo.output
-    assert [t.name for t in select(load_sweep("calibration"), "*_edd-cl_s51").trials] == [
-        "demo_edd-cl_s51", "paper_edd-cl_s51"]
+    assert [t.name for t in select(load_sweep("calibration"), "*_edd-cl_s61").trials] == [
+        "demo_edd-cl_s61", "paper_edd-cl_s61"]
     line = cli_error(runner, app, ["sweep", "calibration", "--dry-run", "--only", "nothing*"])
     assert line.startswith("error: --only: 'nothing*' matches none of the 24 trials")
     with pytest.raises(SweepError, match="matches none"):

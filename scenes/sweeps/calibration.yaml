@@ -1,10 +1,10 @@
 # Every condition of the paper's ablation tables (its Tables: training regimes, decomposition strategies,
-# domain orders), under two recipes, on a dataset no shipped figure uses (seed 51), for the calibration
+# domain orders), under two recipes, on a dataset no other shipped figure uses (seed 61), for the calibration
 # table of docs/calibration.md (learners/calibration.py):
 #   edd-sim sweep calibration --out out/sweeps/calibration
 #   edd-sim sweep calibration --out out/sweeps/calibration --only 'demo_*'   # one recipe's trials
 #   python -m learners.calibration out/sweeps/calibration                      # OUT/calibration.json
-# Trials are named <recipe>_<run>_s<seed> (demo_edd-cl_s51). The paper's "no decomposition" control is
+# Trials are named <recipe>_<run>_s<seed> (demo_edd-cl_s61). The paper's "no decomposition" control is
 # its single full-image branch (strategy nodec: the dual network takes two views, nodec makes one), so
 # single-cl is both the single-branch row and the no-decomposition row (the paper reports 0.79 for both).
 #
@@ -16,7 +16,7 @@
 # epochs, patience 15, min delta 0.003), its replay buffer (60) and its 5 folds are the paper text's.
 name: calibration
 data:
-  generate: {per_domain: 200, seeds: [51], size: 256x144}
+  generate: {per_domain: 200, seeds: [61], size: 256x144}
 fixed:
   folds: 5
   weights: sim
