@@ -155,13 +155,12 @@ def expected_scores(df: pd.DataFrame) -> np.ndarray | None:
 
 
 # ---------------------------------------------------------------- one run
-def probe_fold(cfg, run, inputs, fold: int, features: FeatureCache) -> dict[str, float]:
-    """Row name -> the fold's test RMSE, with the floor and the ceiling."""
-    df, order, prepared, pkey, fixed, expected = inputs
-    parts = fold_parts(run, df, fold)
+def probe_fold(cfg, df, parts: dict, views: np.ndarray, fixed: dict, expected, features: FeatureCache
+               ) -> dict[str, float]:
+    """Row name -> the fold's test RMSE (its ``parts``, its ``views``, one encoder's ``features``), with the
+    floor and the ceiling."""
     train, test = np.concatenate([parts["train"], parts["val"]]), parts["test"]
     y = df[list(ACTIONS)].to_numpy(np.float32)
-    views = fold_views(cfg, run, prepared, pkey, parts, fold)
     per_view = [features(views[:, v]) for v in range(views.shape[1])]
     out = {"no-image floor (train mean)": float(np.sqrt(((y[test] - y[train].mean(0)) ** 2).mean()))}
     if expected is not None:
@@ -174,26 +173,31 @@ def probe_fold(cfg, run, inputs, fold: int, features: FeatureCache) -> dict[str,
     return out
 
 
-def probe_run(run: Path, weights: str, folds: list[int] | None, log=print):
-    """(the run's config, its images, one row per fold with each probe row's test RMSE)."""
+def probe_run(run: Path, weights: list[str], folds: list[int] | None, log=print):
+    """(the run's config, its images, weights -> one row per fold with each probe row's test RMSE): the run's
+    inputs and each fold's views made once, probed with each encoder of ``weights``."""
     cfg = resolved(run, load_config(run))
     df, order, _ = load_inputs(cfg)
-    model, _ = build_model(cfg.arch, "none")
-    state = encoder_state(cfg.weights if weights == "run" else weights)
-    for encoder in model.encoders():
-        encoder.features.load_state_dict(state)
-    model.eval()
+    features = {}
+    for w in weights:
+        model, _ = build_model(cfg.arch, "none")
+        state = encoder_state(cfg.weights if w == "run" else w)
+        for encoder in model.encoders():
+            encoder.features.load_state_dict(state)
+        features[w] = FeatureCache(model.eval())
     prepared, pkey = prepared_images(cfg, df)
     domains = with_domain(np.zeros((len(df), 0), np.float32), df["domain"], order)
     fixed = {"mask geometry (GT masks)": with_domain(geometry_features(df), df["domain"], order),
              "domain only (no image)": domains}
-    inputs = (df, order, prepared, pkey, fixed, expected_scores(df))
-    features = FeatureCache(model)
-    rows = []
+    expected = expected_scores(df)
+    rows = {w: [] for w in weights}
     for k in folds if folds is not None else range(cfg.folds):
-        rows.append({"fold": k, **probe_fold(cfg, run, inputs, k, features)})
+        parts = fold_parts(run, df, k)
+        views = fold_views(cfg, run, prepared, pkey, parts, k)
+        for w in weights:
+            rows[w].append({"fold": k, **probe_fold(cfg, df, parts, views, fixed, expected, features[w])})
         log(f"{run}: fold {k} done")
-    return cfg, df, pd.DataFrame(rows)
+    return cfg, df, {w: pd.DataFrame(r) for w, r in rows.items()}
 
 
 def mean_sd(values) -> str:
@@ -362,11 +366,11 @@ def main(argv: list[str] | None = None) -> int:
     recorder = results.start("linear-probe", code=CODE)
     wanted = [int(k) for k in args.folds.split(",")] if args.folds else None
     probe, datasets = [], {}
-    for run, weights in itertools.product(args.runs, args.weights.split(",")):
-        cfg = load_config(run)
-        folds = None if wanted is None else [k for k in wanted if k < cfg.folds]
-        cfg, df, table = probe_run(run, weights, folds)
-        probe += run_rows(run_name(run), cfg, table, encoder=encoder_name(weights, cfg))
+    for run in args.runs:
+        folds = None if wanted is None else [k for k in wanted if k < load_config(run).folds]
+        cfg, df, by_weights = probe_run(run, args.weights.split(","), folds)
+        for weights, table in by_weights.items():
+            probe += run_rows(run_name(run), cfg, table, encoder=encoder_name(weights, cfg))
         datasets[cfg.data] = df
     folds_text = f"folds {args.folds}" if args.folds else "every fold"
     tables = {"probe": results.table(PROBE_COLUMNS, probe, (
