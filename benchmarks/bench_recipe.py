@@ -15,8 +15,9 @@ A second row says how much faster the paper-like trial could get without changin
 step of its trainable tail (blocks K..18 of both encoders and the head, on a batch of cached block outputs at
 144×256, one torch thread as the trial) beside a float32 matrix product of the same floating-point work on
 the same thread, alternating. Their speed ratio is the share of the core's attainable matmul rate the tail
-reaches; its inverse bounds what any layout or kernel change could gain. Work is counted from the layers'
-shapes (2 × multiply-adds of every convolution and linear layer, forward; training as 3 × forward).
+reaches; below 1, its inverse bounds what any layout or kernel change could gain. The forward work is
+:class:`torch.utils.flop_counter.FlopCounterMode`'s count (2 × the multiply-adds of every convolution and
+matrix product); a training step is taken as 3 × forward.
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ def trials(data: str, run: str, per_domain: int) -> dict:
 def tail_step(config):
     """One training step of ``config``'s trainable tail on random block outputs: (step, forward FLOPs)."""
     import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
     from learners.frozen import Tail
     from learners.networks import build_model
 
@@ -59,27 +62,15 @@ def tail_step(config):
         shape = model.encoders()[0].features[:k](torch.zeros(1, 3, h, w)).shape[1:]
     tail = Tail(model, k).train()
     trunk = torch.randn(config.batch_size, len(model.encoders()), *shape)
-    flops = []
-
-    def count(module, inputs, out):
-        if isinstance(module, torch.nn.Conv2d):
-            kh, kw = module.kernel_size
-            flops.append(2 * out.numel() * module.in_channels // module.groups * kh * kw)
-        elif isinstance(module, torch.nn.Linear):
-            flops.append(2 * out.numel() * module.in_features)
-
-    hooks = [m.register_forward_hook(count) for m in tail.modules()]
-    with torch.no_grad():
+    with torch.no_grad(), FlopCounterMode(display=False) as counter:
         tail(trunk)
-    for hook in hooks:
-        hook.remove()
     optimizer = torch.optim.Adam(tail.parameters(), lr=config.lr)
 
     def step():
         optimizer.zero_grad()
         torch.nn.functional.mse_loss(tail(trunk), torch.zeros(len(trunk), 9)).backward()
         optimizer.step()
-    return step, sum(flops)
+    return step, counter.get_total_flops()
 
 
 def compute_bound(config, rounds: int) -> str:
@@ -99,11 +90,13 @@ def compute_bound(config, rounds: int) -> str:
     print(timings.report("tail step", "same-work matmul"))
     share = statistics.median(timings.ratios("tail step", "same-work matmul"))
     rate = 3 * forward / timings.median("tail step") / 1e9
+    headroom = ("it already runs at least as fast as the matmul, so no layout or kernel change has a matmul's "
+                "rate left to gain" if share >= 1 else
+                f"layout or kernels could make it at most {1 / share:.1f}× faster")
     return (f"the paper-like tail's training step (blocks {config.freeze_blocks}..18 of {config.arch}, batch "
             f"{config.batch_size}, {3 * forward / 1e9:.1f} GFLOP) runs at {rate:.0f} GFLOP/s, "
             f"{timings.headline('tail step', 'same-work matmul')} the speed of a float32 matmul of the same work "
-            f"on the same {torch.get_num_threads()} thread: layout or kernels could make it at most "
-            f"{1 / share:.1f}× faster; {timings.load_text()}")
+            f"on the same {torch.get_num_threads()} thread: {headroom}; {timings.load_text()}")
 
 
 def main() -> None:
