@@ -13,7 +13,10 @@
   no-image floor and of the noise-free ceiling (:mod:`learners.references`, on EDD-CL's splits and order)
   and the fraction of the floor-to-ceiling gap EDD-CL and the single branch close;
 - ``differences-by-domain``: the same differences on Home and on the pooled offices, where the paper's
-  tables give them per domain.
+  tables give them per domain;
+- ``tally``: how many of each recipe's overall differences got each verdict;
+- ``single-branch``: the single full-image branch under each recipe that ran it, the spec's ``full`` recipe
+  (every block fine-tuned, single branch only) included: its RMSE and the fraction of the gap it closes.
 """
 
 from __future__ import annotations
@@ -32,7 +35,9 @@ import yaml
 from . import claims as C
 
 CODE = ("edd_sim", "learners", "scenes", "assets")
-RECIPES = {"demo": "demo recipe", "paper": "paper-like recipe"}
+RECIPES = {"demo": "demo recipe", "paper": "paper-like recipe"}  # the differences tables' columns
+# the single-branch table's rows: the two recipes, and the paper's fine-tuning of every block (single branch only)
+SINGLE_BRANCH = {**RECIPES, "full": "paper-like, every block fine-tuned"}
 NOT_RUN = "not run"
 IGNORED = ("data", "cache", "workers", "threads")  # settings a trial's inputs set, not its condition
 
@@ -139,31 +144,80 @@ def _mean_text(values: list[float], digits: int = 3) -> str:
     return f"{np.mean(values):.{digits}f}" + (f" ({sd:.{digits}f})" if math.isfinite(sd) else "")
 
 
+def _rmse_folds(summary: dict) -> list[float]:
+    return [float("nan") if v is None else float(v) for v in summary["overall"]["rmse"]["folds"]]
+
+
+def gap_folds(by_seed: dict, tables: dict) -> list[float]:
+    """Per fold of every seed (seed -> (folder, metrics) of one run): the fraction of the floor-to-ceiling gap
+    the run closes, against its own folds' floor and ceiling; [] on real data (no noise-free truth)."""
+    from .references import LABELS, fraction_of_gap
+    from .sweep_report import run_references
+
+    out = []
+    for run, metrics in by_seed.values():
+        refs = run_references(run, tables)
+        floor, ceiling = refs[LABELS["floor"]]["summary"], refs.get(LABELS["ceiling"])
+        if ceiling is not None:
+            out += [fraction_of_gap(v, f, c) for v, f, c in zip(
+                _rmse_folds(metrics["summary"]), _rmse_folds(floor), _rmse_folds(ceiling["summary"]))]
+    return out
+
+
 def reference_rows(runs: dict, tables: dict) -> dict:
     """Per fold of every seed: the overall RMSE of EDD-CL, the floor and the ceiling and the fraction of the
     floor-to-ceiling gap EDD-CL and the single branch close, from one recipe's runs; {} without EDD-CL."""
-    from .references import LABELS, fraction_of_gap
+    from .references import LABELS
     from .sweep_report import run_references
 
     if "edd-cl" not in runs:
         return {}
-    out = {"rmse.edd-cl": [], "rmse.floor": [], "rmse.ceiling": [], "gap.edd-cl": [], "gap.single-cl": []}
-    def folds(summary: dict) -> list[float]:
-        return [float("nan") if v is None else float(v) for v in summary["overall"]["rmse"]["folds"]]
-
-    for seed, (run, metrics) in runs["edd-cl"].items():
+    out = {"rmse.edd-cl": [], "rmse.floor": [], "rmse.ceiling": []}
+    for run, metrics in runs["edd-cl"].values():
         refs = run_references(run, tables)
-        floor, ceiling = refs[LABELS["floor"]]["summary"], refs.get(LABELS["ceiling"])
-        out["rmse.edd-cl"] += folds(metrics["summary"])
-        out["rmse.floor"] += folds(floor)
-        if ceiling is None:  # real data: no noise-free truth
-            continue
-        out["rmse.ceiling"] += folds(ceiling["summary"])
-        for label in ("edd-cl", "single-cl"):  # per fold, against that fold's floor and ceiling
-            if seed in runs.get(label, {}):
-                out[f"gap.{label}"] += [fraction_of_gap(v, f, c) for v, f, c in zip(
-                    folds(runs[label][seed][1]["summary"]), folds(floor), folds(ceiling["summary"]))]
+        out["rmse.edd-cl"] += _rmse_folds(metrics["summary"])
+        out["rmse.floor"] += _rmse_folds(refs[LABELS["floor"]]["summary"])
+        if LABELS["ceiling"] in refs:  # real data: no noise-free truth
+            out["rmse.ceiling"] += _rmse_folds(refs[LABELS["ceiling"]]["summary"])
+    for label in ("edd-cl", "single-cl"):  # the single branch: on the same data, so the same folds
+        out[f"gap.{label}"] = gap_folds(runs.get(label, {}), tables)
     return out
+
+
+def blocks_text(k: int) -> str:
+    """Which MobileNetV2 blocks train when the first ``k`` are frozen."""
+    from .frozen import BLOCKS
+
+    if k >= BLOCKS:
+        return f"none of {BLOCKS} (the head and LayerNorm)"
+    return f"all {BLOCKS}" if k == 0 else f"the last {BLOCKS - k} (blocks {k}..{BLOCKS - 1})"
+
+
+def single_branch(found: dict, values: dict, tables: dict) -> dict:
+    """The ``single-branch`` table: per recipe that ran the single branch (:data:`SINGLE_BRANCH`), its training
+    size and trained blocks (as its run recorded them), the single branch's RMSE and the fraction of the
+    floor-to-ceiling gap it closes, beside EDD-CL's; adds ``{recipe}.gap.single-cl`` values."""
+    from edd_sim import results
+
+    from .protocol import load_config
+
+    rows = []
+    for recipe, label in SINGLE_BRANCH.items():
+        runs = found.get(recipe, {})
+        if "single-cl" not in runs:
+            continue
+        cfg = load_config(next(iter(runs["single-cl"].values()))[0])
+        rmse = [v for _, m in runs["single-cl"].values() for v in _rmse_folds(m["summary"])]
+        gaps = {run: _mean_text(gap_folds(runs.get(run, {}), tables), 2) if run in runs else NOT_RUN
+                for run in ("single-cl", "edd-cl")}
+        if gaps["single-cl"] not in (NOT_RUN, "--"):
+            values[f"{recipe}.gap.single-cl"] = gaps["single-cl"].split(" ")[0]
+        rows.append([label, f"{cfg.size[1]}×{cfg.size[0]}", blocks_text(cfg.freeze_blocks), _mean_text(rmse),
+                     gaps["single-cl"], gaps["edd-cl"]])
+    return results.table(["recipe", "training size", "blocks fine-tuned", "single-CL RMSE",
+                          "gap closed by single-CL", "gap closed by EDD-CL"], rows,
+                         "The single full-image branch with replay (single-CL) under each recipe that ran it, on the "
+                         "differences table's data and folds; mean (SD) over folds, the gap per fold as above.")
 
 
 def cell(row: dict | None) -> tuple[str, str]:
@@ -198,13 +252,15 @@ def tables(found: dict) -> tuple[dict, dict]:
         row = [diff.text, f"{diff.paper:+.2f}"]
         for recipe in RECIPES:
             r = difference_row(found.get(recipe, {}), diff)
-            row += list(cell(r))
-            verdicts[recipe].append(cell(r)[1])
+            text, verdict = cell(r)
+            row += [text, verdict]
+            verdicts[recipe].append(verdict)
             if r is not None:
                 values[f"{recipe}.{diff.key}"] = f"{r['mean']:+.3f}"
                 values[f"{recipe}.{diff.key}.verdict"] = r["against"]
         rows.append(row)
-    refs = {recipe: reference_rows(found.get(recipe, {}), {}) for recipe in RECIPES}
+    references: dict = {}  # datasets and references, read once for every table
+    refs = {recipe: reference_rows(found.get(recipe, {}), references) for recipe in RECIPES}
     for key, text, paper in (("rmse.edd-cl", "bbox EDD-CL, RMSE", f"{PAPER_EDD_CL_RMSE:.2f}"),
                              ("rmse.floor", "no-image floor (train mean), RMSE", "--"),
                              ("rmse.ceiling", "noise-free ceiling (norm model), RMSE", "--"),
@@ -235,7 +291,7 @@ def tables(found: dict) -> tuple[dict, dict]:
         by_domain.append(row)
     out = {"differences": results.table(columns, rows, note),
            "differences-by-domain": results.table(by_domain_columns, by_domain, note),
-           "tally": tally(verdicts, values)}
+           "tally": tally(verdicts, values), "single-branch": single_branch(found, values, references)}
     return out, values
 
 

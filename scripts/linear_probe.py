@@ -175,8 +175,10 @@ def probe_fold(cfg, df, parts: dict, views: np.ndarray, fixed: dict, expected, f
 
 def probe_run(run: Path, weights: list[str], folds: list[int] | None, log=print):
     """(the run's config, its images, weights -> one row per fold with each probe row's test RMSE): the run's
-    inputs and each fold's views made once, probed with each encoder of ``weights``."""
+    inputs and each fold's views made once, probed with each encoder of ``weights`` on ``folds`` (those the
+    run has; default: all of them)."""
     cfg = resolved(run, load_config(run))
+    folds = range(cfg.folds) if folds is None else [k for k in folds if k < cfg.folds]
     df, order, _ = load_inputs(cfg)
     features = {}
     for w in weights:
@@ -191,7 +193,7 @@ def probe_run(run: Path, weights: list[str], folds: list[int] | None, log=print)
              "domain only (no image)": domains}
     expected = expected_scores(df)
     rows = {w: [] for w in weights}
-    for k in folds if folds is not None else range(cfg.folds):
+    for k in folds:
         parts = fold_parts(run, df, k)
         views = fold_views(cfg, run, prepared, pkey, parts, k)
         for w in weights:
@@ -367,8 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     wanted = [int(k) for k in args.folds.split(",")] if args.folds else None
     probe, datasets = [], {}
     for run in args.runs:
-        folds = None if wanted is None else [k for k in wanted if k < load_config(run).folds]
-        cfg, df, by_weights = probe_run(run, args.weights.split(","), folds)
+        cfg, df, by_weights = probe_run(run, args.weights.split(","), wanted)
         for weights, table in by_weights.items():
             probe += run_rows(run_name(run), cfg, table, encoder=encoder_name(weights, cfg))
         datasets[cfg.data] = df

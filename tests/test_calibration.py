@@ -5,6 +5,7 @@ tiny runs of a tiny spec of the same shape (one recipe run, a subset of the runs
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import textwrap
@@ -29,7 +30,7 @@ RUNS = {"edd-cl": ("dual", "cl", "bbox", "default"), "edd-ft": ("dual", "ft", "b
 
 def test_spec_has_every_condition_of_the_papers_tables_under_both_recipes():
     sweep = load_sweep("calibration")
-    assert sweep.seeds == (61,) and len(sweep.trials) == 2 * len(RUNS)
+    assert sweep.seeds == (61,) and len(sweep.trials) == 2 * len(RUNS) + 1
     trials = {t.name: t.config for t in sweep.trials}
     for recipe in ("demo", "paper"):
         for run, (arch, regime, strategy, order) in RUNS.items():
@@ -41,6 +42,9 @@ def test_spec_has_every_condition_of_the_papers_tables_under_both_recipes():
         (72, 128), 19, 0.0003, 30, 10, 0.0, 300)  # the demo's (claims.yaml's fixed block)
     assert (paper.size, paper.freeze_blocks, paper.lr, paper.warmup, paper.epochs, paper.patience,
             paper.min_delta, paper.buffer) == ((144, 256), 14, 0.003, 0.05, 60, 15, 0.003, 60)  # the paper text's
+    full = trials["full_single-cl_s61"]  # the paper's fine-tuning of every block, for the single branch only
+    assert (full.arch, full.strategy, full.freeze_blocks) == ("single", "nodec", 0)
+    assert dataclasses.replace(full, freeze_blocks=14, threads=paper.threads) == trials["paper_single-cl_s61"]
     claims = {t.name: t.config for t in load_sweep("claims").trials}["edd-cl_s11"]
     for field in ("size", "freeze_blocks", "lr", "epochs", "patience", "min_delta", "buffer", "warmup"):
         assert getattr(demo, field) == getattr(claims, field), field
@@ -59,14 +63,15 @@ def test_dry_run_lists_every_condition_and_only_selects():
     res = runner.invoke(app, ["sweep", "calibration", "--dry-run"])
     assert res.exit_code == 0, res.output
     listed = [line.split()[0] for line in res.output.splitlines()[:-1]]
-    assert sorted(listed) == sorted(f"{r}_{run}_s61" for r in ("demo", "paper") for run in RUNS)
-    assert "24 trial(s)" in res.output.splitlines()[-1]
+    assert sorted(listed) == sorted([f"{r}_{run}_s61" for r in ("demo", "paper") for run in RUNS]
+                                    + ["full_single-cl_s61"])
+    assert "25 trial(s)" in res.output.splitlines()[-1]
     demo = runner.invoke(app, ["sweep", "calibration", "--dry-run", "--only", "demo_*"])
     assert demo.exit_code == 0 and "12 trial(s)" in demo.output and "paper_" not in demo.output
     assert [t.name for t in select(load_sweep("calibration"), "*_edd-cl_s61").trials] == [
         "demo_edd-cl_s61", "paper_edd-cl_s61"]
     line = cli_error(runner, app, ["sweep", "calibration", "--dry-run", "--only", "nothing*"])
-    assert line.startswith("error: --only: 'nothing*' matches none of the 24 trials")
+    assert line.startswith("error: --only: 'nothing*' matches none of the 25 trials")
     with pytest.raises(SweepError, match="matches none"):
         select(load_sweep("calibration"), "x")
 
@@ -85,8 +90,8 @@ def test_papers_differences_are_its_tables():
 # ---------------------------------------------------------------- the report on real tiny runs
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory):
-    """A tiny spec of the calibration spec's shape, and three of its demo-recipe trials run (2 domains x 6 scenes,
-    2 folds) into OUT/runs/<recipe>_<run>_s5, as the sweep names them."""
+    """A tiny spec of the calibration spec's shape, its three demo-recipe trials and the full recipe's single
+    branch run (2 domains x 6 scenes, 2 folds) into OUT/runs/<recipe>_<run>_s5, as the sweep names them."""
     pytest.importorskip("torch")
     from edd_sim.data.generate import generate
     from learners.runner import run_experiment
@@ -98,23 +103,24 @@ def tiny_sweep(tmp_path_factory):
         data: {{generate: {{domains: {DOMAINS}, per_domain: 6, seeds: [5], size: 64x36}}}}
         fixed: {{domains: {DOMAINS}, folds: 2, weights: none, precise_bn: "off", workers: 1}}
         grid:
-          recipe:
-            - {{label: demo, size: 32x18, epochs: 1}}
-            - {{label: paper, size: 32x18, epochs: 2}}
-          run:
-            - {{label: edd-cl, regime: cl, strategy: bbox}}
-            - {{label: edd-ft, regime: ft, strategy: bbox}}
-            - {{label: edd-sil-cl, regime: cl, strategy: silhouette}}
+          - recipe:
+              - {{label: demo, size: 32x18, epochs: 1}}
+              - {{label: paper, size: 32x18, epochs: 2}}
+            run:
+              - {{label: edd-cl, regime: cl, strategy: bbox}}
+              - {{label: edd-ft, regime: ft, strategy: bbox}}
+              - {{label: edd-sil-cl, regime: cl, strategy: silhouette}}
+          - recipe: [{{label: full, size: 32x18, freeze_blocks: 0, epochs: 1}}]
+            run: [{{label: single-cl, arch: single, regime: cl, strategy: nodec}}]
     """))
     generate(DOMAINS, 6, seed=5, out=out / "data-s5", width=64, height=36, progress=False)
     runs = {}
     for trial in load_sweep(spec).trials:
-        if trial.axes["recipe"] != "demo":
+        if trial.axes["recipe"] == "paper":
             continue
-        import dataclasses
-
         cfg = dataclasses.replace(trial.config, data=str(out / "data-s5"), cache=str(out / "cache-s5"))
-        runs[trial.axes["run"]] = run_experiment(cfg, out / "runs" / trial.name, progress=False, log=lambda *_: 0)
+        name = trial.axes["run"] if trial.axes["recipe"] == "demo" else "full_single-cl"
+        runs[name] = run_experiment(cfg, out / "runs" / trial.name, progress=False, log=lambda *_: 0)
     (out / "runs" / "paper_edd-cl_s5").mkdir()  # an unfinished trial: left out
     return out, spec, runs
 
@@ -127,7 +133,7 @@ def test_report_has_every_difference_with_the_interval_and_not_run(tiny_sweep):
     out, spec, runs = tiny_sweep
     path = K.write(out, "edd-sim sweep tiny.yaml --out OUT && python -m learners.calibration OUT", spec)
     data = json.loads(path.read_text())
-    assert data["name"] == "calibration" and data["values"]["trials"] == "3"
+    assert data["name"] == "calibration" and data["values"]["trials"] == "4"
     assert "paper_edd-cl_s5" in data["values"]["left out"]
     table = data["tables"]["differences"]
     rows = {r[0]: r for r in table["rows"]}
@@ -163,12 +169,20 @@ def test_report_has_every_difference_with_the_interval_and_not_run(tiny_sweep):
     sil = by_domain["silhouette - bbox (RMSE)"]
     home = _folds(runs["edd-sil-cl"], "rmse", "home") - _folds(runs["edd-cl"], "rmse", "home")
     assert sil[2] == "+0.05" and sil[3].startswith(f"{home.mean():+.3f} [") and sil[4] == K.NOT_RUN
+    # the single branch: only the full recipe ran it, against its own folds' floor and ceiling
+    (full,) = data["tables"]["single-branch"]["rows"]
+    refs = reference_summaries(runs["full_single-cl"])
+    f, c = (np.array(refs[LABELS[k]]["summary"]["overall"]["rmse"]["folds"]) for k in ("floor", "ceiling"))
+    rmse = _folds(runs["full_single-cl"], "rmse")
+    assert full[:4] == [K.SINGLE_BRANCH["full"], "32×18", "all 19", K._mean_text(list(rmse))]
+    assert full[4] == K._mean_text(list((f - rmse) / (f - c)), 2) and full[5] == K.NOT_RUN
+    assert data["values"]["full.gap.single-cl"] == full[4].split()[0]
 
 
 def test_report_leaves_out_runs_of_other_settings_and_needs_one(tiny_sweep, tmp_path):
     out, spec, runs = tiny_sweep
     found, left_out = K.finished_trials(out, spec)
-    assert set(found) == {"demo"} and set(found["demo"]) == {"edd-cl", "edd-ft", "edd-sil-cl"}
+    assert set(found) == {"demo", "full"} and set(found["demo"]) == {"edd-cl", "edd-ft", "edd-sil-cl"}
     assert list(found["demo"]["edd-cl"]) == [5]  # the data seed, from the dataset's manifest
     stale = spec.parent / "stale.yaml"
     stale.write_text(spec.read_text().replace("epochs: 1}", "epochs: 3}"))
