@@ -38,6 +38,7 @@ CODE = ("edd_sim", "learners", "scenes", "assets")
 RECIPES = {"demo": "demo recipe", "paper": "paper-like recipe"}  # the differences tables' columns
 # the single-branch table's rows: the two recipes, and the paper's fine-tuning of every block (single branch only)
 SINGLE_BRANCH = {**RECIPES, "full": "paper-like, every block fine-tuned"}
+GAP_RUNS = ("edd-cl", "single-cl")  # the runs whose fraction of the floor-to-ceiling gap the report gives
 NOT_RUN = "not run"
 IGNORED = ("data", "cache", "workers", "threads")  # settings a trial's inputs set, not its condition
 
@@ -165,8 +166,8 @@ def gap_folds(by_seed: dict, tables: dict) -> list[float]:
 
 
 def reference_rows(runs: dict, tables: dict) -> dict:
-    """Per fold of every seed: the overall RMSE of EDD-CL, the floor and the ceiling and the fraction of the
-    floor-to-ceiling gap EDD-CL and the single branch close, from one recipe's runs; {} without EDD-CL."""
+    """Per fold of every seed: the overall RMSE of EDD-CL, the floor and the ceiling, from one recipe's runs;
+    {} without EDD-CL."""
     from .references import LABELS
     from .sweep_report import run_references
 
@@ -179,8 +180,6 @@ def reference_rows(runs: dict, tables: dict) -> dict:
         out["rmse.floor"] += _rmse_folds(refs[LABELS["floor"]]["summary"])
         if LABELS["ceiling"] in refs:  # real data: no noise-free truth
             out["rmse.ceiling"] += _rmse_folds(refs[LABELS["ceiling"]]["summary"])
-    for label in ("edd-cl", "single-cl"):  # the single branch: on the same data, so the same folds
-        out[f"gap.{label}"] = gap_folds(runs.get(label, {}), tables)
     return out
 
 
@@ -193,10 +192,10 @@ def blocks_text(k: int) -> str:
     return f"all {BLOCKS}" if k == 0 else f"the last {BLOCKS - k} (blocks {k}..{BLOCKS - 1})"
 
 
-def single_branch(found: dict, values: dict, tables: dict) -> dict:
+def single_branch(found: dict, gaps: dict) -> dict:
     """The ``single-branch`` table: per recipe that ran the single branch (:data:`SINGLE_BRANCH`), its training
     size and trained blocks (as its run recorded them), the single branch's RMSE and the fraction of the
-    floor-to-ceiling gap it closes, beside EDD-CL's; adds ``{recipe}.gap.single-cl`` values."""
+    floor-to-ceiling gap it closes, beside EDD-CL's (``gaps``: recipe -> run -> :func:`gap_folds`)."""
     from edd_sim import results
 
     from .protocol import load_config
@@ -208,12 +207,9 @@ def single_branch(found: dict, values: dict, tables: dict) -> dict:
             continue
         cfg = load_config(next(iter(runs["single-cl"].values()))[0])
         rmse = [v for _, m in runs["single-cl"].values() for v in _rmse_folds(m["summary"])]
-        gaps = {run: _mean_text(gap_folds(runs.get(run, {}), tables), 2) if run in runs else NOT_RUN
-                for run in ("single-cl", "edd-cl")}
-        if gaps["single-cl"] not in (NOT_RUN, "--"):
-            values[f"{recipe}.gap.single-cl"] = gaps["single-cl"].split(" ")[0]
+        shown = [_mean_text(gaps[recipe][run], 2) if run in runs else NOT_RUN for run in ("single-cl", "edd-cl")]
         rows.append([label, f"{cfg.size[1]}×{cfg.size[0]}", blocks_text(cfg.freeze_blocks), _mean_text(rmse),
-                     gaps["single-cl"], gaps["edd-cl"]])
+                     *shown])
     return results.table(["recipe", "training size", "blocks fine-tuned", "single-CL RMSE",
                           "gap closed by single-CL", "gap closed by EDD-CL"], rows,
                          "The single full-image branch with replay (single-CL) under each recipe that ran it, on the "
@@ -261,6 +257,12 @@ def tables(found: dict) -> tuple[dict, dict]:
         rows.append(row)
     references: dict = {}  # datasets and references, read once for every table
     refs = {recipe: reference_rows(found.get(recipe, {}), references) for recipe in RECIPES}
+    gaps = {recipe: {run: gap_folds(found.get(recipe, {}).get(run, {}), references) for run in GAP_RUNS}
+            for recipe in SINGLE_BRANCH}
+    for recipe, by_run in gaps.items():
+        for run, folds in by_run.items():
+            if folds:
+                values[f"{recipe}.gap.{run}"] = _mean_text(folds, 2).split(" ")[0]
     for key, text, paper in (("rmse.edd-cl", "bbox EDD-CL, RMSE", f"{PAPER_EDD_CL_RMSE:.2f}"),
                              ("rmse.floor", "no-image floor (train mean), RMSE", "--"),
                              ("rmse.ceiling", "noise-free ceiling (norm model), RMSE", "--"),
@@ -268,10 +270,15 @@ def tables(found: dict) -> tuple[dict, dict]:
                              ("gap.single-cl", "floor-to-ceiling gap closed by single-CL", "--")):
         row = [text, paper]
         for recipe in RECIPES:
-            shown = _mean_text(refs[recipe][key], 2 if key.startswith("gap") else 3) if refs[recipe] else NOT_RUN
-            row += [shown, ""]
-            if shown not in (NOT_RUN, "--"):
-                values[f"{recipe}.{key}"] = shown.split(" ")[0]
+            if not refs[recipe]:
+                row += [NOT_RUN, ""]
+            elif key.startswith("gap."):
+                row += [_mean_text(gaps[recipe][key.removeprefix("gap.")], 2), ""]
+            else:
+                shown = _mean_text(refs[recipe][key])
+                row += [shown, ""]
+                if shown != "--":
+                    values[f"{recipe}.{key}"] = shown.split(" ")[0]
         rows.append(row)
     note = ("Each difference is run - bbox EDD-CL, paired fold by fold; mean (SD) over folds for the absolute "
             "rows. " + unit_note(found) + ".")
@@ -291,7 +298,7 @@ def tables(found: dict) -> tuple[dict, dict]:
         by_domain.append(row)
     out = {"differences": results.table(columns, rows, note),
            "differences-by-domain": results.table(by_domain_columns, by_domain, note),
-           "tally": tally(verdicts, values), "single-branch": single_branch(found, values, references)}
+           "tally": tally(verdicts, values), "single-branch": single_branch(found, gaps)}
     return out, values
 
 
